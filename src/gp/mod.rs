@@ -1,0 +1,16 @@
+//! STORK-GP: the spatio-temporal sparse online Gaussian process of the paper (SPEC §2).
+//!
+//! [`StorkGp`] is the model to use; [`SparseOnlineGp`] and [`RecursiveArdKernel`] are its
+//! parts, each exposing the equations it implements.
+
+pub mod kernel;
+pub mod params;
+pub mod sogp;
+pub mod stork;
+pub mod window;
+
+pub use kernel::RecursiveArdKernel;
+pub use params::{ParamError, StorkConfig, StorkParams};
+pub use sogp::{Health, Refusal, SparseOnlineGp, TrainOutcome};
+pub use stork::{SnapshotError, StorkGp, SNAPSHOT_FORMAT_VERSION};
+pub use window::Window;

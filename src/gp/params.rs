@@ -1,0 +1,242 @@
+//! Hyper-parameters of a STORK-GP model: the raw, serde-facing [`StorkParams`] and the checked
+//! [`StorkConfig`] that the rest of the code trusts.
+//!
+//! Convention: `rho` is the paper's (eq. 14 divides `K - 1` by `rho^2`). The reference C++
+//! implementation (OTL) divides by its own parameter directly, so `rho_otl = rho^2`; use
+//! [`StorkParams::with_otl_rho`] to convert.
+
+use serde::{Deserialize, Serialize};
+
+/// A hyper-parameter that broke a rule; the message names the field and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// A real parameter that must be finite and strictly positive was not.
+    #[error("`{field}` must be finite and > 0, got {value}")]
+    NotPositive {
+        /// Field name (snake case, as in the YAML config).
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A real parameter that must be finite and >= 0 was not.
+    #[error("`{field}` must be finite and >= 0, got {value}")]
+    Negative {
+        /// Field name.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// An integer parameter that must be at least some minimum was not.
+    #[error("`{field}` must be at least {min}, got {value}")]
+    TooSmall {
+        /// Field name.
+        field: &'static str,
+        /// Smallest allowed value.
+        min: usize,
+        /// The rejected value.
+        value: usize,
+    },
+    /// The number of length scales is neither 1 (shared) nor the input dimension (ARD).
+    #[error(
+        "`length_scales` needs 1 value (shared) or one per input dimension ({dim}), got {got}"
+    )]
+    LengthScaleCount {
+        /// Input dimension D.
+        dim: usize,
+        /// Number of length scales given.
+        got: usize,
+    },
+}
+
+/// Raw STORK-GP hyper-parameters, as written in a config file or on the command line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StorkParams {
+    /// Input dimension D of one time step.
+    pub input_dim: usize,
+    /// Output dimension P (number of predicted values).
+    pub output_dim: usize,
+    /// Window length tau (number of time steps in the state, newest first).
+    pub tau: usize,
+    /// Basis-vector capacity.
+    pub capacity: usize,
+    /// Length scales: one shared value, or one per input dimension (ARD).
+    pub length_scales: Vec<f64>,
+    /// Recursion parameter rho (paper convention: `(K - 1) / rho^2`).
+    pub rho: f64,
+    /// Signal variance sf2 = k(x, x) (OTL's `alpha`).
+    pub signal_variance: f64,
+    /// Observation noise variance sigma^2.
+    pub noise_variance: f64,
+    /// Relative novelty threshold: a point becomes a basis vector when gamma >= eps * k(x, x).
+    pub novelty_eps: f64,
+}
+
+impl StorkParams {
+    /// Sets `rho` from OTL's parameter (which divides by it directly): `rho = sqrt(rho_otl)`.
+    pub fn with_otl_rho(mut self, rho_otl: f64) -> Self {
+        self.rho = rho_otl.sqrt();
+        self
+    }
+
+    /// Checks every rule and returns the trusted configuration.
+    pub fn validate(&self) -> Result<StorkConfig, ParamError> {
+        let at_least = |field, min, value| {
+            if value < min {
+                Err(ParamError::TooSmall { field, min, value })
+            } else {
+                Ok(())
+            }
+        };
+        let positive = |field, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError::NotPositive { field, value })
+            }
+        };
+        at_least("input_dim", 1, self.input_dim)?;
+        at_least("output_dim", 1, self.output_dim)?;
+        at_least("tau", 1, self.tau)?;
+        at_least("capacity", 1, self.capacity)?;
+        if self.length_scales.len() != 1 && self.length_scales.len() != self.input_dim {
+            return Err(ParamError::LengthScaleCount {
+                dim: self.input_dim,
+                got: self.length_scales.len(),
+            });
+        }
+        for &l in &self.length_scales {
+            positive("length_scales", l)?;
+        }
+        positive("rho", self.rho)?;
+        positive("signal_variance", self.signal_variance)?;
+        positive("noise_variance", self.noise_variance)?;
+        if !(self.novelty_eps.is_finite() && self.novelty_eps >= 0.0) {
+            return Err(ParamError::Negative {
+                field: "novelty_eps",
+                value: self.novelty_eps,
+            });
+        }
+        let length_scales = if self.length_scales.len() == 1 {
+            vec![self.length_scales[0]; self.input_dim]
+        } else {
+            self.length_scales.clone()
+        };
+        Ok(StorkConfig {
+            raw: self.clone(),
+            length_scales,
+        })
+    }
+}
+
+/// Checked STORK-GP hyper-parameters; only [`StorkParams::validate`] makes one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StorkConfig {
+    raw: StorkParams,
+    length_scales: Vec<f64>,
+}
+
+impl StorkConfig {
+    /// The parameters this configuration was checked from.
+    pub fn params(&self) -> &StorkParams {
+        &self.raw
+    }
+    /// Input dimension D.
+    pub fn input_dim(&self) -> usize {
+        self.raw.input_dim
+    }
+    /// Output dimension P.
+    pub fn output_dim(&self) -> usize {
+        self.raw.output_dim
+    }
+    /// Window length tau.
+    pub fn tau(&self) -> usize {
+        self.raw.tau
+    }
+    /// Basis-vector capacity.
+    pub fn capacity(&self) -> usize {
+        self.raw.capacity
+    }
+    /// One length scale per input dimension (a shared value is expanded).
+    pub fn length_scales(&self) -> &[f64] {
+        &self.length_scales
+    }
+    /// rho, paper convention.
+    pub fn rho(&self) -> f64 {
+        self.raw.rho
+    }
+    /// Signal variance sf2.
+    pub fn signal_variance(&self) -> f64 {
+        self.raw.signal_variance
+    }
+    /// Noise variance sigma^2.
+    pub fn noise_variance(&self) -> f64 {
+        self.raw.noise_variance
+    }
+    /// Relative novelty threshold eps.
+    pub fn novelty_eps(&self) -> f64 {
+        self.raw.novelty_eps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> StorkParams {
+        StorkParams {
+            input_dim: 2,
+            output_dim: 1,
+            tau: 3,
+            capacity: 10,
+            length_scales: vec![1.0],
+            rho: 0.99,
+            signal_variance: 1.0,
+            noise_variance: 0.01,
+            novelty_eps: 1e-4,
+        }
+    }
+
+    #[test]
+    fn shared_length_scale_is_expanded() {
+        let cfg = base().validate().unwrap();
+        assert_eq!(cfg.length_scales(), &[1.0, 1.0]);
+    }
+
+    #[test]
+    fn errors_name_field_and_value() {
+        let mut p = base();
+        p.rho = -2.0;
+        let e = p.validate().unwrap_err();
+        assert_eq!(e.to_string(), "`rho` must be finite and > 0, got -2");
+        let mut p = base();
+        p.noise_variance = f64::NAN;
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("noise_variance"));
+        let mut p = base();
+        p.length_scales = vec![1.0, 2.0, 3.0];
+        assert_eq!(
+            p.validate().unwrap_err(),
+            ParamError::LengthScaleCount { dim: 2, got: 3 }
+        );
+        let mut p = base();
+        p.tau = 0;
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("`tau` must be at least 1"));
+        let mut p = base();
+        p.length_scales = vec![1.0, 0.0];
+        assert!(p.validate().is_err());
+    }
+
+    #[test]
+    fn otl_rho_is_converted() {
+        let p = base().with_otl_rho(4.0);
+        assert_eq!(p.rho, 2.0);
+    }
+}

@@ -1,0 +1,670 @@
+//! The sparse online Gaussian process of Csato and Opper, as STORK-GP uses it (SPEC §2).
+//!
+//! State: up to `capacity` basis vectors (one per row of `basis`), `alpha` (n x P), and the
+//! symmetric matrices `C` and `Q` (n x n), all stored in buffers sized once for `capacity + 1`
+//! basis vectors, so that once built, a prediction or update allocates nothing.
+//!
+//! Numerics: OTL stores `C` and `Q`. Both grow like the inverse kernel matrix while their sum
+//! `S = C + Q` (positive semi-definite) stays small, so `s = C k + Q k`, the latent variance
+//! `k* + k^T C k = gamma + k^T S k` and the deletion scores, computed from `C` and `Q`, cancel
+//! catastrophically when the noise is small against the signal variance; that is how the
+//! reference diverges. This implementation stores `S` and `Q` instead and applies the same
+//! updates rewritten for `S` (each function's docs give the algebra), so none of these
+//! quantities is a difference of large numbers. Same mathematics, same results where the
+//! reference is stable (to rounding); finite, positive variances where it is not.
+//!
+//! Every rank-one term is written as `coef * (a_i * a_j)`, which keeps `S` and `Q` exactly
+//! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
+
+use super::kernel::RecursiveArdKernel;
+use super::params::StorkConfig;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// What a training step did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrainOutcome {
+    /// The first point: it became the only basis vector.
+    First,
+    /// Novel point: it became a new basis vector.
+    Full,
+    /// Novel point added past capacity; the basis vector that was at this index was deleted.
+    FullWithDeletion {
+        /// Index (before the move of the last basis vector into it) of the deleted one.
+        deleted: usize,
+    },
+    /// Not novel: projected (sparse) update, the basis set is unchanged.
+    Sparse,
+    /// The update was refused because it would have corrupted the model.
+    Refused(Refusal),
+}
+
+/// Why an update was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// The input or target held a non-finite value.
+    NonFiniteInput,
+    /// An intermediate quantity (kernel vector, `S k`, `Q k`, `q`) was non-finite.
+    NonFiniteUpdate,
+    /// A sparse update where `k^T S k < 0` (rounding has made `S` indefinite along `k`).
+    Indefinite,
+}
+
+/// Counters of numerical repairs and refusals; all zero on a well-conditioned model.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Health {
+    /// `gamma` or `k^T S k` (both >= 0 in exact arithmetic) came out negative beyond rounding
+    /// and was floored at 0.
+    pub variance_clamped: u64,
+    /// Training steps refused (non-finite input or intermediate, or an indefinite `S`).
+    pub updates_refused: u64,
+    /// Deletions whose denominator `Q_ii + C_ii` or `Q_ii` was not positive, done without
+    /// that term.
+    pub deletions_repaired: u64,
+    /// Predictions that came out non-finite and were replaced by the prior.
+    pub predictions_fallback: u64,
+}
+
+impl Health {
+    /// Total number of repairs and refusals.
+    pub fn total(&self) -> u64 {
+        self.variance_clamped
+            + self.updates_refused
+            + self.deletions_repaired
+            + self.predictions_fallback
+    }
+}
+
+/// Logs a repair at the 1st, 2nd, 4th, 8th, ... occurrence, so a sick model does not flood.
+fn report(counter: &mut u64, what: &str) {
+    *counter += 1;
+    if counter.is_power_of_two() {
+        log::warn!("STORK-GP numerical repair: {what} (occurrence {counter})");
+    }
+}
+
+/// Scratch buffers sized once for `capacity + 1` basis vectors.
+#[derive(Debug, Clone)]
+struct Scratch {
+    /// Kernel vector k.
+    k: Vec<f64>,
+    /// Per-slot distance accumulator for the kernel vector.
+    dist: Vec<f64>,
+    /// `S k`.
+    v: Vec<f64>,
+    /// `|k|^T |S| |k|`, the scale of the rounding error of `k^T S k`.
+    ks_abs: f64,
+    /// `Q k`, then reused as the deleted column of `Q`.
+    e: Vec<f64>,
+    /// The deleted column of `S`.
+    col: Vec<f64>,
+    /// Predicted mean (P).
+    mean: Vec<f64>,
+    /// `q` of the update, then the deleted row of alpha (P).
+    qv: Vec<f64>,
+}
+
+/// A sparse online GP with the recursive ARD kernel; see the module docs.
+#[derive(Debug, Clone)]
+pub struct SparseOnlineGp {
+    kernel: RecursiveArdKernel,
+    capacity: usize,
+    outputs: usize,
+    noise: f64,
+    eps: f64,
+    n: usize,
+    basis: DMatrix<f64>,
+    alpha: DMatrix<f64>,
+    /// `S = C + Q`, positive semi-definite; see the module docs.
+    s: DMatrix<f64>,
+    q: DMatrix<f64>,
+    scratch: Scratch,
+    health: Health,
+}
+
+/// The quantities of one input that prediction and training share.
+#[derive(Debug, Clone, Copy)]
+struct Latent {
+    /// `gamma = k* - k^T Q k`, the novelty of the input.
+    gamma: f64,
+    /// `k^T S k >= 0`.
+    ks: f64,
+    /// Latent variance `k* + k^T C k = gamma + k^T S k`, floored at 0.
+    s2: f64,
+    /// `k^T S k` came out negative: `S` has lost its definiteness along `k`.
+    indefinite: bool,
+    /// Rounding-error bound of `k^T S k`.
+    ks_tol: f64,
+}
+
+impl SparseOnlineGp {
+    /// An empty model; all buffers are allocated here, once.
+    pub fn new(cfg: &StorkConfig) -> Self {
+        let m = cfg.capacity() + 1;
+        let kernel = RecursiveArdKernel::new(cfg);
+        let p = cfg.output_dim();
+        Self {
+            basis: DMatrix::zeros(m, kernel.state_len()),
+            kernel,
+            capacity: cfg.capacity(),
+            outputs: p,
+            noise: cfg.noise_variance(),
+            eps: cfg.novelty_eps(),
+            n: 0,
+            alpha: DMatrix::zeros(m, p),
+            s: DMatrix::zeros(m, m),
+            q: DMatrix::zeros(m, m),
+            scratch: Scratch {
+                k: vec![0.0; m],
+                dist: vec![0.0; m],
+                v: vec![0.0; m],
+                ks_abs: 0.0,
+                e: vec![0.0; m],
+                col: vec![0.0; m],
+                mean: vec![0.0; p],
+                qv: vec![0.0; p],
+            },
+            health: Health::default(),
+        }
+    }
+
+    /// Number of basis vectors.
+    pub fn n_basis(&self) -> usize {
+        self.n
+    }
+
+    /// Basis-vector capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &RecursiveArdKernel {
+        &self.kernel
+    }
+
+    /// Repair and refusal counters.
+    pub fn health(&self) -> &Health {
+        &self.health
+    }
+
+    /// Forgets every basis vector (the counters are kept).
+    pub fn clear(&mut self) {
+        self.n = 0;
+    }
+
+    /// Predictive mean (into `mean`, P values) and variance (returned, includes the noise).
+    pub fn predict(&mut self, x: &[f64], mean: &mut [f64]) -> f64 {
+        self.prepare(x);
+        self.predict_prepared(mean)
+    }
+
+    /// Trains on input state `x` with target `y` (P values).
+    pub fn train(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
+        self.prepare(x);
+        self.train_prepared(x, y)
+    }
+
+    /// Computes the kernel vector `k`, `Q k` and `S k` for state `x` into the scratch buffers.
+    pub(crate) fn prepare(&mut self, x: &[f64]) {
+        let n = self.n;
+        let sc = &mut self.scratch;
+        self.kernel
+            .vector_into(x, &self.basis, n, &mut sc.dist, &mut sc.k);
+        sym_mul_vec(&self.q, n, &sc.k[..n], &mut sc.e[..n]);
+        sc.ks_abs = sym_mul_vec_abs(&self.s, n, &sc.k[..n], &mut sc.v[..n]);
+    }
+
+    /// Latent mean (into `scratch.mean`), novelty and variance of the prepared input.
+    ///
+    /// In exact arithmetic `gamma >= 0` and `k^T S k >= 0`. Rounding within a quarter of the
+    /// noise variance is kept as computed (as the reference does); beyond that the value is
+    /// floored at 0 and counted, so the predictive variance is always at least half the noise.
+    fn latent(&mut self) -> Latent {
+        let n = self.n;
+        let kstar = self.kernel.self_value();
+        let sc = &mut self.scratch;
+        let stride = self.alpha.nrows();
+        let a = self.alpha.as_slice();
+        for (p, m) in sc.mean.iter_mut().enumerate() {
+            *m = dot(&a[p * stride..p * stride + n], &sc.k[..n]);
+        }
+        let mut gamma = kstar - dot(&sc.k[..n], &sc.e[..n]);
+        let mut ks = dot(&sc.k[..n], &sc.v[..n]);
+        // Bound on the rounding error of k^T S k (Higham: n u |k|^T |S| |k|).
+        let ks_tol = n as f64 * f64::EPSILON * sc.ks_abs;
+        let indefinite = ks < -ks_tol;
+        let slack = -0.25 * self.noise;
+        if gamma < slack {
+            report(
+                &mut self.health.variance_clamped,
+                "negative novelty gamma floored",
+            );
+            gamma = 0.0;
+        }
+        if ks < slack {
+            report(
+                &mut self.health.variance_clamped,
+                "negative k^T (C + Q) k floored",
+            );
+            ks = 0.0;
+        }
+        Latent {
+            gamma,
+            ks,
+            s2: gamma + ks,
+            indefinite,
+            ks_tol,
+        }
+    }
+
+    /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
+    pub(crate) fn predict_prepared(&mut self, mean: &mut [f64]) -> f64 {
+        let kstar = self.kernel.self_value();
+        if self.n == 0 {
+            mean.fill(0.0);
+            return kstar + self.noise;
+        }
+        let var = self.latent().s2 + self.noise;
+        if !var.is_finite() || self.scratch.mean.iter().any(|m| !m.is_finite()) {
+            report(
+                &mut self.health.predictions_fallback,
+                "non-finite prediction, prior used",
+            );
+            mean.fill(0.0);
+            return kstar + self.noise;
+        }
+        mean.copy_from_slice(&self.scratch.mean);
+        var
+    }
+
+    /// Training from the prepared kernel vector of `x`; see [`SparseOnlineGp::train`].
+    pub(crate) fn train_prepared(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
+        assert_eq!(y.len(), self.outputs, "target has the wrong dimension");
+        if x.iter().chain(y).any(|v| !v.is_finite()) {
+            report(
+                &mut self.health.updates_refused,
+                "non-finite input or target refused",
+            );
+            return TrainOutcome::Refused(Refusal::NonFiniteInput);
+        }
+        let kstar = self.kernel.self_value();
+        if self.n == 0 {
+            self.first_point(x, y, kstar);
+            return TrainOutcome::First;
+        }
+        let n = self.n;
+        let lat = self.latent();
+        let denom = lat.s2 + self.noise;
+        for (qv, (yv, m)) in self
+            .scratch
+            .qv
+            .iter_mut()
+            .zip(y.iter().zip(&self.scratch.mean))
+        {
+            *qv = (yv - m) / denom;
+        }
+        let sc = &self.scratch;
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(lat.s2.is_finite() && finite(&sc.v[..n]) && finite(&sc.e[..n]) && finite(&sc.qv)) {
+            report(
+                &mut self.health.updates_refused,
+                "non-finite update quantity refused",
+            );
+            return TrainOutcome::Refused(Refusal::NonFiniteUpdate);
+        }
+        if lat.gamma >= self.eps * kstar {
+            self.full_update(x, lat, denom);
+            if self.n > self.capacity {
+                let deleted = self.delete_lowest_score();
+                return TrainOutcome::FullWithDeletion { deleted };
+            }
+            return TrainOutcome::Full;
+        }
+        if lat.indefinite || !self.downdate_is_consistent(lat) {
+            // The downdate of S would multiply the rounding in S: repeated, that feedback is how
+            // the reference diverges.
+            report(
+                &mut self.health.updates_refused,
+                "sparse update along an indefinite S refused",
+            );
+            return TrainOutcome::Refused(Refusal::Indefinite);
+        }
+        self.sparse_update(lat, denom);
+        TrainOutcome::Sparse
+    }
+
+    /// The first point: `alpha = y / (k* + s^2)`, `C = -1 / (k* + s^2)`, `Q = 1 / k*`.
+    fn first_point(&mut self, x: &[f64], y: &[f64], kstar: f64) {
+        let denom = kstar + self.noise;
+        for (p, yv) in y.iter().enumerate() {
+            self.alpha[(0, p)] = yv / denom;
+        }
+        // S = C + Q = 1/k* - 1/(k* + s^2), written without the cancellation.
+        self.s[(0, 0)] = self.noise / (kstar * denom);
+        self.q[(0, 0)] = 1.0 / kstar;
+        self.set_basis_row(0, x);
+        self.n = 1;
+    }
+
+    fn set_basis_row(&mut self, i: usize, x: &[f64]) {
+        for (c, v) in x.iter().enumerate() {
+            self.basis[(i, c)] = *v;
+        }
+    }
+
+    /// Full update (SPEC §2): `x` becomes basis vector `n`.
+    ///
+    /// With `e = Q k`, `v = S k`, `C k = v - e`, `r = -1 / (s2 + noise)`:
+    /// `Q <- [Q 0; 0 0] + e+ e+^T / gamma` with `e+ = [e; -1]`;
+    /// `alpha <- [alpha; 0] + [C k; 1] q^T`; and `C <- [C 0; 0 0] + r [C k; 1][C k; 1]^T`,
+    /// which for `S` reads `S <- [S 0; 0 0] + r w w^T - r (w e+^T + e+ w^T) + c e+ e+^T` with
+    /// `w = [v; 0]` and `c = 1/gamma + r = (k^T S k + noise) / (gamma (s2 + noise))`.
+    fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64) {
+        let n = self.n;
+        let r = -1.0 / denom;
+        let c = (lat.ks + self.noise) / (lat.gamma * denom);
+        let gamma = lat.gamma;
+        let sc = &self.scratch;
+        let (v, e) = (&sc.v[..n], &sc.e[..n]);
+        // alpha <- [alpha; 0] + [C k; 1] q^T
+        let stride = self.alpha.nrows();
+        let a = self.alpha.as_mut_slice();
+        for (p, qp) in sc.qv.iter().enumerate() {
+            let col = &mut a[p * stride..p * stride + n + 1];
+            for ((ai, vi), ei) in col.iter_mut().zip(v).zip(e) {
+                *ai += (vi - ei) * qp;
+            }
+            col[n] = *qp;
+        }
+        // S: the three symmetric rank-one terms in one pass.
+        let stride = self.s.nrows();
+        let sm = self.s.as_mut_slice();
+        for j in 0..n {
+            let (vj, ej) = (v[j], e[j]);
+            let col = &mut sm[j * stride..j * stride + n];
+            for ((sij, vi), ei) in col.iter_mut().zip(v).zip(e) {
+                *sij += r * (vi * vj) - r * (vi * ej + ei * vj) + c * (ei * ej);
+            }
+        }
+        set_border(&mut self.s, n, |i| r * v[i] - c * e[i], c);
+        // Q <- [Q 0; 0 0] + e+ e+^T / gamma
+        rank_one_scaled(&mut self.q, n, gamma, e);
+        set_border(&mut self.q, n, |i| -e[i] / gamma, 1.0 / gamma);
+        self.set_basis_row(n, x);
+        self.n = n + 1;
+    }
+
+    /// Sparse (projected) update (SPEC §2) with `s = C k + Q k = S k = v` and
+    /// `eta = 1 / (1 + gamma r) = (s2 + noise) / (k^T S k + noise)`:
+    /// `alpha <- alpha + eta v q^T`, `S <- S + eta r v v^T = S - v v^T / (k^T S k + noise)`.
+    fn sparse_update(&mut self, lat: Latent, denom: f64) {
+        let n = self.n;
+        let d = lat.ks + self.noise;
+        let eta = denom / d;
+        let sc = &self.scratch;
+        let v = &sc.v[..n];
+        let stride = self.alpha.nrows();
+        let a = self.alpha.as_mut_slice();
+        for (p, qp) in sc.qv.iter().enumerate() {
+            let f = eta * qp;
+            for (ai, vi) in a[p * stride..p * stride + n].iter_mut().zip(v) {
+                *ai += f * vi;
+            }
+        }
+        rank_one_scaled(&mut self.s, n, -d, v);
+    }
+
+    /// Cauchy-Schwarz check of the sparse downdate `S - v v^T / (k^T S k + noise)`: for a
+    /// positive semi-definite `S`, `v_i^2 = (e_i^T S k)^2 <= S_ii k^T S k`, so no diagonal
+    /// entry can go negative. One that would (beyond rounding) shows `S` has drifted from
+    /// definiteness along `k`.
+    fn downdate_is_consistent(&self, lat: Latent) -> bool {
+        let n = self.n;
+        let d = lat.ks + self.noise;
+        let stride = self.s.nrows();
+        let sm = self.s.as_slice();
+        self.scratch.v[..n].iter().enumerate().all(|(i, vi)| {
+            let sii = sm[i * stride + i];
+            vi * vi / d <= sii * (1.0 + 1e-6) + lat.ks_tol
+        })
+    }
+
+    /// Deletes the basis vector with the lowest score `|alpha_i|^2 / (Q_ii + C_ii)`; returns
+    /// its index.
+    fn delete_lowest_score(&mut self) -> usize {
+        let n = self.n;
+        let mut best = 0;
+        let mut best_score = f64::INFINITY;
+        for i in 0..n {
+            let a2: f64 = (0..self.outputs).map(|p| self.alpha[(i, p)].powi(2)).sum();
+            let d = self.s[(i, i)];
+            // A non-positive S_ii is a numerically broken basis vector: delete it first.
+            let score = if d > 0.0 { a2 / d } else { f64::NEG_INFINITY };
+            if score < best_score {
+                best_score = score;
+                best = i;
+            }
+        }
+        self.delete(best);
+        best
+    }
+
+    /// Removes basis vector `i` (SPEC §2). With `S* = Q* + C*` and `s* = q* + c*`:
+    /// `alpha <- alpha - S* alpha*^T / s*`, `Q <- Q - Q* Q*^T / q*`, and
+    /// `C <- C + Q* Q*^T / q* - S* S*^T / s*`, that is `S <- S - S* S*^T / s*`.
+    fn delete(&mut self, i: usize) {
+        let n = self.n;
+        let m = self.s.nrows();
+        let qstar = self.q[(i, i)];
+        let sstar = self.s[(i, i)];
+        let sc = &mut self.scratch;
+        // Columns i of Q and S, with entry i zeroed so row/column i is left alone.
+        sc.e[..n].copy_from_slice(&self.q.as_slice()[i * m..i * m + n]);
+        sc.e[i] = 0.0;
+        sc.col[..n].copy_from_slice(&self.s.as_slice()[i * m..i * m + n]);
+        sc.col[i] = 0.0;
+        if sstar > 0.0 && sstar.is_finite() {
+            for p in 0..self.outputs {
+                let f = self.alpha[(i, p)] / sstar;
+                for j in 0..n {
+                    self.alpha[(j, p)] -= sc.col[j] * f;
+                }
+            }
+            rank_one_scaled(&mut self.s, n, -sstar, &sc.col[..n]);
+        } else {
+            report(
+                &mut self.health.deletions_repaired,
+                "deletion with Q_ii + C_ii <= 0",
+            );
+        }
+        if qstar > 0.0 && qstar.is_finite() {
+            rank_one_scaled(&mut self.q, n, -qstar, &sc.e[..n]);
+        } else {
+            report(
+                &mut self.health.deletions_repaired,
+                "deletion with Q_ii <= 0",
+            );
+        }
+        // Move the last basis vector into slot i.
+        let last = n - 1;
+        if i != last {
+            for c in 0..self.basis.ncols() {
+                self.basis[(i, c)] = self.basis[(last, c)];
+            }
+            for p in 0..self.outputs {
+                self.alpha[(i, p)] = self.alpha[(last, p)];
+            }
+            move_sym_index(&mut self.s, n, last, i);
+            move_sym_index(&mut self.q, n, last, i);
+        }
+        self.n = last;
+    }
+
+    /// The learned state, row-major, for snapshots.
+    pub(crate) fn export(&self) -> GpState {
+        let n = self.n;
+        let row_major = |m: &DMatrix<f64>, cols: usize| {
+            let mut v = Vec::with_capacity(n * cols);
+            for i in 0..n {
+                for c in 0..cols {
+                    v.push(m[(i, c)]);
+                }
+            }
+            v
+        };
+        GpState {
+            n,
+            basis: row_major(&self.basis, self.basis.ncols()),
+            alpha: row_major(&self.alpha, self.outputs),
+            s: row_major(&self.s, n),
+            q: row_major(&self.q, n),
+            health: self.health,
+        }
+    }
+
+    /// Restores a state produced by [`SparseOnlineGp::export`] of a model with the same config.
+    pub(crate) fn import(&mut self, st: &GpState) -> Result<(), String> {
+        let n = st.n;
+        let len = self.basis.ncols();
+        if n > self.capacity {
+            return Err(format!(
+                "{n} basis vectors exceed the capacity {}",
+                self.capacity
+            ));
+        }
+        let checks = [
+            ("basis", st.basis.len(), n * len),
+            ("alpha", st.alpha.len(), n * self.outputs),
+            ("s", st.s.len(), n * n),
+            ("q", st.q.len(), n * n),
+        ];
+        for (name, got, want) in checks {
+            if got != want {
+                return Err(format!("`{name}` has {got} values, expected {want}"));
+            }
+        }
+        let all = st.basis.iter().chain(&st.alpha).chain(&st.s).chain(&st.q);
+        if let Some(v) = all.into_iter().find(|v| !v.is_finite()) {
+            return Err(format!("model holds a non-finite value ({v})"));
+        }
+        for i in 0..n {
+            for c in 0..len {
+                self.basis[(i, c)] = st.basis[i * len + c];
+            }
+            for p in 0..self.outputs {
+                self.alpha[(i, p)] = st.alpha[i * self.outputs + p];
+            }
+            for j in 0..n {
+                self.s[(i, j)] = st.s[i * n + j];
+                self.q[(i, j)] = st.q[i * n + j];
+            }
+        }
+        self.n = n;
+        self.health = st.health;
+        Ok(())
+    }
+
+    /// The active `n x n` block of `C` (as `S - Q`), for tests and diagnostics.
+    pub fn c_matrix(&self) -> DMatrix<f64> {
+        let n = self.n;
+        self.s.view((0, 0), (n, n)) - self.q.view((0, 0), (n, n))
+    }
+
+    /// The active `n x n` block of `Q`, for tests and diagnostics.
+    pub fn q_matrix(&self) -> DMatrix<f64> {
+        self.q.view((0, 0), (self.n, self.n)).into_owned()
+    }
+
+    /// The active `n x n` block of `S = C + Q`, for tests and diagnostics.
+    pub fn s_matrix(&self) -> DMatrix<f64> {
+        self.s.view((0, 0), (self.n, self.n)).into_owned()
+    }
+
+    /// The active `n x P` block of alpha, for tests and diagnostics.
+    pub fn alpha_matrix(&self) -> DMatrix<f64> {
+        self.alpha.view((0, 0), (self.n, self.outputs)).into_owned()
+    }
+}
+
+/// The learned state of a [`SparseOnlineGp`], row-major, for snapshots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct GpState {
+    pub n: usize,
+    pub basis: Vec<f64>,
+    pub alpha: Vec<f64>,
+    pub s: Vec<f64>,
+    pub q: Vec<f64>,
+    pub health: Health,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `out = M v` over the active `n x n` block of a symmetric, column-major `M`.
+fn sym_mul_vec(m: &DMatrix<f64>, n: usize, v: &[f64], out: &mut [f64]) {
+    let stride = m.nrows();
+    let a = m.as_slice();
+    out.fill(0.0);
+    for (j, vj) in v.iter().enumerate() {
+        let col = &a[j * stride..j * stride + n];
+        for (o, cij) in out.iter_mut().zip(col) {
+            *o += cij * vj;
+        }
+    }
+}
+
+/// `out = M v` like [`sym_mul_vec`], returning `|v|^T |M| |v|`.
+fn sym_mul_vec_abs(m: &DMatrix<f64>, n: usize, v: &[f64], out: &mut [f64]) -> f64 {
+    let stride = m.nrows();
+    let a = m.as_slice();
+    out.fill(0.0);
+    let mut total = 0.0;
+    for (j, vj) in v.iter().enumerate() {
+        let col = &a[j * stride..j * stride + n];
+        let mut abs_col = 0.0;
+        for ((o, cij), vi) in out.iter_mut().zip(col).zip(v) {
+            *o += cij * vj;
+            abs_col += (cij * vi).abs();
+        }
+        total += vj.abs() * abs_col;
+    }
+    total
+}
+
+/// `M_ij += (u_i * u_j) / div` over the active `n x n` block.
+fn rank_one_scaled(m: &mut DMatrix<f64>, n: usize, div: f64, u: &[f64]) {
+    let stride = m.nrows();
+    let a = m.as_mut_slice();
+    for (j, uj) in u.iter().enumerate() {
+        let col = &mut a[j * stride..j * stride + n];
+        for (mij, ui) in col.iter_mut().zip(u) {
+            *mij += (ui * uj) / div;
+        }
+    }
+}
+
+/// Writes row and column `n` of a symmetric matrix: `M_in = M_ni = f(i)`, `M_nn = diag`.
+fn set_border(m: &mut DMatrix<f64>, n: usize, f: impl Fn(usize) -> f64, diag: f64) {
+    for i in 0..n {
+        let v = f(i);
+        m[(i, n)] = v;
+        m[(n, i)] = v;
+    }
+    m[(n, n)] = diag;
+}
+
+/// Moves index `from` of a symmetric matrix into index `to` (its row and column), over the
+/// active `n x n` block; index `from` is left stale.
+fn move_sym_index(m: &mut DMatrix<f64>, n: usize, from: usize, to: usize) {
+    let diag = m[(from, from)];
+    for a in 0..n {
+        if a != to {
+            let v = m[(a, from)];
+            m[(a, to)] = v;
+            m[(to, a)] = v;
+        }
+    }
+    m[(to, to)] = diag;
+}

@@ -1,0 +1,185 @@
+//! STORK-GP: a window of past inputs feeding a sparse online GP with the recursive kernel.
+
+use super::params::{ParamError, StorkConfig, StorkParams};
+use super::sogp::{GpState, Health, SparseOnlineGp, TrainOutcome};
+use super::window::Window;
+use serde::{Deserialize, Serialize};
+
+/// Version of the snapshot format written by [`StorkGp::to_bytes`].
+pub const SNAPSHOT_FORMAT_VERSION: u32 = 1;
+
+/// A snapshot that cannot be restored; the message says what is wrong with it.
+#[derive(Debug, thiserror::Error)]
+pub enum SnapshotError {
+    /// The bytes are not a snapshot (truncated, corrupted or another format).
+    #[error("model snapshot cannot be decoded: {0}")]
+    Decode(#[from] postcard::Error),
+    /// A snapshot of a format version this build does not read.
+    #[error("model snapshot has format version {found}, this build reads version {expected}")]
+    Version {
+        /// Version found in the snapshot.
+        found: u32,
+        /// Version this build reads.
+        expected: u32,
+    },
+    /// The stored hyper-parameters break a rule.
+    #[error("model snapshot has invalid parameters: {0}")]
+    Params(#[from] ParamError),
+    /// The stored state is inconsistent with its parameters or holds non-finite values.
+    #[error("model snapshot is inconsistent: {0}")]
+    State(String),
+}
+
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    format_version: u32,
+    params: StorkParams,
+    window: Vec<f64>,
+    gp: GpState,
+}
+
+/// One STORK-GP model: push an input, predict the next target, train on it.
+///
+/// Per step of the reference protocol: [`push`](Self::push) `u_t`, [`predict`](Self::predict),
+/// then [`train`](Self::train) on the target; the kernel vector computed by `predict` is reused
+/// by `train`. Once built, none of these allocates.
+#[derive(Debug, Clone)]
+pub struct StorkGp {
+    cfg: StorkConfig,
+    window: Window,
+    gp: SparseOnlineGp,
+    /// The GP's scratch holds the kernel vector of the current window state.
+    prepared: bool,
+}
+
+impl StorkGp {
+    /// An empty model with an all-zero window.
+    pub fn new(cfg: StorkConfig) -> Self {
+        Self {
+            window: Window::new(cfg.tau(), cfg.input_dim()),
+            gp: SparseOnlineGp::new(&cfg),
+            cfg,
+            prepared: false,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &StorkConfig {
+        &self.cfg
+    }
+
+    /// Pushes input `u_t` (D values) into the window.
+    ///
+    /// # Panics
+    /// If `u` does not have D values.
+    pub fn push(&mut self, u: &[f64]) {
+        self.window.push(u);
+        self.prepared = false;
+    }
+
+    /// Resets the window to zeros (start of a new sequence); the learned model is kept.
+    pub fn reset_window(&mut self) {
+        self.window.reset();
+        self.prepared = false;
+    }
+
+    /// Forgets everything learned and resets the window.
+    pub fn reset(&mut self) {
+        self.gp.clear();
+        self.reset_window();
+    }
+
+    /// The current window state.
+    pub fn state(&self) -> &[f64] {
+        self.window.state()
+    }
+
+    fn ensure_prepared(&mut self) {
+        if !self.prepared {
+            self.gp.prepare(self.window.state());
+            self.prepared = true;
+        }
+    }
+
+    /// Predicts the target from the current window: mean into `mean` (P values), returns the
+    /// variance (shared by all outputs, noise included).
+    ///
+    /// # Panics
+    /// If `mean` does not have P values.
+    pub fn predict(&mut self, mean: &mut [f64]) -> f64 {
+        assert_eq!(
+            mean.len(),
+            self.cfg.output_dim(),
+            "mean buffer has the wrong length"
+        );
+        self.ensure_prepared();
+        self.gp.predict_prepared(mean)
+    }
+
+    /// Trains on target `y` (P values) for the current window.
+    ///
+    /// # Panics
+    /// If `y` does not have P values.
+    pub fn train(&mut self, y: &[f64]) -> TrainOutcome {
+        self.ensure_prepared();
+        let outcome = self.gp.train_prepared(self.window.state(), y);
+        self.prepared = false;
+        outcome
+    }
+
+    /// Number of basis vectors.
+    pub fn n_basis(&self) -> usize {
+        self.gp.n_basis()
+    }
+
+    /// Repair and refusal counters.
+    pub fn health(&self) -> &Health {
+        self.gp.health()
+    }
+
+    /// The underlying sparse online GP.
+    pub fn gp(&self) -> &SparseOnlineGp {
+        &self.gp
+    }
+
+    /// Serialises the whole model (parameters, learned state, window) with a format version.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let snap = Snapshot {
+            format_version: SNAPSHOT_FORMAT_VERSION,
+            params: self.cfg.params().clone(),
+            window: self.window.state().to_vec(),
+            gp: self.gp.export(),
+        };
+        postcard::to_stdvec(&snap).expect("serialising plain numbers cannot fail")
+    }
+
+    /// Restores a model written by [`StorkGp::to_bytes`]; it predicts bit-identically.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
+        // The version leads the snapshot, so it can be read before the rest is decoded.
+        let (found, _) = postcard::take_from_bytes::<u32>(bytes)?;
+        if found != SNAPSHOT_FORMAT_VERSION {
+            return Err(SnapshotError::Version {
+                found,
+                expected: SNAPSHOT_FORMAT_VERSION,
+            });
+        }
+        let snap: Snapshot = postcard::from_bytes(bytes)?;
+        let cfg = snap.params.validate()?;
+        let mut model = Self::new(cfg);
+        if snap.window.len() != model.window.state().len() {
+            return Err(SnapshotError::State(format!(
+                "window has {} values, expected {}",
+                snap.window.len(),
+                model.window.state().len()
+            )));
+        }
+        if snap.window.iter().any(|v| !v.is_finite()) {
+            return Err(SnapshotError::State(
+                "window holds a non-finite value".into(),
+            ));
+        }
+        model.window.set_state(&snap.window);
+        model.gp.import(&snap.gp).map_err(SnapshotError::State)?;
+        Ok(model)
+    }
+}

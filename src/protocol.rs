@@ -1,0 +1,125 @@
+//! The one-step-ahead protocol of the reference trajectories (`reference/otl/README.md`).
+//!
+//! For t = 0..steps: push the first D columns of row t, predict (mean and variance), train on
+//! the first P columns of row t + 1, record the number of basis vectors.
+
+use crate::gp::StorkGp;
+use crate::table::Table;
+
+/// A protocol that does not fit the table or the model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProtocolError {
+    /// The model's input dimension exceeds the table's columns.
+    #[error("the model reads {needed} input columns but the table has {have}")]
+    InputColumns {
+        /// Columns the model reads (D).
+        needed: usize,
+        /// Columns in the table.
+        have: usize,
+    },
+    /// The model's output dimension exceeds the table's columns.
+    #[error("the model predicts {needed} output columns but the table has {have}")]
+    OutputColumns {
+        /// Columns the model predicts (P).
+        needed: usize,
+        /// Columns in the table.
+        have: usize,
+    },
+    /// More steps than the table has rows with a next row.
+    #[error("{steps} steps need {needed} rows, the table has {have}")]
+    Steps {
+        /// Steps asked for.
+        steps: usize,
+        /// Rows needed (steps + 1).
+        needed: usize,
+        /// Rows in the table.
+        have: usize,
+    },
+}
+
+/// Everything recorded by a protocol run: per step the mean (P values), variance, basis size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProtocolRun {
+    /// Number of outputs P.
+    pub outputs: usize,
+    /// Means, `steps x P`, row-major.
+    pub means: Vec<f64>,
+    /// Predictive variance per step (noise included).
+    pub variances: Vec<f64>,
+    /// Basis vectors after training, per step.
+    pub n_basis: Vec<usize>,
+}
+
+impl ProtocolRun {
+    /// Number of steps recorded.
+    pub fn steps(&self) -> usize {
+        self.variances.len()
+    }
+
+    /// Mean of step `t`.
+    pub fn mean(&self, t: usize) -> &[f64] {
+        &self.means[t * self.outputs..(t + 1) * self.outputs]
+    }
+
+    /// As a table with columns `t, mean0..mean{P-1}, var, n_basis`.
+    pub fn to_table(&self) -> (Vec<String>, Table) {
+        let mut header = vec!["t".to_string()];
+        header.extend((0..self.outputs).map(|p| format!("mean{p}")));
+        header.push("var".into());
+        header.push("n_basis".into());
+        let rows: Vec<Vec<f64>> = (0..self.steps())
+            .map(|t| {
+                let mut r = vec![t as f64];
+                r.extend_from_slice(self.mean(t));
+                r.push(self.variances[t]);
+                r.push(self.n_basis[t] as f64);
+                r
+            })
+            .collect();
+        (header, Table::from_rows(&rows))
+    }
+}
+
+/// Runs the protocol for `steps` steps (`None`: every row that has a next row).
+pub fn run_one_step_ahead(
+    model: &mut StorkGp,
+    table: &Table,
+    steps: Option<usize>,
+) -> Result<ProtocolRun, ProtocolError> {
+    let d = model.config().input_dim();
+    let p = model.config().output_dim();
+    if d > table.cols() {
+        return Err(ProtocolError::InputColumns {
+            needed: d,
+            have: table.cols(),
+        });
+    }
+    if p > table.cols() {
+        return Err(ProtocolError::OutputColumns {
+            needed: p,
+            have: table.cols(),
+        });
+    }
+    let steps = steps.unwrap_or(table.rows().saturating_sub(1));
+    if steps + 1 > table.rows() {
+        return Err(ProtocolError::Steps {
+            steps,
+            needed: steps + 1,
+            have: table.rows(),
+        });
+    }
+    let mut run = ProtocolRun {
+        outputs: p,
+        means: vec![0.0; steps * p],
+        variances: Vec::with_capacity(steps),
+        n_basis: Vec::with_capacity(steps),
+    };
+    for t in 0..steps {
+        model.push(&table.row(t)[..d]);
+        let var = model.predict(&mut run.means[t * p..(t + 1) * p]);
+        model.train(&table.row(t + 1)[..p]);
+        run.variances.push(var);
+        run.n_basis.push(model.n_basis());
+    }
+    Ok(run)
+}
