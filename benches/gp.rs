@@ -1,1 +1,121 @@
-fn main() {}
+//! STORK-GP step costs at the tactile classifier's size (D = P = 34, tau = 5).
+//!
+//! `cargo bench --bench gp`. Each train step includes the kernel vector (as when training on a
+//! grasp); `predict` includes pushing the input into the window.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use nalgebra::DMatrix;
+use std::hint::black_box;
+use stork::gp::{RecursiveArdKernel, StorkGp, StorkParams, TrainOutcome};
+
+const D: usize = 34;
+const TAU: usize = 5;
+
+fn params(capacity: usize) -> StorkParams {
+    StorkParams {
+        input_dim: D,
+        output_dim: D,
+        tau: TAU,
+        capacity,
+        length_scales: vec![3.0],
+        rho: 0.99,
+        signal_variance: 1.0,
+        noise_variance: 0.01,
+        novelty_eps: 1e-4,
+    }
+}
+
+/// Deterministic values in [-1, 1].
+struct Rng(u64);
+impl Rng {
+    fn fill(&mut self, out: &mut [f64]) {
+        for v in out {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            *v = (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
+        }
+    }
+}
+
+/// A model filled to capacity with random (novel) points.
+fn full_model(capacity: usize, rng: &mut Rng) -> StorkGp {
+    let mut model = StorkGp::new(params(capacity).validate().unwrap());
+    let (mut u, mut y) = (vec![0.0; D], vec![0.0; D]);
+    while model.n_basis() < capacity {
+        rng.fill(&mut u);
+        rng.fill(&mut y);
+        model.push(&u);
+        model.train(&y);
+    }
+    model
+}
+
+fn bench_steps(c: &mut Criterion) {
+    for n in [100usize, 500] {
+        let mut rng = Rng(0x5EED_0000 + n as u64);
+        let mut model = full_model(n, &mut rng);
+        let (mut u, mut y, mut mean) = (vec![0.0; D], vec![0.0; D], vec![0.0; D]);
+
+        c.bench_function(&format!("predict/{n}bv"), |b| {
+            b.iter(|| {
+                rng.fill(&mut u);
+                model.push(&u);
+                black_box(model.predict(&mut mean))
+            })
+        });
+
+        c.bench_function(&format!("train_full_with_deletion/{n}bv"), |b| {
+            b.iter_batched(
+                || {
+                    let (mut u, mut y) = (vec![0.0; D], vec![0.0; D]);
+                    rng.fill(&mut u);
+                    rng.fill(&mut y);
+                    (u, y)
+                },
+                |(u, y)| {
+                    model.push(&u);
+                    let out = model.train(&y);
+                    debug_assert!(matches!(out, TrainOutcome::FullWithDeletion { .. }));
+                    black_box(out)
+                },
+                BatchSize::SmallInput,
+            )
+        });
+
+        // Training on a state that is already a basis vector: no novelty, a sparse update.
+        // (A new basis vector can be the one deleted at once: then try another state.)
+        loop {
+            rng.fill(&mut u);
+            rng.fill(&mut y);
+            model.push(&u);
+            model.train(&y);
+            if model.train(&y) == TrainOutcome::Sparse {
+                break;
+            }
+        }
+        c.bench_function(&format!("train_sparse/{n}bv"), |b| {
+            b.iter(|| black_box(model.train(&y)))
+        });
+
+        let kernel = RecursiveArdKernel::new(&params(n).validate().unwrap());
+        let mut basis = DMatrix::zeros(n + 1, D * TAU);
+        rng.fill(basis.as_mut_slice());
+        let mut x = vec![0.0; D * TAU];
+        rng.fill(&mut x);
+        let (mut scratch, mut out) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+        c.bench_function(&format!("kernel_vector/{n}bv"), |b| {
+            b.iter(|| {
+                kernel.vector_into(black_box(&x), &basis, n, &mut scratch, &mut out);
+                black_box(out[0])
+            })
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3));
+    targets = bench_steps
+}
+criterion_main!(benches);

@@ -1,11 +1,12 @@
 //! stork: online tactile object classification with spatio-temporal Gaussian process experts.
 //!
 //! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
-//! model ([`gp`]), the reference protocol of one-step-ahead prediction ([`protocol`]), and a
+//! model ([`gp`]), its error metrics ([`metrics`]), the reference protocol of one-step-ahead prediction ([`protocol`]), and a
 //! CSV parser for numeric tables ([`table`]). The `stork` binary is a thin shell around it.
 
 #![warn(missing_docs)]
 
 pub mod gp;
+pub mod metrics;
 pub mod protocol;
 pub mod table;

@@ -1,1 +1,34 @@
-fn main() {}
+//! `stork`: the command-line entry to the STORK-GP / STORK-TC library.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+/// Online tactile object classification with spatio-temporal Gaussian process experts.
+#[derive(Parser)]
+#[command(name = "stork", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// One-step-ahead prediction of a CSV series with a STORK-GP model (the reference protocol).
+    Predict(cli::predict::PredictArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Predict(args) => cli::predict::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

@@ -123,3 +123,10 @@ pub fn run_one_step_ahead(
     }
     Ok(run)
 }
+
+/// The targets of a protocol run: the first `p` columns of rows `1..=steps`, row-major.
+pub fn targets(table: &Table, p: usize, steps: usize) -> Vec<f64> {
+    (1..=steps)
+        .flat_map(|t| table.row(t)[..p].to_vec())
+        .collect()
+}

@@ -147,3 +147,119 @@ impl RecursiveArdKernel {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gp::params::StorkParams;
+
+    fn kernel(dim: usize, tau: usize, l: Vec<f64>, rho: f64, sf2: f64) -> RecursiveArdKernel {
+        let p = StorkParams {
+            input_dim: dim,
+            output_dim: 1,
+            tau,
+            capacity: 4,
+            length_scales: l,
+            rho,
+            signal_variance: sf2,
+            noise_variance: 0.1,
+            novelty_eps: 1e-4,
+        };
+        RecursiveArdKernel::new(&p.validate().unwrap())
+    }
+
+    /// Paper eq. 14 written out literally: two exponentials per slot, oldest slot first.
+    fn direct(x: &[f64], z: &[f64], dim: usize, tau: usize, l: &[f64], rho: f64, sf2: f64) -> f64 {
+        let mut k = 1.0;
+        for j in (0..tau).rev() {
+            let mut quad = 0.0;
+            for i in 0..dim {
+                quad += (x[j * dim + i] - z[j * dim + i]).powi(2) / l[i].powi(2);
+            }
+            k = (-0.5 * quad).exp() * ((k - 1.0) / rho.powi(2)).exp();
+        }
+        sf2 * k
+    }
+
+    fn states(dim: usize, tau: usize) -> (Vec<f64>, Vec<f64>) {
+        let x = (0..dim * tau).map(|i| (i as f64 * 0.37).sin()).collect();
+        let z = (0..dim * tau)
+            .map(|i| (i as f64 * 0.91 + 0.3).cos())
+            .collect();
+        (x, z)
+    }
+
+    #[test]
+    fn matches_direct_formula() {
+        let l = vec![0.7, 1.3, 2.1];
+        let k = kernel(3, 4, l.clone(), 0.9, 1.7);
+        let (x, z) = states(3, 4);
+        let want = direct(&x, &z, 3, 4, &l, 0.9, 1.7);
+        assert!((k.eval(&x, &z) - want).abs() <= 1e-14 * want);
+        assert_eq!(k.eval(&x, &x), 1.7);
+        assert_eq!(k.self_value(), 1.7);
+    }
+
+    #[test]
+    fn tau_one_is_the_squared_exponential() {
+        let k = kernel(2, 1, vec![0.5], 0.3, 2.0);
+        let (x, z) = ([0.1, -0.4], [0.6, 0.2]);
+        let want = 2.0 * (-0.5 * ((0.5f64 / 0.5).powi(2) + (0.6f64 / 0.5).powi(2))).exp();
+        assert!((k.eval(&x, &z) - want).abs() < 1e-15);
+    }
+
+    #[test]
+    fn vector_matches_pairwise() {
+        let k = kernel(2, 3, vec![0.8, 1.5], 0.95, 1.2);
+        let n = 5;
+        let mut basis = DMatrix::zeros(7, 6);
+        for r in 0..n {
+            for c in 0..6 {
+                basis[(r, c)] = ((r * 6 + c) as f64 * 0.77).sin();
+            }
+        }
+        let (x, _) = states(2, 3);
+        let (mut scratch, mut out) = (vec![0.0; 7], vec![0.0; 7]);
+        k.vector_into(&x, &basis, n, &mut scratch, &mut out);
+        for r in 0..n {
+            let b: Vec<f64> = (0..6).map(|c| basis[(r, c)]).collect();
+            assert!((out[r] - k.eval(&x, &b)).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn derivatives_match_central_differences() {
+        let l = vec![0.7, 1.3];
+        let (rho, sf2) = (0.9, 1.4);
+        let (x, z) = states(2, 4);
+        let k = kernel(2, 4, l.clone(), rho, sf2);
+        let mut dl = vec![0.0; 2];
+        let (val, drho, dsf2) = k.eval_with_gradients(&x, &z, &mut dl);
+        assert!((val - k.eval(&x, &z)).abs() < 1e-15);
+        let h = 1e-6;
+        for i in 0..2 {
+            let (mut up, mut down) = (l.clone(), l.clone());
+            up[i] += h;
+            down[i] -= h;
+            let fd = (kernel(2, 4, up, rho, sf2).eval(&x, &z)
+                - kernel(2, 4, down, rho, sf2).eval(&x, &z))
+                / (2.0 * h);
+            assert!(
+                (dl[i] - fd).abs() < 1e-7 * fd.abs().max(1e-3),
+                "dl{i} {} vs {fd}",
+                dl[i]
+            );
+        }
+        let fd = (kernel(2, 4, l.clone(), rho + h, sf2).eval(&x, &z)
+            - kernel(2, 4, l.clone(), rho - h, sf2).eval(&x, &z))
+            / (2.0 * h);
+        assert!(
+            (drho - fd).abs() < 1e-7 * fd.abs().max(1e-3),
+            "drho {drho} vs {fd}"
+        );
+        let fd = (kernel(2, 4, l.clone(), rho, sf2 + h).eval(&x, &z)
+            - kernel(2, 4, l, rho, sf2 - h).eval(&x, &z))
+            / (2.0 * h);
+        assert!((dsf2 - fd).abs() < 1e-7);
+    }
+}

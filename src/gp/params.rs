@@ -48,6 +48,18 @@ pub enum ParamError {
     },
 }
 
+impl ParamError {
+    /// The field (snake case, as in the YAML config) that broke the rule.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::NotPositive { field, .. }
+            | Self::Negative { field, .. }
+            | Self::TooSmall { field, .. } => field,
+            Self::LengthScaleCount { .. } => "length_scales",
+        }
+    }
+}
+
 /// Raw STORK-GP hyper-parameters, as written in a config file or on the command line.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

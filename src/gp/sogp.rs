@@ -92,8 +92,6 @@ struct Scratch {
     dist: Vec<f64>,
     /// `S k`.
     v: Vec<f64>,
-    /// `|k|^T |S| |k|`, the scale of the rounding error of `k^T S k`.
-    ks_abs: f64,
     /// `Q k`, then reused as the deleted column of `Q`.
     e: Vec<f64>,
     /// The deleted column of `S`.
@@ -133,8 +131,6 @@ struct Latent {
     s2: f64,
     /// `k^T S k` came out negative: `S` has lost its definiteness along `k`.
     indefinite: bool,
-    /// Rounding-error bound of `k^T S k`.
-    ks_tol: f64,
 }
 
 impl SparseOnlineGp {
@@ -158,7 +154,6 @@ impl SparseOnlineGp {
                 k: vec![0.0; m],
                 dist: vec![0.0; m],
                 v: vec![0.0; m],
-                ks_abs: 0.0,
                 e: vec![0.0; m],
                 col: vec![0.0; m],
                 mean: vec![0.0; p],
@@ -205,35 +200,41 @@ impl SparseOnlineGp {
         self.train_prepared(x, y)
     }
 
-    /// Computes the kernel vector `k`, `Q k` and `S k` for state `x` into the scratch buffers.
+    /// Computes the kernel vector `k` of state `x` into the scratch buffers.
     pub(crate) fn prepare(&mut self, x: &[f64]) {
-        let n = self.n;
         let sc = &mut self.scratch;
         self.kernel
-            .vector_into(x, &self.basis, n, &mut sc.dist, &mut sc.k);
-        sym_mul_vec(&self.q, n, &sc.k[..n], &mut sc.e[..n]);
-        sc.ks_abs = sym_mul_vec_abs(&self.s, n, &sc.k[..n], &mut sc.v[..n]);
+            .vector_into(x, &self.basis, self.n, &mut sc.dist, &mut sc.k);
     }
 
     /// Latent mean (into `scratch.mean`), novelty and variance of the prepared input.
     ///
+    /// For a prediction, `k^T Q k` and `k^T S k` are quadratic forms over one triangle of each
+    /// matrix; for training, the vectors `e = Q k` and `v = S k` that the update needs are
+    /// computed and the forms taken from them, so the update and its checks agree.
+    ///
     /// In exact arithmetic `gamma >= 0` and `k^T S k >= 0`. Rounding within a quarter of the
     /// noise variance is kept as computed (as the reference does); beyond that the value is
     /// floored at 0 and counted, so the predictive variance is always at least half the noise.
-    fn latent(&mut self) -> Latent {
+    fn latent(&mut self, with_vectors: bool) -> Latent {
         let n = self.n;
         let kstar = self.kernel.self_value();
         let sc = &mut self.scratch;
         let stride = self.alpha.nrows();
         let a = self.alpha.as_slice();
+        let k = &sc.k[..n];
         for (p, m) in sc.mean.iter_mut().enumerate() {
-            *m = dot(&a[p * stride..p * stride + n], &sc.k[..n]);
+            *m = dot(&a[p * stride..p * stride + n], k);
         }
-        let mut gamma = kstar - dot(&sc.k[..n], &sc.e[..n]);
-        let mut ks = dot(&sc.k[..n], &sc.v[..n]);
-        // Bound on the rounding error of k^T S k (Higham: n u |k|^T |S| |k|).
-        let ks_tol = n as f64 * f64::EPSILON * sc.ks_abs;
-        let indefinite = ks < -ks_tol;
+        let (kq, mut ks) = if with_vectors {
+            sym_mul_vec(&self.q, n, k, &mut sc.e[..n]);
+            sym_mul_vec(&self.s, n, k, &mut sc.v[..n]);
+            (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]))
+        } else {
+            (sym_quad_form(&self.q, n, k), sym_quad_form(&self.s, n, k))
+        };
+        let mut gamma = kstar - kq;
+        let indefinite = ks < 0.0;
         let slack = -0.25 * self.noise;
         if gamma < slack {
             report(
@@ -254,8 +255,24 @@ impl SparseOnlineGp {
             ks,
             s2: gamma + ks,
             indefinite,
-            ks_tol,
         }
+    }
+
+    /// Rounding-error bound of `k^T S k` (Higham: `n u |k|^T |S| |k|`).
+    fn ks_rounding_bound(&self) -> f64 {
+        let n = self.n;
+        let stride = self.s.nrows();
+        let sm = self.s.as_slice();
+        let k = &self.scratch.k[..n];
+        let total: f64 = k
+            .iter()
+            .enumerate()
+            .map(|(j, kj)| {
+                let col = &sm[j * stride..j * stride + n];
+                kj.abs() * abs_dot(col, k)
+            })
+            .sum();
+        n as f64 * f64::EPSILON * total
     }
 
     /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
@@ -265,7 +282,7 @@ impl SparseOnlineGp {
             mean.fill(0.0);
             return kstar + self.noise;
         }
-        let var = self.latent().s2 + self.noise;
+        let var = self.latent(false).s2 + self.noise;
         if !var.is_finite() || self.scratch.mean.iter().any(|m| !m.is_finite()) {
             report(
                 &mut self.health.predictions_fallback,
@@ -294,7 +311,7 @@ impl SparseOnlineGp {
             return TrainOutcome::First;
         }
         let n = self.n;
-        let lat = self.latent();
+        let lat = self.latent(true);
         let denom = lat.s2 + self.noise;
         for (qv, (yv, m)) in self
             .scratch
@@ -421,12 +438,13 @@ impl SparseOnlineGp {
     /// definiteness along `k`.
     fn downdate_is_consistent(&self, lat: Latent) -> bool {
         let n = self.n;
+        let tol = self.ks_rounding_bound();
         let d = lat.ks + self.noise;
         let stride = self.s.nrows();
         let sm = self.s.as_slice();
         self.scratch.v[..n].iter().enumerate().all(|(i, vi)| {
             let sii = sm[i * stride + i];
-            vi * vi / d <= sii * (1.0 + 1e-6) + lat.ks_tol
+            vi * vi / d <= sii * (1.0 + 1e-6) + tol
         })
     }
 
@@ -598,8 +616,33 @@ pub(crate) struct GpState {
     pub health: Health,
 }
 
+/// `sum_i f(a_i * b_i)` with four independent accumulators (so it vectorises).
+#[inline(always)]
+fn reduce4(a: &[f64], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| f(x * y))
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += f(x[l] * y[l]);
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Dot product.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    reduce4(a, b, |p| p)
+}
+
+/// `sum_i |a_i b_i|`.
+fn abs_dot(a: &[f64], b: &[f64]) -> f64 {
+    reduce4(a, b, f64::abs)
 }
 
 /// `out = M v` over the active `n x n` block of a symmetric, column-major `M`.
@@ -615,32 +658,28 @@ fn sym_mul_vec(m: &DMatrix<f64>, n: usize, v: &[f64], out: &mut [f64]) {
     }
 }
 
-/// `out = M v` like [`sym_mul_vec`], returning `|v|^T |M| |v|`.
-fn sym_mul_vec_abs(m: &DMatrix<f64>, n: usize, v: &[f64], out: &mut [f64]) -> f64 {
+/// `v^T M v` for a symmetric `M`, reading only its lower triangle.
+fn sym_quad_form(m: &DMatrix<f64>, n: usize, v: &[f64]) -> f64 {
     let stride = m.nrows();
     let a = m.as_slice();
-    out.fill(0.0);
-    let mut total = 0.0;
+    let (mut diag, mut off) = (0.0, 0.0);
     for (j, vj) in v.iter().enumerate() {
         let col = &a[j * stride..j * stride + n];
-        let mut abs_col = 0.0;
-        for ((o, cij), vi) in out.iter_mut().zip(col).zip(v) {
-            *o += cij * vj;
-            abs_col += (cij * vi).abs();
-        }
-        total += vj.abs() * abs_col;
+        diag += col[j] * vj * vj;
+        off += vj * dot(&col[j + 1..], &v[j + 1..]);
     }
-    total
+    diag + 2.0 * off
 }
 
-/// `M_ij += (u_i * u_j) / div` over the active `n x n` block.
+/// `M_ij += (u_i * u_j) / div` over the active `n x n` block (as a product by `1 / div`).
 fn rank_one_scaled(m: &mut DMatrix<f64>, n: usize, div: f64, u: &[f64]) {
     let stride = m.nrows();
     let a = m.as_mut_slice();
+    let coef = 1.0 / div;
     for (j, uj) in u.iter().enumerate() {
         let col = &mut a[j * stride..j * stride + n];
         for (mij, ui) in col.iter_mut().zip(u) {
-            *mij += (ui * uj) / div;
+            *mij += coef * (ui * uj);
         }
     }
 }

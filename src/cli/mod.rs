@@ -1,0 +1,4 @@
+//! Subcommands of the `stork` binary: argument parsing, file I/O and reporting around the
+//! library.
+
+pub mod predict;

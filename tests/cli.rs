@@ -1,0 +1,141 @@
+//! The `stork predict` command: output format, agreement with the library, clear errors.
+
+mod common;
+
+use std::process::Command;
+
+fn stork() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stork"))
+}
+
+fn data(name: &str) -> String {
+    format!("{}/data/reference/otl/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+const HENON: &[&str] = &[
+    "--tau",
+    "5",
+    "--capacity",
+    "40",
+    "--length-scale",
+    "0.359",
+    "--rho",
+    "2.2360679774997896",
+    "--signal-variance",
+    "0.582",
+    "--noise-variance",
+    "0.000582",
+];
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("stork-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn predict_writes_the_reference_columns_and_prints_the_error() {
+    let out = tmp("henon.csv");
+    let o = stork()
+        .args([
+            "predict",
+            "--input",
+            &data("input_henon.csv"),
+            "--steps",
+            "600",
+            "--out",
+        ])
+        .arg(&out)
+        .args(HENON)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("MNAE  all"), "{stdout}");
+    let got = stork::table::Table::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let expected = common::reference_table("expected_henon_storkgp.csv");
+    assert_eq!(got.header(), expected.header());
+    assert_eq!(got.rows(), 600);
+    for t in 0..600 {
+        let (g, e) = (got.row(t), expected.row(t));
+        assert_eq!(g[0], e[0]);
+        assert_eq!(g[3], e[3], "n_basis at step {t}");
+        assert!(
+            (g[1] - e[1]).abs() < 1e-6 && (g[2] - e[2]).abs() < 1e-6 * e[2],
+            "step {t}"
+        );
+    }
+}
+
+fn error_of(extra: &[&str], input: &str) -> String {
+    let o = stork()
+        .args(["predict", "--input", input, "--out"])
+        .arg(tmp("err.csv"))
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "expected failure for {extra:?}");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn bad_parameters_name_the_flag_and_value() {
+    let henon = data("input_henon.csv");
+    let with = |flag: &str, value: &str| {
+        let mut v: Vec<&str> = HENON.to_vec();
+        let i = v.iter().position(|a| *a == flag).unwrap();
+        v[i + 1] = value;
+        let owned: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+        owned
+    };
+    for (flag, value) in [
+        ("--rho", "-1"),
+        ("--signal-variance", "0"),
+        ("--noise-variance", "inf"),
+        ("--length-scale", "NaN"),
+        ("--capacity", "0"),
+    ] {
+        let args = with(flag, value);
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let err = error_of(&refs, &henon);
+        assert!(err.contains(flag), "{flag}: {err}");
+        let shown = if value == "inf" { "inf" } else { value };
+        assert!(err.contains(shown), "{flag} {value}: {err}");
+    }
+    let args = with("--length-scale", "0.3,0.4");
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let err = error_of(&refs, &henon);
+    assert!(
+        err.contains("--length-scale") && err.contains("got 2"),
+        "{err}"
+    );
+    let mut dims = HENON.to_vec();
+    dims.extend(["--input-cols", "3"]);
+    let err = error_of(&dims, &henon);
+    assert!(
+        err.contains("--input-cols 3") && err.contains("1 columns"),
+        "{err}"
+    );
+    let mut steps = HENON.to_vec();
+    steps.extend(["--steps", "99999"]);
+    assert!(error_of(&steps, &henon).contains("--steps 99999"));
+}
+
+#[test]
+fn malformed_csv_names_the_line() {
+    let bad = tmp("bad.csv");
+    std::fs::write(&bad, "x,y\n1,2\n3,4\n5\n").unwrap();
+    let err = error_of(HENON, bad.to_str().unwrap());
+    assert!(err.contains("line 4 has 1 fields, expected 2"), "{err}");
+    std::fs::write(&bad, "x\n1\n2\nfoo\n").unwrap();
+    let err = error_of(HENON, bad.to_str().unwrap());
+    assert!(
+        err.contains("line 4, column 1: `foo` is not a number"),
+        "{err}"
+    );
+    let err = error_of(HENON, "/nonexistent/input.csv");
+    assert!(
+        err.contains("cannot read --input /nonexistent/input.csv"),
+        "{err}"
+    );
+}

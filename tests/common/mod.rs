@@ -1,0 +1,67 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use stork::gp::{StorkGp, StorkParams};
+use stork::table::Table;
+
+/// A shipped reference table from `data/reference/otl`.
+pub fn reference_table(name: &str) -> Table {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data/reference/otl")
+        .join(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    Table::parse(&text).unwrap()
+}
+
+/// Parameters of the size the tactile classifier uses (D = P = 34, tau = 5).
+pub fn tactile_params(capacity: usize) -> StorkParams {
+    StorkParams {
+        input_dim: 34,
+        output_dim: 34,
+        tau: 5,
+        capacity,
+        length_scales: vec![3.0],
+        rho: 0.99,
+        signal_variance: 1.0,
+        noise_variance: 0.01,
+        novelty_eps: 1e-4,
+    }
+}
+
+/// A deterministic pseudo-random observation stream (xorshift), values in [-1, 1].
+pub struct Stream(u64);
+
+impl Stream {
+    pub fn new(seed: u64) -> Self {
+        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_f64(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+    pub fn fill(&mut self, out: &mut [f64]) {
+        for v in out {
+            *v = self.next_f64();
+        }
+    }
+}
+
+/// A model trained on `steps` random observations.
+pub fn trained_model(params: StorkParams, steps: usize, seed: u64) -> StorkGp {
+    let mut model = StorkGp::new(params.validate().unwrap());
+    let mut s = Stream::new(seed);
+    let d = model.config().input_dim();
+    let p = model.config().output_dim();
+    let (mut u, mut y, mut mean) = (vec![0.0; d], vec![0.0; p], vec![0.0; p]);
+    for _ in 0..steps {
+        s.fill(&mut u);
+        s.fill(&mut y);
+        model.push(&u);
+        model.predict(&mut mean);
+        model.train(&y);
+    }
+    model
+}

@@ -1,0 +1,90 @@
+//! Property tests of STORK-GP invariants on random configurations and streams.
+
+use proptest::prelude::*;
+use stork::gp::{StorkGp, StorkParams};
+
+fn params() -> impl Strategy<Value = StorkParams> {
+    (1usize..=3, 1usize..=3, 1usize..=4, 1usize..=8)
+        .prop_flat_map(|(d, p, tau, cap)| {
+            (
+                Just((d, p, tau, cap)),
+                prop::collection::vec(0.1f64..5.0, d),
+                any::<bool>(),
+                0.5f64..2.0,
+                0.1f64..3.0,
+                -6.0f64..0.0,
+                prop_oneof![Just(1e-4), 0.0f64..0.1],
+            )
+        })
+        .prop_map(
+            |((d, p, tau, cap), l, shared, rho, sf2, log_ratio, eps)| StorkParams {
+                input_dim: d,
+                output_dim: p,
+                tau,
+                capacity: cap,
+                length_scales: if shared { vec![l[0]] } else { l },
+                rho,
+                signal_variance: sf2,
+                noise_variance: sf2 * 10f64.powf(log_ratio),
+                novelty_eps: eps,
+            },
+        )
+}
+
+fn stream() -> impl Strategy<Value = Vec<f64>> {
+    prop::collection::vec(-2.0f64..2.0, 3 * 60)
+}
+
+/// Runs the one-step protocol over `values` (as rows of `d` values), checking invariants.
+fn run_checked(model: &mut StorkGp, values: &[f64]) -> Result<Vec<(Vec<f64>, f64)>, TestCaseError> {
+    let d = model.config().input_dim();
+    let p = model.config().output_dim();
+    let rows: Vec<&[f64]> = values.chunks_exact(d).collect();
+    let mut out = Vec::new();
+    for t in 0..rows.len() - 1 {
+        model.push(rows[t]);
+        let mut mean = vec![0.0; p];
+        let var = model.predict(&mut mean);
+        prop_assert!(var.is_finite() && var > 0.0, "variance {var} at step {t}");
+        prop_assert!(
+            mean.iter().all(|m| m.is_finite()),
+            "mean {mean:?} at step {t}"
+        );
+        let target: Vec<f64> = (0..p).map(|i| rows[t + 1][i % d]).collect();
+        model.train(&target);
+        prop_assert!(model.n_basis() <= model.config().capacity());
+        out.push((mean, var));
+    }
+    let c = model.gp().c_matrix();
+    let q = model.gp().q_matrix();
+    prop_assert_eq!(c.clone(), c.transpose(), "C is not symmetric");
+    prop_assert_eq!(q.clone(), q.transpose(), "Q is not symmetric");
+    Ok(out)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn variance_positive_c_symmetric_capacity_kept(p in params(), values in stream()) {
+        let mut model = StorkGp::new(p.validate().unwrap());
+        run_checked(&mut model, &values)?;
+    }
+
+    #[test]
+    fn save_load_round_trip_is_bit_identical(p in params(), first in stream(), second in stream()) {
+        let mut model = StorkGp::new(p.validate().unwrap());
+        run_checked(&mut model, &first)?;
+        let bytes = model.to_bytes();
+        let mut loaded = StorkGp::from_bytes(&bytes).unwrap();
+        prop_assert_eq!(loaded.to_bytes(), bytes);
+        let a = run_checked(&mut model, &second)?;
+        let b = run_checked(&mut loaded, &second)?;
+        for ((ma, va), (mb, vb)) in a.iter().zip(&b) {
+            prop_assert_eq!(va.to_bits(), vb.to_bits());
+            for (x, y) in ma.iter().zip(mb) {
+                prop_assert_eq!(x.to_bits(), y.to_bits());
+            }
+        }
+    }
+}
