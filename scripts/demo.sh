@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The main job on a fresh machine: build stork and run STORK-GP one-step-ahead prediction on a
+# shipped series (the reference Lorenz data), printing the prediction error.
+# (Until the tactile replay demo exists, this is the end-to-end demo.)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v cargo >/dev/null || { echo "error: cargo (the Rust toolchain) is required" >&2; exit 1; }
+cargo build --release --locked --bin stork
+out="${STORK_DEMO_OUT:-target/demo}"
+mkdir -p "$out"
+echo "== STORK-GP on the Lorenz series (x(t) -> x(t+1), tau = 5, 200 basis vectors, 4000 steps)"
+./target/release/stork predict \
+  --input data/reference/otl/input_lorenz.csv --steps 4000 \
+  --tau 5 --capacity 200 --length-scale 0.0735 --rho 1.4142135623730951 \
+  --signal-variance 0.00582 --noise-variance 5.82e-6 --novelty-eps 1e-4 \
+  --out "$out/lorenz_predictions.csv"
+echo
+echo "== STORK-GP on the Henon map (the reference run of data/reference/otl, 600 steps)"
+./target/release/stork predict \
+  --input data/reference/otl/input_henon.csv --steps 600 \
+  --tau 5 --capacity 40 --length-scale 0.359 --rho 2.23606797749979 \
+  --signal-variance 0.582 --noise-variance 0.000582 \
+  --out "$out/henon_predictions.csv"

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Sets up and runs every test: formatting and lint checks (where the toolchain has them), the
+# unit, integration, golden and property tests, and a smoke run of the benchmarks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v cargo >/dev/null || { echo "error: cargo (the Rust toolchain) is required" >&2; exit 1; }
+if cargo fmt --version >/dev/null 2>&1; then
+  cargo fmt --check
+else
+  echo "note: rustfmt is not installed; format check skipped"
+fi
+if cargo clippy --version >/dev/null 2>&1; then
+  cargo clippy --locked --all-targets -- -D warnings
+else
+  echo "note: clippy is not installed; lint check skipped"
+fi
+# Each benchmark once, as a smoke test; then every unit, integration, golden and property test.
+cargo test --locked --benches
+cargo test --locked --lib --bins --tests
