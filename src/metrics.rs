@@ -1,13 +1,7 @@
 //! Error metrics of the regression benchmarks (SPEC §4).
 
-/// Mean normalised absolute error:
-/// `(1/N) sum_t sqrt((1/P) sum_d e_td^2 / var_d(y))`, with the sample variance (N - 1) of
-/// each target dimension. `pred` and `target` are `N x P`, row-major. A constant target
-/// dimension (zero variance) is skipped in the normalisation.
-///
-/// # Panics
-/// If the lengths differ or are not a multiple of `p`.
-pub fn mnae(pred: &[f64], target: &[f64], p: usize) -> f64 {
+/// The number of steps N of two `N x P` arrays; `None` below the 2 steps a variance needs.
+fn steps(pred: &[f64], target: &[f64], p: usize) -> Option<usize> {
     assert_eq!(
         pred.len(),
         target.len(),
@@ -18,9 +12,20 @@ pub fn mnae(pred: &[f64], target: &[f64], p: usize) -> f64 {
         "length is not a multiple of P"
     );
     let n = target.len() / p;
-    if n < 2 {
+    (n >= 2).then_some(n)
+}
+
+/// Mean normalised absolute error:
+/// `(1/N) sum_t sqrt((1/P) sum_d e_td^2 / var_d(y))`, with the sample variance (N - 1) of
+/// each target dimension. `pred` and `target` are `N x P`, row-major. A constant target
+/// dimension (zero variance) is skipped in the normalisation.
+///
+/// # Panics
+/// If the lengths differ or are not a multiple of `p`.
+pub fn mnae(pred: &[f64], target: &[f64], p: usize) -> f64 {
+    let Some(n) = steps(pred, target, p) else {
         return f64::NAN;
-    }
+    };
     let var: Vec<f64> = (0..p)
         .map(|d| {
             let mean = (0..n).map(|t| target[t * p + d]).sum::<f64>() / n as f64;
@@ -47,19 +52,9 @@ pub fn mnae(pred: &[f64], target: &[f64], p: usize) -> f64 {
 /// # Panics
 /// If the lengths differ or are not a multiple of `p`.
 pub fn rmse(pred: &[f64], target: &[f64], p: usize) -> f64 {
-    assert_eq!(
-        pred.len(),
-        target.len(),
-        "prediction and target lengths differ"
-    );
-    assert!(
-        p > 0 && target.len() % p == 0,
-        "length is not a multiple of P"
-    );
-    let n = target.len() / p;
-    if n < 2 {
+    let Some(n) = steps(pred, target, p) else {
         return f64::NAN;
-    }
+    };
     let total: f64 = (0..n)
         .map(|t| {
             (0..p)
@@ -99,5 +94,6 @@ mod tests {
         let t = [0.3, -1.0, 2.0, 0.1];
         assert_eq!(mnae(&t, &t, 2), 0.0);
         assert_eq!(rmse(&t, &t, 1), 0.0);
+        assert!(mnae(&t[..2], &t[..2], 2).is_nan());
     }
 }
