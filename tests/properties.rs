@@ -13,7 +13,7 @@ fn params() -> impl Strategy<Value = StorkParams> {
                 0.5f64..2.0,
                 0.1f64..3.0,
                 -6.0f64..0.0,
-                prop_oneof![Just(1e-4), 0.0f64..0.1],
+                prop_oneof![Just(1e-4), 1e-9f64..0.1],
             )
         })
         .prop_map(

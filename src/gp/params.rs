@@ -18,14 +18,6 @@ pub enum ParamError {
         /// The rejected value.
         value: f64,
     },
-    /// A real parameter that must be finite and >= 0 was not.
-    #[error("`{field}` must be finite and >= 0, got {value}")]
-    Negative {
-        /// Field name.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
     /// An integer parameter that must be at least some minimum was not.
     #[error("`{field}` must be at least {min}, got {value}")]
     TooSmall {
@@ -52,9 +44,7 @@ impl ParamError {
     /// The field (snake case, as in the YAML config) that broke the rule.
     pub fn field(&self) -> &'static str {
         match self {
-            Self::NotPositive { field, .. }
-            | Self::Negative { field, .. }
-            | Self::TooSmall { field, .. } => field,
+            Self::NotPositive { field, .. } | Self::TooSmall { field, .. } => field,
             Self::LengthScaleCount { .. } => "length_scales",
         }
     }
@@ -123,12 +113,7 @@ impl StorkParams {
         positive("rho", self.rho)?;
         positive("signal_variance", self.signal_variance)?;
         positive("noise_variance", self.noise_variance)?;
-        if !(self.novelty_eps.is_finite() && self.novelty_eps >= 0.0) {
-            return Err(ParamError::Negative {
-                field: "novelty_eps",
-                value: self.novelty_eps,
-            });
-        }
+        positive("novelty_eps", self.novelty_eps)?;
         let length_scales = if self.length_scales.len() == 1 {
             vec![self.length_scales[0]; self.input_dim]
         } else {

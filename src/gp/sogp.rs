@@ -330,7 +330,7 @@ impl SparseOnlineGp {
             );
             return TrainOutcome::Refused(Refusal::NonFiniteUpdate);
         }
-        if lat.gamma >= self.eps * kstar {
+        if lat.gamma >= self.eps * kstar && lat.gamma > 0.0 {
             self.full_update(x, lat, denom);
             if self.n > self.capacity {
                 let deleted = self.delete_lowest_score();
