@@ -6,40 +6,18 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::DMatrix;
 use std::hint::black_box;
-use stork::gp::{RecursiveArdKernel, StorkGp, StorkParams, TrainOutcome};
+use stork::gp::{RecursiveArdKernel, StorkGp, TrainOutcome};
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::{tactile_params as params, Stream};
 
 const D: usize = 34;
 const TAU: usize = 5;
 
-fn params(capacity: usize) -> StorkParams {
-    StorkParams {
-        input_dim: D,
-        output_dim: D,
-        tau: TAU,
-        capacity,
-        length_scales: vec![3.0],
-        rho: 0.99,
-        signal_variance: 1.0,
-        noise_variance: 0.01,
-        novelty_eps: 1e-4,
-    }
-}
-
-/// Deterministic values in [-1, 1].
-struct Rng(u64);
-impl Rng {
-    fn fill(&mut self, out: &mut [f64]) {
-        for v in out {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            *v = (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
-        }
-    }
-}
-
 /// A model filled to capacity with random (novel) points.
-fn full_model(capacity: usize, rng: &mut Rng) -> StorkGp {
+fn full_model(capacity: usize, rng: &mut Stream) -> StorkGp {
     let mut model = StorkGp::new(params(capacity).validate().unwrap());
     let (mut u, mut y) = (vec![0.0; D], vec![0.0; D]);
     while model.n_basis() < capacity {
@@ -53,7 +31,7 @@ fn full_model(capacity: usize, rng: &mut Rng) -> StorkGp {
 
 fn bench_steps(c: &mut Criterion) {
     for n in [100usize, 500] {
-        let mut rng = Rng(0x5EED_0000 + n as u64);
+        let mut rng = Stream::new(0x5EED_0000 + n as u64);
         let mut model = full_model(n, &mut rng);
         let (mut u, mut y, mut mean) = (vec![0.0; D], vec![0.0; D], vec![0.0; D]);
 

@@ -78,16 +78,17 @@ fn error_of(extra: &[&str], input: &str) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The Henon arguments with the value of `flag` replaced.
+fn with<'a>(flag: &str, value: &'a str) -> Vec<&'a str> {
+    let mut v: Vec<&str> = HENON.to_vec();
+    let i = v.iter().position(|a| *a == flag).unwrap();
+    v[i + 1] = value;
+    v
+}
+
 #[test]
 fn bad_parameters_name_the_flag_and_value() {
     let henon = data("input_henon.csv");
-    let with = |flag: &str, value: &str| {
-        let mut v: Vec<&str> = HENON.to_vec();
-        let i = v.iter().position(|a| *a == flag).unwrap();
-        v[i + 1] = value;
-        let owned: Vec<String> = v.iter().map(|s| s.to_string()).collect();
-        owned
-    };
     for (flag, value) in [
         ("--rho", "-1"),
         ("--signal-variance", "0"),
@@ -95,16 +96,11 @@ fn bad_parameters_name_the_flag_and_value() {
         ("--length-scale", "NaN"),
         ("--capacity", "0"),
     ] {
-        let args = with(flag, value);
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let err = error_of(&refs, &henon);
+        let err = error_of(&with(flag, value), &henon);
         assert!(err.contains(flag), "{flag}: {err}");
-        let shown = if value == "inf" { "inf" } else { value };
-        assert!(err.contains(shown), "{flag} {value}: {err}");
+        assert!(err.contains(value), "{flag} {value}: {err}");
     }
-    let args = with("--length-scale", "0.3,0.4");
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let err = error_of(&refs, &henon);
+    let err = error_of(&with("--length-scale", "0.3,0.4"), &henon);
     assert!(
         err.contains("--length-scale") && err.contains("got 2"),
         "{err}"
