@@ -1,12 +1,21 @@
 //! stork: online tactile object classification with spatio-temporal Gaussian process experts.
 //!
 //! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
-//! model ([`gp`]), its error metrics ([`metrics`]), the reference protocol of one-step-ahead prediction ([`protocol`]), and a
-//! CSV parser for numeric tables ([`table`]). The `stork` binary is a thin shell around it.
+//! model ([`gp`]), the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]),
+//! its configuration ([`config`]) and online evaluation ([`evaluation`]), the iCub dataset's
+//! format ([`dataset`]), error metrics ([`metrics`]), the reference protocol of one-step-ahead
+//! prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a seeded random
+//! generator ([`rng`]). The `stork` binary is a thin shell around it.
 
 #![warn(missing_docs)]
 
+pub mod classifier;
+pub mod config;
+pub mod dataset;
+pub mod evaluation;
 pub mod gp;
 pub mod metrics;
 pub mod protocol;
+pub mod rng;
 pub mod table;
+pub mod tactile;

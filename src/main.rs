@@ -16,6 +16,9 @@ struct Cli {
 enum Command {
     /// One-step-ahead prediction of a CSV series with a STORK-GP model (the reference protocol).
     Predict(cli::predict::PredictArgs),
+    /// The online protocol on the iCub grasp dataset: STORK-TC beside a nearest-class-mean
+    /// baseline, mean (sd) over shuffles.
+    Evaluate(cli::evaluate::EvaluateArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -23,6 +26,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Predict(args) => cli::predict::run(args),
+        Command::Evaluate(args) => cli::evaluate::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

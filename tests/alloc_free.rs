@@ -5,23 +5,35 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 use stork::gp::TrainOutcome;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    /// Allocations made by this thread (tests run in parallel threads).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: the slot may be gone while a thread shuts down.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -38,7 +50,7 @@ fn warm_predict_and_train_do_not_allocate() {
     let mut seen = [false; 3];
     // Warm the sparse path too.
     model.train(&y);
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     for step in 0..200 {
         stream.fill(&mut u);
         stream.fill(&mut y);
@@ -55,10 +67,53 @@ fn warm_predict_and_train_do_not_allocate() {
             }
         }
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert_eq!(after - before, 0, "heap allocations during warm steps");
     assert!(
         seen[0] && seen[1],
         "both full-with-deletion and sparse updates exercised: {seen:?}"
     );
+}
+
+#[test]
+fn warm_classifier_steps_do_not_allocate() {
+    use stork::classifier::{DecisionParams, StorkTc};
+    let cfg = common::tactile_params(40).validate().unwrap();
+    let mut tc = StorkTc::new(cfg, DecisionParams::default());
+    let mut stream = common::Stream::new(5);
+    let grasp = |s: &mut common::Stream| -> Vec<[f64; 34]> {
+        (0..12)
+            .map(|_| {
+                let mut o = [0.0; 34];
+                s.fill(&mut o);
+                o
+            })
+            .collect()
+    };
+    for label in ["a", "b", "c"] {
+        for _ in 0..3 {
+            tc.start_grasp().unwrap();
+            for o in &grasp(&mut stream) {
+                tc.observe(o).unwrap();
+            }
+            let (_, record) = tc.end_grasp().unwrap();
+            tc.learn(label, &record).unwrap();
+        }
+    }
+    let probe = grasp(&mut stream);
+    tc.start_grasp().unwrap();
+    let before = allocations();
+    let mut updates = 0;
+    for o in &probe {
+        let step = tc.observe(o).unwrap();
+        updates += usize::from(step.best.is_some());
+    }
+    let after = allocations();
+    assert_eq!(
+        after - before,
+        0,
+        "heap allocations during classifier steps"
+    );
+    assert_eq!(updates, probe.len());
+    assert_eq!(tc.filter().updates() as usize, probe.len() - 1);
 }

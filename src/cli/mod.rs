@@ -1,4 +1,7 @@
 //! Subcommands of the `stork` binary: argument parsing, file I/O and reporting around the
 //! library.
 
+pub mod config;
+pub mod dataset;
+pub mod evaluate;
 pub mod predict;

@@ -1,0 +1,190 @@
+//! The recursive Bayes filter of STORK-TC (paper eq. 17-18), in log space: a uniform prior at
+//! grasp start, then at every step each class's posterior is multiplied by how well its expert
+//! predicted the new observation, and renormalised with log-sum-exp.
+
+/// Log density of an observation under one expert's prediction (paper eq. 18): independent
+/// Gaussians per output with the expert's shared variance,
+/// `sum_k log N(o_k; y_k, v) = -1/2 sum_k [ln(2 pi v) + (o_k - y_k)^2 / v]`.
+pub fn gaussian_log_likelihood(observation: &[f64], mean: &[f64], variance: f64) -> f64 {
+    debug_assert_eq!(observation.len(), mean.len());
+    let sq: f64 = observation
+        .iter()
+        .zip(mean)
+        .map(|(o, y)| (o - y) * (o - y))
+        .sum();
+    -0.5 * (observation.len() as f64 * (std::f64::consts::TAU * variance).ln() + sq / variance)
+}
+
+/// `ln sum_i exp(x_i)`, stable for large magnitudes; `-inf` for an empty slice or all `-inf`.
+pub fn log_sum_exp(x: &[f64]) -> f64 {
+    let max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return max;
+    }
+    max + x.iter().map(|v| (v - max).exp()).sum::<f64>().ln()
+}
+
+/// Posterior over classes for one grasp, updated per step.
+#[derive(Clone, Debug, Default)]
+pub struct BayesFilter {
+    log_posterior: Vec<f64>,
+    posterior: Vec<f64>,
+    cumulative: Vec<f64>,
+    updates: u32,
+    skipped: u32,
+}
+
+impl BayesFilter {
+    /// An empty filter (no classes).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Starts a grasp over `n_classes` classes: uniform prior, zero cumulative log-likelihoods.
+    /// Keeps its buffers' memory.
+    pub fn reset(&mut self, n_classes: usize) {
+        let uniform = 1.0 / n_classes as f64;
+        self.log_posterior.clear();
+        self.log_posterior.resize(n_classes, uniform.ln());
+        self.posterior.clear();
+        self.posterior.resize(n_classes, uniform);
+        self.cumulative.clear();
+        self.cumulative.resize(n_classes, 0.0);
+        self.updates = 0;
+        self.skipped = 0;
+    }
+
+    /// One step of eq. 17: `log p(c | o_1..t+1) = log p(c | o_1..t) + log p(o_t+1 | m_c) - log Z`.
+    /// A step in which no class gives a finite likelihood (or any gives NaN) carries no
+    /// information: it is skipped and counted, and the posterior stays as it was.
+    ///
+    /// # Panics
+    /// If `log_likelihoods` does not have one value per class.
+    pub fn update(&mut self, log_likelihoods: &[f64]) -> bool {
+        assert_eq!(log_likelihoods.len(), self.log_posterior.len());
+        let usable = log_likelihoods.iter().any(|l| l.is_finite())
+            && !log_likelihoods
+                .iter()
+                .any(|l| l.is_nan() || *l == f64::INFINITY);
+        if !usable {
+            self.skipped += 1;
+            return false;
+        }
+        for ((lp, c), &l) in self
+            .log_posterior
+            .iter_mut()
+            .zip(&mut self.cumulative)
+            .zip(log_likelihoods)
+        {
+            *lp += l;
+            *c += l;
+        }
+        let z = log_sum_exp(&self.log_posterior);
+        for (lp, p) in self.log_posterior.iter_mut().zip(&mut self.posterior) {
+            *lp -= z;
+            *p = lp.exp();
+        }
+        self.updates += 1;
+        true
+    }
+
+    /// Posterior probabilities, one per class, summing to 1.
+    pub fn posterior(&self) -> &[f64] {
+        &self.posterior
+    }
+
+    /// Log posterior probabilities.
+    pub fn log_posterior(&self) -> &[f64] {
+        &self.log_posterior
+    }
+
+    /// Per-class sum of the step log-likelihoods of this grasp.
+    pub fn cumulative_log_likelihoods(&self) -> &[f64] {
+        &self.cumulative
+    }
+
+    /// Steps applied since the grasp started.
+    pub fn updates(&self) -> u32 {
+        self.updates
+    }
+
+    /// Steps skipped as uninformative since the grasp started.
+    pub fn skipped(&self) -> u32 {
+        self.skipped
+    }
+
+    /// The most probable class and its probability (`None` without classes). Ties go to the
+    /// lower index.
+    pub fn best(&self) -> Option<(usize, f64)> {
+        self.posterior
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(None, |best, (i, p)| match best {
+                Some((_, bp)) if bp >= p => best,
+                _ => Some((i, p)),
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaussian_matches_a_direct_density() {
+        let (o, y, v) = ([1.0, -2.0], [0.5, -1.0], 0.3);
+        let direct: f64 = o
+            .iter()
+            .zip(&y)
+            .map(|(o, y): (&f64, &f64)| {
+                (-(o - y).powi(2) / (2.0 * v)).exp() / (std::f64::consts::TAU * v).sqrt()
+            })
+            .product();
+        assert!((gaussian_log_likelihood(&o, &y, v) - direct.ln()).abs() < 1e-13);
+    }
+
+    #[test]
+    fn posterior_matches_direct_bayes_on_a_tiny_case() {
+        // Two steps over three classes, densities small enough that direct products are exact.
+        let steps = [[-1.0, -2.0, -0.5], [-3.0, -0.1, -0.7]];
+        let mut f = BayesFilter::new();
+        f.reset(3);
+        for s in &steps {
+            assert!(f.update(s));
+        }
+        let joint: Vec<f64> = (0..3).map(|c| (steps[0][c] + steps[1][c]).exp()).collect();
+        let total: f64 = joint.iter().sum();
+        for c in 0..3 {
+            assert!((f.posterior()[c] - joint[c] / total).abs() < 1e-15);
+            assert_eq!(f.cumulative_log_likelihoods()[c], steps[0][c] + steps[1][c]);
+        }
+        assert!((f.posterior().iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        assert_eq!(f.best(), Some((2, f.posterior()[2])));
+    }
+
+    #[test]
+    fn no_underflow_with_huge_log_likelihoods() {
+        let mut f = BayesFilter::new();
+        f.reset(2);
+        for _ in 0..100 {
+            f.update(&[-1e5, -1e5 - 3.0]);
+        }
+        let p = f.posterior();
+        assert!(p[0] > 0.999_999 && p[1] > 0.0 || p[1] == 0.0);
+        assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn uninformative_steps_are_skipped() {
+        let mut f = BayesFilter::new();
+        f.reset(2);
+        assert!(!f.update(&[f64::NEG_INFINITY, f64::NEG_INFINITY]));
+        assert!(!f.update(&[f64::NAN, -1.0]));
+        assert_eq!((f.updates(), f.skipped()), (0, 2));
+        assert_eq!(f.posterior(), &[0.5, 0.5]);
+        assert!(f.update(&[f64::NEG_INFINITY, -1.0]));
+        assert_eq!(f.posterior(), &[0.0, 1.0]);
+        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
+    }
+}

@@ -1,0 +1,401 @@
+//! STORK-TC (SPEC §5-6): one STORK-GP expert per class predicting the next observation, a Bayes
+//! filter over classes updated at every step of a grasp, decisions (at grasp end, early, with
+//! confidence thresholding) and a novelty flag; learning from the true label after a grasp.
+//!
+//! Per grasp: [`StorkTc::start_grasp`], [`StorkTc::observe`] each observation (the posterior is
+//! available after every step), [`StorkTc::end_grasp`] for the decision and a [`GraspRecord`],
+//! then [`StorkTc::learn`] with the true label.
+
+pub mod filter;
+pub mod novelty;
+pub mod registry;
+
+pub use filter::{gaussian_log_likelihood, log_sum_exp, BayesFilter};
+pub use novelty::{novelty_score, NoveltyParams, RunningStats};
+pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError};
+
+use crate::gp::{StorkConfig, TrainOutcome};
+use crate::tactile::{Observation, OBS_DIM};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Decision settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionParams {
+    /// A decision whose top posterior is below this is a "pass" (paper: 0.99).
+    pub confidence_threshold: f64,
+    /// An early decision is made once the same class has stayed at or above the threshold for
+    /// this many consecutive steps.
+    pub early_decision_steps: u32,
+    /// Observations kept per grasp for learning (memory reserved once); later ones are still
+    /// classified but not learned from.
+    pub max_grasp_steps: usize,
+    /// The novelty test.
+    pub novelty: NoveltyParams,
+}
+
+impl Default for DecisionParams {
+    fn default() -> Self {
+        Self {
+            confidence_threshold: 0.99,
+            early_decision_steps: 2,
+            max_grasp_steps: 600,
+            novelty: NoveltyParams::default(),
+        }
+    }
+}
+
+/// A decision about one grasp.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// The most probable class (empty when no class is known).
+    pub label: String,
+    /// Its posterior probability.
+    pub confidence: f64,
+    /// Whether the confidence is below the threshold (the classifier passes).
+    pub passed: bool,
+    /// Whether this is an early decision (made before the grasp ended).
+    pub early: bool,
+    /// Whether the grasp looks like an object no expert knows.
+    pub novel: bool,
+    /// Novelty z-score (0 while there is not enough history to judge).
+    pub novelty: f64,
+    /// Observations seen when the decision was made.
+    pub steps: u32,
+}
+
+/// What a finished grasp leaves for learning: its observations and how well each class explained
+/// it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GraspRecord {
+    /// The grasp's observations (at most `max_grasp_steps`).
+    pub observations: Vec<Observation>,
+    /// Per class known during the grasp: mean per-step log-likelihood (absent without steps).
+    pub mean_log_likelihoods: Vec<(String, f64)>,
+}
+
+/// What one observation produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepReport {
+    /// Observations seen in this grasp, this one included.
+    pub step: u32,
+    /// The most probable class index and its probability (`None` without classes).
+    pub best: Option<(usize, f64)>,
+    /// The early decision, at the one step where it is made.
+    pub early_decision: Option<Decision>,
+}
+
+/// The outcome of learning one labelled grasp.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnOutcome {
+    /// Whether the label was new and an expert was created for it.
+    pub created: bool,
+    /// The class index.
+    pub class: usize,
+    /// Training steps run (observations - 1).
+    pub steps: usize,
+    /// Steps whose update was refused as numerically unsafe (counted in the model's health).
+    pub refused: usize,
+    /// Basis vectors of the expert afterwards.
+    pub basis_vectors: usize,
+    /// Number of classes afterwards.
+    pub num_classes: usize,
+}
+
+/// A request the classifier cannot serve in its current state.
+#[derive(Debug, Error)]
+pub enum ClassifyError {
+    /// An observation arrived with no grasp in progress.
+    #[error("no grasp is in progress: start one before sending observations")]
+    NoGrasp,
+    /// A grasp was started while one is in progress.
+    #[error("a grasp is already in progress ({steps} observations): end it first")]
+    GraspInProgress {
+        /// Observations of the grasp in progress.
+        steps: u32,
+    },
+    /// An observation has a non-finite value.
+    #[error("observation value {index} is {value}: observations must be finite")]
+    NonFinite {
+        /// Index in the observation.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// The registry refused.
+    #[error(transparent)]
+    Registry(#[from] RegistryError),
+}
+
+#[derive(Clone, Debug, Default)]
+struct GraspState {
+    steps: u32,
+    streak: u32,
+    streak_class: usize,
+    early_made: bool,
+}
+
+/// The online tactile classifier.
+#[derive(Clone, Debug)]
+pub struct StorkTc {
+    registry: ExpertRegistry,
+    params: DecisionParams,
+    filter: BayesFilter,
+    means: Vec<Observation>,
+    variances: Vec<f64>,
+    step_ll: Vec<f64>,
+    observations: Vec<Observation>,
+    grasp: Option<GraspState>,
+}
+
+impl StorkTc {
+    /// A classifier with no classes; new experts take `expert` as configuration.
+    ///
+    /// # Panics
+    /// If `expert` is not a model of observations (input and output dimension 34).
+    pub fn new(expert: StorkConfig, params: DecisionParams) -> Self {
+        Self::with_registry(ExpertRegistry::new(expert), params)
+    }
+
+    /// A classifier around existing experts.
+    ///
+    /// # Panics
+    /// If the registry's template is not a model of observations.
+    pub fn with_registry(registry: ExpertRegistry, params: DecisionParams) -> Self {
+        let t = registry.template();
+        assert!(
+            t.input_dim() == OBS_DIM && t.output_dim() == OBS_DIM,
+            "experts must map observations ({OBS_DIM} values) to observations"
+        );
+        Self {
+            registry,
+            params,
+            filter: BayesFilter::new(),
+            means: Vec::new(),
+            variances: Vec::new(),
+            step_ll: Vec::new(),
+            observations: Vec::with_capacity(params.max_grasp_steps),
+            grasp: None,
+        }
+    }
+
+    /// The experts.
+    pub fn registry(&self) -> &ExpertRegistry {
+        &self.registry
+    }
+
+    /// The decision settings.
+    pub fn params(&self) -> &DecisionParams {
+        &self.params
+    }
+
+    /// The class labels, in the order of the posterior.
+    pub fn classes(&self) -> impl Iterator<Item = &str> {
+        self.registry.classes()
+    }
+
+    /// The filter: posterior and cumulative log-likelihoods of the grasp so far.
+    pub fn filter(&self) -> &BayesFilter {
+        &self.filter
+    }
+
+    /// Whether a grasp is in progress.
+    pub fn in_grasp(&self) -> bool {
+        self.grasp.is_some()
+    }
+
+    /// Starts a grasp: every expert's window reset, uniform prior over the known classes.
+    pub fn start_grasp(&mut self) -> Result<(), ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        let n = self.registry.len();
+        for e in self.registry.experts_mut() {
+            e.model_mut().reset_window();
+        }
+        self.filter.reset(n);
+        self.means.resize(n, [0.0; OBS_DIM]);
+        self.variances.resize(n, 0.0);
+        self.step_ll.resize(n, 0.0);
+        self.observations.clear();
+        self.grasp = Some(GraspState::default());
+        Ok(())
+    }
+
+    /// Abandons the grasp in progress, if any, without a decision.
+    pub fn abort_grasp(&mut self) {
+        self.grasp = None;
+    }
+
+    /// One observation: the posterior is updated with how well each expert predicted it
+    /// (from the second observation on), then each expert predicts the next one.
+    pub fn observe(&mut self, o: &Observation) -> Result<StepReport, ClassifyError> {
+        if let Some((index, &value)) = o.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ClassifyError::NonFinite { index, value });
+        }
+        let Some(grasp) = self.grasp.as_mut() else {
+            return Err(ClassifyError::NoGrasp);
+        };
+        if grasp.steps > 0 {
+            for ((ll, mean), &var) in self
+                .step_ll
+                .iter_mut()
+                .zip(&self.means)
+                .zip(&self.variances)
+            {
+                *ll = gaussian_log_likelihood(o, mean, var);
+            }
+            self.filter.update(&self.step_ll);
+        }
+        for ((e, mean), var) in self
+            .registry
+            .experts_mut()
+            .iter_mut()
+            .zip(&mut self.means)
+            .zip(&mut self.variances)
+        {
+            let m = e.model_mut();
+            m.push(o);
+            *var = m.predict(mean);
+        }
+        if self.observations.len() < self.params.max_grasp_steps {
+            self.observations.push(*o);
+        }
+        grasp.steps += 1;
+        let best = self.filter.best();
+        let mut early_decision = None;
+        if self.filter.updates() > 0 {
+            match best {
+                Some((c, p)) if p >= self.params.confidence_threshold => {
+                    if grasp.streak > 0 && grasp.streak_class == c {
+                        grasp.streak += 1;
+                    } else {
+                        grasp.streak = 1;
+                        grasp.streak_class = c;
+                    }
+                }
+                _ => grasp.streak = 0,
+            }
+            if !grasp.early_made && grasp.streak >= self.params.early_decision_steps.max(1) {
+                grasp.early_made = true;
+                let steps = grasp.steps;
+                early_decision = Some(self.decide(true, steps));
+            }
+        }
+        Ok(StepReport {
+            step: self.grasp.as_ref().map_or(0, |g| g.steps),
+            best,
+            early_decision,
+        })
+    }
+
+    /// Ends the grasp: the decision from the final posterior and the record to learn from.
+    pub fn end_grasp(&mut self) -> Result<(Decision, GraspRecord), ClassifyError> {
+        let grasp = self.grasp.take().ok_or(ClassifyError::NoGrasp)?;
+        let decision = self.decide(false, grasp.steps);
+        let updates = self.filter.updates();
+        let mean_log_likelihoods = if updates == 0 {
+            Vec::new()
+        } else {
+            self.registry
+                .classes()
+                .zip(self.filter.cumulative_log_likelihoods())
+                .map(|(c, &ll)| (c.to_string(), ll / updates as f64))
+                .collect()
+        };
+        let record = GraspRecord {
+            observations: self.observations.clone(),
+            mean_log_likelihoods,
+        };
+        Ok((decision, record))
+    }
+
+    /// The decision from the current posterior.
+    fn decide(&self, early: bool, steps: u32) -> Decision {
+        let Some((best, confidence)) = self.filter.best() else {
+            return Decision {
+                label: String::new(),
+                confidence: 0.0,
+                passed: true,
+                early,
+                novel: true,
+                novelty: f64::INFINITY,
+                steps,
+            };
+        };
+        let experts = self.registry.experts();
+        let novelty = match self.filter.updates() {
+            0 => None,
+            n => {
+                let mean_ll = self.filter.cumulative_log_likelihoods()[best] / n as f64;
+                let mut pooled = RunningStats::default();
+                experts.iter().for_each(|e| pooled.merge(e.history()));
+                novelty_score(
+                    &self.params.novelty,
+                    mean_ll,
+                    experts[best].history(),
+                    &pooled,
+                )
+            }
+        };
+        Decision {
+            label: experts[best].name().to_string(),
+            confidence,
+            passed: confidence < self.params.confidence_threshold,
+            early,
+            novel: novelty.is_some_and(|z| z > self.params.novelty.threshold),
+            novelty: novelty.unwrap_or(0.0),
+            steps,
+        }
+    }
+
+    /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
+    /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched.
+    pub fn learn(
+        &mut self,
+        label: &str,
+        record: &GraspRecord,
+    ) -> Result<LearnOutcome, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        registry::validate_label(label)?;
+        if record.observations.len() < 2 {
+            return Err(RegistryError::GraspTooShort(record.observations.len()).into());
+        }
+        let (class, created) = self.registry.get_or_create(label)?;
+        let expert = &mut self.registry.experts_mut()[class];
+        if let Some((_, ll)) = record.mean_log_likelihoods.iter().find(|(c, _)| c == label) {
+            expert.record_own_score(*ll);
+        }
+        let outcomes = expert.learn_grasp(&record.observations)?;
+        Ok(LearnOutcome {
+            created,
+            class,
+            steps: outcomes.len(),
+            refused: outcomes
+                .iter()
+                .filter(|o| matches!(o, TrainOutcome::Refused(_)))
+                .count(),
+            basis_vectors: expert.model().n_basis(),
+            num_classes: self.registry.len(),
+        })
+    }
+
+    /// Forgets a class and its expert.
+    pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        Ok(self.registry.forget(label)?)
+    }
+
+    /// Adds a loaded expert (not during a grasp).
+    pub fn insert_expert(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        Ok(self.registry.insert(expert)?)
+    }
+}

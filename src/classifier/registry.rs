@@ -1,0 +1,311 @@
+//! The expert registry: one STORK-GP expert per class name, created when a label is first seen,
+//! trained on each labelled grasp, listed, forgotten, saved and loaded.
+
+use super::novelty::RunningStats;
+use crate::gp::{SnapshotError, StorkConfig, StorkGp, TrainOutcome};
+use crate::tactile::Observation;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Longest class label accepted, in bytes.
+pub const MAX_LABEL_BYTES: usize = 128;
+/// Format version of [`Expert::to_bytes`] and [`ExpertRegistry::to_bytes`].
+pub const EXPERT_FORMAT_VERSION: u32 = 1;
+
+/// Why the registry refused a request.
+#[derive(Debug, Error)]
+pub enum RegistryError {
+    /// The label breaks a naming rule.
+    #[error("label {label:?} is not valid: {rule}")]
+    InvalidLabel {
+        /// The label (cut to 64 characters).
+        label: String,
+        /// The rule it breaks.
+        rule: &'static str,
+    },
+    /// No expert has this label.
+    #[error("no class is named {0:?}")]
+    UnknownClass(String),
+    /// A grasp needs at least two observations to train on (o_t predicts o_t+1).
+    #[error("a grasp of {0} observation(s) cannot train an expert: at least 2 are needed")]
+    GraspTooShort(usize),
+    /// A saved expert or registry does not load.
+    #[error("saved experts do not load: {0}")]
+    Snapshot(#[from] SnapshotError),
+    /// A saved expert is for another model shape than the configured one.
+    #[error("saved expert {label:?} has {found} inputs and outputs, the configuration {expected}")]
+    Shape {
+        /// The expert's label.
+        label: String,
+        /// Observation size configured.
+        expected: usize,
+        /// Observation size of the saved expert.
+        found: usize,
+    },
+    /// Two saved experts share a label.
+    #[error("saved experts hold the label {0:?} twice")]
+    DuplicateLabel(String),
+}
+
+/// Checks a class label: 1-128 bytes, no control characters, no '/' and no surrounding spaces.
+pub fn validate_label(label: &str) -> Result<(), RegistryError> {
+    let rule = if label.is_empty() {
+        Some("it must not be empty")
+    } else if label.len() > MAX_LABEL_BYTES {
+        Some("it must be at most 128 bytes long")
+    } else if label.chars().any(char::is_control) {
+        Some("it must not hold control characters")
+    } else if label.contains('/') {
+        Some("it must not hold '/'")
+    } else if label.trim() != label {
+        Some("it must not start or end with white space")
+    } else {
+        None
+    };
+    match rule {
+        Some(rule) => Err(RegistryError::InvalidLabel {
+            label: label.chars().take(64).collect(),
+            rule,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// One class's expert and what is known about it.
+#[derive(Clone, Debug)]
+pub struct Expert {
+    name: String,
+    model: StorkGp,
+    grasps_learned: u32,
+    history: RunningStats,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ExpertRecord {
+    version: u32,
+    name: String,
+    grasps_learned: u32,
+    history: RunningStats,
+    model: Vec<u8>,
+}
+
+impl Expert {
+    /// The class label.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The STORK-GP model.
+    pub fn model(&self) -> &StorkGp {
+        &self.model
+    }
+
+    /// Mutable access to the model (prediction needs it: the window lives in the model).
+    pub fn model_mut(&mut self) -> &mut StorkGp {
+        &mut self.model
+    }
+
+    /// Grasps this expert was trained on.
+    pub fn grasps_learned(&self) -> u32 {
+        self.grasps_learned
+    }
+
+    /// Mean per-step log-likelihood of this class's own grasps, scored before learning them.
+    pub fn history(&self) -> &RunningStats {
+        &self.history
+    }
+
+    /// Records how well this expert explained one of its own grasps before learning it.
+    pub fn record_own_score(&mut self, mean_step_log_likelihood: f64) {
+        if mean_step_log_likelihood.is_finite() {
+            self.history.push(mean_step_log_likelihood);
+        }
+    }
+
+    /// Trains on one grasp (window reset, then for each t: push o_t, train on o_t+1); returns
+    /// the outcome of each step.
+    pub fn learn_grasp(
+        &mut self,
+        grasp: &[Observation],
+    ) -> Result<Vec<TrainOutcome>, RegistryError> {
+        if grasp.len() < 2 {
+            return Err(RegistryError::GraspTooShort(grasp.len()));
+        }
+        self.model.reset_window();
+        let outcomes = grasp
+            .windows(2)
+            .map(|w| {
+                self.model.push(&w[0]);
+                self.model.train(&w[1])
+            })
+            .collect();
+        self.model.reset_window();
+        self.grasps_learned += 1;
+        Ok(outcomes)
+    }
+
+    /// Serialises the expert (label, counts, history and model) with a leading format version.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_stdvec(&ExpertRecord {
+            version: EXPERT_FORMAT_VERSION,
+            name: self.name.clone(),
+            grasps_learned: self.grasps_learned,
+            history: self.history.clone(),
+            model: self.model.to_bytes(),
+        })
+        .expect("serialising to memory cannot fail")
+    }
+
+    /// Loads an expert saved by [`to_bytes`](Self::to_bytes).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, RegistryError> {
+        let rec: ExpertRecord = postcard::from_bytes(bytes)
+            .map_err(|e| RegistryError::Snapshot(SnapshotError::Decode(e)))?;
+        if rec.version != EXPERT_FORMAT_VERSION {
+            return Err(RegistryError::Snapshot(SnapshotError::Version {
+                found: rec.version,
+                expected: EXPERT_FORMAT_VERSION,
+            }));
+        }
+        validate_label(&rec.name)?;
+        Ok(Self {
+            model: StorkGp::from_bytes(&rec.model)?,
+            name: rec.name,
+            grasps_learned: rec.grasps_learned,
+            history: rec.history,
+        })
+    }
+}
+
+/// The experts, in the order their classes were first seen.
+#[derive(Clone, Debug)]
+pub struct ExpertRegistry {
+    template: StorkConfig,
+    experts: Vec<Expert>,
+}
+
+impl ExpertRegistry {
+    /// An empty registry whose new experts take the configuration `template`.
+    pub fn new(template: StorkConfig) -> Self {
+        Self {
+            template,
+            experts: Vec::new(),
+        }
+    }
+
+    /// The configuration new experts get.
+    pub fn template(&self) -> &StorkConfig {
+        &self.template
+    }
+
+    /// Number of classes.
+    pub fn len(&self) -> usize {
+        self.experts.len()
+    }
+
+    /// Whether no class is known.
+    pub fn is_empty(&self) -> bool {
+        self.experts.is_empty()
+    }
+
+    /// The experts, in class order.
+    pub fn experts(&self) -> &[Expert] {
+        &self.experts
+    }
+
+    /// Mutable experts, in class order.
+    pub fn experts_mut(&mut self) -> &mut [Expert] {
+        &mut self.experts
+    }
+
+    /// The class labels, in class order.
+    pub fn classes(&self) -> impl Iterator<Item = &str> {
+        self.experts.iter().map(|e| e.name.as_str())
+    }
+
+    /// Index of a class label.
+    pub fn index_of(&self, label: &str) -> Option<usize> {
+        self.experts.iter().position(|e| e.name == label)
+    }
+
+    /// The expert of `label`, created from the template if the label is new; returns its index
+    /// and whether it was created.
+    pub fn get_or_create(&mut self, label: &str) -> Result<(usize, bool), RegistryError> {
+        validate_label(label)?;
+        if let Some(i) = self.index_of(label) {
+            return Ok((i, false));
+        }
+        self.experts.push(Expert {
+            name: label.to_string(),
+            model: StorkGp::new(self.template.clone()),
+            grasps_learned: 0,
+            history: RunningStats::default(),
+        });
+        Ok((self.experts.len() - 1, true))
+    }
+
+    /// Removes a class and its expert.
+    pub fn forget(&mut self, label: &str) -> Result<Expert, RegistryError> {
+        let i = self
+            .index_of(label)
+            .ok_or_else(|| RegistryError::UnknownClass(label.to_string()))?;
+        Ok(self.experts.remove(i))
+    }
+
+    /// Adds a loaded expert; it must fit the template's observation size and have a new label.
+    pub fn insert(&mut self, expert: Expert) -> Result<usize, RegistryError> {
+        let (expected, cfg) = (self.template.input_dim(), expert.model.config());
+        if cfg.input_dim() != expected || cfg.output_dim() != expected {
+            return Err(RegistryError::Shape {
+                label: expert.name,
+                expected,
+                found: cfg.input_dim(),
+            });
+        }
+        if self.index_of(&expert.name).is_some() {
+            return Err(RegistryError::DuplicateLabel(expert.name));
+        }
+        self.experts.push(expert);
+        Ok(self.experts.len() - 1)
+    }
+
+    /// Serialises every expert: a format version, then each expert's bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let experts: Vec<Vec<u8>> = self.experts.iter().map(Expert::to_bytes).collect();
+        postcard::to_stdvec(&(EXPERT_FORMAT_VERSION, experts))
+            .expect("serialising to memory cannot fail")
+    }
+
+    /// Loads the experts of [`to_bytes`](Self::to_bytes) into a registry with `template`.
+    pub fn from_bytes(template: StorkConfig, bytes: &[u8]) -> Result<Self, RegistryError> {
+        let (version, experts): (u32, Vec<Vec<u8>>) = postcard::from_bytes(bytes)
+            .map_err(|e| RegistryError::Snapshot(SnapshotError::Decode(e)))?;
+        if version != EXPERT_FORMAT_VERSION {
+            return Err(RegistryError::Snapshot(SnapshotError::Version {
+                found: version,
+                expected: EXPERT_FORMAT_VERSION,
+            }));
+        }
+        let mut reg = Self::new(template);
+        for bytes in &experts {
+            reg.insert(Expert::from_bytes(bytes)?)?;
+        }
+        Ok(reg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels() {
+        for ok in ["book", "blue bear", "empty_coke-2", "книга"] {
+            validate_label(ok).unwrap();
+        }
+        let long = "x".repeat(129);
+        for bad in ["", " book", "book\n", "a/b", long.as_str()] {
+            let e = validate_label(bad).unwrap_err().to_string();
+            assert!(e.contains("is not valid"), "{e}");
+        }
+    }
+}

@@ -1,0 +1,270 @@
+//! `stork evaluate`: the online protocol of SPEC §5 on the iCub dataset, STORK-TC beside the
+//! nearest-class-mean baseline, figures as mean (sd) over repeats.
+
+use super::config::load_config;
+use super::dataset::load_dataset;
+use anyhow::{ensure, Context, Result};
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use stork::evaluation::{
+    mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult,
+};
+
+/// Arguments of `stork evaluate`.
+#[derive(Debug, clap::Args)]
+pub struct EvaluateArgs {
+    /// Dataset directory of `<class>_<trial>.txt` files (the iCub grasp dataset).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Configuration file [default: config/stork.yaml if present, else built-in defaults].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Differenced streams (o_t - o_first), overriding the configuration.
+    #[arg(long)]
+    differenced: bool,
+    /// Repeats (shuffles of the presentation order).
+    #[arg(long, default_value_t = 30)]
+    repeats: usize,
+    /// Seed of the first shuffle.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Confidence threshold, overriding the configuration.
+    #[arg(long, allow_hyphen_values = true)]
+    threshold: Option<f64>,
+    /// Trials per class used (the paper: 20; the extra files are left out).
+    #[arg(long, default_value_t = 20)]
+    max_trial: u32,
+    /// White noise added to every raw taxel reading, standard deviation in raw units.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    taxel_noise: f64,
+    /// Raw taxel baseline drift over the whole session, raw units (negative: readings sink).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    taxel_drift: f64,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write PNG plots (accuracy by block, posterior over time) into this directory.
+    #[arg(long)]
+    plot_dir: Option<PathBuf>,
+}
+
+/// Runs `stork evaluate`.
+pub fn run(args: EvaluateArgs) -> Result<()> {
+    ensure!(args.repeats >= 1, "--repeats must be at least 1, got 0");
+    ensure!(
+        args.taxel_noise.is_finite() && args.taxel_noise >= 0.0,
+        "--taxel-noise must be finite and non-negative, got {}",
+        args.taxel_noise
+    );
+    ensure!(
+        args.taxel_drift.is_finite(),
+        "--taxel-drift must be finite, got {}",
+        args.taxel_drift
+    );
+    let mut config = load_config(args.config.as_deref())?;
+    if args.differenced {
+        config.features.differenced = true;
+    }
+    if let Some(t) = args.threshold {
+        ensure!(
+            t > 0.0 && t <= 1.0,
+            "--threshold must be in (0, 1], got {t}"
+        );
+        config.decision.confidence_threshold = t;
+    }
+    let dataset = load_dataset(&args.dataset)?.paper_selection(args.max_trial);
+    let classes = dataset.classes();
+    let settings = EvalSettings {
+        repeats: args.repeats,
+        seed: args.seed,
+        features: config.features,
+        expert: config.expert.clone(),
+        decision: config.decision,
+        perturbation: Perturbation {
+            taxel_noise_sd: args.taxel_noise,
+            taxel_drift: args.taxel_drift,
+        },
+        traces: 4,
+    };
+    eprintln!(
+        "evaluating {} grasps of {} classes, {} streams, {} repeats",
+        dataset.grasps().len(),
+        classes.len(),
+        if settings.features.differenced {
+            "differenced"
+        } else {
+            "normal"
+        },
+        args.repeats
+    );
+    let mut results = Vec::with_capacity(args.repeats);
+    for r in 0..args.repeats {
+        let res = run_repeat(&dataset, &settings, r, |_, _| {})
+            .with_context(|| format!("repeat {}", r + 1))?;
+        eprintln!(
+            "repeat {}/{}: accuracy {:.3}, baseline {:.3}",
+            r + 1,
+            args.repeats,
+            res.stork.all,
+            res.baseline.all
+        );
+        results.push(res);
+    }
+    let report = Report::new(&results, &classes);
+    report.print(settings.features.differenced, &settings);
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report.json)?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("cannot write --json {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// A mean and a standard deviation.
+type MeanSd = (f64, f64);
+
+/// Figures over the repeats, as printed and as JSON.
+struct Report {
+    /// Name, STORK-TC figure, baseline figure where it has one.
+    rows: Vec<(&'static str, MeanSd, Option<MeanSd>)>,
+    confusion: Vec<Vec<u32>>,
+    classes: Vec<String>,
+    json: Value,
+}
+
+fn stat(results: &[RepeatResult], f: impl Fn(&RepeatResult) -> f64) -> (f64, f64) {
+    mean_sd(&results.iter().map(f).collect::<Vec<_>>())
+}
+
+fn ms(v: (f64, f64)) -> Value {
+    json!({"mean": v.0, "sd": v.1})
+}
+
+impl Report {
+    fn new(results: &[RepeatResult], classes: &[String]) -> Self {
+        type Pick = fn(&Accuracies) -> f64;
+        let both = |pick: Pick| {
+            (
+                stat(results, |r| pick(&r.stork)),
+                stat(results, |r| pick(&r.baseline)),
+            )
+        };
+        let (all, b_all) = both(|a| a.all);
+        let (final20, b_final20) = both(|a| a.final20);
+        let (first20, b_first20) = both(|a| a.first[0]);
+        let (first30, b_first30) = both(|a| a.first[1]);
+        let (first50, b_first50) = both(|a| a.first[2]);
+        let thr = stat(results, |r| r.accuracy_thresholded);
+        let cov = stat(results, |r| r.coverage_thresholded);
+        let early = stat(results, |r| r.early_accuracy);
+        let early_cov = stat(results, |r| r.early_coverage);
+        let early_frac = stat(results, |r| r.early_fraction);
+        let novel = stat(results, |r| r.novel_flag_rate);
+        let obs = stat(results, |r| r.seconds_per_observation);
+        let train = stat(results, |r| r.seconds_per_train_step);
+        let mut confusion = vec![vec![0u32; classes.len()]; classes.len()];
+        for r in results {
+            for (row, rrow) in confusion.iter_mut().zip(&r.confusion) {
+                row.iter_mut().zip(rrow).for_each(|(c, v)| *c += v);
+            }
+        }
+        let json = json!({
+            "accuracy_all": ms(all),
+            "accuracy_final20": ms(final20),
+            "accuracy_thresholded": ms(thr),
+            "coverage_thresholded": ms(cov),
+            "accuracy_first20": ms(first20),
+            "accuracy_first30": ms(first30),
+            "accuracy_first50": ms(first50),
+            "accuracy_early": ms(early),
+            "coverage_early": ms(early_cov),
+            "early_decision_fraction": ms(early_frac),
+            "novel_flag_rate": ms(novel),
+            "seconds_per_observation": ms(obs),
+            "seconds_per_train_step": ms(train),
+            "baseline_nearest_class_mean": {
+                "accuracy_all": ms(b_all),
+                "accuracy_final20": ms(b_final20),
+                "accuracy_first20": ms(b_first20),
+                "accuracy_first30": ms(b_first30),
+                "accuracy_first50": ms(b_first50),
+            },
+            "confusion": {"classes": classes, "counts": confusion},
+            "repeats": results.len(),
+        });
+        let rows = vec![
+            ("accuracy, all of phase 2", all, Some(b_all)),
+            ("accuracy, final 20% of phase 2", final20, Some(b_final20)),
+            (
+                "accuracy, first 20% of each grasp",
+                first20,
+                Some(b_first20),
+            ),
+            (
+                "accuracy, first 30% of each grasp",
+                first30,
+                Some(b_first30),
+            ),
+            (
+                "accuracy, first 50% of each grasp",
+                first50,
+                Some(b_first50),
+            ),
+            ("accuracy with threshold", thr, None),
+            ("coverage with threshold", cov, None),
+            ("accuracy of early decisions", early, None),
+            ("grasps with an early decision", early_cov, None),
+            ("fraction of grasp at early decision", early_frac, None),
+            ("known objects flagged novel", novel, None),
+        ];
+        let mut rows = rows;
+        rows.push((
+            "ms per observation (all experts)",
+            (obs.0 * 1e3, obs.1 * 1e3),
+            None,
+        ));
+        rows.push(("ms per training step", (train.0 * 1e3, train.1 * 1e3), None));
+        Self {
+            rows,
+            confusion,
+            classes: classes.to_vec(),
+            json,
+        }
+    }
+
+    fn print(&self, differenced: bool, settings: &EvalSettings) {
+        let paper = if differenced {
+            "paper: 0.923 (0.013) all, 0.971 (0.033) final 20%"
+        } else {
+            "paper: 0.993 (0.002) all, 1.000 (0.000) final 20%"
+        };
+        println!(
+            "STORK-TC on {} streams, threshold {}, {} repeats ({paper})",
+            if differenced { "differenced" } else { "normal" },
+            settings.decision.confidence_threshold,
+            settings.repeats
+        );
+        println!(
+            "{:<38} {:>16} {:>20}",
+            "figure", "STORK-TC", "nearest class mean"
+        );
+        for (name, (m, s), base) in &self.rows {
+            let base = base.map_or(String::new(), |(bm, bs)| format!("{bm:.3} ({bs:.3})"));
+            println!("{name:<38} {:>16} {base:>20}", format!("{m:.3} ({s:.3})"));
+        }
+        println!("\nconfusion (rows: true class, columns: decided), summed over repeats");
+        let w = 6;
+        print!("{:<22}", "");
+        for i in 0..self.classes.len() {
+            print!("{:>w$}", i);
+        }
+        println!();
+        for (i, (name, row)) in self.classes.iter().zip(&self.confusion).enumerate() {
+            print!("{:<22}", format!("{i} {name}"));
+            for c in row {
+                print!("{c:>w$}");
+            }
+            println!();
+        }
+    }
+}

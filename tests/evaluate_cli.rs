@@ -1,0 +1,126 @@
+//! The `stork evaluate` command: a short run writes every figure the issue names; bad input
+//! names the file and line, or the key.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn stork() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stork"))
+}
+
+fn dataset() -> String {
+    format!(
+        "{}/data/icub_grasp_dataset/iCubGraspDataset",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("stork-eval-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn short_run_prints_and_writes_every_figure() {
+    let json = tmp("eval.json");
+    let out = stork()
+        .args([
+            "evaluate",
+            "--dataset",
+            &dataset(),
+            "--repeats",
+            "1",
+            "--max-trial",
+            "3",
+        ])
+        .args(["--json", json.to_str().unwrap(), "--taxel-noise", "1"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("accuracy, all of phase 2"), "{stdout}");
+    assert!(stdout.contains("nearest class mean"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for key in [
+        "accuracy_all",
+        "accuracy_final20",
+        "accuracy_thresholded",
+        "coverage_thresholded",
+        "accuracy_first20",
+        "accuracy_first30",
+        "accuracy_first50",
+        "seconds_per_observation",
+        "seconds_per_train_step",
+    ] {
+        let m = v[key]["mean"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key}: {v}"));
+        assert!(m.is_finite() && m >= 0.0, "{key} = {m}");
+        assert!(v[key]["sd"].as_f64().is_some(), "{key}");
+    }
+    assert_eq!(v["confusion"]["classes"].as_array().unwrap().len(), 10);
+    let counts: u64 = v["confusion"]["counts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap())
+        .map(|c| c.as_u64().unwrap())
+        .sum();
+    assert_eq!(counts, 20, "10 classes x 3 trials, 2 per class in phase 2");
+}
+
+#[test]
+fn bad_files_and_settings_are_named() {
+    let dir = tmp("bad_dataset");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("book_1.txt"), "-10000\n1 2 3\n").unwrap();
+    let out = stork()
+        .args([
+            "evaluate",
+            "--dataset",
+            dir.to_str().unwrap(),
+            "--repeats",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        err.contains("book_1.txt:2: expected 9 values (joint encoders), found 3"),
+        "{err}"
+    );
+
+    let cfg = tmp("bad.yaml");
+    std::fs::write(&cfg, "expert:\n  capacity: 0\n").unwrap();
+    let out = stork()
+        .args([
+            "evaluate",
+            "--dataset",
+            &dataset(),
+            "--config",
+            cfg.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.yaml") && err.contains("expert.capacity"),
+        "{err}"
+    );
+    let out = stork()
+        .args(["evaluate", "--dataset", &dataset(), "--threshold", "1.5"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--threshold must be in (0, 1], got 1.5"),
+        "{err}"
+    );
+}
