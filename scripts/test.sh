@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up and runs every test: formatting and lint checks (where the toolchain has them), the
-# unit, integration, golden and property tests, and a smoke run of the benchmarks.
+# Python venv, the unit, integration, golden and property tests, and a smoke run of the benchmarks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "error: cargo (the Rust toolchain) is required" >&2; exit 1; }
@@ -14,6 +14,9 @@ if cargo clippy --version >/dev/null 2>&1; then
 else
   echo "note: clippy is not installed; lint check skipped"
 fi
+# The Python venv (scikit-learn for the offline baselines, tested through `stork evaluate`).
+bash scripts/setup_python.sh
+export STORK_PYTHON="$PWD/.venv/bin/python"
 # Each benchmark once, as a smoke test; then every unit, integration, golden and property test.
 cargo test --locked --benches
 cargo test --locked --lib --bins --tests

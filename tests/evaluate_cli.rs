@@ -124,3 +124,75 @@ fn bad_files_and_settings_are_named() {
         "{err}"
     );
 }
+
+/// The interpreter with scikit-learn: `$STORK_PYTHON` (set by scripts/test.sh), else the venv.
+fn python() -> String {
+    std::env::var("STORK_PYTHON").unwrap_or_else(|_| {
+        let venv = format!("{}/.venv/bin/python", env!("CARGO_MANIFEST_DIR"));
+        assert!(
+            std::path::Path::new(&venv).exists(),
+            "no Python venv: run `bash scripts/setup_python.sh` (scripts/test.sh does)"
+        );
+        venv
+    })
+}
+
+#[test]
+fn offline_baselines_run_through_scikit_learn() {
+    let json = tmp("offline.json");
+    let out = stork()
+        .args([
+            "evaluate",
+            "--dataset",
+            &dataset(),
+            "--repeats",
+            "1",
+            "--max-trial",
+            "5",
+        ])
+        .args([
+            "--offline-baselines",
+            "--python",
+            &python(),
+            "--cv-repeats",
+            "1",
+        ])
+        .args(["--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("RBF SVM"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for stream in ["normal", "differenced"] {
+        for model in ["decision_tree", "svm_rbf"] {
+            let r = &v["offline_baselines"][stream][model];
+            let m = r["mean"]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{stream} {model}: {v}"));
+            // 10 classes: chance is 0.1; both models are far above it on these features.
+            assert!(m > 0.5 && m <= 1.0, "{stream} {model}: {m}");
+            assert_eq!(r["folds"], 5);
+        }
+    }
+    let out = stork()
+        .args([
+            "evaluate",
+            "--dataset",
+            &dataset(),
+            "--repeats",
+            "1",
+            "--max-trial",
+            "3",
+        ])
+        .args(["--offline-baselines", "--python", "/nonexistent/python"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("scripts/setup_python.sh"), "{err}");
+}

@@ -46,11 +46,26 @@ pub struct EvaluateArgs {
     /// Write PNG plots (accuracy by block, posterior over time) into this directory.
     #[arg(long)]
     plot_dir: Option<PathBuf>,
+    /// Also run the offline baselines of the paper (Table III features; 5-fold CV of a
+    /// decision tree and an RBF SVM, by scikit-learn: run `bash scripts/setup_python.sh` once).
+    #[arg(long)]
+    offline_baselines: bool,
+    /// Python interpreter with scikit-learn for --offline-baselines [default: $STORK_PYTHON,
+    /// else .venv/bin/python].
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// Repeats of the offline baselines' 5-fold cross-validation.
+    #[arg(long, default_value_t = 6)]
+    cv_repeats: u32,
 }
 
 /// Runs `stork evaluate`.
 pub fn run(args: EvaluateArgs) -> Result<()> {
     ensure!(args.repeats >= 1, "--repeats must be at least 1, got 0");
+    ensure!(
+        args.cv_repeats >= 1,
+        "--cv-repeats must be at least 1, got 0"
+    );
     ensure!(
         args.taxel_noise.is_finite() && args.taxel_noise >= 0.0,
         "--taxel-noise must be finite and non-negative, got {}",
@@ -110,8 +125,19 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         );
         results.push(res);
     }
-    let report = Report::new(&results, &classes);
+    let mut report = Report::new(&results, &classes);
     report.print(settings.features.differenced, &settings);
+    if args.offline_baselines {
+        let offline = super::offline::run(
+            &dataset,
+            &settings.features,
+            &args.python,
+            args.seed,
+            args.cv_repeats,
+        )?;
+        super::offline::print(&offline);
+        report.json["offline_baselines"] = offline;
+    }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.json)?;
         std::fs::write(path, text + "\n")

@@ -4,4 +4,5 @@
 pub mod config;
 pub mod dataset;
 pub mod evaluate;
+pub mod offline;
 pub mod predict;

@@ -3,8 +3,11 @@
 //! std and skewness of its taxels (75), and the encoder readings at the times of the finger's
 //! maximum and minimum mean pressure (90).
 
+use crate::config::FeatureConfig;
+use crate::dataset::Dataset;
 use crate::tactile::{
-    moments, Observation, FINGER_NAMES, MOMENTS_PER_FINGER, MOMENT_NAMES, N_ENCODERS, N_FINGERS,
+    moments, FeatureError, Observation, FINGER_NAMES, MOMENTS_PER_FINGER, MOMENT_NAMES, N_ENCODERS,
+    N_FINGERS,
 };
 
 /// Number of Table III features.
@@ -34,6 +37,43 @@ pub fn table_iii_features(grasp: &[Observation]) -> Vec<f64> {
         out.extend_from_slice(&grasp[tmin][..N_ENCODERS]);
     }
     out
+}
+
+/// One grasp's Table III features.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeatureRow {
+    /// Class label.
+    pub class: String,
+    /// Trial number.
+    pub trial: u32,
+    /// The 165 features.
+    pub features: Vec<f64>,
+}
+
+/// Table III features of every grasp of a dataset, with the given feature settings (normal or
+/// differenced observations).
+pub fn feature_rows(
+    dataset: &Dataset,
+    features: &FeatureConfig,
+) -> Result<Vec<FeatureRow>, FeatureError> {
+    dataset
+        .grasps()
+        .iter()
+        .map(|g| {
+            let mut fx = features.extractor();
+            fx.start_grasp();
+            let obs = g
+                .slices
+                .iter()
+                .map(|s| fx.observe(s))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(FeatureRow {
+                class: g.class.clone(),
+                trial: g.trial,
+                features: table_iii_features(&obs),
+            })
+        })
+        .collect()
 }
 
 /// Names of the Table III features, in order.

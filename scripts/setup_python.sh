@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Creates (or updates) the project's Python 3.12 virtual environment in .venv with what the
+# Python parts need: scikit-learn for the offline baselines of `stork evaluate`.
+# Idempotent: a venv that already has everything is left as it is.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${STORK_VENV:-.venv}
+find_python() {
+  # A pyenv shim answers `command -v` without having the version: ask the interpreter itself.
+  if python3.12 -c 'import sys' >/dev/null 2>&1; then
+    python3.12 -c 'import sys; print(sys.executable)'; return
+  fi
+  if command -v pyenv >/dev/null 2>&1; then
+    local v
+    v=$(pyenv versions --bare 2>/dev/null | grep -E '^3\.12(\.|$)' | sort -V | tail -1 || true)
+    if [ -n "$v" ] && [ -x "$(pyenv prefix "$v")/bin/python3.12" ]; then
+      echo "$(pyenv prefix "$v")/bin/python3.12"; return
+    fi
+  fi
+  echo "error: Python 3.12 is required (python3.12 on PATH or a pyenv 3.12 version)" >&2
+  exit 1
+}
+if [ ! -x "$VENV/bin/python" ]; then
+  "$(find_python)" -m venv "$VENV"
+fi
+if ! "$VENV/bin/python" -c 'import sklearn, numpy' >/dev/null 2>&1; then
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check 'scikit-learn>=1.5,<2' 'numpy>=1.26,<3'
+fi
+echo "python venv ready: $VENV ($("$VENV/bin/python" -c 'import sklearn; print("scikit-learn", sklearn.__version__)'))"
