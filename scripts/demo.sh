@@ -21,3 +21,8 @@ echo "== STORK-GP on the Henon map (the reference run of data/reference/otl, 600
   --tau 5 --capacity 40 --length-scale 0.359 --rho 2.23606797749979 \
   --signal-variance 0.582 --noise-variance 0.000582 \
   --out "$out/henon_predictions.csv"
+echo
+echo "== STORK-TC on the iCub grasp dataset (10 classes x 20 grasps, online protocol, 5 shuffles)"
+./target/release/stork evaluate \
+  --dataset data/icub_grasp_dataset/iCubGraspDataset --config config/stork.yaml \
+  --repeats 5 --json "$out/evaluate.json" --plot-dir "$out/plots"

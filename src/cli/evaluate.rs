@@ -113,18 +113,20 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         args.repeats
     );
     let mut results = Vec::with_capacity(args.repeats);
+    let per_repeat = dataset.grasps().len() as u64;
+    let bar = super::progress::bar(per_repeat * args.repeats as u64, "evaluate");
     for r in 0..args.repeats {
-        let res = run_repeat(&dataset, &settings, r, |_, _| {})
+        let res = run_repeat(&dataset, &settings, r, |_, _| bar.inc(1))
             .with_context(|| format!("repeat {}", r + 1))?;
-        eprintln!(
-            "repeat {}/{}: accuracy {:.3}, baseline {:.3}",
+        bar.set_message(format!(
+            "repeat {}: accuracy {:.3}, baseline {:.3}",
             r + 1,
-            args.repeats,
             res.stork.all,
             res.baseline.all
-        );
+        ));
         results.push(res);
     }
+    bar.finish_and_clear();
     let mut report = Report::new(&results, &classes);
     report.print(settings.features.differenced, &settings);
     if args.offline_baselines {
@@ -137,6 +139,16 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         )?;
         super::offline::print(&offline);
         report.json["offline_baselines"] = offline;
+    }
+    if let Some(dir) = &args.plot_dir {
+        let streams = if settings.features.differenced {
+            "differenced"
+        } else {
+            "normal"
+        };
+        for path in super::evaluate_plots::write(dir, &results, streams)? {
+            eprintln!("wrote {}", path.display());
+        }
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.json)?;

@@ -4,5 +4,8 @@
 pub mod config;
 pub mod dataset;
 pub mod evaluate;
+pub mod evaluate_plots;
 pub mod offline;
+pub mod plot;
 pub mod predict;
+pub mod progress;
