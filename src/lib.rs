@@ -2,10 +2,12 @@
 //!
 //! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
 //! model ([`gp`]), its error metrics ([`metrics`]), the reference protocol of one-step-ahead prediction ([`protocol`]), and a
-//! CSV parser for numeric tables ([`table`]). The `stork` binary is a thin shell around it.
+//! CSV parser for numeric tables ([`table`]), and the regression benchmarks of Table I with
+//! their baselines and hyper-parameter fitting ([`bench`]). The `stork` binary is a thin shell around it.
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod gp;
 pub mod metrics;
 pub mod protocol;

@@ -16,6 +16,9 @@ struct Cli {
 enum Command {
     /// One-step-ahead prediction of a CSV series with a STORK-GP model (the reference protocol).
     Predict(cli::predict::PredictArgs),
+    /// Benchmarks (`regression`: the paper's Table I).
+    #[command(subcommand)]
+    Bench(cli::bench::BenchCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -23,6 +26,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Predict(args) => cli::predict::run(args),
+        Command::Bench(cmd) => cli::bench::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

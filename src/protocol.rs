@@ -80,14 +80,9 @@ impl ProtocolRun {
     }
 }
 
-/// Runs the protocol for `steps` steps (`None`: every row that has a next row).
-pub fn run_one_step_ahead(
-    model: &mut StorkGp,
-    table: &Table,
-    steps: Option<usize>,
-) -> Result<ProtocolRun, ProtocolError> {
-    let d = model.config().input_dim();
-    let p = model.config().output_dim();
+/// Checks that a table has the `d` input and `p` output columns and the `steps + 1` rows that
+/// `steps` protocol steps read.
+pub fn check_table(table: &Table, d: usize, p: usize, steps: usize) -> Result<(), ProtocolError> {
     if d > table.cols() {
         return Err(ProtocolError::InputColumns {
             needed: d,
@@ -100,7 +95,6 @@ pub fn run_one_step_ahead(
             have: table.cols(),
         });
     }
-    let steps = steps.unwrap_or(table.rows().saturating_sub(1));
     if steps + 1 > table.rows() {
         return Err(ProtocolError::Steps {
             steps,
@@ -108,6 +102,19 @@ pub fn run_one_step_ahead(
             have: table.rows(),
         });
     }
+    Ok(())
+}
+
+/// Runs the protocol for `steps` steps (`None`: every row that has a next row).
+pub fn run_one_step_ahead(
+    model: &mut StorkGp,
+    table: &Table,
+    steps: Option<usize>,
+) -> Result<ProtocolRun, ProtocolError> {
+    let d = model.config().input_dim();
+    let p = model.config().output_dim();
+    let steps = steps.unwrap_or(table.rows().saturating_sub(1));
+    check_table(table, d, p, steps)?;
     let mut run = ProtocolRun {
         outputs: p,
         means: vec![0.0; steps * p],

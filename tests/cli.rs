@@ -27,15 +27,9 @@ const HENON: &[&str] = &[
     "0.000582",
 ];
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("stork-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
 #[test]
 fn predict_writes_the_reference_columns_and_prints_the_error() {
-    let out = tmp("henon.csv");
+    let out = common::tmp("henon.csv");
     let o = stork()
         .args([
             "predict",
@@ -70,7 +64,7 @@ fn predict_writes_the_reference_columns_and_prints_the_error() {
 fn error_of(extra: &[&str], input: &str) -> String {
     let o = stork()
         .args(["predict", "--input", input, "--out"])
-        .arg(tmp("err.csv"))
+        .arg(common::tmp("err.csv"))
         .args(extra)
         .output()
         .unwrap();
@@ -119,7 +113,7 @@ fn bad_parameters_name_the_flag_and_value() {
 
 #[test]
 fn malformed_csv_names_the_line() {
-    let bad = tmp("bad.csv");
+    let bad = common::tmp("bad.csv");
     std::fs::write(&bad, "x,y\n1,2\n3,4\n5\n").unwrap();
     let err = error_of(HENON, bad.to_str().unwrap());
     assert!(err.contains("line 4 has 1 fields, expected 2"), "{err}");

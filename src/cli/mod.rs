@@ -1,4 +1,7 @@
 //! Subcommands of the `stork` binary: argument parsing, file I/O and reporting around the
-//! library.
+//! library, plus the helpers they share (plots, progress bars).
 
+pub mod bench;
+pub mod plot;
 pub mod predict;
+pub mod progress;

@@ -14,6 +14,13 @@ pub fn reference_table(name: &str) -> Table {
     Table::parse(&text).unwrap()
 }
 
+/// A path in this test process's own temporary folder.
+pub fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("stork-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
 /// Parameters of the size the tactile classifier uses (D = P = 34, tau = 5).
 pub fn tactile_params(capacity: usize) -> StorkParams {
     StorkParams {

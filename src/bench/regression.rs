@@ -1,0 +1,520 @@
+//! The regression benchmark of Table I: six problems, five models, each fitted on the first
+//! 500 steps, then run by the one-step-ahead protocol and scored by MNAE and RMSE (SPEC §4).
+
+use super::esn::{ReservoirParams, RlsParams};
+use super::fit::{fit_marginal_likelihood, online_mnae, pattern_search, MlSettings, SearchSpace};
+use super::models::{run_online, ModelKind, ModelSpec};
+use super::series::{self, sample_sd};
+use super::BenchError;
+use crate::gp::StorkParams;
+use crate::metrics::{mnae, rmse};
+use crate::protocol::targets;
+use crate::table::Table;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// One benchmark problem of Table I.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Problem {
+    /// Mackey-Glass (tau = 17), x(t) only.
+    MackeyGlass,
+    /// Henon map, x only.
+    Henon,
+    /// Lorenz system, x / 100 only.
+    Lorenz,
+    /// Mackey-Glass with an irrelevant white-noise input.
+    MackeyGlassIr,
+    /// Henon with an irrelevant white-noise input.
+    HenonIr,
+    /// Lorenz with an irrelevant white-noise input.
+    LorenzIr,
+}
+
+impl Problem {
+    /// Every problem, in the order of Table I.
+    pub const ALL: [Problem; 6] = [
+        Self::MackeyGlass,
+        Self::Henon,
+        Self::Lorenz,
+        Self::MackeyGlassIr,
+        Self::HenonIr,
+        Self::LorenzIr,
+    ];
+
+    /// The key used in JSON output.
+    pub fn key(self) -> &'static str {
+        match self {
+            Self::MackeyGlass => "mackey_glass",
+            Self::Henon => "henon",
+            Self::Lorenz => "lorenz",
+            Self::MackeyGlassIr => "mackey_glass_ir",
+            Self::HenonIr => "henon_ir",
+            Self::LorenzIr => "lorenz_ir",
+        }
+    }
+
+    /// A display name.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::MackeyGlass => "Mackey-Glass",
+            Self::Henon => "Henon",
+            Self::Lorenz => "Lorenz",
+            Self::MackeyGlassIr => "Mackey-Glass IR",
+            Self::HenonIr => "Henon IR",
+            Self::LorenzIr => "Lorenz IR",
+        }
+    }
+
+    /// The shipped input file in `data/reference/otl` (6001 rows).
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Self::MackeyGlass => "input_mackeyglass.csv",
+            Self::Henon => "input_henon.csv",
+            Self::Lorenz => "input_lorenz.csv",
+            Self::MackeyGlassIr => "input_mackeyglass_ir.csv",
+            Self::HenonIr => "input_henon_ir.csv",
+            Self::LorenzIr => "input_lorenz_ir.csv",
+        }
+    }
+
+    /// Whether the problem has the extra white-noise input.
+    pub fn is_ir(self) -> bool {
+        matches!(self, Self::MackeyGlassIr | Self::HenonIr | Self::LorenzIr)
+    }
+
+    /// The problem without the noise input.
+    pub fn clean(self) -> Problem {
+        match self {
+            Self::MackeyGlassIr => Self::MackeyGlass,
+            Self::HenonIr => Self::Henon,
+            Self::LorenzIr => Self::Lorenz,
+            p => p,
+        }
+    }
+
+    /// Input dimension D (1, or 2 with the noise column).
+    pub fn input_dim(self) -> usize {
+        if self.is_ir() {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// Window length: 25 for Mackey-Glass, 5 otherwise (the paper).
+    pub fn tau(self) -> usize {
+        if self.clean() == Self::MackeyGlass {
+            25
+        } else {
+            5
+        }
+    }
+
+    /// A fresh series of `rows` rows (see [`series`]); `seed` drives the Mackey-Glass history
+    /// and the noise column (Henon and Lorenz are deterministic).
+    pub fn generate(self, rows: usize, seed: u64) -> Table {
+        let x = match self.clean() {
+            Self::MackeyGlass => series::mackey_glass(rows, seed),
+            Self::Henon => series::henon(rows),
+            _ => series::lorenz(rows),
+        };
+        if self.is_ir() {
+            series::with_noise_column(&x, seed.wrapping_add(1000))
+        } else {
+            series::one_column(&x)
+        }
+    }
+
+    /// The paper's Table I (MNAE, RMSE) for a model, where it has one.
+    pub fn paper(self, model: ModelKind) -> Option<(f64, f64)> {
+        use ModelKind::*;
+        let row: [(f64, f64); 4] = match self {
+            Self::MackeyGlass => [
+                (0.1232, 0.0314),
+                (0.0053, 0.0015),
+                (0.0024, 0.0007),
+                (0.0006, 0.0002),
+            ],
+            Self::Henon => [
+                (0.2200, 0.1958),
+                (0.0141, 0.0130),
+                (0.0033, 0.0039),
+                (0.0004, 0.0005),
+            ],
+            Self::Lorenz => [
+                (0.0005, 0.0001),
+                (0.5033, 0.0661),
+                (0.0365, 0.0081),
+                (0.0003, 0.0002),
+            ],
+            Self::MackeyGlassIr => [
+                (0.1235, 0.0315),
+                (0.7882, 0.2023),
+                (0.8071, 0.2080),
+                (0.0006, 0.0002),
+            ],
+            Self::HenonIr => [
+                (0.2380, 0.2508),
+                (0.8123, 0.7006),
+                (0.7837, 0.6816),
+                (0.0004, 0.0005),
+            ],
+            Self::LorenzIr => [
+                (0.0182, 0.0050),
+                (0.8717, 0.1153),
+                (0.9016, 0.1190),
+                (0.0003, 0.0002),
+            ],
+        };
+        match model {
+            Sogp => Some(row[0]),
+            RlsEsn => Some(row[1]),
+            Oesgp => Some(row[2]),
+            StorkGp => Some(row[3]),
+            SogpWindow => None,
+        }
+    }
+}
+
+/// How a model's hyper-parameters were chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitMethod {
+    /// (b) compass search scored by online MNAE on steps 100-499.
+    Search,
+    /// (a) full-GP log marginal likelihood on the first 500 steps (L-BFGS), noise floor.
+    MarginalLikelihood,
+}
+
+impl FitMethod {
+    /// A short name for tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Search => "search",
+            Self::MarginalLikelihood => "ML-II",
+        }
+    }
+}
+
+/// Settings of a benchmark run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchSettings {
+    /// Protocol steps of the scored run.
+    pub steps: usize,
+    /// Fitting method for the GP models (RLS-ESN always uses the search).
+    pub fit: FitMethod,
+    /// Steps used for fitting (the paper: 500).
+    pub fit_steps: usize,
+    /// First step scored by the search (100: the first steps are a transient).
+    pub score_from: usize,
+    /// Evaluation budget of each search.
+    pub search_evals: usize,
+    /// ML-II settings.
+    pub ml: MlSettings,
+    /// Basis-vector capacity of STORK-GP.
+    pub stork_capacity: usize,
+    /// Basis-vector capacity of the baseline SOGPs.
+    pub sogp_capacity: usize,
+}
+
+impl Default for BenchSettings {
+    fn default() -> Self {
+        Self {
+            steps: 4000,
+            fit: FitMethod::Search,
+            fit_steps: 500,
+            score_from: 100,
+            search_evals: 40,
+            ml: MlSettings::default(),
+            stork_capacity: 300,
+            sogp_capacity: 200,
+        }
+    }
+}
+
+/// Progress of a run, for a progress display.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Progress {
+    /// A fit of (problem, model) started.
+    Fitting(Problem, ModelKind),
+    /// One protocol step of the scored run of (problem, model) is done.
+    Step(Problem, ModelKind),
+}
+
+/// The result of one model on one problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelRun {
+    /// The problem.
+    pub problem: Problem,
+    /// The model.
+    pub model: ModelKind,
+    /// How its hyper-parameters were chosen.
+    pub fit: FitMethod,
+    /// The fitted model.
+    pub spec: ModelSpec,
+    /// Predictions of the scored run, `steps x P`.
+    pub predictions: Vec<f64>,
+    /// Targets of the scored run, `steps x P`.
+    pub targets: Vec<f64>,
+    /// MNAE over the whole run.
+    pub mnae_all: f64,
+    /// RMSE over the whole run.
+    pub rmse_all: f64,
+    /// MNAE over the last half.
+    pub mnae_last_half: f64,
+    /// RMSE over the last half.
+    pub rmse_last_half: f64,
+    /// Wall time per step of the scored run (fitting excluded).
+    pub seconds_per_step: f64,
+}
+
+/// The problem's statistics that the start points are scaled by.
+struct Scales {
+    /// Standard deviation of each input column over the fit steps.
+    sd: Vec<f64>,
+    /// Variance of the target over the fit steps.
+    var_y: f64,
+}
+
+fn scales(table: &Table, d: usize, steps: usize) -> Scales {
+    let col = |c: usize| (0..steps).map(|t| table.row(t)[c]).collect::<Vec<f64>>();
+    let sd = (0..d).map(|c| sample_sd(&col(c))).collect();
+    let y: Vec<f64> = (1..=steps).map(|t| table.row(t)[0]).collect();
+    Scales {
+        sd,
+        var_y: sample_sd(&y).powi(2),
+    }
+}
+
+/// GP start parameters: length scales 0.7 sd per input, rho 1.5, sf2 = var(y), noise 1e-3 sf2.
+fn gp_start(input_dim: usize, tau: usize, length: Vec<f64>, cap: usize, var_y: f64) -> StorkParams {
+    StorkParams {
+        input_dim,
+        output_dim: 1,
+        tau,
+        capacity: cap,
+        length_scales: length,
+        rho: 1.5,
+        signal_variance: var_y,
+        noise_variance: 1e-3 * var_y,
+        novelty_eps: 1e-4,
+    }
+}
+
+/// Builds a model from a point of its search space.
+type Builder = Box<dyn Fn(&[f64]) -> ModelSpec>;
+
+/// The search coordinates of one model: a start, steps and bounds in log space, and the map
+/// from a point to the model.
+struct Tunable {
+    space: SearchSpace,
+    build: Builder,
+}
+
+/// Log-space search coordinates: (start, step, lower, upper) per coordinate.
+fn space(coords: &[(f64, f64, f64, f64)]) -> SearchSpace {
+    SearchSpace {
+        start: coords.iter().map(|c| c.0).collect(),
+        step: coords.iter().map(|c| c.1).collect(),
+        lower: coords.iter().map(|c| c.2).collect(),
+        upper: coords.iter().map(|c| c.3).collect(),
+    }
+}
+
+/// Coordinates of a length scale started at `0.7 sd`, allowed from `1e-3 sd` to `1e5 sd`
+/// (far enough to switch an input off).
+fn length_coord(sd: f64) -> (f64, f64, f64, f64) {
+    let sd = if sd > 0.0 { sd } else { 1.0 };
+    ((0.7 * sd).ln(), 1.0, (1e-3 * sd).ln(), (1e5 * sd).ln())
+}
+
+/// Coordinates of the noise ratio sigma^2 / sf2, from 1e-8 to 1, started at 1e-3.
+const NOISE_COORD: (f64, f64, f64, f64) =
+    (-6.907_755_278_982_137, 1.5, -18.420_680_743_952_367, 0.0);
+
+/// Sets the GP's noise from a log noise ratio.
+fn with_noise(mut p: StorkParams, log_ratio: f64) -> StorkParams {
+    p.noise_variance = p.signal_variance * log_ratio.exp();
+    p
+}
+
+fn tunable(problem: Problem, model: ModelKind, table: &Table, s: &BenchSettings) -> Tunable {
+    let d = problem.input_dim();
+    let tau = problem.tau();
+    let sc = scales(table, d, s.fit_steps);
+    let var_y = sc.var_y;
+    let lengths: Vec<_> = sc.sd.iter().map(|&v| length_coord(v)).collect();
+    let mean_sd = sc.sd.iter().sum::<f64>() / d as f64;
+    match model {
+        ModelKind::StorkGp | ModelKind::Sogp => {
+            let (t, cap) = if model == ModelKind::StorkGp {
+                (tau, s.stork_capacity)
+            } else {
+                (1, s.sogp_capacity)
+            };
+            let mut coords = lengths.clone();
+            if t > 1 {
+                coords.push((1.5f64.ln(), 0.5, 0.3f64.ln(), 10f64.ln()));
+            }
+            coords.push(NOISE_COORD);
+            let base = gp_start(d, t, vec![1.0; d], cap, var_y);
+            Tunable {
+                space: space(&coords),
+                build: Box::new(move |x| {
+                    let mut p = base.clone();
+                    p.length_scales = x[..d].iter().map(|v| v.exp()).collect();
+                    if t > 1 {
+                        p.rho = x[d].exp();
+                    }
+                    ModelSpec::Stork(with_noise(p, x[x.len() - 1]))
+                }),
+            }
+        }
+        ModelKind::SogpWindow => {
+            let base = gp_start(d * tau, 1, vec![1.0], s.sogp_capacity, var_y);
+            let (l0, st, lo, hi) = length_coord(mean_sd);
+            // The stacked vector has tau * D entries: start the shared scale sqrt(tau) wider.
+            let l0 = l0 + 0.5 * (tau as f64).ln();
+            Tunable {
+                space: space(&[(l0, st, lo, hi), NOISE_COORD]),
+                build: Box::new(move |x| {
+                    let mut gp = base.clone();
+                    gp.length_scales = vec![x[0].exp()];
+                    ModelSpec::StackedSe {
+                        tau,
+                        input_dim: d,
+                        gp: with_noise(gp, x[1]),
+                    }
+                }),
+            }
+        }
+        ModelKind::RlsEsn => {
+            let in0 = (0.5 / mean_sd.max(1e-12)).ln();
+            Tunable {
+                space: space(&[
+                    (in0, 1.0, in0 - 7.0, in0 + 4.0),
+                    (1e-5f64.ln(), 2.0, 1e-8f64.ln(), 1e-3f64.ln()),
+                    (1e-2f64.ln(), 2.0, 1e-8f64.ln(), 1e2f64.ln()),
+                ]),
+                build: Box::new(move |x| ModelSpec::RlsEsn {
+                    reservoir: ReservoirParams::paper(x[0].exp()),
+                    rls: RlsParams {
+                        forgetting: 1.0 - x[1].exp(),
+                        delta: x[2].exp(),
+                    },
+                    input_dim: d,
+                    output_dim: 1,
+                }),
+            }
+        }
+        ModelKind::Oesgp => {
+            let in0 = (0.5 / mean_sd.max(1e-12)).ln();
+            let neurons = ReservoirParams::paper(1.0).neurons;
+            let base = gp_start(neurons, 1, vec![1.0], s.sogp_capacity, var_y);
+            Tunable {
+                space: space(&[
+                    (in0, 1.0, in0 - 7.0, in0 + 4.0),
+                    (3f64.ln(), 1.0, 1e-3f64.ln(), 1e3f64.ln()),
+                    NOISE_COORD,
+                ]),
+                build: Box::new(move |x| {
+                    let mut gp = base.clone();
+                    gp.length_scales = vec![x[1].exp()];
+                    ModelSpec::Oesgp {
+                        reservoir: ReservoirParams::paper(x[0].exp()),
+                        input_dim: d,
+                        gp: with_noise(gp, x[2]),
+                    }
+                }),
+            }
+        }
+    }
+}
+
+/// Replaces the GP parameters of a GP-based spec.
+fn with_gp(spec: &ModelSpec, gp: StorkParams) -> ModelSpec {
+    match spec.clone() {
+        ModelSpec::Stork(_) => ModelSpec::Stork(gp),
+        ModelSpec::StackedSe { tau, input_dim, .. } => ModelSpec::StackedSe { tau, input_dim, gp },
+        ModelSpec::Oesgp {
+            reservoir,
+            input_dim,
+            ..
+        } => ModelSpec::Oesgp {
+            reservoir,
+            input_dim,
+            gp,
+        },
+        other => other,
+    }
+}
+
+/// Fits one model on the first `fit_steps` steps of `table`; returns the spec and the method
+/// used (RLS-ESN has no likelihood, so it is always searched).
+pub fn fit_model(
+    problem: Problem,
+    model: ModelKind,
+    table: &Table,
+    s: &BenchSettings,
+) -> Result<(ModelSpec, FitMethod), BenchError> {
+    let tun = tunable(problem, model, table, s);
+    let start = (tun.build)(&tun.space.start);
+    let use_ml = s.fit == FitMethod::MarginalLikelihood && model != ModelKind::RlsEsn;
+    if use_ml {
+        let gp = start.gp_params().expect("GP-based model").clone();
+        let states = start
+            .gp_inputs(table, s.ml.steps)?
+            .expect("GP-based model has GP inputs");
+        let y = targets(table, 1, s.ml.steps);
+        let ml = MlSettings {
+            fit_rho: gp.tau > 1,
+            ..s.ml
+        };
+        let fitted = fit_marginal_likelihood(&states, &y, &gp, &ml)?;
+        return Ok((
+            with_gp(&start, fitted.params),
+            FitMethod::MarginalLikelihood,
+        ));
+    }
+    let r = pattern_search(&tun.space, s.search_evals, |x| {
+        online_mnae(&(tun.build)(x), table, s.fit_steps, s.score_from)
+    });
+    Ok(((tun.build)(&r.params), FitMethod::Search))
+}
+
+/// Fits and runs every model on one problem.
+pub fn run_problem(
+    problem: Problem,
+    table: &Table,
+    s: &BenchSettings,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Vec<ModelRun>, BenchError> {
+    ModelKind::ALL
+        .iter()
+        .map(|&model| {
+            progress(Progress::Fitting(problem, model));
+            let (spec, fit) = fit_model(problem, model, table, s)?;
+            let start = Instant::now();
+            let predictions = run_online(&spec, table, s.steps, |_| {
+                progress(Progress::Step(problem, model))
+            })?;
+            let seconds_per_step = start.elapsed().as_secs_f64() / s.steps as f64;
+            let y = targets(table, 1, s.steps);
+            let h = s.steps / 2;
+            Ok(ModelRun {
+                problem,
+                model,
+                fit,
+                mnae_all: mnae(&predictions, &y, 1),
+                rmse_all: rmse(&predictions, &y, 1),
+                mnae_last_half: mnae(&predictions[h..], &y[h..], 1),
+                rmse_last_half: rmse(&predictions[h..], &y[h..], 1),
+                spec,
+                predictions,
+                targets: y,
+                seconds_per_step,
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,122 @@
+//! A short run of `stork bench regression`: the table, the JSON keys, the plots, and clear
+//! errors. (The full 4000-step run is a benchmark, not a test: see README.)
+
+mod common;
+
+use std::process::Command;
+
+fn stork() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stork"))
+}
+
+#[test]
+fn short_regression_run_prints_the_table_and_writes_json_and_plots() {
+    let json = common::tmp("bench.json");
+    let plots = common::tmp("plots");
+    let o = stork()
+        .args([
+            "bench",
+            "regression",
+            "--steps",
+            "150",
+            "--search-evals",
+            "3",
+        ])
+        .args(["--problems", "lorenz,henon_ir", "--json"])
+        .arg(&json)
+        .arg("--plot-dir")
+        .arg(&plots)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "paper Table I",
+        "Lorenz ",
+        "Henon IR",
+        "STORK-GP",
+        "OESGP",
+        "search",
+    ] {
+        assert!(stdout.contains(needle), "`{needle}` missing:\n{stdout}");
+    }
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(rows.len(), 2 * 5);
+    let models: Vec<&str> = rows.iter().map(|r| r["model"].as_str().unwrap()).collect();
+    for m in ["stork_gp", "sogp", "sogp_window", "rls_esn", "oesgp"] {
+        assert!(models.contains(&m), "{m}");
+    }
+    assert_eq!(rows[0]["problem"], "lorenz");
+    assert_eq!(rows[9]["problem"], "henon_ir");
+    for r in &rows {
+        for key in [
+            "mnae_all",
+            "rmse_all",
+            "mnae_last_half",
+            "rmse_last_half",
+            "seconds_per_step",
+        ] {
+            let v = r[key].as_f64().unwrap_or_else(|| panic!("{key} in {r}"));
+            assert!(v.is_finite() && v >= 0.0, "{key} = {v}");
+        }
+    }
+    for png in [
+        "convergence_lorenz.png",
+        "convergence_henon_ir.png",
+        "lorenz_tracking.png",
+    ] {
+        let bytes = std::fs::read(plots.join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+    }
+}
+
+#[test]
+fn marginal_likelihood_fit_is_reported() {
+    let o = stork()
+        .args([
+            "bench",
+            "regression",
+            "--steps",
+            "60",
+            "--fit",
+            "ml",
+            "--search-evals",
+            "2",
+        ])
+        .args(["--problems", "henon"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stork_row = stdout
+        .lines()
+        .find(|l| l.contains("STORK-GP") && l.contains("ML-II"));
+    assert!(stork_row.is_some(), "{stdout}");
+    let esn_row = stdout.lines().find(|l| l.contains("RLS-ESN")).unwrap();
+    assert!(esn_row.contains("search"), "{esn_row}");
+}
+
+#[test]
+fn bad_arguments_name_the_flag() {
+    let o = stork()
+        .args(["bench", "regression", "--problems", "rossler"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--problems: `rossler` is not one of mackey_glass"),
+        "{err}"
+    );
+    let o = stork()
+        .args(["bench", "regression", "--steps", "7000"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--steps 7000") && err.contains("--series generated"),
+        "{err}"
+    );
+}
