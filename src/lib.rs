@@ -3,12 +3,14 @@
 //! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
 //! model ([`gp`]), the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]),
 //! its configuration ([`config`]) and online evaluation ([`evaluation`]), the iCub dataset's
-//! format ([`dataset`]), error metrics ([`metrics`]), the reference protocol of one-step-ahead
-//! prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a seeded random
-//! generator ([`rng`]). The `stork` binary is a thin shell around it.
+//! format ([`dataset`]), the regression benchmarks of Table I with their baselines and
+//! hyper-parameter fitting ([`bench`]), error metrics ([`metrics`]), the reference protocol of
+//! one-step-ahead prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a
+//! seeded random generator ([`rng`]). The `stork` binary is a thin shell around it.
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod classifier;
 pub mod config;
 pub mod dataset;

@@ -19,6 +19,9 @@ enum Command {
     /// The online protocol on the iCub grasp dataset: STORK-TC beside a nearest-class-mean
     /// baseline, mean (sd) over shuffles.
     Evaluate(cli::evaluate::EvaluateArgs),
+    /// Benchmarks (`regression`: the paper's Table I).
+    #[command(subcommand)]
+    Bench(cli::bench::BenchCommand),
 }
 
 fn main() -> std::process::ExitCode {
@@ -27,6 +30,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Predict(args) => cli::predict::run(args),
         Command::Evaluate(args) => cli::evaluate::run(args),
+        Command::Bench(cmd) => cli::bench::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
