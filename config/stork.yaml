@@ -38,6 +38,14 @@ decision:
   early_decision_steps: 2
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
+  # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
+  # squared one-step error per output on its own past grasps (scored before learning them),
+  # estimated from calibration_prior_steps pseudo-steps of zero error plus the real ones.
+  # false: the shared variance alone, as the paper. On normal streams false is better (0.992 vs
+  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886): see
+  # stork_differenced.yaml.
+  calibrated_variance: false
+  calibration_prior_steps: 100.0
   # Novelty: z-score of the best class's mean per-step log-likelihood against its own past
   # grasps (pooled over classes until a class has min_history of them).
   novelty:

@@ -216,6 +216,15 @@ impl RawConfig {
                 format!("must be at least 2, got {}", d.max_grasp_steps),
             ));
         }
+        if !(d.calibration_prior_steps.is_finite() && d.calibration_prior_steps >= 0.0) {
+            return Err(invalid(
+                "decision.calibration_prior_steps",
+                format!(
+                    "must be finite and non-negative, got {}",
+                    d.calibration_prior_steps
+                ),
+            ));
+        }
         let NoveltyParams {
             min_sd, threshold, ..
         } = d.novelty;
@@ -263,6 +272,11 @@ mod tests {
         assert_eq!(c.decision.confidence_threshold, 0.99);
         let shipped = include_str!("../config/stork.yaml");
         assert_eq!(RawConfig::from_yaml(shipped).unwrap(), RawConfig::default());
+        let differenced = include_str!("../config/stork_differenced.yaml");
+        let mut expected = RawConfig::default();
+        expected.features.differenced = true;
+        expected.decision.calibrated_variance = true;
+        assert_eq!(RawConfig::from_yaml(differenced).unwrap(), expected);
     }
 
     #[test]
@@ -278,6 +292,10 @@ mod tests {
             e.contains("decision.confidence_threshold: must be in (0, 1], got 1.5"),
             "{e}"
         );
+        let e = Config::from_yaml("decision: {calibration_prior_steps: -1}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("decision.calibration_prior_steps"), "{e}");
         let e = Config::from_yaml("expert:\n  length_scales: [1, 2]\n")
             .unwrap_err()
             .to_string();

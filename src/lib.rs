@@ -3,7 +3,8 @@
 //! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
 //! model ([`gp`]), the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]),
 //! its configuration ([`config`]) and online evaluation ([`evaluation`]), the iCub dataset's
-//! format ([`dataset`]), the regression benchmarks of Table I with their baselines and
+//! format ([`dataset`]), serde mirrors of the node's ROS 2 interfaces ([`interfaces`]), the checked file format of
+//! a saved expert ([`model_file`]), the regression benchmarks of Table I with their baselines and
 //! hyper-parameter fitting ([`bench`]), error metrics ([`metrics`]), the reference protocol of
 //! one-step-ahead prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a
 //! seeded random generator ([`rng`]). The `stork` binary is a thin shell around it.
@@ -16,7 +17,9 @@ pub mod config;
 pub mod dataset;
 pub mod evaluation;
 pub mod gp;
+pub mod interfaces;
 pub mod metrics;
+pub mod model_file;
 pub mod protocol;
 pub mod rng;
 pub mod table;

@@ -103,9 +103,17 @@ fn labels_grow_classes_forgetting_removes_them_and_snapshots_keep_decisions() {
         assert!(out.basis_vectors > 0);
     }
     let (_, _, record) = classify(&mut tc, &observations(&ds, "book", 2, false));
+    assert_eq!(record.scores.len(), 3);
+    assert_eq!(record.scored_steps as usize, record.observations.len() - 1);
+    assert_eq!(tc.registry().experts()[0].residuals().steps(), 0);
     let out = tc.learn("book", &record).unwrap();
     assert!(!out.created && out.num_classes == 3);
-    assert_eq!(tc.registry().experts()[0].grasps_learned(), 2);
+    let book = &tc.registry().experts()[0];
+    assert_eq!(book.grasps_learned(), 2);
+    // The grasp was scored before learning: its errors and log-likelihood are book's history.
+    assert_eq!(book.residuals().steps(), u64::from(record.scored_steps));
+    assert_eq!(book.history().count(), 1);
+    assert_eq!(tc.registry().experts()[1].residuals().steps(), 0);
 
     // Save and load: every posterior of a new grasp is bit-identical.
     let bytes = tc.registry().to_bytes();
@@ -164,7 +172,7 @@ fn misuse_gets_clear_errors_and_changes_nothing() {
     tc.abort_grasp();
     let short = stork::classifier::GraspRecord {
         observations: vec![obs[0]],
-        mean_log_likelihoods: vec![],
+        ..Default::default()
     };
     assert!(tc
         .learn("none", &short)

@@ -15,6 +15,23 @@ pub fn gaussian_log_likelihood(observation: &[f64], mean: &[f64], variance: f64)
     -0.5 * (observation.len() as f64 * (std::f64::consts::TAU * variance).ln() + sq / variance)
 }
 
+/// Eq. 18 with a variance per output: `sum_k log N(o_k; y_k, v + r_k)`, where `r_k` adds to
+/// the expert's shared predictive variance `v` (e.g. its measured per-output error).
+pub fn gaussian_log_likelihood_per_output(
+    observation: &[f64],
+    mean: &[f64],
+    variance: f64,
+    extra: &[f64],
+) -> f64 {
+    debug_assert!(observation.len() == mean.len() && mean.len() == extra.len());
+    let mut sum = 0.0;
+    for ((o, y), r) in observation.iter().zip(mean).zip(extra) {
+        let v = variance + r;
+        sum += (std::f64::consts::TAU * v).ln() + (o - y) * (o - y) / v;
+    }
+    -0.5 * sum
+}
+
 /// `ln sum_i exp(x_i)`, stable for large magnitudes; `-inf` for an empty slice or all `-inf`.
 pub fn log_sum_exp(x: &[f64]) -> f64 {
     let max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -142,6 +159,22 @@ mod tests {
             })
             .product();
         assert!((gaussian_log_likelihood(&o, &y, v) - direct.ln()).abs() < 1e-13);
+    }
+
+    #[test]
+    fn per_output_variance_reduces_to_the_shared_one() {
+        let (o, y) = ([1.0, -2.0, 0.5], [0.5, -1.0, 0.0]);
+        let shared = gaussian_log_likelihood(&o, &y, 0.3);
+        let per = gaussian_log_likelihood_per_output(&o, &y, 0.1, &[0.2; 3]);
+        assert!((shared - per).abs() < 1e-13);
+        let direct: f64 = [(1.0f64, 0.5f64, 0.4f64), (-2.0, -1.0, 0.6), (0.5, 0.0, 1.1)]
+            .iter()
+            .map(|&(o, y, v)| {
+                ((-(o - y).powi(2) / (2.0 * v)).exp() / (std::f64::consts::TAU * v).sqrt()).ln()
+            })
+            .sum();
+        let per = gaussian_log_likelihood_per_output(&o, &y, 0.1, &[0.3, 0.5, 1.0]);
+        assert!((per - direct).abs() < 1e-13);
     }
 
     #[test]

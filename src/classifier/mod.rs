@@ -10,9 +10,11 @@ pub mod filter;
 pub mod novelty;
 pub mod registry;
 
-pub use filter::{gaussian_log_likelihood, log_sum_exp, BayesFilter};
+pub use filter::{
+    gaussian_log_likelihood, gaussian_log_likelihood_per_output, log_sum_exp, BayesFilter,
+};
 pub use novelty::{novelty_score, NoveltyParams, RunningStats};
-pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError};
+pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
 use crate::gp::{StorkConfig, TrainOutcome};
 use crate::tactile::{Observation, OBS_DIM};
@@ -31,6 +33,13 @@ pub struct DecisionParams {
     /// Observations kept per grasp for learning (memory reserved once); later ones are still
     /// classified but not learned from.
     pub max_grasp_steps: usize,
+    /// Eq. 18 with a variance per output: each expert's shared predictive variance plus its
+    /// measured mean squared error per output on its own past grasps (scored before learning
+    /// them). `false`: the shared variance alone, as the reference implementation.
+    pub calibrated_variance: bool,
+    /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
+    /// with few grasps stays close to the shared variance.
+    pub calibration_prior_steps: f64,
     /// The novelty test.
     pub novelty: NoveltyParams,
 }
@@ -41,6 +50,8 @@ impl Default for DecisionParams {
             confidence_threshold: 0.99,
             early_decision_steps: 2,
             max_grasp_steps: 600,
+            calibrated_variance: false,
+            calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
         }
     }
@@ -65,14 +76,27 @@ pub struct Decision {
     pub steps: u32,
 }
 
+/// How well one class's expert explained a grasp.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClassScore {
+    /// The class.
+    pub class: String,
+    /// Mean per-step log-likelihood (eq. 18).
+    pub mean_log_likelihood: f64,
+    /// Squared one-step errors per output, summed over the scored steps.
+    pub squared_errors: Observation,
+}
+
 /// What a finished grasp leaves for learning: its observations and how well each class explained
 /// it.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GraspRecord {
     /// The grasp's observations (at most `max_grasp_steps`).
     pub observations: Vec<Observation>,
-    /// Per class known during the grasp: mean per-step log-likelihood (absent without steps).
-    pub mean_log_likelihoods: Vec<(String, f64)>,
+    /// Steps scored by the filter.
+    pub scored_steps: u32,
+    /// One score per class known during the grasp (none without scored steps).
+    pub scores: Vec<ClassScore>,
 }
 
 /// What one observation produced.
@@ -145,6 +169,8 @@ pub struct StorkTc {
     means: Vec<Observation>,
     variances: Vec<f64>,
     step_ll: Vec<f64>,
+    extra_variance: Vec<Observation>,
+    squared_errors: Vec<Observation>,
     observations: Vec<Observation>,
     grasp: Option<GraspState>,
 }
@@ -175,6 +201,8 @@ impl StorkTc {
             means: Vec::new(),
             variances: Vec::new(),
             step_ll: Vec::new(),
+            extra_variance: Vec::new(),
+            squared_errors: Vec::new(),
             observations: Vec::with_capacity(params.max_grasp_steps),
             grasp: None,
         }
@@ -218,6 +246,19 @@ impl StorkTc {
         self.means.resize(n, [0.0; OBS_DIM]);
         self.variances.resize(n, 0.0);
         self.step_ll.resize(n, 0.0);
+        self.extra_variance.resize(n, [0.0; OBS_DIM]);
+        self.squared_errors.clear();
+        self.squared_errors.resize(n, [0.0; OBS_DIM]);
+        let (calibrated, prior) = (
+            self.params.calibrated_variance,
+            self.params.calibration_prior_steps,
+        );
+        for (extra, e) in self.extra_variance.iter_mut().zip(self.registry.experts()) {
+            match calibrated {
+                true => e.residuals().shrunk_mean_sq_into(prior, extra),
+                false => *extra = [0.0; OBS_DIM],
+            }
+        }
         self.observations.clear();
         self.grasp = Some(GraspState::default());
         Ok(())
@@ -238,13 +279,17 @@ impl StorkTc {
             return Err(ClassifyError::NoGrasp);
         };
         if grasp.steps > 0 {
-            for ((ll, mean), &var) in self
+            let experts = self
                 .step_ll
                 .iter_mut()
                 .zip(&self.means)
-                .zip(&self.variances)
-            {
-                *ll = gaussian_log_likelihood(o, mean, var);
+                .zip(&self.variances);
+            let scratch = self.extra_variance.iter().zip(&mut self.squared_errors);
+            for (((ll, mean), &var), (extra, sq)) in experts.zip(scratch) {
+                *ll = gaussian_log_likelihood_per_output(o, mean, var, extra);
+                for ((s, v), y) in sq.iter_mut().zip(o).zip(mean) {
+                    *s += (v - y) * (v - y);
+                }
             }
             self.filter.update(&self.step_ll);
         }
@@ -295,18 +340,24 @@ impl StorkTc {
         let grasp = self.grasp.take().ok_or(ClassifyError::NoGrasp)?;
         let decision = self.decide(false, grasp.steps);
         let updates = self.filter.updates();
-        let mean_log_likelihoods = if updates == 0 {
+        let scores = if updates == 0 {
             Vec::new()
         } else {
             self.registry
                 .classes()
                 .zip(self.filter.cumulative_log_likelihoods())
-                .map(|(c, &ll)| (c.to_string(), ll / updates as f64))
+                .zip(&self.squared_errors)
+                .map(|((c, &ll), sq)| ClassScore {
+                    class: c.to_string(),
+                    mean_log_likelihood: ll / updates as f64,
+                    squared_errors: *sq,
+                })
                 .collect()
         };
         let record = GraspRecord {
             observations: self.observations.clone(),
-            mean_log_likelihoods,
+            scored_steps: updates,
+            scores,
         };
         Ok((decision, record))
     }
@@ -366,8 +417,9 @@ impl StorkTc {
         }
         let (class, created) = self.registry.get_or_create(label)?;
         let expert = &mut self.registry.experts_mut()[class];
-        if let Some((_, ll)) = record.mean_log_likelihoods.iter().find(|(c, _)| c == label) {
-            expert.record_own_score(*ll);
+        if let Some(score) = record.scores.iter().find(|s| s.class == label) {
+            expert.record_own_score(score.mean_log_likelihood);
+            expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
         }
         let outcomes = expert.learn_grasp(&record.observations)?;
         Ok(LearnOutcome {

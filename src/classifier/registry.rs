@@ -78,6 +78,59 @@ pub struct Expert {
     model: StorkGp,
     grasps_learned: u32,
     history: RunningStats,
+    residuals: Residuals,
+}
+
+/// Per-output mean squared one-step error of an expert on its own class's grasps, scored before
+/// learning them: the part of the real error its predictive variance does not see.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Residuals {
+    sum_sq: Vec<f64>,
+    steps: u64,
+}
+
+impl Residuals {
+    /// Adds the squared errors summed over `steps` steps (one sum per output).
+    pub fn add(&mut self, sum_sq: &[f64], steps: u64) {
+        if steps == 0 || sum_sq.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return;
+        }
+        if self.sum_sq.len() != sum_sq.len() {
+            self.sum_sq = vec![0.0; sum_sq.len()];
+            self.steps = 0;
+        }
+        self.sum_sq
+            .iter_mut()
+            .zip(sum_sq)
+            .for_each(|(a, v)| *a += v);
+        self.steps += steps;
+    }
+
+    /// Steps recorded.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Mean squared error of output `k` (0 before any step).
+    pub fn mean_sq(&self, k: usize) -> f64 {
+        match self.sum_sq.get(k) {
+            Some(s) if self.steps > 0 => s / self.steps as f64,
+            _ => 0.0,
+        }
+    }
+
+    /// Writes into `out` the mean squared error of every output, shrunk towards 0 by
+    /// `prior_steps` pseudo-steps of zero error: `sum / (steps + prior_steps)` (zeros before
+    /// any step).
+    pub fn shrunk_mean_sq_into(&self, prior_steps: f64, out: &mut [f64]) {
+        let n = self.steps as f64 + prior_steps;
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = match self.sum_sq.get(k) {
+                Some(s) if n > 0.0 => s / n,
+                _ => 0.0,
+            };
+        }
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -86,6 +139,7 @@ struct ExpertRecord {
     name: String,
     grasps_learned: u32,
     history: RunningStats,
+    residuals: Residuals,
     model: Vec<u8>,
 }
 
@@ -122,6 +176,17 @@ impl Expert {
         }
     }
 
+    /// Per-output squared one-step errors on its own grasps, scored before learning them.
+    pub fn residuals(&self) -> &Residuals {
+        &self.residuals
+    }
+
+    /// Records the squared one-step errors (summed per output over `steps` steps) this expert
+    /// made on one of its own grasps before learning it.
+    pub fn record_own_errors(&mut self, sum_sq: &[f64], steps: u64) {
+        self.residuals.add(sum_sq, steps);
+    }
+
     /// Trains on one grasp (window reset, then for each t: push o_t, train on o_t+1); returns
     /// the outcome of each step.
     pub fn learn_grasp(
@@ -151,6 +216,7 @@ impl Expert {
             name: self.name.clone(),
             grasps_learned: self.grasps_learned,
             history: self.history.clone(),
+            residuals: self.residuals.clone(),
             model: self.model.to_bytes(),
         })
         .expect("serialising to memory cannot fail")
@@ -172,6 +238,7 @@ impl Expert {
             name: rec.name,
             grasps_learned: rec.grasps_learned,
             history: rec.history,
+            residuals: rec.residuals,
         })
     }
 }
@@ -239,6 +306,7 @@ impl ExpertRegistry {
             model: StorkGp::new(self.template.clone()),
             grasps_learned: 0,
             history: RunningStats::default(),
+            residuals: Residuals::default(),
         });
         Ok((self.experts.len() - 1, true))
     }

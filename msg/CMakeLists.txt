@@ -1,0 +1,22 @@
+cmake_minimum_required(VERSION 3.8)
+project(stork_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/TactileState.msg"
+  "msg/GraspEvent.msg"
+  "msg/ClassPosterior.msg"
+  "msg/GraspDecision.msg"
+  "srv/LabelFeedback.srv"
+  "srv/ListClasses.srv"
+  "srv/ForgetClass.srv"
+  "srv/SaveModels.srv"
+  DEPENDENCIES std_msgs sensor_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,229 @@
+//! The on-disk format of one class's expert, so that a file cut short or bit-flipped is detected
+//! before it is trusted: a magic tag, a format version, the payload length and a CRC-32 of the
+//! payload, then the payload ([`Expert::to_bytes`]). Writing files (atomically) is the caller's
+//! job; this module only encodes, checks and decodes bytes, and names files.
+
+use crate::classifier::{Expert, RegistryError};
+use thiserror::Error;
+
+/// First bytes of every expert file.
+pub const MAGIC: &[u8; 8] = b"STORKEXP";
+/// Version of the file layout.
+pub const FILE_FORMAT_VERSION: u32 = 1;
+/// File name extension of expert files.
+pub const EXTENSION: &str = "expert";
+const HEADER_LEN: usize = 8 + 4 + 8 + 4;
+
+/// An expert file that cannot be trusted.
+#[derive(Debug, Error)]
+pub enum ModelFileError {
+    /// Not an expert file.
+    #[error("not a stork expert file (the first bytes are not STORKEXP)")]
+    Magic,
+    /// A layout version this build does not read.
+    #[error("expert file layout version {found}, this build reads version {expected}")]
+    Version {
+        /// Version found.
+        found: u32,
+        /// Version read.
+        expected: u32,
+    },
+    /// Shorter than its header says.
+    #[error("expert file is cut short: {found} bytes, the header announces {expected}")]
+    Truncated {
+        /// Bytes expected.
+        expected: u64,
+        /// Bytes found.
+        found: u64,
+    },
+    /// Longer than its header says.
+    #[error("expert file has {0} bytes after its payload")]
+    Trailing(u64),
+    /// The payload does not match its checksum.
+    #[error("expert file is corrupt: CRC-32 {computed:08x}, the header says {stored:08x}")]
+    Checksum {
+        /// CRC stored in the header.
+        stored: u32,
+        /// CRC of the payload found.
+        computed: u32,
+    },
+    /// The payload passed the checksum but does not decode.
+    #[error("expert file payload does not load: {0}")]
+    Payload(#[from] RegistryError),
+}
+
+/// CRC-32 (IEEE 802.3, reflected, polynomial 0xEDB88320), bytewise with a table.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    const TABLE: [u32; 256] = {
+        let mut t = [0u32; 256];
+        let mut i = 0;
+        while i < 256 {
+            let mut c = i as u32;
+            let mut k = 0;
+            while k < 8 {
+                c = if c & 1 != 0 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+                k += 1;
+            }
+            t[i] = c;
+            i += 1;
+        }
+        t
+    };
+    !bytes.iter().fold(!0u32, |c, &b| {
+        TABLE[((c ^ b as u32) & 0xFF) as usize] ^ (c >> 8)
+    })
+}
+
+/// The bytes of an expert file.
+pub fn encode(expert: &Expert) -> Vec<u8> {
+    let payload = expert.to_bytes();
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FILE_FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// Checks and decodes an expert file.
+pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(ModelFileError::Magic);
+    }
+    if bytes.len() < HEADER_LEN {
+        return Err(ModelFileError::Truncated {
+            expected: HEADER_LEN as u64,
+            found: bytes.len() as u64,
+        });
+    }
+    let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
+    let version = word(8);
+    if version != FILE_FORMAT_VERSION {
+        return Err(ModelFileError::Version {
+            found: version,
+            expected: FILE_FORMAT_VERSION,
+        });
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let stored = word(20);
+    let body = &bytes[HEADER_LEN..];
+    let found = body.len() as u64;
+    if found < len {
+        return Err(ModelFileError::Truncated {
+            expected: HEADER_LEN as u64 + len,
+            found: bytes.len() as u64,
+        });
+    }
+    if found > len {
+        return Err(ModelFileError::Trailing(found - len));
+    }
+    let computed = crc32(body);
+    if computed != stored {
+        return Err(ModelFileError::Checksum { stored, computed });
+    }
+    Ok(Expert::from_bytes(body)?)
+}
+
+/// The file name of a class's expert: the label with every byte outside `[A-Za-z0-9_.-]`
+/// written as `%XX`, plus `.expert` (a leading `.` is escaped too, so no file is hidden).
+pub fn file_name(label: &str) -> String {
+    let mut name = String::with_capacity(label.len() + 8);
+    for (i, b) in label.bytes().enumerate() {
+        if b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || (b == b'.' && i > 0) {
+            name.push(b as char);
+        } else {
+            name.push_str(&format!("%{b:02X}"));
+        }
+    }
+    name + "." + EXTENSION
+}
+
+/// The label a file name stands for (`None` for other files or a malformed escape).
+pub fn label_of(file_name: &str) -> Option<String> {
+    let stem = file_name.strip_suffix(&format!(".{EXTENSION}"))?;
+    let mut bytes = Vec::with_capacity(stem.len());
+    let mut it = stem.bytes();
+    while let Some(b) = it.next() {
+        if b == b'%' {
+            let hex = [it.next()?, it.next()?];
+            bytes.push(u8::from_str_radix(std::str::from_utf8(&hex).ok()?, 16).ok()?);
+        } else {
+            bytes.push(b);
+        }
+    }
+    String::from_utf8(bytes).ok().filter(|l| !l.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classifier::ExpertRegistry;
+    use crate::config::Config;
+
+    fn expert() -> Expert {
+        let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
+        let mut reg = ExpertRegistry::new(cfg.expert);
+        reg.get_or_create("blue bear").unwrap();
+        let grasp: Vec<[f64; 34]> = (0..6).map(|t| [t as f64; 34]).collect();
+        reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
+        reg.forget("blue bear").unwrap()
+    }
+
+    #[test]
+    fn crc_of_the_check_string() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b""), 0);
+    }
+
+    #[test]
+    fn round_trip_and_every_damage_is_detected() {
+        let e = expert();
+        let bytes = encode(&e);
+        let back = decode(&bytes).unwrap();
+        assert_eq!(back.to_bytes(), e.to_bytes());
+        for cut in [0, 5, HEADER_LEN - 1, HEADER_LEN, bytes.len() - 1] {
+            assert!(decode(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert!(matches!(decode(&longer), Err(ModelFileError::Trailing(1))));
+        for i in (0..bytes.len()).step_by(7) {
+            let mut flipped = bytes.clone();
+            flipped[i] ^= 0x10;
+            assert!(
+                decode(&flipped).is_err(),
+                "bit flip at byte {i} went unnoticed"
+            );
+        }
+        let mut v2 = bytes.clone();
+        v2[8] = 2;
+        let e = decode(&v2).unwrap_err().to_string();
+        assert!(e.contains("layout version 2"), "{e}");
+    }
+
+    #[test]
+    fn file_names_escape_and_invert() {
+        for label in [
+            "book",
+            "blue bear",
+            "a/b",
+            ".hidden",
+            "книга",
+            "x%y",
+            "v1.2",
+        ] {
+            let name = file_name(label);
+            assert!(name.ends_with(".expert") && !name.starts_with('.') && !name.contains('/'));
+            assert_eq!(label_of(&name).as_deref(), Some(label), "{name}");
+        }
+        assert_eq!(file_name("blue bear"), "blue%20bear.expert");
+        assert_eq!(label_of("book.txt"), None);
+        assert_eq!(label_of("bad%G1.expert"), None);
+        assert_eq!(label_of(".expert"), None);
+    }
+}
