@@ -17,6 +17,11 @@ find_python() {
       echo "$(pyenv prefix "$v")/bin/python3.12"; return
     fi
   fi
+  # scikit-learn runs on any recent Python; the ROS 2 wheels of later steps need 3.12.
+  if python3 -c 'import sys; sys.exit(sys.version_info < (3, 9))' >/dev/null 2>&1; then
+    echo "note: no Python 3.12 found; using $(python3 --version) (enough for scikit-learn)" >&2
+    python3 -c 'import sys; print(sys.executable)'; return
+  fi
   echo "error: Python 3.12 is required (python3.12 on PATH or a pyenv 3.12 version)" >&2
   exit 1
 }
