@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up and runs every test: formatting and lint checks (where the toolchain has them), the
-# Python venv, the unit, integration, golden and property tests, and a smoke run of the benchmarks.
+# Python venvs (scikit-learn; ROS 2 with stork_msgs), the unit, integration, golden and property tests, and a smoke run of the benchmarks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "error: cargo (the Rust toolchain) is required" >&2; exit 1; }
@@ -17,6 +17,8 @@ fi
 # The Python venv (scikit-learn for the offline baselines, tested through `stork evaluate`).
 bash scripts/setup_python.sh
 export STORK_PYTHON="$PWD/.venv/bin/python"
+# The ROS 2 Kilted venv with stork_msgs built by colcon (checked against the Rust mirrors).
+bash launch_scripts/setup_ros_env.sh
 # Each benchmark once, as a smoke test; then every unit, integration, golden and property test.
 cargo test --locked --benches
 cargo test --locked --lib --bins --tests
