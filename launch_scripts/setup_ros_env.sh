@@ -14,17 +14,9 @@ ROOT=$PWD
 VENV=${STORK_ROS_VENV:-$ROOT/.venv-ros}
 BUILD=${STORK_ROS_BUILD:-$ROOT/target/ros}
 
+source scripts/python312.sh
 find_python312() {
-  if python3.12 -c 'import sys' >/dev/null 2>&1; then
-    python3.12 -c 'import sys; print(sys.executable)'; return
-  fi
-  if command -v pyenv >/dev/null 2>&1; then
-    local v
-    v=$(pyenv versions --bare 2>/dev/null | grep -E '^3\.12(\.|$)' | sort -V | tail -1 || true)
-    if [ -n "$v" ] && [ -x "$(pyenv prefix "$v")/bin/python3.12" ]; then
-      echo "$(pyenv prefix "$v")/bin/python3.12"; return
-    fi
-  fi
+  python312 && return
   echo "error: ROS 2 Kilted's wheels need Python 3.12 (python3.12 on PATH or a pyenv 3.12)" >&2
   exit 1
 }

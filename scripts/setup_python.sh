@@ -5,18 +5,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${STORK_VENV:-.venv}
+source scripts/python312.sh
 find_python() {
-  # A pyenv shim answers `command -v` without having the version: ask the interpreter itself.
-  if python3.12 -c 'import sys' >/dev/null 2>&1; then
-    python3.12 -c 'import sys; print(sys.executable)'; return
-  fi
-  if command -v pyenv >/dev/null 2>&1; then
-    local v
-    v=$(pyenv versions --bare 2>/dev/null | grep -E '^3\.12(\.|$)' | sort -V | tail -1 || true)
-    if [ -n "$v" ] && [ -x "$(pyenv prefix "$v")/bin/python3.12" ]; then
-      echo "$(pyenv prefix "$v")/bin/python3.12"; return
-    fi
-  fi
+  python312 && return
   # scikit-learn runs on any recent Python; the ROS 2 wheels of later steps need 3.12.
   if python3 -c 'import sys; sys.exit(sys.version_info < (3, 9))' >/dev/null 2>&1; then
     echo "note: no Python 3.12 found; using $(python3 --version) (enough for scikit-learn)" >&2
