@@ -52,3 +52,20 @@ decision:
     min_history: 3
     min_sd: 1.0
     threshold: 4.0
+
+# The ROS 2 node (`stork node`).
+node:
+  namespace: ""            # "" = the root; e.g. /right_hand
+  # The 9 joints taken from /joint_states, in observation order (iCub right hand, joints 7-15).
+  joint_names: [r_hand_finger, r_thumb_oppose, r_thumb_proximal, r_thumb_distal,
+                r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
+  # The 5 fingertips of /tactile_states (TactileState.sensors[].name), in observation order.
+  finger_names: [thumb, index, middle, ring, little]
+  # A tactile message is paired with the newest joint state at most this far away in time (s);
+  # otherwise the step is dropped and counted.
+  sync_tolerance: 0.05
+  sensor_qos: best_effort  # best_effort (sensor data) or reliable
+  # Where learned experts live; "" = $XDG_DATA_HOME/stork/models, else ~/.local/share/stork/models.
+  model_dir: ""
+  finished_grasps_kept: 16  # finished grasps that can still be labelled
+  diagnostics_period: 1.0   # s

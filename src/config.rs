@@ -4,7 +4,9 @@
 
 use crate::classifier::{DecisionParams, NoveltyParams};
 use crate::gp::{StorkConfig, StorkParams};
-use crate::tactile::{FeatureExtractor, Normalisation, TaxelConvention, OBS_DIM};
+use crate::tactile::{
+    FeatureExtractor, Normalisation, TaxelConvention, N_ENCODERS, N_FINGERS, OBS_DIM,
+};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -103,6 +105,66 @@ impl Default for RawExpert {
     }
 }
 
+/// QoS of the sensor subscriptions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorQos {
+    /// Best effort, keep last (ROS sensor-data QoS).
+    BestEffort,
+    /// Reliable, keep last.
+    Reliable,
+}
+
+/// The iCub right hand's joints 7-15, in observation order.
+pub const ICUB_RIGHT_HAND_JOINTS: [&str; 9] = [
+    "r_hand_finger",
+    "r_thumb_oppose",
+    "r_thumb_proximal",
+    "r_thumb_distal",
+    "r_index_proximal",
+    "r_index_distal",
+    "r_middle_proximal",
+    "r_middle_distal",
+    "r_pinky",
+];
+
+/// `node:` section: the ROS 2 node's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawNode {
+    /// Node namespace ("" or "/" for the root).
+    pub namespace: String,
+    /// The 9 joint names taken from `/joint_states`, in observation order.
+    pub joint_names: Vec<String>,
+    /// The 5 fingertip names of `TactileState.sensors`, in observation order.
+    pub finger_names: Vec<String>,
+    /// Largest time between a tactile message and the joint state paired with it, seconds.
+    pub sync_tolerance: f64,
+    /// QoS of `/joint_states` and `/tactile_states`.
+    pub sensor_qos: SensorQos,
+    /// Model directory ("" = `$XDG_DATA_HOME/stork/models`, else `~/.local/share/stork/models`).
+    pub model_dir: String,
+    /// Finished grasps kept for a later label.
+    pub finished_grasps_kept: usize,
+    /// Period of `/diagnostics`, seconds.
+    pub diagnostics_period: f64,
+}
+
+impl Default for RawNode {
+    fn default() -> Self {
+        Self {
+            namespace: String::new(),
+            joint_names: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
+            finger_names: crate::tactile::FINGER_NAMES.map(String::from).to_vec(),
+            sync_tolerance: 0.05,
+            sensor_qos: SensorQos::BestEffort,
+            model_dir: String::new(),
+            finished_grasps_kept: 16,
+            diagnostics_period: 1.0,
+        }
+    }
+}
+
 /// The whole file as written.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -113,6 +175,8 @@ pub struct RawConfig {
     pub expert: RawExpert,
     /// Decisions and novelty.
     pub decision: DecisionParams,
+    /// The ROS 2 node.
+    pub node: RawNode,
 }
 
 /// Checked feature settings.
@@ -133,6 +197,27 @@ impl FeatureConfig {
     }
 }
 
+/// Checked node settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeConfig {
+    /// Namespace, "" for the root.
+    pub namespace: String,
+    /// The 9 joint names, in observation order.
+    pub joint_names: [String; N_ENCODERS],
+    /// The 5 finger names, in observation order.
+    pub finger_names: [String; N_FINGERS],
+    /// Pairing tolerance, seconds.
+    pub sync_tolerance: f64,
+    /// Sensor QoS.
+    pub sensor_qos: SensorQos,
+    /// Model directory as configured ("" = the default data directory).
+    pub model_dir: String,
+    /// Finished grasps kept for a label.
+    pub finished_grasps_kept: usize,
+    /// Diagnostics period, seconds.
+    pub diagnostics_period: f64,
+}
+
 /// The checked configuration.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -142,6 +227,27 @@ pub struct Config {
     pub expert: StorkConfig,
     /// Decisions and novelty.
     pub decision: DecisionParams,
+    /// The ROS 2 node.
+    pub node: NodeConfig,
+}
+
+/// A list of exactly `N` distinct, non-empty names.
+fn names<const N: usize>(key: &str, list: &[String]) -> Result<[String; N], ConfigError> {
+    let arr: [String; N] = list.to_vec().try_into().map_err(|_| {
+        invalid(
+            key,
+            format!("must list exactly {N} names, got {}", list.len()),
+        )
+    })?;
+    for (i, n) in arr.iter().enumerate() {
+        if n.trim().is_empty() {
+            return Err(invalid(key, format!("name {} is empty", i + 1)));
+        }
+        if arr[..i].contains(n) {
+            return Err(invalid(key, format!("{n:?} is listed twice")));
+        }
+    }
+    Ok(arr)
 }
 
 impl RawConfig {
@@ -240,7 +346,43 @@ impl RawConfig {
                 format!("must be finite, got {threshold}"),
             ));
         }
+        let n = &self.node;
+        let node = NodeConfig {
+            namespace: n.namespace.clone(),
+            joint_names: names("node.joint_names", &n.joint_names)?,
+            finger_names: names("node.finger_names", &n.finger_names)?,
+            sync_tolerance: n.sync_tolerance,
+            sensor_qos: n.sensor_qos,
+            model_dir: n.model_dir.clone(),
+            finished_grasps_kept: n.finished_grasps_kept,
+            diagnostics_period: n.diagnostics_period,
+        };
+        if !(n.sync_tolerance.is_finite() && n.sync_tolerance >= 0.0) {
+            return Err(invalid(
+                "node.sync_tolerance",
+                format!("must be finite and non-negative, got {}", n.sync_tolerance),
+            ));
+        }
+        if n.finished_grasps_kept == 0 {
+            return Err(invalid(
+                "node.finished_grasps_kept",
+                "must be at least 1, got 0",
+            ));
+        }
+        if !(n.diagnostics_period.is_finite() && n.diagnostics_period > 0.0) {
+            return Err(invalid(
+                "node.diagnostics_period",
+                format!("must be positive and finite, got {}", n.diagnostics_period),
+            ));
+        }
+        if !(n.namespace.is_empty() || n.namespace.starts_with('/')) {
+            return Err(invalid(
+                "node.namespace",
+                format!("must be empty or start with '/', got {:?}", n.namespace),
+            ));
+        }
         Ok(Config {
+            node,
             features: FeatureConfig {
                 convention,
                 normalisation: f.normalisation,
@@ -296,6 +438,17 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("decision.calibration_prior_steps"), "{e}");
+        let e = Config::from_yaml("node: {joint_names: [a, b]}")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("node.joint_names: must list exactly 9 names, got 2"),
+            "{e}"
+        );
+        let e = Config::from_yaml("node: {finger_names: [a, b, c, d, a]}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"a\" is listed twice"), "{e}");
         let e = Config::from_yaml("expert:\n  length_scales: [1, 2]\n")
             .unwrap_err()
             .to_string();

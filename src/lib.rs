@@ -4,7 +4,7 @@
 //! model ([`gp`]), the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]),
 //! its configuration ([`config`]) and online evaluation ([`evaluation`]), the iCub dataset's
 //! format ([`dataset`]), serde mirrors of the node's ROS 2 interfaces ([`interfaces`]), the checked file format of
-//! a saved expert ([`model_file`]), the regression benchmarks of Table I with their baselines and
+//! a saved expert ([`model_file`]), the node's logic without ROS ([`pipeline`]), the regression benchmarks of Table I with their baselines and
 //! hyper-parameter fitting ([`bench`]), error metrics ([`metrics`]), the reference protocol of
 //! one-step-ahead prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a
 //! seeded random generator ([`rng`]). The `stork` binary is a thin shell around it.
@@ -20,6 +20,7 @@ pub mod gp;
 pub mod interfaces;
 pub mod metrics;
 pub mod model_file;
+pub mod pipeline;
 pub mod protocol;
 pub mod rng;
 pub mod table;

@@ -152,6 +152,23 @@ pub enum ClassifyError {
     Registry(#[from] RegistryError),
 }
 
+/// Records how well an expert explained its own grasp (scored before learning it), then trains
+/// it on the grasp.
+fn train_expert(
+    expert: &mut Expert,
+    record: &GraspRecord,
+) -> Result<Vec<TrainOutcome>, ClassifyError> {
+    if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
+        expert.record_own_score(score.mean_log_likelihood);
+        expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
+    }
+    Ok(expert.learn_grasp(&record.observations)?)
+}
+
+fn expert_bvs(registry: &ExpertRegistry, class: usize) -> usize {
+    registry.experts()[class].model().n_basis()
+}
+
 #[derive(Clone, Debug, Default)]
 struct GraspState {
     steps: u32,
@@ -408,6 +425,52 @@ impl StorkTc {
         label: &str,
         record: &GraspRecord,
     ) -> Result<LearnOutcome, ClassifyError> {
+        self.check_learnable(label, record)?;
+        let (class, created) = self.registry.get_or_create(label)?;
+        let expert = &mut self.registry.experts_mut()[class];
+        let outcomes = train_expert(expert, record)?;
+        Ok(self.outcome(created, class, &outcomes, expert_bvs(&self.registry, class)))
+    }
+
+    /// Learns a labelled grasp aside: the label's expert (a copy, or a new one) trained on the
+    /// grasp, without changing the classifier. [`install`](Self::install) puts it in place, e.g.
+    /// once it is durably saved.
+    pub fn learn_aside(
+        &self,
+        label: &str,
+        record: &GraspRecord,
+    ) -> Result<(Expert, LearnOutcome), ClassifyError> {
+        self.check_learnable(label, record)?;
+        let (mut expert, class, created) = match self.registry.index_of(label) {
+            Some(i) => (self.registry.experts()[i].clone(), i, false),
+            None => {
+                let mut scratch = ExpertRegistry::new(self.registry.template().clone());
+                scratch.get_or_create(label)?;
+                let e = scratch.forget(label)?;
+                (e, self.registry.len(), true)
+            }
+        };
+        let outcomes = train_expert(&mut expert, record)?;
+        let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
+        outcome.num_classes = self.registry.len() + usize::from(created);
+        Ok((expert, outcome))
+    }
+
+    /// Puts an expert in place: it replaces the expert of the same label, or adds a class.
+    pub fn install(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        match self.registry.index_of(expert.name()) {
+            Some(i) => {
+                self.registry.experts_mut()[i] = expert;
+                Ok(i)
+            }
+            None => Ok(self.registry.insert(expert)?),
+        }
+    }
+
+    fn check_learnable(&self, label: &str, record: &GraspRecord) -> Result<(), ClassifyError> {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
@@ -415,14 +478,17 @@ impl StorkTc {
         if record.observations.len() < 2 {
             return Err(RegistryError::GraspTooShort(record.observations.len()).into());
         }
-        let (class, created) = self.registry.get_or_create(label)?;
-        let expert = &mut self.registry.experts_mut()[class];
-        if let Some(score) = record.scores.iter().find(|s| s.class == label) {
-            expert.record_own_score(score.mean_log_likelihood);
-            expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
-        }
-        let outcomes = expert.learn_grasp(&record.observations)?;
-        Ok(LearnOutcome {
+        Ok(())
+    }
+
+    fn outcome(
+        &self,
+        created: bool,
+        class: usize,
+        outcomes: &[TrainOutcome],
+        basis_vectors: usize,
+    ) -> LearnOutcome {
+        LearnOutcome {
             created,
             class,
             steps: outcomes.len(),
@@ -430,9 +496,9 @@ impl StorkTc {
                 .iter()
                 .filter(|o| matches!(o, TrainOutcome::Refused(_)))
                 .count(),
-            basis_vectors: expert.model().n_basis(),
+            basis_vectors,
             num_classes: self.registry.len(),
-        })
+        }
     }
 
     /// Forgets a class and its expert.

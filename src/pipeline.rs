@@ -1,0 +1,594 @@
+//! The node's logic without ROS or I/O: messages in, messages out. It pairs each tactile message
+//! with the newest joint state, turns them into an observation, drives STORK-TC through grasps
+//! (grasp events), and serves labels, class lists and forgetting. `stork node` and `stork replay`
+//! are thin shells around it.
+//!
+//! Every bad input is refused with an [`InputError`] naming what was wrong and counted in
+//! [`Counters`]; nothing is half-applied. Labels are transactional: [`Pipeline::prepare_label`]
+//! trains the expert aside, the caller saves it durably, then [`Pipeline::commit_label`] puts it
+//! in place.
+
+use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
+use crate::config::Config;
+use crate::interfaces::{
+    ClassPosterior, GraspDecision, GraspEvent, Header, JointState, ListClassesResponse,
+    TactileState,
+};
+use crate::tactile::{FeatureExtractor, RawSlice, N_ENCODERS, N_FINGERS, TAXELS_PER_FINGER};
+use std::collections::{BTreeMap, VecDeque};
+use thiserror::Error;
+
+/// A message the pipeline refuses.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum InputError {
+    /// A configured joint is missing from a joint state.
+    #[error("joint state has no joint {0:?} (configured in node.joint_names)")]
+    MissingJoint(String),
+    /// Names and positions of a joint state differ in length.
+    #[error("joint state has {names} names but {positions} positions")]
+    JointLengths {
+        /// Names.
+        names: usize,
+        /// Positions.
+        positions: usize,
+    },
+    /// A joint name appears twice.
+    #[error("joint state lists joint {0:?} twice")]
+    DuplicateJoint(String),
+    /// A value is NaN or infinite.
+    #[error("{what} is {value}: values must be finite")]
+    NonFinite {
+        /// Which value.
+        what: String,
+        /// The value.
+        value: f64,
+    },
+    /// A stamp earlier than the previous one on the same topic.
+    #[error("{topic} stamp {stamp:.6} s is earlier than the previous one, {previous:.6} s")]
+    Backwards {
+        /// Topic.
+        topic: &'static str,
+        /// The stamp.
+        stamp: f64,
+        /// The previous stamp.
+        previous: f64,
+    },
+    /// A fingertip name that is not configured.
+    #[error("tactile state has an unknown fingertip {0:?} (configured: node.finger_names)")]
+    UnknownFinger(String),
+    /// A configured fingertip is missing.
+    #[error("tactile state has no fingertip {0:?}")]
+    MissingFinger(String),
+    /// A fingertip appears twice.
+    #[error("tactile state lists fingertip {0:?} twice")]
+    DuplicateFinger(String),
+    /// A fingertip with the wrong number of taxels.
+    #[error("fingertip {finger:?} has {found} taxels, expected 12")]
+    TaxelCount {
+        /// Finger.
+        finger: String,
+        /// Taxels found.
+        found: usize,
+    },
+    /// No joint state close enough in time.
+    #[error("no joint state within {tolerance} s of the tactile stamp {stamp:.6} s")]
+    Unpaired {
+        /// Tactile stamp.
+        stamp: f64,
+        /// Tolerance.
+        tolerance: f64,
+    },
+    /// A grasp event with an unknown code.
+    #[error("grasp event {0} is neither START (0) nor END (1)")]
+    UnknownEvent(u8),
+    /// START while a grasp is in progress.
+    #[error("grasp {new} starts while grasp {current} is in progress: end it first")]
+    NestedStart {
+        /// Grasp in progress.
+        current: u64,
+        /// Grasp announced.
+        new: u64,
+    },
+    /// END without a grasp in progress.
+    #[error("grasp {0} ends but no grasp is in progress")]
+    EndWithoutStart(u64),
+    /// END for another grasp than the one in progress.
+    #[error("grasp {ended} ends but grasp {current} is in progress")]
+    WrongEnd {
+        /// Grasp in progress.
+        current: u64,
+        /// Grasp ended.
+        ended: u64,
+    },
+    /// A grasp id seen before.
+    #[error("grasp id {0} was used before: ids must be new (or 0 for the next free one)")]
+    ReusedId(u64),
+    /// The classifier refused (e.g. a non-finite observation).
+    #[error("{0}")]
+    Classifier(String),
+}
+
+impl InputError {
+    /// A short key for counting, e.g. `missing_joint`.
+    pub fn key(&self) -> &'static str {
+        match self {
+            Self::MissingJoint(_) => "missing_joint",
+            Self::JointLengths { .. } => "joint_lengths",
+            Self::DuplicateJoint(_) => "duplicate_joint",
+            Self::NonFinite { .. } => "non_finite",
+            Self::Backwards { .. } => "backwards_stamp",
+            Self::UnknownFinger(_) => "unknown_finger",
+            Self::MissingFinger(_) => "missing_finger",
+            Self::DuplicateFinger(_) => "duplicate_finger",
+            Self::TaxelCount { .. } => "taxel_count",
+            Self::Unpaired { .. } => "unpaired",
+            Self::UnknownEvent(_) => "unknown_event",
+            Self::NestedStart { .. } => "nested_start",
+            Self::EndWithoutStart(_) => "end_without_start",
+            Self::WrongEnd { .. } => "wrong_end",
+            Self::ReusedId(_) => "reused_grasp_id",
+            Self::Classifier(_) => "classifier",
+        }
+    }
+}
+
+/// A label that cannot be learned.
+#[derive(Debug, Error)]
+pub enum LabelError {
+    /// No finished grasp has this id (never seen, or no longer kept).
+    #[error("no finished grasp {0} is kept (unknown or expired)")]
+    UnknownGrasp(u64),
+    /// No grasp has finished yet.
+    #[error("no grasp has finished yet")]
+    NoFinishedGrasp,
+    /// The grasp was labelled already.
+    #[error("grasp {grasp} is already labelled {label:?}")]
+    AlreadyLabelled {
+        /// Grasp id.
+        grasp: u64,
+        /// Its label.
+        label: String,
+    },
+    /// The classifier refused (label rules, grasp in progress, grasp too short).
+    #[error(transparent)]
+    Classify(#[from] ClassifyError),
+}
+
+/// What the pipeline has seen and refused.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Counters {
+    /// Joint states accepted.
+    pub joint_states: u64,
+    /// Tactile messages accepted.
+    pub tactile: u64,
+    /// Observations classified (tactile messages inside a grasp).
+    pub observations: u64,
+    /// Tactile messages outside any grasp (ignored).
+    pub outside_grasp: u64,
+    /// Grasps finished.
+    pub grasps: u64,
+    /// Labels learned.
+    pub labels: u64,
+    /// Refused inputs, by [`InputError::key`].
+    pub rejected: BTreeMap<&'static str, u64>,
+}
+
+impl Counters {
+    /// All refused inputs.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+}
+
+/// A message to publish.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Output {
+    /// `/stork/posterior`.
+    Posterior(ClassPosterior),
+    /// `/stork/decision`.
+    Decision(GraspDecision),
+}
+
+struct Finished {
+    id: u64,
+    record: GraspRecord,
+    label: Option<String>,
+}
+
+struct Active {
+    id: u64,
+    decided: bool,
+    novelty: f64,
+}
+
+/// A label trained aside, waiting to be saved and committed.
+#[derive(Debug)]
+pub struct PendingLabel {
+    grasp: u64,
+    expert: Expert,
+    outcome: LearnOutcome,
+}
+
+impl PendingLabel {
+    /// The trained expert, to save.
+    pub fn expert(&self) -> &Expert {
+        &self.expert
+    }
+
+    /// What learning did.
+    pub fn outcome(&self) -> &LearnOutcome {
+        &self.outcome
+    }
+
+    /// The grasp labelled.
+    pub fn grasp(&self) -> u64 {
+        self.grasp
+    }
+}
+
+/// The node's state.
+pub struct Pipeline {
+    tc: StorkTc,
+    features: FeatureExtractor,
+    joint_names: [String; N_ENCODERS],
+    finger_names: [String; N_FINGERS],
+    tolerance: f64,
+    keep: usize,
+    joints: Option<(f64, [f64; N_ENCODERS])>,
+    last_joint_stamp: Option<f64>,
+    last_tactile_stamp: Option<f64>,
+    active: Option<Active>,
+    finished: VecDeque<Finished>,
+    used_ids: u64,
+    counters: Counters,
+}
+
+/// Seconds of a header stamp.
+fn stamp_of(h: &Header) -> f64 {
+    h.stamp.as_secs_f64()
+}
+
+impl Pipeline {
+    /// A pipeline with the configuration and the experts of `tc`.
+    pub fn new(config: &Config, tc: StorkTc) -> Self {
+        Self {
+            tc,
+            features: config.features.extractor(),
+            joint_names: config.node.joint_names.clone(),
+            finger_names: config.node.finger_names.clone(),
+            tolerance: config.node.sync_tolerance,
+            keep: config.node.finished_grasps_kept,
+            joints: None,
+            last_joint_stamp: None,
+            last_tactile_stamp: None,
+            active: None,
+            finished: VecDeque::new(),
+            used_ids: 0,
+            counters: Counters::default(),
+        }
+    }
+
+    /// The classifier.
+    pub fn classifier(&self) -> &StorkTc {
+        &self.tc
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The grasp in progress, if any.
+    pub fn active_grasp(&self) -> Option<u64> {
+        self.active.as_ref().map(|a| a.id)
+    }
+
+    fn reject<T>(&mut self, e: InputError) -> Result<T, InputError> {
+        *self.counters.rejected.entry(e.key()).or_default() += 1;
+        Err(e)
+    }
+
+    /// A joint state: the configured joints are kept for pairing.
+    pub fn on_joint_state(&mut self, msg: &JointState) -> Result<(), InputError> {
+        match self.joint_values(msg) {
+            Ok(values) => {
+                let t = stamp_of(&msg.header);
+                self.last_joint_stamp = Some(t);
+                self.joints = Some((t, values));
+                self.counters.joint_states += 1;
+                Ok(())
+            }
+            Err(e) => self.reject(e),
+        }
+    }
+
+    fn joint_values(&self, msg: &JointState) -> Result<[f64; N_ENCODERS], InputError> {
+        if msg.name.len() != msg.position.len() {
+            return Err(InputError::JointLengths {
+                names: msg.name.len(),
+                positions: msg.position.len(),
+            });
+        }
+        let t = stamp_of(&msg.header);
+        if let Some(previous) = self.last_joint_stamp.filter(|&p| t < p) {
+            return Err(InputError::Backwards {
+                topic: "joint_states",
+                stamp: t,
+                previous,
+            });
+        }
+        let mut values = [0.0; N_ENCODERS];
+        for (v, name) in values.iter_mut().zip(&self.joint_names) {
+            let mut found = msg.name.iter().enumerate().filter(|(_, n)| *n == name);
+            let (i, _) = found
+                .next()
+                .ok_or_else(|| InputError::MissingJoint(name.clone()))?;
+            if found.next().is_some() {
+                return Err(InputError::DuplicateJoint(name.clone()));
+            }
+            let p = msg.position[i];
+            if !p.is_finite() {
+                return Err(InputError::NonFinite {
+                    what: format!("joint {name:?}"),
+                    value: p,
+                });
+            }
+            *v = p;
+        }
+        Ok(values)
+    }
+
+    fn taxels(
+        &self,
+        msg: &TactileState,
+    ) -> Result<[[f64; TAXELS_PER_FINGER]; N_FINGERS], InputError> {
+        let mut taxels = [[0.0; TAXELS_PER_FINGER]; N_FINGERS];
+        let mut seen = [false; N_FINGERS];
+        for s in &msg.sensors {
+            let f = self
+                .finger_names
+                .iter()
+                .position(|n| *n == s.name)
+                .ok_or_else(|| InputError::UnknownFinger(s.name.clone()))?;
+            if std::mem::replace(&mut seen[f], true) {
+                return Err(InputError::DuplicateFinger(s.name.clone()));
+            }
+            if s.values.len() != TAXELS_PER_FINGER {
+                return Err(InputError::TaxelCount {
+                    finger: s.name.clone(),
+                    found: s.values.len(),
+                });
+            }
+            for (k, (out, &v)) in taxels[f].iter_mut().zip(&s.values).enumerate() {
+                if !v.is_finite() {
+                    return Err(InputError::NonFinite {
+                        what: format!("taxel {k} of fingertip {:?}", s.name),
+                        value: v as f64,
+                    });
+                }
+                *out = v as f64;
+            }
+        }
+        if let Some(f) = seen.iter().position(|s| !s) {
+            return Err(InputError::MissingFinger(self.finger_names[f].clone()));
+        }
+        Ok(taxels)
+    }
+
+    /// A tactile message: inside a grasp, paired with the newest joint state and classified (a
+    /// posterior, and an early decision when one is made, go to `out`); outside, counted.
+    pub fn on_tactile(
+        &mut self,
+        msg: &TactileState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        let t = stamp_of(&msg.header);
+        if let Some(previous) = self.last_tactile_stamp.filter(|&p| t < p) {
+            return self.reject(InputError::Backwards {
+                topic: "tactile_states",
+                stamp: t,
+                previous,
+            });
+        }
+        let taxels = match self.taxels(msg) {
+            Ok(t) => t,
+            Err(e) => return self.reject(e),
+        };
+        self.last_tactile_stamp = Some(t);
+        self.counters.tactile += 1;
+        if self.active.is_none() {
+            self.counters.outside_grasp += 1;
+            return Ok(());
+        }
+        let encoders = match self.joints {
+            Some((tj, e)) if (t - tj).abs() <= self.tolerance => e,
+            _ => {
+                return self.reject(InputError::Unpaired {
+                    stamp: t,
+                    tolerance: self.tolerance,
+                })
+            }
+        };
+        let o = match self.features.observe(&RawSlice { encoders, taxels }) {
+            Ok(o) => o,
+            Err(e) => return self.reject(InputError::Classifier(e.to_string())),
+        };
+        let step = match self.tc.observe(&o) {
+            Ok(s) => s,
+            Err(e) => return self.reject(InputError::Classifier(e.to_string())),
+        };
+        self.counters.observations += 1;
+        let active = self.active.as_mut().expect("a grasp is active");
+        let grasp_id = active.id;
+        if let Some(d) = &step.early_decision {
+            active.decided = true;
+            active.novelty = d.novelty;
+        }
+        let (decided, novelty) = (active.decided, active.novelty);
+        let f = self.tc.filter();
+        let (best_class, confidence) = match step.best {
+            Some((c, p)) => (self.tc.classes().nth(c).unwrap_or("").to_string(), p),
+            None => (String::new(), 0.0),
+        };
+        out.push(Output::Posterior(ClassPosterior {
+            header: msg.header.clone(),
+            grasp_id,
+            step: step.step,
+            classes: self.tc.classes().map(str::to_string).collect(),
+            probabilities: f.posterior().to_vec(),
+            log_likelihoods: f.cumulative_log_likelihoods().to_vec(),
+            best_class,
+            confidence,
+            decided,
+            novelty,
+        }));
+        if let Some(d) = step.early_decision {
+            out.push(Output::Decision(decision_msg(&msg.header, grasp_id, &d)));
+        }
+        Ok(())
+    }
+
+    /// A grasp event: START begins a grasp (id 0 = the next free id), END decides it (the
+    /// decision goes to `out`) and keeps it for a label.
+    pub fn on_grasp_event(
+        &mut self,
+        msg: &GraspEvent,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        match msg.event {
+            GraspEvent::START => {
+                if let Some(a) = &self.active {
+                    let current = a.id;
+                    return self.reject(InputError::NestedStart {
+                        current,
+                        new: msg.grasp_id,
+                    });
+                }
+                let id = if msg.grasp_id == 0 {
+                    self.used_ids + 1
+                } else {
+                    msg.grasp_id
+                };
+                if id <= self.used_ids {
+                    return self.reject(InputError::ReusedId(id));
+                }
+                if let Err(e) = self.tc.start_grasp() {
+                    return self.reject(InputError::Classifier(e.to_string()));
+                }
+                self.used_ids = id;
+                self.features.start_grasp();
+                self.active = Some(Active {
+                    id,
+                    decided: false,
+                    novelty: 0.0,
+                });
+                Ok(())
+            }
+            GraspEvent::END => {
+                let Some(a) = &self.active else {
+                    return self.reject(InputError::EndWithoutStart(msg.grasp_id));
+                };
+                if msg.grasp_id != 0 && msg.grasp_id != a.id {
+                    let current = a.id;
+                    return self.reject(InputError::WrongEnd {
+                        current,
+                        ended: msg.grasp_id,
+                    });
+                }
+                let id = a.id;
+                self.active = None;
+                let (decision, record) = match self.tc.end_grasp() {
+                    Ok(r) => r,
+                    Err(e) => return self.reject(InputError::Classifier(e.to_string())),
+                };
+                self.counters.grasps += 1;
+                out.push(Output::Decision(decision_msg(&msg.header, id, &decision)));
+                self.finished.push_back(Finished {
+                    id,
+                    record,
+                    label: None,
+                });
+                while self.finished.len() > self.keep {
+                    self.finished.pop_front();
+                }
+                Ok(())
+            }
+            other => self.reject(InputError::UnknownEvent(other)),
+        }
+    }
+
+    /// Trains the labelled grasp's expert aside (grasp id 0 = the most recent finished grasp);
+    /// nothing changes until [`commit_label`](Self::commit_label).
+    pub fn prepare_label(&self, grasp_id: u64, label: &str) -> Result<PendingLabel, LabelError> {
+        let f = if grasp_id == 0 {
+            self.finished.back().ok_or(LabelError::NoFinishedGrasp)?
+        } else {
+            self.finished
+                .iter()
+                .find(|f| f.id == grasp_id)
+                .ok_or(LabelError::UnknownGrasp(grasp_id))?
+        };
+        if let Some(l) = &f.label {
+            return Err(LabelError::AlreadyLabelled {
+                grasp: f.id,
+                label: l.clone(),
+            });
+        }
+        let (expert, outcome) = self.tc.learn_aside(label, &f.record)?;
+        Ok(PendingLabel {
+            grasp: f.id,
+            expert,
+            outcome,
+        })
+    }
+
+    /// Puts a prepared expert in place and marks its grasp labelled.
+    pub fn commit_label(&mut self, pending: PendingLabel) -> Result<LearnOutcome, LabelError> {
+        let label = pending.expert.name().to_string();
+        let class = self.tc.install(pending.expert)?;
+        if let Some(f) = self.finished.iter_mut().find(|f| f.id == pending.grasp) {
+            f.label = Some(label);
+        }
+        self.counters.labels += 1;
+        Ok(LearnOutcome {
+            class,
+            num_classes: self.tc.registry().len(),
+            ..pending.outcome
+        })
+    }
+
+    /// The classes, grasps learned and basis vectors.
+    pub fn list_classes(&self) -> ListClassesResponse {
+        let experts = self.tc.registry().experts();
+        ListClassesResponse {
+            success: true,
+            message: format!("{} classes", experts.len()),
+            classes: experts.iter().map(|e| e.name().to_string()).collect(),
+            grasps_learned: experts.iter().map(|e| e.grasps_learned()).collect(),
+            basis_vectors: experts.iter().map(|e| e.model().n_basis() as u32).collect(),
+        }
+    }
+
+    /// Whether a class exists.
+    pub fn has_class(&self, label: &str) -> bool {
+        self.tc.registry().index_of(label).is_some()
+    }
+
+    /// Forgets a class (not during a grasp).
+    pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
+        self.tc.forget(label)
+    }
+}
+
+fn decision_msg(header: &Header, grasp_id: u64, d: &Decision) -> GraspDecision {
+    GraspDecision {
+        header: header.clone(),
+        grasp_id,
+        label: d.label.clone(),
+        confidence: d.confidence,
+        passed: d.passed,
+        early: d.early,
+        novel: d.novel,
+        steps: d.steps,
+    }
+}

@@ -1,0 +1,322 @@
+//! The node's logic without ROS: grasps of the real dataset sent as messages come out as one
+//! posterior per step and a decision equal to the classifier's own; every bad input is refused
+//! with a named error and a counter, and the pipeline keeps working.
+
+use std::path::PathBuf;
+use stork::classifier::StorkTc;
+use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
+use stork::dataset::{parse_grasp_file, Grasp};
+use stork::interfaces::*;
+use stork::pipeline::{InputError, LabelError, Output, Pipeline};
+use stork::tactile::FINGER_NAMES;
+
+fn grasp(class: &str, trial: u32) -> Grasp {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data/icub_grasp_dataset/iCubGraspDataset")
+        .join(format!("{class}_{trial}.txt"));
+    let name = path.file_name().unwrap().to_str().unwrap().to_string();
+    parse_grasp_file(&name, &std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+fn header(t: f64) -> Header {
+    Header {
+        stamp: Time::from_secs_f64(t),
+        frame_id: "r_hand".into(),
+    }
+}
+
+/// A joint state with the hand's joints in reverse order plus one the node must ignore.
+fn joint_state(t: f64, encoders: &[f64; 9]) -> JointState {
+    let mut name: Vec<String> = ICUB_RIGHT_HAND_JOINTS
+        .iter()
+        .rev()
+        .map(|s| s.to_string())
+        .collect();
+    let mut position: Vec<f64> = encoders.iter().rev().copied().collect();
+    name.insert(0, "torso_yaw".into());
+    position.insert(0, 12.5);
+    JointState {
+        header: header(t),
+        name,
+        position,
+        ..Default::default()
+    }
+}
+
+fn tactile(t: f64, taxels: &[[f64; 12]; 5]) -> TactileState {
+    TactileState {
+        header: header(t),
+        sensors: FINGER_NAMES
+            .iter()
+            .zip(taxels)
+            .map(|(n, v)| ChannelFloat32 {
+                name: n.to_string(),
+                values: v.iter().map(|&x| x as f32).collect(),
+            })
+            .collect(),
+    }
+}
+
+fn event(t: f64, event: u8, grasp_id: u64) -> GraspEvent {
+    GraspEvent {
+        header: header(t),
+        event,
+        grasp_id,
+    }
+}
+
+struct Run {
+    posteriors: Vec<ClassPosterior>,
+    decisions: Vec<GraspDecision>,
+}
+
+/// Sends one grasp (START, joint + tactile per slice, END) from time `t0`.
+fn send(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64) -> Run {
+    let mut out = Vec::new();
+    p.on_grasp_event(&event(t0, GraspEvent::START, id), &mut out)
+        .unwrap();
+    for (k, s) in g.slices.iter().enumerate() {
+        let t = t0 + 0.1 * (k + 1) as f64;
+        p.on_joint_state(&joint_state(t - 0.01, &s.encoders))
+            .unwrap();
+        p.on_tactile(&tactile(t, &s.taxels), &mut out).unwrap();
+    }
+    let end = t0 + 0.1 * (g.slices.len() + 1) as f64;
+    p.on_grasp_event(&event(end, GraspEvent::END, id), &mut out)
+        .unwrap();
+    let mut run = Run {
+        posteriors: vec![],
+        decisions: vec![],
+    };
+    for o in out {
+        match o {
+            Output::Posterior(m) => run.posteriors.push(m),
+            Output::Decision(d) => run.decisions.push(d),
+        }
+    }
+    run
+}
+
+fn pipeline() -> (Config, Pipeline) {
+    let cfg = Config::from_yaml("expert: {capacity: 80}").unwrap();
+    let tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+    let p = Pipeline::new(&cfg, tc);
+    (cfg, p)
+}
+
+fn teach(p: &mut Pipeline, label: &str) {
+    let pending = p.prepare_label(0, label).unwrap();
+    p.commit_label(pending).unwrap();
+}
+
+#[test]
+fn grasps_as_messages_classify_like_the_library() {
+    let (cfg, mut p) = pipeline();
+    let mut t = 0.0;
+    let mut id = 1;
+    for (class, trial) in [
+        ("book", 1),
+        ("lotion", 1),
+        ("none", 1),
+        ("book", 2),
+        ("lotion", 2),
+        ("none", 2),
+    ] {
+        let g = grasp(class, trial);
+        send(&mut p, &g, id, t);
+        teach(&mut p, class);
+        t += 5.0;
+        id += 1;
+    }
+    assert_eq!(p.list_classes().classes, ["book", "lotion", "none"]);
+    assert_eq!(p.list_classes().grasps_learned, [2, 2, 2]);
+
+    // The same experts driven directly by the library give the same last posterior.
+    let probe = grasp("lotion", 7);
+    let mut direct = p.classifier().clone();
+    let mut fx = cfg.features.extractor();
+    fx.start_grasp();
+    direct.start_grasp().unwrap();
+    for s in &probe.slices {
+        direct.observe(&fx.observe(s).unwrap()).unwrap();
+    }
+    let expected = direct.filter().posterior().to_vec();
+    let run = send(&mut p, &probe, 0, t);
+    assert_eq!(run.posteriors.len(), probe.slices.len());
+    let last = run.posteriors.last().unwrap();
+    assert_eq!(last.probabilities, expected);
+    assert_eq!(last.classes, ["book", "lotion", "none"]);
+    assert_eq!(last.step as usize, probe.slices.len());
+    assert_eq!(last.grasp_id, id, "id 0 takes the next free id");
+    assert_eq!(last.best_class, "lotion");
+    let end = run.decisions.iter().find(|d| !d.early).unwrap();
+    assert_eq!(
+        (end.label.as_str(), end.steps as usize),
+        ("lotion", probe.slices.len())
+    );
+    assert!(run
+        .posteriors
+        .iter()
+        .all(|m| (m.probabilities.iter().sum::<f64>() - 1.0).abs() < 1e-12));
+    let c = p.counters();
+    assert_eq!((c.grasps, c.labels, c.rejected_total()), (7, 6, 0));
+}
+
+fn rejected(p: &Pipeline, key: &str) -> u64 {
+    p.counters().rejected.get(key).copied().unwrap_or(0)
+}
+
+#[test]
+fn bad_input_is_refused_named_and_counted() {
+    let (_, mut p) = pipeline();
+    let g = grasp("book", 3);
+    let s = &g.slices[0];
+    let mut out = Vec::new();
+
+    // Joint states.
+    let mut js = joint_state(1.0, &s.encoders);
+    js.name.retain(|n| n != "r_pinky");
+    js.position.truncate(js.name.len());
+    let e = p.on_joint_state(&js).unwrap_err();
+    assert_eq!(e, InputError::MissingJoint("r_pinky".into()));
+    let mut js = joint_state(1.0, &s.encoders);
+    js.position[3] = f64::NAN;
+    assert!(p
+        .on_joint_state(&js)
+        .unwrap_err()
+        .to_string()
+        .contains("is NaN"));
+    let mut js = joint_state(1.0, &s.encoders);
+    js.position.pop();
+    assert!(matches!(
+        p.on_joint_state(&js),
+        Err(InputError::JointLengths { .. })
+    ));
+    p.on_joint_state(&joint_state(2.0, &s.encoders)).unwrap();
+    let e = p
+        .on_joint_state(&joint_state(1.5, &s.encoders))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("earlier than the previous one"), "{e}");
+
+    // Grasp events.
+    let e = p
+        .on_grasp_event(&event(2.0, GraspEvent::END, 4), &mut out)
+        .unwrap_err();
+    assert_eq!(e, InputError::EndWithoutStart(4));
+    assert!(matches!(
+        p.on_grasp_event(&event(2.0, 7, 1), &mut out),
+        Err(InputError::UnknownEvent(7))
+    ));
+    p.on_grasp_event(&event(2.0, GraspEvent::START, 10), &mut out)
+        .unwrap();
+    let e = p
+        .on_grasp_event(&event(2.0, GraspEvent::START, 11), &mut out)
+        .unwrap_err();
+    assert_eq!(
+        e,
+        InputError::NestedStart {
+            current: 10,
+            new: 11
+        }
+    );
+
+    // Tactile states.
+    let mut ts = tactile(2.0, &s.taxels);
+    ts.sensors[1].name = "pinkie".into();
+    assert_eq!(
+        p.on_tactile(&ts, &mut out).unwrap_err(),
+        InputError::UnknownFinger("pinkie".into())
+    );
+    let mut ts = tactile(2.0, &s.taxels);
+    ts.sensors[2].values.pop();
+    assert!(p
+        .on_tactile(&ts, &mut out)
+        .unwrap_err()
+        .to_string()
+        .contains("has 11 taxels, expected 12"));
+    let mut ts = tactile(2.0, &s.taxels);
+    ts.sensors[4].values[0] = f32::INFINITY;
+    assert!(p
+        .on_tactile(&ts, &mut out)
+        .unwrap_err()
+        .to_string()
+        .contains("taxel 0 of fingertip \"little\""));
+    let mut ts = tactile(2.0, &s.taxels);
+    ts.sensors.pop();
+    assert_eq!(
+        p.on_tactile(&ts, &mut out).unwrap_err(),
+        InputError::MissingFinger("little".into())
+    );
+    let mut ts = tactile(2.0, &s.taxels);
+    ts.sensors[4].name = "thumb".into();
+    assert_eq!(
+        p.on_tactile(&ts, &mut out).unwrap_err(),
+        InputError::DuplicateFinger("thumb".into())
+    );
+    let e = p
+        .on_tactile(&tactile(3.0, &s.taxels), &mut out)
+        .unwrap_err();
+    assert!(
+        matches!(e, InputError::Unpaired { .. }),
+        "a joint state 1 s old is too old"
+    );
+    assert!(out.is_empty(), "nothing published for refused input");
+
+    // A label while the grasp is in progress, then for unknown or labelled grasps.
+    for (k, sl) in g.slices.iter().enumerate() {
+        let t = 4.0 + 0.1 * k as f64;
+        p.on_joint_state(&joint_state(t, &sl.encoders)).unwrap();
+        p.on_tactile(&tactile(t, &sl.taxels), &mut out).unwrap();
+    }
+    assert!(matches!(
+        p.prepare_label(0, "book"),
+        Err(LabelError::NoFinishedGrasp)
+    ));
+    p.on_grasp_event(&event(9.0, GraspEvent::END, 10), &mut out)
+        .unwrap();
+    assert!(matches!(
+        p.prepare_label(99, "book"),
+        Err(LabelError::UnknownGrasp(99))
+    ));
+    assert!(p
+        .prepare_label(10, "")
+        .unwrap_err()
+        .to_string()
+        .contains("must not be empty"));
+    assert!(p.prepare_label(10, &"x".repeat(1 << 20)).is_err());
+    teach(&mut p, "book");
+    let e = p.prepare_label(10, "lotion").unwrap_err().to_string();
+    assert!(e.contains("already labelled \"book\""), "{e}");
+    let e = p
+        .on_grasp_event(&event(9.5, GraspEvent::START, 10), &mut out)
+        .unwrap_err();
+    assert_eq!(e, InputError::ReusedId(10));
+    p.on_grasp_event(&event(9.5, GraspEvent::START, 0), &mut out)
+        .unwrap();
+    assert_eq!(p.active_grasp(), Some(11));
+    assert!(p
+        .prepare_label(10, "x")
+        .unwrap_err()
+        .to_string()
+        .contains("already labelled"));
+
+    for (key, n) in [
+        ("missing_joint", 1),
+        ("non_finite", 2),
+        ("joint_lengths", 1),
+        ("backwards_stamp", 1),
+        ("end_without_start", 1),
+        ("unknown_event", 1),
+        ("nested_start", 1),
+        ("unknown_finger", 1),
+        ("taxel_count", 1),
+        ("missing_finger", 1),
+        ("duplicate_finger", 1),
+        ("unpaired", 1),
+        ("reused_grasp_id", 1),
+    ] {
+        assert_eq!(rejected(&p, key), n, "{key}");
+    }
+    assert_eq!(p.list_classes().classes, ["book"]);
+}
