@@ -22,7 +22,7 @@ fn short_regression_run_prints_the_table_and_writes_json_and_plots() {
             "--search-evals",
             "3",
         ])
-        .args(["--problems", "lorenz,henon_ir", "--json"])
+        .args(["--fit", "search", "--problems", "lorenz,henon_ir", "--json"])
         .arg(&json)
         .arg("--plot-dir")
         .arg(&plots)
@@ -72,29 +72,32 @@ fn short_regression_run_prints_the_table_and_writes_json_and_plots() {
 }
 
 #[test]
-fn marginal_likelihood_fit_is_reported() {
-    let o = stork()
-        .args([
+fn marginal_likelihood_fits_are_reported() {
+    // Default: ML-II, then the search from its optimum; `--fit ml`: ML-II alone.
+    for (fit, label) in [(None, "ML+srch"), (Some("ml"), "ML-II")] {
+        let mut cmd = stork();
+        cmd.args([
             "bench",
             "regression",
             "--steps",
             "60",
-            "--fit",
-            "ml",
             "--search-evals",
             "2",
         ])
-        .args(["--problems", "henon"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    let stork_row = stdout
-        .lines()
-        .find(|l| l.contains("STORK-GP") && l.contains("ML-II"));
-    assert!(stork_row.is_some(), "{stdout}");
-    let esn_row = stdout.lines().find(|l| l.contains("RLS-ESN")).unwrap();
-    assert!(esn_row.contains("search"), "{esn_row}");
+        .args(["--problems", "henon"]);
+        if let Some(f) = fit {
+            cmd.args(["--fit", f]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        let stork_row = stdout
+            .lines()
+            .find(|l| l.contains("STORK-GP") && l.contains(label));
+        assert!(stork_row.is_some(), "{label}:\n{stdout}");
+        let esn_row = stdout.lines().find(|l| l.contains("RLS-ESN")).unwrap();
+        assert!(esn_row.contains("search"), "{esn_row}");
+    }
 }
 
 #[test]

@@ -185,6 +185,8 @@ pub enum FitMethod {
     Search,
     /// (a) full-GP log marginal likelihood on the first 500 steps (L-BFGS), noise floor.
     MarginalLikelihood,
+    /// (a) then (b): the search started from the ML-II optimum.
+    MarginalLikelihoodThenSearch,
 }
 
 impl FitMethod {
@@ -193,6 +195,16 @@ impl FitMethod {
         match self {
             Self::Search => "search",
             Self::MarginalLikelihood => "ML-II",
+            Self::MarginalLikelihoodThenSearch => "ML+srch",
+        }
+    }
+
+    /// The name used in JSON output.
+    pub fn key(self) -> &'static str {
+        match self {
+            Self::Search => "search",
+            Self::MarginalLikelihood => "marginal_likelihood",
+            Self::MarginalLikelihoodThenSearch => "marginal_likelihood_then_search",
         }
     }
 }
@@ -222,12 +234,15 @@ impl Default for BenchSettings {
     fn default() -> Self {
         Self {
             steps: 4000,
-            fit: FitMethod::Search,
+            fit: FitMethod::MarginalLikelihoodThenSearch,
             fit_steps: 500,
             score_from: 100,
             search_evals: 40,
-            ml: MlSettings::default(),
-            stork_capacity: 300,
+            ml: MlSettings {
+                noise_floor: 1e-4,
+                ..MlSettings::default()
+            },
+            stork_capacity: 600,
             sogp_capacity: 200,
         }
     }
@@ -329,9 +344,11 @@ fn length_coord(sd: f64) -> (f64, f64, f64, f64) {
     ((0.7 * sd).ln(), 1.0, (1e-3 * sd).ln(), (1e5 * sd).ln())
 }
 
-/// Coordinates of the noise ratio sigma^2 / sf2, from 1e-8 to 1, started at 1e-3.
-const NOISE_COORD: (f64, f64, f64, f64) =
-    (-6.907_755_278_982_137, 1.5, -18.420_680_743_952_367, 0.0);
+/// Coordinates of the noise ratio sigma^2 / sf2, from the noise floor to 1, started at 10
+/// times the floor.
+fn noise_coord(floor: f64) -> (f64, f64, f64, f64) {
+    ((10.0 * floor).min(1.0).ln(), 1.5, floor.ln(), 0.0)
+}
 
 /// Sets the GP's noise from a log noise ratio.
 fn with_noise(mut p: StorkParams, log_ratio: f64) -> StorkParams {
@@ -339,11 +356,19 @@ fn with_noise(mut p: StorkParams, log_ratio: f64) -> StorkParams {
     p
 }
 
-fn tunable(problem: Problem, model: ModelKind, table: &Table, s: &BenchSettings) -> Tunable {
+/// The search space of a model; the GP's signal variance is `signal` if given, else the
+/// target variance.
+fn tunable(
+    problem: Problem,
+    model: ModelKind,
+    table: &Table,
+    s: &BenchSettings,
+    signal: Option<f64>,
+) -> Tunable {
     let d = problem.input_dim();
     let tau = problem.tau();
     let sc = scales(table, d, s.fit_steps);
-    let var_y = sc.var_y;
+    let var_y = signal.unwrap_or(sc.var_y);
     let lengths: Vec<_> = sc.sd.iter().map(|&v| length_coord(v)).collect();
     let mean_sd = sc.sd.iter().sum::<f64>() / d as f64;
     match model {
@@ -357,7 +382,7 @@ fn tunable(problem: Problem, model: ModelKind, table: &Table, s: &BenchSettings)
             if t > 1 {
                 coords.push((1.5f64.ln(), 0.5, 0.3f64.ln(), 10f64.ln()));
             }
-            coords.push(NOISE_COORD);
+            coords.push(noise_coord(s.ml.noise_floor));
             let base = gp_start(d, t, vec![1.0; d], cap, var_y);
             Tunable {
                 space: space(&coords),
@@ -377,7 +402,7 @@ fn tunable(problem: Problem, model: ModelKind, table: &Table, s: &BenchSettings)
             // The stacked vector has tau * D entries: start the shared scale sqrt(tau) wider.
             let l0 = l0 + 0.5 * (tau as f64).ln();
             Tunable {
-                space: space(&[(l0, st, lo, hi), NOISE_COORD]),
+                space: space(&[(l0, st, lo, hi), noise_coord(s.ml.noise_floor)]),
                 build: Box::new(move |x| {
                     let mut gp = base.clone();
                     gp.length_scales = vec![x[0].exp()];
@@ -416,7 +441,7 @@ fn tunable(problem: Problem, model: ModelKind, table: &Table, s: &BenchSettings)
                 space: space(&[
                     (in0, 1.0, in0 - 7.0, in0 + 4.0),
                     (3f64.ln(), 1.0, 1e-3f64.ln(), 1e3f64.ln()),
-                    NOISE_COORD,
+                    noise_coord(s.ml.noise_floor),
                 ]),
                 build: Box::new(move |x| {
                     let mut gp = base.clone();
@@ -458,11 +483,19 @@ pub fn fit_model(
     table: &Table,
     s: &BenchSettings,
 ) -> Result<(ModelSpec, FitMethod), BenchError> {
-    let tun = tunable(problem, model, table, s);
+    let mut tun = tunable(problem, model, table, s, None);
     let start = (tun.build)(&tun.space.start);
-    let use_ml = s.fit == FitMethod::MarginalLikelihood && model != ModelKind::RlsEsn;
-    if use_ml {
-        let gp = start.gp_params().expect("GP-based model").clone();
+    let gp = match (s.fit, start.gp_params()) {
+        (FitMethod::Search, _) | (_, None) => None,
+        (_, Some(gp)) => Some(gp.clone()),
+    };
+    let mut space = tun.space.clone();
+    let method = if gp.is_some() {
+        FitMethod::MarginalLikelihoodThenSearch
+    } else {
+        FitMethod::Search
+    };
+    if let Some(gp) = gp {
         let states = start
             .gp_inputs(table, s.ml.steps)?
             .expect("GP-based model has GP inputs");
@@ -471,16 +504,26 @@ pub fn fit_model(
             fit_rho: gp.tau > 1,
             ..s.ml
         };
-        let fitted = fit_marginal_likelihood(&states, &y, &gp, &ml)?;
-        return Ok((
-            with_gp(&start, fitted.params),
-            FitMethod::MarginalLikelihood,
-        ));
+        let fitted = fit_marginal_likelihood(&states, &y, &gp, &ml)?.params;
+        if s.fit == FitMethod::MarginalLikelihood {
+            return Ok((with_gp(&start, fitted), FitMethod::MarginalLikelihood));
+        }
+        // The search keeps the fitted signal variance and refines the rest.
+        tun = tunable(problem, model, table, s, Some(fitted.signal_variance));
+        // The GP coordinates close every GP search space: ln l_i, (ln rho), ln(sigma^2 / sf2).
+        let mut tail: Vec<f64> = fitted.length_scales.iter().map(|l| l.ln()).collect();
+        if fitted.tau > 1 {
+            tail.push(fitted.rho.ln());
+        }
+        tail.push((fitted.noise_variance / fitted.signal_variance).ln());
+        let head = space.start.len() - tail.len();
+        space.start.truncate(head);
+        space.start.extend(tail);
     }
-    let r = pattern_search(&tun.space, s.search_evals, |x| {
+    let r = pattern_search(&space, s.search_evals, |x| {
         online_mnae(&(tun.build)(x), table, s.fit_steps, s.score_from)
     });
-    Ok(((tun.build)(&r.params), FitMethod::Search))
+    Ok(((tun.build)(&r.params), method))
 }
 
 /// Fits and runs every model on one problem.

@@ -25,6 +25,8 @@ pub enum FitArg {
     Search,
     /// Full-GP log marginal likelihood on the first 500 steps (L-BFGS, noise floor).
     Ml,
+    /// ML-II, then the search started from its optimum.
+    MlSearch,
 }
 
 /// Where the series come from.
@@ -49,10 +51,10 @@ pub struct RegressionArgs {
     #[arg(long)]
     plot_dir: Option<PathBuf>,
     /// Fitting of the GP models' hyper-parameters (RLS-ESN is always searched).
-    #[arg(long, value_enum, default_value_t = FitArg::Search)]
+    #[arg(long, value_enum, default_value_t = FitArg::MlSearch)]
     fit: FitArg,
-    /// Noise floor of the ML-II fit, relative to the signal variance.
-    #[arg(long, default_value_t = 1e-3)]
+    /// Noise floor of both fits: sigma^2 >= floor * sf2.
+    #[arg(long, default_value_t = BenchSettings::default().ml.noise_floor)]
     noise_floor: f64,
     /// Evaluation budget of each search.
     #[arg(long, default_value_t = BenchSettings::default().search_evals)]
@@ -111,6 +113,11 @@ fn selected_problems(keys: &[String]) -> Result<Vec<Problem>> {
 }
 
 fn regression(args: RegressionArgs) -> Result<()> {
+    // The fits try fragile settings on purpose; their numerical-repair warnings would bury the
+    // table. RUST_LOG=warn shows them.
+    if std::env::var_os("RUST_LOG").is_none() {
+        log::set_max_level(log::LevelFilter::Error);
+    }
     let problems = selected_problems(&args.problems)?;
     let defaults = BenchSettings::default();
     if args.steps < defaults.fit_steps + 2 && args.steps < 4 {
@@ -130,6 +137,7 @@ fn regression(args: RegressionArgs) -> Result<()> {
         fit: match args.fit {
             FitArg::Search => FitMethod::Search,
             FitArg::Ml => FitMethod::MarginalLikelihood,
+            FitArg::MlSearch => FitMethod::MarginalLikelihoodThenSearch,
         },
         search_evals: args.search_evals,
         stork_capacity: args.stork_capacity,
@@ -236,10 +244,14 @@ fn fit_label(r: &ModelRun) -> &'static str {
 fn describe(spec: &ModelSpec) -> String {
     let gp = |p: &stork::gp::StorkParams| {
         let l: Vec<String> = p.length_scales.iter().map(|v| format!("{v:.3e}")).collect();
+        let rho = if p.tau > 1 {
+            format!(", rho = {:.3}", p.rho)
+        } else {
+            String::new()
+        };
         format!(
-            "l = [{}], rho = {:.3}, sf2 = {:.3e}, noise = {:.3e} (ratio {:.1e}), cap {}",
+            "l = [{}]{rho}, sf2 = {:.3e}, noise = {:.3e} (ratio {:.1e}), cap {}",
             l.join(", "),
-            p.rho,
             p.signal_variance,
             p.noise_variance,
             p.noise_variance / p.signal_variance,
@@ -289,10 +301,8 @@ fn write_json(path: &Path, runs: &[ModelRun]) -> Result<()> {
                 "mnae_last_half": r.mnae_last_half,
                 "rmse_last_half": r.rmse_last_half,
                 "seconds_per_step": r.seconds_per_step,
-                "fit": match r.fit {
-                    FitMethod::Search => "search",
-                    FitMethod::MarginalLikelihood => "marginal_likelihood",
-                },
+                "fit": r.fit.key(),
+                "params": r.spec,
             })
         })
         .collect();

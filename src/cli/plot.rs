@@ -183,6 +183,27 @@ pub fn line_chart(path: &Path, spec: &ChartSpec, series: &[Series]) -> Result<()
     Ok(())
 }
 
+/// A tick label: up to 6 significant digits without trailing zeros, exponent form when tiny
+/// or huge.
+fn tick_label(v: &f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-4..1e6).contains(&a) {
+        return format!("{v:.1e}");
+    }
+    let decimals = (5 - a.log10().floor().max(-5.0) as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
+}
+
 fn draw<X, Y>(
     root: &DrawingArea<BitMapBackend, Shift>,
     spec: &ChartSpec,
@@ -211,6 +232,8 @@ where
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 16))
         .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&tick_label)
+        .y_label_formatter(&tick_label)
         .draw()
         .map_err(err)?;
     let visible = |&(x, y): &(f64, f64)| {
@@ -262,6 +285,15 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick_label(&100.0), "100");
+        assert_eq!(tick_label(&0.05), "0.05");
+        assert_eq!(tick_label(&-0.15), "-0.15");
+        assert_eq!(tick_label(&0.0), "0");
+        assert_eq!(tick_label(&1e-5), "1.0e-5");
+    }
 
     #[test]
     fn draws_log_and_linear_charts_with_error_bars() {
