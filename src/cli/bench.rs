@@ -120,7 +120,7 @@ fn regression(args: RegressionArgs) -> Result<()> {
     }
     let problems = selected_problems(&args.problems)?;
     let defaults = BenchSettings::default();
-    if args.steps < defaults.fit_steps + 2 && args.steps < 4 {
+    if args.steps < 4 {
         bail!("--steps {}: need at least 4 steps", args.steps);
     }
     if !(args.noise_floor.is_finite() && args.noise_floor > 0.0) {
