@@ -4,8 +4,8 @@
 mod common;
 
 use stork::bench::fit::{
-    fit_marginal_likelihood, log_marginal_likelihood, online_mnae, pattern_search, MlSettings,
-    SearchSpace,
+    fit_marginal_likelihood, log_marginal_likelihood, ml_coordinates, ml_objective, ml_params,
+    online_mnae, pattern_search, MlSettings, SearchSpace,
 };
 use stork::bench::models::ModelSpec;
 use stork::gp::{StorkParams, Window};
@@ -87,6 +87,35 @@ fn lml_gradient_matches_finite_differences() {
         fd(&s, &y, &shared, |q, h| q.length_scales[0] += h),
         "dL/dl shared",
     );
+}
+
+#[test]
+fn fit_objective_gradient_matches_finite_differences_in_log_coordinates() {
+    let table = common::reference_table("input_henon_ir.csv");
+    let (s, y) = states(&table, 2, 3, 50);
+    let base = params(2, 3, vec![0.5, 2.0]);
+    let settings = MlSettings {
+        noise_floor: 1e-3,
+        ..MlSettings::default()
+    };
+    let x = ml_coordinates(&base, &settings);
+    assert_eq!(x.len(), 5);
+    let back = ml_params(&x, &base, &settings);
+    assert!((back.noise_variance - base.noise_variance).abs() < 1e-15);
+    let mut g = vec![0.0; 5];
+    let f = ml_objective(&s, &y, &base, &settings, &x, &mut g);
+    assert!(f.is_finite());
+    let mut scratch = vec![0.0; 5];
+    for i in 0..5 {
+        let h = 1e-6;
+        let (mut up, mut down) = (x.clone(), x.clone());
+        up[i] += h;
+        down[i] -= h;
+        let fd = (ml_objective(&s, &y, &base, &settings, &up, &mut scratch)
+            - ml_objective(&s, &y, &base, &settings, &down, &mut scratch))
+            / (2.0 * h);
+        close(g[i], fd, &format!("coordinate {i}"));
+    }
 }
 
 #[test]

@@ -150,9 +150,10 @@ pub struct FitResult<P> {
     pub evaluations: usize,
 }
 
-/// The log-parameter vector of the ML-II fit:
-/// `[ln l_1..ln l_m, (ln rho), ln sf2, ln(sigma^2 / sf2 - floor)]`.
-fn pack(p: &StorkParams, s: &MlSettings) -> Vec<f64> {
+/// The coordinates of the ML-II fit:
+/// `[ln l_1..ln l_m, (ln rho if fitted), ln sf2, ln(sigma^2 / sf2 - floor)]`
+/// (a noise ratio at or below the floor maps to just above it).
+pub fn ml_coordinates(p: &StorkParams, s: &MlSettings) -> Vec<f64> {
     let mut x: Vec<f64> = p.length_scales.iter().map(|l| l.ln()).collect();
     if s.fit_rho {
         x.push(p.rho.ln());
@@ -163,7 +164,9 @@ fn pack(p: &StorkParams, s: &MlSettings) -> Vec<f64> {
     x
 }
 
-fn unpack(x: &[f64], base: &StorkParams, s: &MlSettings) -> StorkParams {
+/// The parameters at ML-II coordinates `x` (see [`ml_coordinates`]); the fields that are not
+/// fitted come from `base`. The noise is `sf2 (floor + e^x_last)`, never below the floor.
+pub fn ml_params(x: &[f64], base: &StorkParams, s: &MlSettings) -> StorkParams {
     let m = base.length_scales.len();
     let mut p = base.clone();
     p.length_scales = x[..m].iter().map(|v| v.exp()).collect();
@@ -186,35 +189,46 @@ pub fn fit_marginal_likelihood(
     start: &StorkParams,
     settings: &MlSettings,
 ) -> Result<FitResult<StorkParams>, BenchError> {
-    let first = unpack(&pack(start, settings), start, settings);
-    let start_value = log_marginal_likelihood(states, y, &first)?.value;
-    let m = start.length_scales.len();
-    let objective = |x: &[f64], g: &mut [f64]| {
-        let p = unpack(x, start, settings);
-        let Ok(lml) = log_marginal_likelihood(states, y, &p) else {
-            return f64::NAN;
-        };
-        for ((gi, d), l) in g.iter_mut().zip(&lml.d_length).zip(&p.length_scales) {
-            *gi = -d * l;
-        }
-        let mut i = m;
-        if settings.fit_rho {
-            g[i] = -lml.d_rho * p.rho;
-            i += 1;
-        }
-        // sigma^2 = sf2 (floor + e^eta) scales with sf2.
-        g[i] = -(lml.d_signal * p.signal_variance + lml.d_noise * p.noise_variance);
-        let excess = p.noise_variance / p.signal_variance - settings.noise_floor;
-        g[i + 1] = -lml.d_noise * p.signal_variance * excess;
-        -lml.value
-    };
-    let r = minimize(objective, &pack(start, settings), &settings.lbfgs);
+    let x0 = ml_coordinates(start, settings);
+    let start_value = log_marginal_likelihood(states, y, &ml_params(&x0, start, settings))?.value;
+    let objective = |x: &[f64], g: &mut [f64]| ml_objective(states, y, start, settings, x, g);
+    let r = minimize(objective, &x0, &settings.lbfgs);
     Ok(FitResult {
-        params: unpack(&r.x, start, settings),
+        params: ml_params(&r.x, start, settings),
         start_objective: start_value,
         objective: -r.f,
         evaluations: r.evaluations,
     })
+}
+
+/// The objective ML-II minimises: the negative log marginal likelihood at coordinates `x`
+/// (see [`ml_coordinates`]), its gradient in those coordinates written into `grad` (chain
+/// rule on [`Lml`]); NaN where the kernel matrix is not positive definite.
+pub fn ml_objective(
+    states: &[Vec<f64>],
+    y: &[f64],
+    base: &StorkParams,
+    settings: &MlSettings,
+    x: &[f64],
+    grad: &mut [f64],
+) -> f64 {
+    let p = ml_params(x, base, settings);
+    let Ok(lml) = log_marginal_likelihood(states, y, &p) else {
+        return f64::NAN;
+    };
+    for ((gi, d), l) in grad.iter_mut().zip(&lml.d_length).zip(&p.length_scales) {
+        *gi = -d * l;
+    }
+    let mut i = p.length_scales.len();
+    if settings.fit_rho {
+        grad[i] = -lml.d_rho * p.rho;
+        i += 1;
+    }
+    // sigma^2 = sf2 (floor + e^eta) scales with sf2.
+    grad[i] = -(lml.d_signal * p.signal_variance + lml.d_noise * p.noise_variance);
+    let excess = p.noise_variance / p.signal_variance - settings.noise_floor;
+    grad[i + 1] = -lml.d_noise * p.signal_variance * excess;
+    -lml.value
 }
 
 /// A box in log-parameter space for [`pattern_search`], with a start and initial step.

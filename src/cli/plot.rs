@@ -41,6 +41,8 @@ pub struct ChartSpec {
     pub log_x: bool,
     /// Logarithmic y axis (points with y <= 0 are left out).
     pub log_y: bool,
+    /// Fixed y range (e.g. `(0.0, 1.0)` for probabilities) instead of one fitted to the data.
+    pub y_range: Option<(f64, f64)>,
     /// Image size in pixels (width, height).
     pub size: (u32, u32),
 }
@@ -54,6 +56,7 @@ impl ChartSpec {
             y_label: y_label.into(),
             log_x: false,
             log_y: false,
+            y_range: None,
             size: (1000, 600),
         }
     }
@@ -160,7 +163,16 @@ pub fn line_chart(path: &Path, spec: &ChartSpec, series: &[Series]) -> Result<()
             .flat_map(move |(i, p)| [p.1 - bars(s, i), p.1 + bars(s, i)])
     });
     let (x0, x1) = axis_range(xs, spec.log_x).unwrap_or((1.0, 10.0));
-    let (y0, y1) = axis_range(ys, spec.log_y).unwrap_or((1.0, 10.0));
+    let (y0, y1) = match spec.y_range {
+        Some((lo, hi)) if lo < hi && (!spec.log_y || lo > 0.0) => (lo, hi),
+        Some((lo, hi)) => {
+            return Err(anyhow!(
+                "chart `{}`: y range {lo}..{hi} must be increasing (and positive on a log axis)",
+                spec.title
+            ))
+        }
+        None => axis_range(ys, spec.log_y).unwrap_or((1.0, 10.0)),
+    };
     let root = BitMapBackend::new(path, spec.size).into_drawing_area();
     root.fill(&WHITE)
         .map_err(|e| anyhow!("{e}"))
@@ -311,6 +323,12 @@ mod tests {
             let bytes = std::fs::read(&path).unwrap();
             assert_eq!(&bytes[1..4], b"PNG");
         }
+        let mut fixed = ChartSpec::new("posterior", "step", "p");
+        fixed.y_range = Some((0.0, 1.0));
+        line_chart(&dir.join("fixed.png"), &fixed, &[dashed.clone()]).unwrap();
+        fixed.y_range = Some((1.0, 0.0));
+        let e = line_chart(&dir.join("fixed.png"), &fixed, &[dashed.clone()]);
+        assert!(e.unwrap_err().to_string().contains("must be increasing"));
         let mut bad = bars.clone();
         bad.error_bars = Some(vec![0.1]);
         let e = line_chart(&dir.join("bad.png"), &ChartSpec::new("t", "x", "y"), &[bad]);
