@@ -253,6 +253,8 @@ impl Default for BenchSettings {
 pub enum Progress {
     /// A fit of (problem, model) started.
     Fitting(Problem, ModelKind),
+    /// One evaluation of the search's objective (a 500-step run) is done.
+    SearchEvaluation(Problem, ModelKind),
     /// One protocol step of the scored run of (problem, model) is done.
     Step(Problem, ModelKind),
 }
@@ -482,6 +484,7 @@ pub fn fit_model(
     model: ModelKind,
     table: &Table,
     s: &BenchSettings,
+    progress: &mut dyn FnMut(Progress),
 ) -> Result<(ModelSpec, FitMethod), BenchError> {
     let mut tun = tunable(problem, model, table, s, None);
     let start = (tun.build)(&tun.space.start);
@@ -521,7 +524,9 @@ pub fn fit_model(
         space.start.extend(tail);
     }
     let r = pattern_search(&space, s.search_evals, |x| {
-        online_mnae(&(tun.build)(x), table, s.fit_steps, s.score_from)
+        let v = online_mnae(&(tun.build)(x), table, s.fit_steps, s.score_from);
+        progress(Progress::SearchEvaluation(problem, model));
+        v
     });
     Ok(((tun.build)(&r.params), method))
 }
@@ -537,7 +542,7 @@ pub fn run_problem(
         .iter()
         .map(|&model| {
             progress(Progress::Fitting(problem, model));
-            let (spec, fit) = fit_model(problem, model, table, s)?;
+            let (spec, fit) = fit_model(problem, model, table, s, progress)?;
             let start = Instant::now();
             let predictions = run_online(&spec, table, s.steps, |_| {
                 progress(Progress::Step(problem, model))

@@ -155,15 +155,38 @@ fn regression(args: RegressionArgs) -> Result<()> {
         .map(|&p| load(p, args.series, rows, args.seed))
         .collect::<Result<_>>()?;
 
-    let total = (problems.len() * ModelKind::ALL.len() * args.steps) as u64;
+    // Progress units per model: one per search evaluation, one per 100 steps of the run.
+    let run_units = (args.steps / 100).max(1) as u64;
+    let per_model = settings.search_evals as u64 + run_units;
+    let total = (problems.len() * ModelKind::ALL.len()) as u64 * per_model;
     let bar = progress::bar(total, "bench regression");
     let mut runs: Vec<ModelRun> = Vec::new();
+    let mut model_start = 0;
+    let mut step = 0;
     for (&problem, table) in problems.iter().zip(&tables) {
         let mut on_progress = |p: Progress| match p {
             Progress::Fitting(pr, m) => {
-                bar.set_message(format!("{}: fitting {}", pr.label(), m.label()))
+                bar.set_position(model_start);
+                bar.set_message(format!("{}: fitting {}", pr.label(), m.label()));
             }
-            Progress::Step(..) => bar.inc(1),
+            Progress::SearchEvaluation(..) => {
+                bar.set_position((bar.position() + 1).min(model_start + per_model - run_units));
+            }
+            Progress::Step(pr, m) => {
+                if step == 0 {
+                    bar.set_position(model_start + per_model - run_units);
+                    bar.set_message(format!("{}: running {}", pr.label(), m.label()));
+                }
+                step += 1;
+                if step % 100 == 0 {
+                    bar.inc(1);
+                }
+                if step == args.steps {
+                    step = 0;
+                    model_start += per_model;
+                    bar.set_position(model_start);
+                }
+            }
         };
         let r = run_problem(problem, table, &settings, &mut on_progress)
             .with_context(|| format!("problem {}", problem.key()))?;
