@@ -304,7 +304,8 @@ fn scales(table: &Table, d: usize, steps: usize) -> Scales {
     }
 }
 
-/// GP start parameters: length scales 0.7 sd per input, rho 1.5, sf2 = var(y), noise 1e-3 sf2.
+/// GP base parameters: rho 1.5, signal variance `var_y`, noise 1e-3 of it, eps 1e-4 (the
+/// search coordinates then set the length scales, rho and the noise).
 fn gp_start(input_dim: usize, tau: usize, length: Vec<f64>, cap: usize, var_y: f64) -> StorkParams {
     StorkParams {
         input_dim,
@@ -380,19 +381,26 @@ fn tunable(
             } else {
                 (1, s.sogp_capacity)
             };
-            let mut coords = lengths.clone();
+            // STORK-GP has one length scale per input (ARD); the SOGP baseline one shared
+            // scale (the plain SE kernel), as in the paper.
+            let n_l = if model == ModelKind::StorkGp { d } else { 1 };
+            let mut coords = if n_l == d {
+                lengths.clone()
+            } else {
+                vec![length_coord(mean_sd)]
+            };
             if t > 1 {
                 coords.push((1.5f64.ln(), 0.5, 0.3f64.ln(), 10f64.ln()));
             }
             coords.push(noise_coord(s.ml.noise_floor));
-            let base = gp_start(d, t, vec![1.0; d], cap, var_y);
+            let base = gp_start(d, t, vec![1.0; n_l], cap, var_y);
             Tunable {
                 space: space(&coords),
                 build: Box::new(move |x| {
                     let mut p = base.clone();
-                    p.length_scales = x[..d].iter().map(|v| v.exp()).collect();
+                    p.length_scales = x[..n_l].iter().map(|v| v.exp()).collect();
                     if t > 1 {
-                        p.rho = x[d].exp();
+                        p.rho = x[n_l].exp();
                     }
                     ModelSpec::Stork(with_noise(p, x[x.len() - 1]))
                 }),

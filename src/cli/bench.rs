@@ -248,7 +248,7 @@ fn print_table(runs: &[ModelRun], steps: usize) {
             "{:<16} {:<12} {:<7} {:>9.4} / {:<7.4} {:>9.4} / {:<7.4} {:>17} {:>9.1}",
             r.problem.label(),
             r.model.label(),
-            fit_label(r),
+            r.fit.label(),
             r.mnae_all,
             r.rmse_all,
             r.mnae_last_half,
@@ -257,10 +257,6 @@ fn print_table(runs: &[ModelRun], steps: usize) {
             r.seconds_per_step * 1e6
         );
     }
-}
-
-fn fit_label(r: &ModelRun) -> &'static str {
-    r.fit.label()
 }
 
 /// The fitted hyper-parameters of a model, in one line.
