@@ -155,6 +155,12 @@ fn regression(args: RegressionArgs) -> Result<()> {
         .map(|&p| load(p, args.series, rows, args.seed))
         .collect::<Result<_>>()?;
 
+    // Before the long run, so that a bad path fails at once.
+    if let Some(dir) = &args.plot_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
+    }
+
     // Progress units per model: one per search evaluation, one per 100 steps of the run.
     let run_units = (args.steps / 100).max(1) as u64;
     let per_model = settings.search_evals as u64 + run_units;
@@ -201,8 +207,6 @@ fn regression(args: RegressionArgs) -> Result<()> {
         println!("results          {}", path.display());
     }
     if let Some(dir) = &args.plot_dir {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
         write_plots(dir, &problems, &runs)?;
         println!("plots            {}", dir.display());
     }
