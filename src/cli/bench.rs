@@ -25,6 +25,8 @@ pub enum FitArg {
     Search,
     /// Full-GP log marginal likelihood on the first 500 steps (L-BFGS, noise floor).
     Ml,
+    /// ML-II, then the search started from its optimum.
+    MlSearch,
 }
 
 /// Where the series come from.
@@ -49,10 +51,10 @@ pub struct RegressionArgs {
     #[arg(long)]
     plot_dir: Option<PathBuf>,
     /// Fitting of the GP models' hyper-parameters (RLS-ESN is always searched).
-    #[arg(long, value_enum, default_value_t = FitArg::Search)]
+    #[arg(long, value_enum, default_value_t = FitArg::MlSearch)]
     fit: FitArg,
-    /// Noise floor of the ML-II fit, relative to the signal variance.
-    #[arg(long, default_value_t = 1e-3)]
+    /// Noise floor of both fits: sigma^2 >= floor * sf2.
+    #[arg(long, default_value_t = BenchSettings::default().ml.noise_floor)]
     noise_floor: f64,
     /// Evaluation budget of each search.
     #[arg(long, default_value_t = BenchSettings::default().search_evals)]
@@ -111,9 +113,14 @@ fn selected_problems(keys: &[String]) -> Result<Vec<Problem>> {
 }
 
 fn regression(args: RegressionArgs) -> Result<()> {
+    // The fits try fragile settings on purpose; their numerical-repair warnings would bury the
+    // table. RUST_LOG=warn shows them.
+    if std::env::var_os("RUST_LOG").is_none() {
+        log::set_max_level(log::LevelFilter::Error);
+    }
     let problems = selected_problems(&args.problems)?;
     let defaults = BenchSettings::default();
-    if args.steps < defaults.fit_steps + 2 && args.steps < 4 {
+    if args.steps < 4 {
         bail!("--steps {}: need at least 4 steps", args.steps);
     }
     if !(args.noise_floor.is_finite() && args.noise_floor > 0.0) {
@@ -130,6 +137,7 @@ fn regression(args: RegressionArgs) -> Result<()> {
         fit: match args.fit {
             FitArg::Search => FitMethod::Search,
             FitArg::Ml => FitMethod::MarginalLikelihood,
+            FitArg::MlSearch => FitMethod::MarginalLikelihoodThenSearch,
         },
         search_evals: args.search_evals,
         stork_capacity: args.stork_capacity,
@@ -147,15 +155,44 @@ fn regression(args: RegressionArgs) -> Result<()> {
         .map(|&p| load(p, args.series, rows, args.seed))
         .collect::<Result<_>>()?;
 
-    let total = (problems.len() * ModelKind::ALL.len() * args.steps) as u64;
+    // Before the long run, so that a bad path fails at once.
+    if let Some(dir) = &args.plot_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
+    }
+
+    // Progress units per model: one per search evaluation, one per 100 steps of the run.
+    let run_units = (args.steps / 100).max(1) as u64;
+    let per_model = settings.search_evals as u64 + run_units;
+    let total = (problems.len() * ModelKind::ALL.len()) as u64 * per_model;
     let bar = progress::bar(total, "bench regression");
     let mut runs: Vec<ModelRun> = Vec::new();
+    let mut model_start = 0;
+    let mut step = 0;
     for (&problem, table) in problems.iter().zip(&tables) {
         let mut on_progress = |p: Progress| match p {
             Progress::Fitting(pr, m) => {
-                bar.set_message(format!("{}: fitting {}", pr.label(), m.label()))
+                bar.set_position(model_start);
+                bar.set_message(format!("{}: fitting {}", pr.label(), m.label()));
             }
-            Progress::Step(..) => bar.inc(1),
+            Progress::SearchEvaluation(..) => {
+                bar.set_position((bar.position() + 1).min(model_start + per_model - run_units));
+            }
+            Progress::Step(pr, m) => {
+                if step == 0 {
+                    bar.set_position(model_start + per_model - run_units);
+                    bar.set_message(format!("{}: running {}", pr.label(), m.label()));
+                }
+                step += 1;
+                if step % 100 == 0 {
+                    bar.inc(1);
+                }
+                if step == args.steps {
+                    step = 0;
+                    model_start += per_model;
+                    bar.set_position(model_start);
+                }
+            }
         };
         let r = run_problem(problem, table, &settings, &mut on_progress)
             .with_context(|| format!("problem {}", problem.key()))?;
@@ -170,8 +207,6 @@ fn regression(args: RegressionArgs) -> Result<()> {
         println!("results          {}", path.display());
     }
     if let Some(dir) = &args.plot_dir {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
         write_plots(dir, &problems, &runs)?;
         println!("plots            {}", dir.display());
     }
@@ -217,7 +252,7 @@ fn print_table(runs: &[ModelRun], steps: usize) {
             "{:<16} {:<12} {:<7} {:>9.4} / {:<7.4} {:>9.4} / {:<7.4} {:>17} {:>9.1}",
             r.problem.label(),
             r.model.label(),
-            fit_label(r),
+            r.fit.label(),
             r.mnae_all,
             r.rmse_all,
             r.mnae_last_half,
@@ -228,18 +263,18 @@ fn print_table(runs: &[ModelRun], steps: usize) {
     }
 }
 
-fn fit_label(r: &ModelRun) -> &'static str {
-    r.fit.label()
-}
-
 /// The fitted hyper-parameters of a model, in one line.
 fn describe(spec: &ModelSpec) -> String {
     let gp = |p: &stork::gp::StorkParams| {
         let l: Vec<String> = p.length_scales.iter().map(|v| format!("{v:.3e}")).collect();
+        let rho = if p.tau > 1 {
+            format!(", rho = {:.3}", p.rho)
+        } else {
+            String::new()
+        };
         format!(
-            "l = [{}], rho = {:.3}, sf2 = {:.3e}, noise = {:.3e} (ratio {:.1e}), cap {}",
+            "l = [{}]{rho}, sf2 = {:.3e}, noise = {:.3e} (ratio {:.1e}), cap {}",
             l.join(", "),
-            p.rho,
             p.signal_variance,
             p.noise_variance,
             p.noise_variance / p.signal_variance,
@@ -289,10 +324,8 @@ fn write_json(path: &Path, runs: &[ModelRun]) -> Result<()> {
                 "mnae_last_half": r.mnae_last_half,
                 "rmse_last_half": r.rmse_last_half,
                 "seconds_per_step": r.seconds_per_step,
-                "fit": match r.fit {
-                    FitMethod::Search => "search",
-                    FitMethod::MarginalLikelihood => "marginal_likelihood",
-                },
+                "fit": r.fit.key(),
+                "params": r.spec,
             })
         })
         .collect();

@@ -41,6 +41,8 @@ pub struct ChartSpec {
     pub log_x: bool,
     /// Logarithmic y axis (points with y <= 0 are left out).
     pub log_y: bool,
+    /// Fixed y range (e.g. `(0.0, 1.0)` for probabilities) instead of one fitted to the data.
+    pub y_range: Option<(f64, f64)>,
     /// Image size in pixels (width, height).
     pub size: (u32, u32),
 }
@@ -54,6 +56,7 @@ impl ChartSpec {
             y_label: y_label.into(),
             log_x: false,
             log_y: false,
+            y_range: None,
             size: (1000, 600),
         }
     }
@@ -160,7 +163,16 @@ pub fn line_chart(path: &Path, spec: &ChartSpec, series: &[Series]) -> Result<()
             .flat_map(move |(i, p)| [p.1 - bars(s, i), p.1 + bars(s, i)])
     });
     let (x0, x1) = axis_range(xs, spec.log_x).unwrap_or((1.0, 10.0));
-    let (y0, y1) = axis_range(ys, spec.log_y).unwrap_or((1.0, 10.0));
+    let (y0, y1) = match spec.y_range {
+        Some((lo, hi)) if lo < hi && (!spec.log_y || lo > 0.0) => (lo, hi),
+        Some((lo, hi)) => {
+            return Err(anyhow!(
+                "chart `{}`: y range {lo}..{hi} must be increasing (and positive on a log axis)",
+                spec.title
+            ))
+        }
+        None => axis_range(ys, spec.log_y).unwrap_or((1.0, 10.0)),
+    };
     let root = BitMapBackend::new(path, spec.size).into_drawing_area();
     root.fill(&WHITE)
         .map_err(|e| anyhow!("{e}"))
@@ -181,6 +193,27 @@ pub fn line_chart(path: &Path, spec: &ChartSpec, series: &[Series]) -> Result<()
         .and_then(|()| root.present().map_err(|e| anyhow!("{e}")))
         .with_context(|| format!("cannot write the chart {}", path.display()))?;
     Ok(())
+}
+
+/// A tick label: up to 6 significant digits without trailing zeros, exponent form when tiny
+/// or huge.
+fn tick_label(v: &f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-4..1e6).contains(&a) {
+        return format!("{v:.1e}");
+    }
+    let decimals = (5 - a.log10().floor().max(-5.0) as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
 }
 
 fn draw<X, Y>(
@@ -211,6 +244,8 @@ where
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 16))
         .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&tick_label)
+        .y_label_formatter(&tick_label)
         .draw()
         .map_err(err)?;
     let visible = |&(x, y): &(f64, f64)| {
@@ -264,6 +299,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick_label(&100.0), "100");
+        assert_eq!(tick_label(&0.05), "0.05");
+        assert_eq!(tick_label(&-0.15), "-0.15");
+        assert_eq!(tick_label(&0.0), "0");
+        assert_eq!(tick_label(&1e-5), "1.0e-5");
+    }
+
+    #[test]
     fn draws_log_and_linear_charts_with_error_bars() {
         let dir = std::env::temp_dir().join(format!("stork-plot-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -279,6 +323,12 @@ mod tests {
             let bytes = std::fs::read(&path).unwrap();
             assert_eq!(&bytes[1..4], b"PNG");
         }
+        let mut fixed = ChartSpec::new("posterior", "step", "p");
+        fixed.y_range = Some((0.0, 1.0));
+        line_chart(&dir.join("fixed.png"), &fixed, &[dashed.clone()]).unwrap();
+        fixed.y_range = Some((1.0, 0.0));
+        let e = line_chart(&dir.join("fixed.png"), &fixed, &[dashed.clone()]);
+        assert!(e.unwrap_err().to_string().contains("must be increasing"));
         let mut bad = bars.clone();
         bad.error_bars = Some(vec![0.1]);
         let e = line_chart(&dir.join("bad.png"), &ChartSpec::new("t", "x", "y"), &[bad]);
