@@ -19,6 +19,10 @@ bash scripts/setup_python.sh
 export STORK_PYTHON="$PWD/.venv/bin/python"
 # The ROS 2 Kilted venv with stork_msgs built by colcon (checked against the Rust mirrors).
 bash launch_scripts/setup_ros_env.sh
-# Each benchmark once, as a smoke test; then every unit, integration, golden and property test.
+# Each benchmark once, as a smoke test.
 cargo test --locked --benches
+# rclpy end-to-end tests of `stork node`, in a loopback-only network namespace.
+cargo build --locked --bin stork
+bash tests/ros/run.sh
+# Every unit, integration, golden and property test.
 cargo test --locked --lib --bins --tests

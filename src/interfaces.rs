@@ -1,7 +1,8 @@
 //! Serde mirrors of the ROS 2 interfaces the node speaks: the `stork_msgs` package in `msg/`
 //! and the standard messages it uses. Plain data in exactly the `.msg` field order (CDR
 //! serialises fields in order), with no ROS dependency; every mirror can list its fields with
-//! their ROS types ([`RosFields`]) so tests can check it against the `.msg` files.
+//! their ROS types ([`RosFields`]) so tests can check it against the `.msg` files. With the `ros`
+//! feature (on by default) each mirror is also a `ros2_client::Message`.
 
 use serde::{Deserialize, Serialize};
 
@@ -50,6 +51,9 @@ macro_rules! ros_struct {
                 $ros.to_string()
             }
         }
+
+        #[cfg(feature = "ros")]
+        impl ros2_client::Message for $name {}
 
         impl RosFields for $name {
             fn ros_fields() -> Vec<(&'static str, String)> {

@@ -19,6 +19,9 @@ enum Command {
     /// The online protocol on the iCub grasp dataset: STORK-TC beside a nearest-class-mean
     /// baseline, mean (sd) over shuffles.
     Evaluate(cli::evaluate::EvaluateArgs),
+    /// The ROS 2 node: classifies grasps from /joint_states and /tactile_states, learns from
+    /// /stork/label (run it in a loopback-only network namespace on shared machines).
+    Node(cli::node::NodeArgs),
     /// Benchmarks (`regression`: the paper's Table I).
     #[command(subcommand)]
     Bench(cli::bench::BenchCommand),
@@ -31,6 +34,7 @@ fn main() -> std::process::ExitCode {
         Command::Predict(args) => cli::predict::run(args),
         Command::Evaluate(args) => cli::evaluate::run(args),
         Command::Bench(cmd) => cli::bench::run(cmd),
+        Command::Node(args) => cli::node::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

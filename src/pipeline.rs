@@ -141,6 +141,9 @@ pub enum LabelError {
     /// No grasp has finished yet.
     #[error("no grasp has finished yet")]
     NoFinishedGrasp,
+    /// The grasp is still in progress.
+    #[error("grasp {0} is in progress: label it after it ends")]
+    InProgress(u64),
     /// The grasp was labelled already.
     #[error("grasp {grasp} is already labelled {label:?}")]
     AlreadyLabelled {
@@ -520,6 +523,9 @@ impl Pipeline {
     /// Trains the labelled grasp's expert aside (grasp id 0 = the most recent finished grasp);
     /// nothing changes until [`commit_label`](Self::commit_label).
     pub fn prepare_label(&self, grasp_id: u64, label: &str) -> Result<PendingLabel, LabelError> {
+        if let Some(a) = self.active.as_ref().filter(|a| a.id == grasp_id) {
+            return Err(LabelError::InProgress(a.id));
+        }
         let f = if grasp_id == 0 {
             self.finished.back().ok_or(LabelError::NoFinishedGrasp)?
         } else {

@@ -1,0 +1,685 @@
+//! `stork node`: the ROS 2 node, a thin shell around [`stork::pipeline::Pipeline`]. One task
+//! owns the state and `select!`s over the subscriptions, the service requests, a diagnostics
+//! timer and shutdown signals.
+//!
+//! Topics (under the configured namespace): `joint_states`, `tactile_states`,
+//! `stork/grasp_event` in; `stork/posterior`, `stork/decision`, `diagnostics` out. Services:
+//! `stork/label`, `stork/list_classes`, `stork/forget_class`, `stork/save_models`. A label is
+//! acknowledged only once its expert is durably saved.
+
+use super::config::load_config;
+use super::store::{default_dir, ModelStore};
+use anyhow::{bail, Context as _, Result};
+use futures::StreamExt;
+use ros2_client::{
+    qos::{Durability, History, WhenFull},
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    ServiceMapping, ServiceTypeName,
+};
+use serde::{de::DeserializeOwned, Serialize};
+use serde_json::Value;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use stork::classifier::{ExpertRegistry, StorkTc};
+use stork::config::{Config, RawConfig, SensorQos};
+use stork::interfaces::*;
+use stork::pipeline::{Output, Pipeline};
+
+/// Arguments of `stork node`.
+#[derive(Debug, clap::Args)]
+pub struct NodeArgs {
+    /// Configuration file [default: config/stork.yaml if present, else built-in defaults].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Model directory, overriding node.model_dir.
+    #[arg(long)]
+    model_dir: Option<PathBuf>,
+    /// ROS arguments: `--ros-args [-p KEY:=VALUE]... [--params-file FILE] [-r __ns:=/NS]`.
+    /// Keys are the configuration's dotted keys, e.g. `decision.confidence_threshold`.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    ros_args: Vec<String>,
+}
+
+/// Sets a dotted key of a JSON value (objects created as needed).
+fn set_key(root: &mut Value, key: &str, value: Value) -> Result<()> {
+    let mut node = root;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, p) in parts.iter().enumerate() {
+        let Value::Object(map) = node else {
+            bail!("parameter {key}: {} is not a section", parts[..i].join("."));
+        };
+        if i + 1 == parts.len() {
+            map.insert(p.to_string(), value);
+            return Ok(());
+        }
+        node = map
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Object(Default::default()));
+    }
+    Ok(())
+}
+
+/// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
+fn parse_value(text: &str) -> Value {
+    serde_saphyr::from_str::<Value>(text).unwrap_or_else(|_| Value::String(text.to_string()))
+}
+
+/// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration.
+fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
+    let mut v = serde_json::to_value(raw)?;
+    let mut it = args.iter().skip_while(|a| *a != "--ros-args").skip(1);
+    if !args.is_empty() && args.first().map(String::as_str) != Some("--ros-args") {
+        bail!("unexpected arguments {args:?}: ROS arguments follow --ros-args");
+    }
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "-p" | "--param" => {
+                let kv = it.next().context("-p needs KEY:=VALUE")?;
+                let (k, val) = kv
+                    .split_once(":=")
+                    .with_context(|| format!("-p {kv}: expected KEY:=VALUE"))?;
+                set_key(&mut v, k, parse_value(val))?;
+            }
+            "--params-file" => {
+                let path = it.next().context("--params-file needs a file")?;
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read --params-file {path}"))?;
+                let doc: Value = serde_saphyr::from_str(&text)
+                    .map_err(|e| anyhow::anyhow!("--params-file {path}: {e}"))?;
+                for (node, section) in doc.as_object().into_iter().flatten() {
+                    if !(node == "stork" || node == "/**" || node.ends_with("/stork")) {
+                        continue;
+                    }
+                    let params = section
+                        .get("ros__parameters")
+                        .and_then(Value::as_object)
+                        .with_context(|| {
+                            format!("--params-file {path}: {node} has no ros__parameters")
+                        })?;
+                    for (k, val) in params {
+                        set_key(&mut v, k, val.clone())?;
+                    }
+                }
+            }
+            "-r" | "--remap" => {
+                let r = it.next().context("-r needs FROM:=TO")?;
+                match r.split_once(":=") {
+                    Some(("__ns", ns)) => {
+                        set_key(&mut v, "node.namespace", Value::String(ns.into()))?
+                    }
+                    _ => bail!("-r {r}: only __ns:=/NAMESPACE is supported"),
+                }
+            }
+            other => bail!(
+                "unsupported ROS argument {other:?} (supported: -p, --params-file, -r __ns:=)"
+            ),
+        }
+    }
+    serde_json::from_value(v).context("ROS parameters do not fit the configuration")
+}
+
+fn qos_reliable() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+fn qos_sensor(kind: SensorQos) -> QosProfile {
+    match kind {
+        SensorQos::BestEffort => QosProfile::subscription_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 10 }),
+        SensorQos::Reliable => qos_reliable(),
+    }
+}
+
+/// A topic or service name under the namespace.
+fn name(ns: &str, rel: &str) -> Result<Name> {
+    let full = format!("{}/{rel}", ns.trim_end_matches('/'));
+    let (base_ns, base) = full.rsplit_once('/').expect("has a slash");
+    let base_ns = if base_ns.is_empty() { "/" } else { base_ns };
+    Name::new(base_ns, base).with_context(|| format!("invalid ROS name {full}"))
+}
+
+fn subscribe<M: 'static + DeserializeOwned>(
+    node: &mut Node,
+    ns: &str,
+    topic: &str,
+    ty: (&str, &str),
+    qos: &QosProfile,
+) -> Result<ros2_client::Subscription<M>> {
+    let t = node.create_topic(&name(ns, topic)?, MessageTypeName::new(ty.0, ty.1), qos)?;
+    Ok(node.create_subscription::<M>(&t, None)?)
+}
+
+fn publisher<M: Serialize>(
+    node: &mut Node,
+    ns: &str,
+    topic: &str,
+    ty: (&str, &str),
+) -> Result<ros2_client::Publisher<M>> {
+    let t = node.create_topic(
+        &name(ns, topic)?,
+        MessageTypeName::new(ty.0, ty.1),
+        &qos_reliable(),
+    )?;
+    Ok(node.create_publisher::<M>(&t, None)?)
+}
+
+fn server<Req, Resp>(
+    node: &mut Node,
+    ns: &str,
+    service: &str,
+    ty: &str,
+) -> Result<ros2_client::Server<Req, Resp>>
+where
+    Req: ros2_client::Message + Clone + 'static,
+    Resp: ros2_client::Message + 'static,
+{
+    Ok(node.create_server::<Req, Resp>(
+        ServiceMapping::Enhanced,
+        &name(ns, service)?,
+        &ServiceTypeName::new("stork_msgs", ty),
+        qos_reliable(),
+        qos_reliable(),
+    )?)
+}
+
+/// Per-step latency figures for the diagnostics.
+#[derive(Default)]
+struct Latency {
+    count: u64,
+    sum: f64,
+    max: f64,
+}
+
+impl Latency {
+    fn add(&mut self, s: f64) {
+        self.count += 1;
+        self.sum += s;
+        self.max = self.max.max(s);
+    }
+}
+
+fn diagnostics(p: &Pipeline, lat: &Latency, store: &ModelStore) -> DiagnosticArray {
+    let c = p.counters();
+    let tc = p.classifier();
+    let bvs: usize = tc
+        .registry()
+        .experts()
+        .iter()
+        .map(|e| e.model().n_basis())
+        .sum();
+    let mut values = vec![
+        ("classes", tc.registry().len().to_string()),
+        ("basis_vectors", bvs.to_string()),
+        ("observations", c.observations.to_string()),
+        ("grasps", c.grasps.to_string()),
+        ("labels", c.labels.to_string()),
+        ("outside_grasp", c.outside_grasp.to_string()),
+        (
+            "dropped_unpaired",
+            c.rejected.get("unpaired").copied().unwrap_or(0).to_string(),
+        ),
+        ("rejected", c.rejected_total().to_string()),
+        (
+            "step_latency_mean_ms",
+            format!(
+                "{:.3}",
+                if lat.count == 0 {
+                    0.0
+                } else {
+                    lat.sum / lat.count as f64 * 1e3
+                }
+            ),
+        ),
+        ("step_latency_max_ms", format!("{:.3}", lat.max * 1e3)),
+        ("model_dir", store.dir().display().to_string()),
+    ];
+    let rejected: Vec<(String, String)> = c
+        .rejected
+        .iter()
+        .map(|(k, n)| (format!("rejected_{k}"), n.to_string()))
+        .collect();
+    let mut kv: Vec<KeyValue> = values
+        .drain(..)
+        .map(|(k, v)| KeyValue {
+            key: k.to_string(),
+            value: v,
+        })
+        .collect();
+    kv.extend(
+        rejected
+            .into_iter()
+            .map(|(key, value)| KeyValue { key, value }),
+    );
+    DiagnosticArray {
+        header: Header {
+            stamp: Time::from_secs_f64(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64()),
+            ),
+            frame_id: String::new(),
+        },
+        status: vec![DiagnosticStatus {
+            level: if c.rejected_total() > 0 { 1 } else { 0 },
+            name: "stork: classifier".into(),
+            message: format!(
+                "{} classes, {} observations, {} rejected",
+                tc.registry().len(),
+                c.observations,
+                c.rejected_total()
+            ),
+            hardware_id: String::new(),
+            values: kv,
+        }],
+    }
+}
+
+/// Handles a label request: train aside, save durably, then commit.
+fn label(
+    p: &mut Pipeline,
+    store: &ModelStore,
+    req: &LabelFeedbackRequest,
+) -> LabelFeedbackResponse {
+    let fail = |message: String, p: &Pipeline| LabelFeedbackResponse {
+        success: false,
+        message,
+        created_class: false,
+        num_classes: p.classifier().registry().len() as u32,
+    };
+    let pending = match p.prepare_label(req.grasp_id, &req.label) {
+        Ok(x) => x,
+        Err(e) => return fail(e.to_string(), p),
+    };
+    if let Err(e) = store.save(pending.expert()) {
+        return fail(
+            format!("not learned: the expert could not be saved: {e:#}"),
+            p,
+        );
+    }
+    let grasp = pending.grasp();
+    match p.commit_label(pending) {
+        Ok(o) => LabelFeedbackResponse {
+            success: true,
+            message: format!(
+                "grasp {grasp} learned as {:?} ({} steps, {} basis vectors){}",
+                req.label,
+                o.steps,
+                o.basis_vectors,
+                if o.created { ", new class" } else { "" }
+            ),
+            created_class: o.created,
+            num_classes: o.num_classes as u32,
+        },
+        Err(e) => fail(e.to_string(), p),
+    }
+}
+
+/// Runs `stork node`.
+pub fn run(args: NodeArgs) -> Result<()> {
+    let base = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the configuration {}", p.display()))?;
+            RawConfig::from_yaml(&text).with_context(|| format!("in {}", p.display()))?
+        }
+        None => {
+            let _ = load_config(None)?; // checks the default file, if any
+            let p = super::config::default_path();
+            match std::fs::read_to_string(&p) {
+                Ok(text) => {
+                    RawConfig::from_yaml(&text).with_context(|| format!("in {}", p.display()))?
+                }
+                Err(_) => RawConfig::default(),
+            }
+        }
+    };
+    let raw = apply_ros_args(&base, &args.ros_args)?;
+    let config: Config = raw
+        .validate()
+        .context("configuration with ROS parameters")?;
+    let dir = args
+        .model_dir
+        .clone()
+        .or_else(|| {
+            (!config.node.model_dir.is_empty()).then(|| PathBuf::from(&config.node.model_dir))
+        })
+        .unwrap_or_else(default_dir);
+    let (store, experts, rejected) = ModelStore::open(&dir)?;
+    for r in &rejected {
+        log::error!(
+            "model file {} does not load ({}); moved to {}",
+            r.path.display(),
+            r.reason,
+            r.moved_to.display()
+        );
+    }
+    let mut registry = ExpertRegistry::new(config.expert.clone());
+    for e in experts {
+        let label = e.name().to_string();
+        if let Err(e) = registry.insert(e) {
+            log::error!("model of class {label:?} left out: {e}");
+        }
+    }
+    log::info!(
+        "{} classes loaded from {}",
+        registry.len(),
+        store.dir().display()
+    );
+    let pipeline = Pipeline::new(&config, StorkTc::with_registry(registry, config.decision));
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(serve(config, pipeline, store))
+}
+
+async fn serve(config: Config, mut p: Pipeline, store: ModelStore) -> Result<()> {
+    let domain: u16 = match std::env::var("ROS_DOMAIN_ID") {
+        Ok(s) if !s.trim().is_empty() => s
+            .trim()
+            .parse()
+            .ok()
+            .filter(|d| *d <= 232)
+            .with_context(|| format!("ROS_DOMAIN_ID must be 0-232, got {s:?}"))?,
+        _ => 0,
+    };
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))?;
+    let ns = config.node.namespace.clone();
+    let node_ns = if ns.is_empty() {
+        "/".to_string()
+    } else {
+        ns.clone()
+    };
+    let mut node = context.new_node(
+        NodeName::new(&node_ns, "stork").context("invalid node namespace")?,
+        NodeOptions::new().enable_rosout(true),
+    )?;
+    let spinner = tokio::spawn(node.spinner()?.spin());
+    let sensor = qos_sensor(config.node.sensor_qos);
+    let joints = subscribe::<JointState>(
+        &mut node,
+        &ns,
+        "joint_states",
+        ("sensor_msgs", "JointState"),
+        &sensor,
+    )?;
+    let tactile = subscribe::<TactileState>(
+        &mut node,
+        &ns,
+        "tactile_states",
+        ("stork_msgs", "TactileState"),
+        &sensor,
+    )?;
+    let events = subscribe::<GraspEvent>(
+        &mut node,
+        &ns,
+        "stork/grasp_event",
+        ("stork_msgs", "GraspEvent"),
+        &qos_reliable(),
+    )?;
+    let posterior_pub = publisher::<ClassPosterior>(
+        &mut node,
+        &ns,
+        "stork/posterior",
+        ("stork_msgs", "ClassPosterior"),
+    )?;
+    let decision_pub = publisher::<GraspDecision>(
+        &mut node,
+        &ns,
+        "stork/decision",
+        ("stork_msgs", "GraspDecision"),
+    )?;
+    let diag_pub = publisher::<DiagnosticArray>(
+        &mut node,
+        &ns,
+        "diagnostics",
+        ("diagnostic_msgs", "DiagnosticArray"),
+    )?;
+    let label_srv = server::<LabelFeedbackRequest, LabelFeedbackResponse>(
+        &mut node,
+        &ns,
+        "stork/label",
+        "LabelFeedback",
+    )?;
+    let list_srv = server::<ListClassesRequest, ListClassesResponse>(
+        &mut node,
+        &ns,
+        "stork/list_classes",
+        "ListClasses",
+    )?;
+    let forget_srv = server::<ForgetClassRequest, ForgetClassResponse>(
+        &mut node,
+        &ns,
+        "stork/forget_class",
+        "ForgetClass",
+    )?;
+    let save_srv = server::<SaveModelsRequest, SaveModelsResponse>(
+        &mut node,
+        &ns,
+        "stork/save_models",
+        "SaveModels",
+    )?;
+    log::info!(
+        "node {} up (ROS domain {domain})",
+        node.fully_qualified_name()
+    );
+    eprintln!(
+        "stork node ready: {} (domain {domain})",
+        node.fully_qualified_name()
+    );
+    let entities = Entities {
+        joints,
+        tactile,
+        events,
+        posterior_pub,
+        decision_pub,
+        diag_pub,
+        label_srv,
+        list_srv,
+        forget_srv,
+        save_srv,
+    };
+    let result = run_loop(&config, &mut p, &store, &entities).await;
+    // Clean shutdown: entities, then the node, then the spinner, the context last.
+    drop(entities);
+    drop(node);
+    spinner.abort();
+    let _ = spinner.await;
+    drop(context);
+    result
+}
+
+/// The node's subscriptions, publishers and servers.
+struct Entities {
+    joints: ros2_client::Subscription<JointState>,
+    tactile: ros2_client::Subscription<TactileState>,
+    events: ros2_client::Subscription<GraspEvent>,
+    posterior_pub: ros2_client::Publisher<ClassPosterior>,
+    decision_pub: ros2_client::Publisher<GraspDecision>,
+    diag_pub: ros2_client::Publisher<DiagnosticArray>,
+    label_srv: ros2_client::Server<LabelFeedbackRequest, LabelFeedbackResponse>,
+    list_srv: ros2_client::Server<ListClassesRequest, ListClassesResponse>,
+    forget_srv: ros2_client::Server<ForgetClassRequest, ForgetClassResponse>,
+    save_srv: ros2_client::Server<SaveModelsRequest, SaveModelsResponse>,
+}
+
+/// The state task: one `select!` over every input until a shutdown signal.
+async fn run_loop(
+    config: &Config,
+    p: &mut Pipeline,
+    store: &ModelStore,
+    en: &Entities,
+) -> Result<()> {
+    let mut joint_stream = std::pin::pin!(en.joints.async_stream());
+    let mut tactile_stream = std::pin::pin!(en.tactile.async_stream());
+    let mut event_stream = std::pin::pin!(en.events.async_stream());
+    let mut label_stream = std::pin::pin!(en.label_srv.receive_request_stream());
+    let mut list_stream = std::pin::pin!(en.list_srv.receive_request_stream());
+    let mut forget_stream = std::pin::pin!(en.forget_srv.receive_request_stream());
+    let mut save_stream = std::pin::pin!(en.save_srv.receive_request_stream());
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(config.node.diagnostics_period));
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut out = Vec::new();
+    let mut latency = Latency::default();
+
+    loop {
+        out.clear();
+        tokio::select! {
+            Some(r) = joint_stream.next() => match r {
+                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m) { log::warn!("joint state refused: {e}") },
+                Err(e) => log::warn!("joint state unreadable: {e:?}"),
+            },
+            Some(r) = tactile_stream.next() => match r {
+                Ok((m, _)) => {
+                    let t0 = Instant::now();
+                    match p.on_tactile(&m, &mut out) {
+                        Ok(()) => if !out.is_empty() { latency.add(t0.elapsed().as_secs_f64()) },
+                        Err(e) => log::warn!("tactile state refused: {e}"),
+                    }
+                }
+                Err(e) => log::warn!("tactile state unreadable: {e:?}"),
+            },
+            Some(r) = event_stream.next() => match r {
+                Ok((m, _)) => if let Err(e) = p.on_grasp_event(&m, &mut out) { log::warn!("grasp event refused: {e}") },
+                Err(e) => log::warn!("grasp event unreadable: {e:?}"),
+            },
+            Some(r) = label_stream.next() => if let Ok((id, req)) = r {
+                let resp = label(p, store, &req);
+                if resp.success { log::info!("{}", resp.message) } else { log::warn!("label refused: {}", resp.message) }
+                if let Err(e) = en.label_srv.async_send_response(id, resp).await { log::warn!("label response not sent: {e:?}") }
+            },
+            Some(r) = list_stream.next() => if let Ok((id, _)) = r {
+                if let Err(e) = en.list_srv.async_send_response(id, p.list_classes()).await { log::warn!("list response not sent: {e:?}") }
+            },
+            Some(r) = forget_stream.next() => if let Ok((id, req)) = r {
+                let resp = if !p.has_class(&req.label) {
+                    ForgetClassResponse { success: false, message: format!("no class is named {:?}", req.label) }
+                } else if let Some(g) = p.active_grasp() {
+                    ForgetClassResponse { success: false, message: format!("grasp {g} is in progress: forget after it ends") }
+                } else {
+                    match store.remove(&req.label) {
+                        Err(e) => ForgetClassResponse { success: false, message: format!("not forgotten: {e:#}") },
+                        Ok(()) => match p.forget(&req.label) {
+                            Ok(_) => ForgetClassResponse { success: true, message: format!("class {:?} forgotten", req.label) },
+                            Err(e) => ForgetClassResponse { success: false, message: e.to_string() },
+                        },
+                    }
+                };
+                if let Err(e) = en.forget_srv.async_send_response(id, resp).await { log::warn!("forget response not sent: {e:?}") }
+            },
+            Some(r) = save_stream.next() => if let Ok((id, _)) = r {
+                let mut failed = None;
+                for e in p.classifier().registry().experts() {
+                    if let Err(err) = store.save(e) { failed = Some(format!("{err:#}")); break; }
+                }
+                let resp = SaveModelsResponse {
+                    success: failed.is_none(),
+                    message: failed.unwrap_or_else(|| format!("{} experts saved", p.classifier().registry().len())),
+                    path: store.dir().display().to_string(),
+                };
+                if let Err(e) = en.save_srv.async_send_response(id, resp).await { log::warn!("save response not sent: {e:?}") }
+            },
+            _ = tick.tick() => {
+                if let Err(e) = en.diag_pub.async_publish(diagnostics(p, &latency, store)).await { log::warn!("diagnostics not published: {e:?}") }
+            },
+            _ = tokio::signal::ctrl_c() => break,
+            _ = term.recv() => break,
+        }
+        for o in out.drain(..) {
+            let sent = match o {
+                Output::Posterior(m) => en
+                    .posterior_pub
+                    .async_publish(m)
+                    .await
+                    .map_err(|e| format!("{e:?}")),
+                Output::Decision(d) => {
+                    log::info!(
+                        "grasp {}: {:?} ({:.3}{}{}{})",
+                        d.grasp_id,
+                        d.label,
+                        d.confidence,
+                        if d.early { ", early" } else { "" },
+                        if d.passed { ", pass" } else { "" },
+                        if d.novel { ", novel" } else { "" }
+                    );
+                    en.decision_pub
+                        .async_publish(d)
+                        .await
+                        .map_err(|e| format!("{e:?}"))
+                }
+            };
+            if let Err(e) = sent {
+                log::warn!("not published: {e}");
+            }
+        }
+    }
+    log::info!("shutting down");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn ros_args_override_the_configuration() {
+        let dir = std::env::temp_dir().join(format!("stork-params-{}.yaml", std::process::id()));
+        std::fs::write(
+            &dir,
+            "stork:\n  ros__parameters:\n    decision.early_decision_steps: 4\n    expert.capacity: 77\n",
+        )
+        .unwrap();
+        let raw = apply_ros_args(
+            &RawConfig::default(),
+            &args(&[
+                "--ros-args",
+                "-p",
+                "decision.confidence_threshold:=0.9",
+                "--params-file",
+                dir.to_str().unwrap(),
+                "-r",
+                "__ns:=/right_hand",
+            ]),
+        )
+        .unwrap();
+        assert_eq!(raw.decision.confidence_threshold, 0.9);
+        assert_eq!(raw.decision.early_decision_steps, 4);
+        assert_eq!(raw.expert.capacity, 77);
+        assert_eq!(raw.node.namespace, "/right_hand");
+        let e = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "expert.capacity:=many"]),
+        )
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("do not fit"), "{e:#}");
+        let e = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "decision.nope:=1"]),
+        )
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("nope"), "{e:#}");
+        assert!(apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "--enclave", "x"])
+        )
+        .is_err());
+        assert!(apply_ros_args(&RawConfig::default(), &args(&["stray"])).is_err());
+    }
+
+    #[test]
+    fn names_under_a_namespace() {
+        assert_eq!(name("", "stork/label").unwrap().to_string(), "/stork/label");
+        assert_eq!(
+            name("/right_hand", "joint_states").unwrap().to_string(),
+            "/right_hand/joint_states"
+        );
+    }
+}

@@ -1,0 +1,237 @@
+//! The model directory: one checksummed file per class (`stork::model_file`), written
+//! atomically (temporary file, fsync, rename, fsync of the directory) so that a crash or kill
+//! never leaves a half-written expert where a good one was. Files that do not load are reported
+//! and moved aside; the others load.
+
+use anyhow::{Context, Result};
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use stork::classifier::Expert;
+use stork::model_file::{decode, encode, file_name, label_of, EXTENSION};
+
+/// The default model directory: `$XDG_DATA_HOME/stork/models`, else
+/// `$HOME/.local/share/stork/models`, else `./stork-models`.
+pub fn default_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("XDG_DATA_HOME").filter(|d| !d.is_empty()) {
+        return PathBuf::from(d).join("stork/models");
+    }
+    match std::env::var_os("HOME").filter(|h| !h.is_empty()) {
+        Some(h) => PathBuf::from(h).join(".local/share/stork/models"),
+        None => PathBuf::from("stork-models"),
+    }
+}
+
+/// A file that did not load, and where it went.
+#[derive(Debug)]
+pub struct Rejected {
+    /// The file as found.
+    pub path: PathBuf,
+    /// Why it did not load.
+    pub reason: String,
+    /// Where it was moved.
+    pub moved_to: PathBuf,
+}
+
+/// A model directory.
+pub struct ModelStore {
+    dir: PathBuf,
+}
+
+fn sync_dir(dir: &Path) -> Result<()> {
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("cannot sync the model directory {}", dir.display()))
+}
+
+impl ModelStore {
+    /// Opens (creating it if needed) a model directory and loads its experts. Leftover
+    /// temporary files of an interrupted write are removed; files that do not load are moved
+    /// aside as `<name>.corrupt-<unix seconds>` and returned.
+    pub fn open(dir: &Path) -> Result<(Self, Vec<Expert>, Vec<Rejected>)> {
+        fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the model directory {}", dir.display()))?;
+        let mut names: Vec<PathBuf> = fs::read_dir(dir)
+            .with_context(|| format!("cannot list the model directory {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        names.sort();
+        let (mut experts, mut rejected) = (Vec::new(), Vec::new());
+        for path in names {
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default();
+            if name.starts_with(".tmp-") {
+                let _ = fs::remove_file(&path);
+                continue;
+            }
+            if path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
+                continue;
+            }
+            let loaded = fs::read(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|b| decode(&b).map_err(|e| e.to_string()))
+                .and_then(|e| match label_of(name) {
+                    Some(l) if l == e.name() => Ok(e),
+                    _ => Err(format!(
+                        "holds class {:?}, whose file would be {}",
+                        e.name(),
+                        file_name(e.name())
+                    )),
+                });
+            match loaded {
+                Ok(e) => experts.push(e),
+                Err(reason) => {
+                    let stamp = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |d| d.as_secs());
+                    let moved_to = path.with_file_name(format!("{name}.corrupt-{stamp}"));
+                    fs::rename(&path, &moved_to).with_context(|| {
+                        format!("cannot move the bad model file {} aside", path.display())
+                    })?;
+                    rejected.push(Rejected {
+                        path,
+                        reason,
+                        moved_to,
+                    });
+                }
+            }
+        }
+        if !rejected.is_empty() {
+            sync_dir(dir)?;
+        }
+        Ok((
+            Self {
+                dir: dir.to_path_buf(),
+            },
+            experts,
+            rejected,
+        ))
+    }
+
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Durably writes an expert: when this returns, the file is complete on disk.
+    pub fn save(&self, expert: &Expert) -> Result<PathBuf> {
+        let target = self.dir.join(file_name(expert.name()));
+        let tmp = self.dir.join(format!(
+            ".tmp-{}-{}",
+            std::process::id(),
+            file_name(expert.name())
+        ));
+        let bytes = encode(expert);
+        let write = || -> std::io::Result<()> {
+            let mut f = File::create(&tmp)?;
+            f.write_all(&bytes)?;
+            f.sync_all()
+        };
+        if let Err(e) = write() {
+            let _ = fs::remove_file(&tmp);
+            return Err(e).with_context(|| format!("cannot write {}", tmp.display()));
+        }
+        fs::rename(&tmp, &target)
+            .with_context(|| format!("cannot rename {} to {}", tmp.display(), target.display()))?;
+        sync_dir(&self.dir)?;
+        Ok(target)
+    }
+
+    /// Durably removes a class's file (absent is fine).
+    pub fn remove(&self, label: &str) -> Result<()> {
+        let path = self.dir.join(file_name(label));
+        match fs::remove_file(&path) {
+            Ok(()) => sync_dir(&self.dir),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(e).with_context(|| format!("cannot remove {}", path.display())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use stork::classifier::ExpertRegistry;
+    use stork::config::Config;
+
+    fn expert(label: &str) -> Expert {
+        let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
+        let mut reg = ExpertRegistry::new(cfg.expert);
+        reg.get_or_create(label).unwrap();
+        let grasp: Vec<[f64; 34]> = (0..5).map(|t| [t as f64 * 0.5; 34]).collect();
+        reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
+        reg.forget(label).unwrap()
+    }
+
+    fn tmpdir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("stork-store-{}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn saves_load_back_and_bad_files_are_moved_aside() {
+        let dir = tmpdir("roundtrip");
+        let (store, experts, rejected) = ModelStore::open(&dir).unwrap();
+        assert!(experts.is_empty() && rejected.is_empty());
+        for l in ["book", "blue bear", "lotion"] {
+            store.save(&expert(l)).unwrap();
+        }
+        // Damage one file, cut another, leave a stale temporary file.
+        let lotion = dir.join(file_name("lotion"));
+        let mut bytes = fs::read(&lotion).unwrap();
+        let n = bytes.len();
+        bytes[n / 2] ^= 1;
+        fs::write(&lotion, bytes).unwrap();
+        let book = dir.join(file_name("book"));
+        let b = fs::read(&book).unwrap();
+        fs::write(&book, &b[..b.len() - 3]).unwrap();
+        fs::write(dir.join(".tmp-1-x.expert"), b"half").unwrap();
+        fs::write(dir.join("notes.txt"), b"kept").unwrap();
+
+        let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
+        assert_eq!(
+            experts.iter().map(|e| e.name()).collect::<Vec<_>>(),
+            ["blue bear"]
+        );
+        assert_eq!(rejected.len(), 2);
+        for r in &rejected {
+            assert!(r.moved_to.exists() && !r.path.exists(), "{r:?}");
+        }
+        assert!(
+            rejected.iter().any(|r| r.reason.contains("CRC-32")),
+            "{rejected:?}"
+        );
+        assert!(
+            rejected.iter().any(|r| r.reason.contains("cut short")),
+            "{rejected:?}"
+        );
+        assert!(!dir.join(".tmp-1-x.expert").exists());
+        assert!(dir.join("notes.txt").exists());
+
+        let (store, experts, rejected) = ModelStore::open(&dir).unwrap();
+        assert_eq!((experts.len(), rejected.len()), (1, 0));
+        store.remove("blue bear").unwrap();
+        store.remove("never there").unwrap();
+        let (_, experts, _) = ModelStore::open(&dir).unwrap();
+        assert!(experts.is_empty());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_file_under_another_name_is_refused() {
+        let dir = tmpdir("renamed");
+        let (store, ..) = ModelStore::open(&dir).unwrap();
+        let path = store.save(&expert("book")).unwrap();
+        fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
+        let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
+        assert!(experts.is_empty());
+        assert!(
+            rejected[0].reason.contains("holds class \"book\""),
+            "{rejected:?}"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,119 @@
+"""An rclpy client of the stork node: publishes grasps of the dataset, collects posteriors and
+decisions, calls the services."""
+import pathlib
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy, HistoryPolicy
+from sensor_msgs.msg import ChannelFloat32, JointState
+from stork_msgs.msg import ClassPosterior, GraspDecision, GraspEvent, TactileState
+from stork_msgs.srv import ForgetClass, LabelFeedback, ListClasses, SaveModels
+
+JOINTS = ["r_hand_finger", "r_thumb_oppose", "r_thumb_proximal", "r_thumb_distal",
+          "r_index_proximal", "r_index_distal", "r_middle_proximal", "r_middle_distal", "r_pinky"]
+FINGERS = ["thumb", "index", "middle", "ring", "little"]
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+def read_grasp(path):
+    """Time slices of a dataset file: (9 encoders, 5 x 12 raw taxels)."""
+    lines = [l.split() for l in pathlib.Path(path).read_text().splitlines() if l.strip()]
+    assert lines[0] == ["-10000"]
+    body = lines[1:]
+    return [([float(v) for v in body[i]], [[float(v) for v in body[i + 2 + f]] for f in range(5)])
+            for i in range(0, len(body), 7)]
+
+
+class Client(Node):
+    def __init__(self):
+        super().__init__("stork_test_client")
+        self.joints = self.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
+        self.tactile = self.create_publisher(TactileState, "/tactile_states", qos_profile_sensor_data)
+        self.events = self.create_publisher(GraspEvent, "/stork/grasp_event", RELIABLE)
+        self.posteriors, self.decisions, self.diagnostics = [], [], []
+        self.create_subscription(ClassPosterior, "/stork/posterior", self.posteriors.append, RELIABLE)
+        self.create_subscription(GraspDecision, "/stork/decision", self.decisions.append, RELIABLE)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, RELIABLE)
+        self.label_cli = self.create_client(LabelFeedback, "/stork/label")
+        self.list_cli = self.create_client(ListClasses, "/stork/list_classes")
+        self.forget_cli = self.create_client(ForgetClass, "/stork/forget_class")
+        self.save_cli = self.create_client(SaveModels, "/stork/save_models")
+        self.clock_t = 1000.0
+
+    def spin_for(self, seconds):
+        end = time.time() + seconds
+        while time.time() < end:
+            rclpy.spin_once(self, timeout_sec=0.01)
+
+    def spin_until(self, cond, timeout=10.0):
+        end = time.time() + timeout
+        while time.time() < end:
+            if cond():
+                return True
+            rclpy.spin_once(self, timeout_sec=0.01)
+        return cond()
+
+    def wait_connected(self, timeout=15.0):
+        ok = self.spin_until(lambda: all(
+            p.get_subscription_count() > 0 for p in (self.joints, self.tactile, self.events)) and all(
+            c.service_is_ready() for c in (self.label_cli, self.list_cli, self.forget_cli, self.save_cli)),
+            timeout)
+        assert ok, "the stork node's topics and services were not discovered"
+        self.spin_for(0.3)
+
+    def stamp(self, msg, t):
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        msg.header.frame_id = "r_hand"
+
+    def joint_msg(self, t, enc):
+        m = JointState()
+        self.stamp(m, t)
+        m.name = list(JOINTS)
+        m.position = list(enc)
+        return m
+
+    def tactile_msg(self, t, taxels):
+        m = TactileState()
+        self.stamp(m, t)
+        m.sensors = [ChannelFloat32(name=n, values=[float(v) for v in vals]) for n, vals in zip(FINGERS, taxels)]
+        return m
+
+    def event(self, kind, grasp_id):
+        m = GraspEvent()
+        self.stamp(m, self.clock_t)
+        m.event = kind
+        m.grasp_id = grasp_id
+        self.events.publish(m)
+
+    def send_grasp(self, slices, grasp_id, period=0.02):
+        """START, per slice a joint state then a tactile state, END; waits for the decision."""
+        n_dec = len([d for d in self.decisions if d.grasp_id == grasp_id and not d.early])
+        self.event(GraspEvent.START, grasp_id)
+        self.spin_for(0.05)
+        for enc, taxels in slices:
+            self.clock_t += 0.1
+            self.joints.publish(self.joint_msg(self.clock_t - 0.01, enc))
+            self.spin_for(period / 2)
+            self.tactile.publish(self.tactile_msg(self.clock_t, taxels))
+            self.spin_for(period / 2)
+        self.spin_for(0.1)
+        self.event(GraspEvent.END, grasp_id)
+        ok = self.spin_until(lambda: len([d for d in self.decisions
+                                          if d.grasp_id == grasp_id and not d.early]) > n_dec)
+        assert ok, f"no decision for grasp {grasp_id}"
+        return [d for d in self.decisions if d.grasp_id == grasp_id and not d.early][-1]
+
+    def call(self, client, request, timeout=10.0):
+        fut = client.call_async(request)
+        ok = self.spin_until(fut.done, timeout)
+        assert ok, f"no response from {client.srv_name}"
+        return fut.result()
+
+    def label(self, grasp_id, label):
+        return self.call(self.label_cli, LabelFeedback.Request(grasp_id=grasp_id, label=label))
+
+    def list_classes(self):
+        return self.call(self.list_cli, ListClasses.Request())

@@ -1,0 +1,122 @@
+"""End-to-end tests of `stork node` through rclpy: every topic and service, bad input, restart."""
+import math
+
+import pytest
+
+from conftest import DATASET, NodeProcess
+from helpers import Client, read_grasp
+from stork_msgs.srv import ForgetClass, SaveModels
+
+
+@pytest.fixture
+def client(ros, stork_node):
+    c = Client()
+    c.wait_connected()
+    yield c
+    c.destroy_node()
+
+
+def teach(client, grasp_id, cls, trial):
+    client.send_grasp(read_grasp(DATASET / f"{cls}_{trial}.txt"), grasp_id)
+    r = client.label(grasp_id, cls)
+    assert r.success, r.message
+    return r
+
+
+def test_grasps_posteriors_decisions_labels_and_class_list(client):
+    r = teach(client, 1, "book", 1)
+    assert r.created_class and r.num_classes == 1
+    r = teach(client, 2, "lotion", 1)
+    assert r.created_class and r.num_classes == 2
+    slices = read_grasp(DATASET / "book_2.txt")
+    d = client.send_grasp(slices, 3)
+    assert d.label == "book" and d.steps == len(slices) and not d.early
+    post = [p for p in client.posteriors if p.grasp_id == 3]
+    assert [p.step for p in post] == list(range(1, len(slices) + 1)), "one posterior per step"
+    for p in post:
+        assert list(p.classes) == ["book", "lotion"]
+        assert math.isclose(sum(p.probabilities), 1.0, rel_tol=1e-9)
+        assert len(p.log_likelihoods) == 2
+    assert post[-1].best_class == "book" and post[-1].confidence == max(post[-1].probabilities)
+    r = client.label(0, "book")  # 0 = the most recent finished grasp
+    assert r.success and not r.created_class and r.num_classes == 2, r.message
+    lst = client.list_classes()
+    assert lst.success and list(lst.classes) == ["book", "lotion"]
+    assert list(lst.grasps_learned) == [2, 1] and all(b > 0 for b in lst.basis_vectors)
+    assert client.spin_until(lambda: any(
+        kv.key == "classes" and kv.value == "2"
+        for d in client.diagnostics for s in d.status for kv in s.values), 5.0), "diagnostics at 1 Hz"
+
+
+def test_forget_save_and_restart_keep_the_classes(ros, model_dir):
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        teach(c, 1, "book", 1)
+        teach(c, 2, "none", 1)
+        teach(c, 3, "lotion", 1)
+        r = c.call(c.forget_cli, ForgetClass.Request(label="none"))
+        assert r.success, r.message
+        r = c.call(c.forget_cli, ForgetClass.Request(label="none"))
+        assert not r.success and "no class" in r.message
+        r = c.call(c.save_cli, SaveModels.Request())
+        assert r.success and r.path == str(model_dir), r.message
+    finally:
+        c.destroy_node()
+        node.stop()
+    assert sorted(p.name for p in model_dir.iterdir()) == ["book.expert", "lotion.expert"]
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        assert list(c.list_classes().classes) == ["book", "lotion"]
+        d = c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), 1)
+        assert d.label == "lotion"
+    finally:
+        c.destroy_node()
+        node.stop()
+
+
+def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
+    slices = read_grasp(DATASET / "book_1.txt")
+    client.event(0, 5)  # START
+    client.spin_for(0.1)
+    enc, taxels = slices[0]
+    client.clock_t += 0.1
+    client.joints.publish(client.joint_msg(client.clock_t, enc))
+    bad = client.tactile_msg(client.clock_t, taxels)
+    bad.sensors[1].values = bad.sensors[1].values[:11]  # 11 taxels
+    client.tactile.publish(bad)
+    nan = client.tactile_msg(client.clock_t, taxels)
+    nan.sensors[0].values[3] = float("nan")
+    client.tactile.publish(nan)
+    unknown = client.tactile_msg(client.clock_t, taxels)
+    unknown.sensors[2].name = "pinkie"
+    client.tactile.publish(unknown)
+    missing = client.joint_msg(client.clock_t, enc)
+    missing.name = missing.name[:-1]
+    missing.position = missing.position[:-1]
+    client.joints.publish(missing)
+    client.event(0, 5)  # nested START
+    client.spin_for(0.3)
+    r = client.label(5, "book")
+    assert not r.success and "in progress" in r.message, r.message
+    client.event(1, 5)  # END
+    client.event(1, 5)  # END without START
+    client.spin_for(0.3)
+    for grasp_id, label, words in [(99, "book", "no finished grasp 99"), (5, "", "must not be empty"),
+                                   (5, "x" * (1 << 20), "at most 128 bytes")]:
+        r = client.label(grasp_id, label)
+        assert not r.success and words in r.message, r.message
+    assert stork_node.alive()
+    assert list(client.list_classes().classes) == []
+    keys = {}
+    assert client.spin_until(lambda: keys.update({kv.key: kv.value for d in client.diagnostics
+                                                   for s in d.status for kv in s.values})
+                             or int(keys.get("rejected", 0)) >= 6, 5.0), keys
+    for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_unknown_finger",
+              "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start"]:
+        assert int(keys.get(k, 0)) >= 1, (k, keys)
+    teach(client, 6, "book", 2)
+    assert list(client.list_classes().classes) == ["book"]
