@@ -271,6 +271,15 @@ impl Pipeline {
         }
     }
 
+    /// Applies the settings that may change while running: decision settings, the
+    /// configuration of experts created from now on, the pairing tolerance. Features, names and
+    /// the experts already learned are left as they are.
+    pub fn reconfigure(&mut self, config: &Config) {
+        self.tc.set_params(config.decision);
+        self.tc.set_expert_template(config.expert.clone());
+        self.tolerance = config.node.sync_tolerance;
+    }
+
     /// The classifier.
     pub fn classifier(&self) -> &StorkTc {
         &self.tc

@@ -235,6 +235,25 @@ impl StorkTc {
         &self.params
     }
 
+    /// Changes the decision settings (they apply from the next step on).
+    pub fn set_params(&mut self, params: DecisionParams) {
+        self.observations.reserve(
+            params
+                .max_grasp_steps
+                .saturating_sub(self.observations.len()),
+        );
+        self.params = params;
+    }
+
+    /// Changes the configuration of experts created from now on; existing experts keep theirs.
+    ///
+    /// # Panics
+    /// If `expert` is not a model of observations.
+    pub fn set_expert_template(&mut self, expert: StorkConfig) {
+        assert!(expert.input_dim() == OBS_DIM && expert.output_dim() == OBS_DIM);
+        self.registry.set_template(expert);
+    }
+
     /// The class labels, in the order of the posterior.
     pub fn classes(&self) -> impl Iterator<Item = &str> {
         self.registry.classes()

@@ -264,6 +264,11 @@ impl ExpertRegistry {
         &self.template
     }
 
+    /// Changes the configuration new experts get.
+    pub fn set_template(&mut self, template: StorkConfig) {
+        self.template = template;
+    }
+
     /// Number of classes.
     pub fn len(&self) -> usize {
         self.experts.len()

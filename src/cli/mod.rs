@@ -7,6 +7,7 @@ pub mod dataset;
 pub mod evaluate;
 pub mod evaluate_plots;
 pub mod node;
+pub mod node_params;
 pub mod offline;
 pub mod plot;
 pub mod predict;

@@ -41,7 +41,7 @@ pub struct NodeArgs {
 }
 
 /// Sets a dotted key of a JSON value (objects created as needed).
-fn set_key(root: &mut Value, key: &str, value: Value) -> Result<()> {
+pub(crate) fn set_key(root: &mut Value, key: &str, value: Value) -> Result<()> {
     let mut node = root;
     let parts: Vec<&str> = key.split('.').collect();
     for (i, p) in parts.iter().enumerate() {
@@ -185,6 +185,18 @@ where
         qos_reliable(),
         qos_reliable(),
     )?)
+}
+
+/// Logs to stderr (the `log` crate) and to `/rosout`.
+macro_rules! say {
+    ($node:expr, $level:ident, $($arg:tt)+) => {{
+        let msg = format!($($arg)+);
+        match ros2_client::ros2::LogLevel::$level {
+            ros2_client::ros2::LogLevel::Warn => log::warn!("{msg}"),
+            _ => log::info!("{msg}"),
+        }
+        ros2_client::rosout!(*$node, ros2_client::ros2::LogLevel::$level, "{}", msg);
+    }};
 }
 
 /// Per-step latency figures for the diagnostics.
@@ -374,10 +386,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(serve(config, pipeline, store))
+    runtime.block_on(serve(raw, config, pipeline, store))
 }
 
-async fn serve(config: Config, mut p: Pipeline, store: ModelStore) -> Result<()> {
+async fn serve(raw: RawConfig, config: Config, mut p: Pipeline, store: ModelStore) -> Result<()> {
     let domain: u16 = match std::env::var("ROS_DOMAIN_ID") {
         Ok(s) if !s.trim().is_empty() => s
             .trim()
@@ -388,6 +400,7 @@ async fn serve(config: Config, mut p: Pipeline, store: ModelStore) -> Result<()>
         _ => 0,
     };
     let context = Context::with_options(ContextOptions::new().domain_id(domain))?;
+    let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
     let ns = config.node.namespace.clone();
     let node_ns = if ns.is_empty() {
         "/".to_string()
@@ -396,7 +409,7 @@ async fn serve(config: Config, mut p: Pipeline, store: ModelStore) -> Result<()>
     };
     let mut node = context.new_node(
         NodeName::new(&node_ns, "stork").context("invalid node namespace")?,
-        NodeOptions::new().enable_rosout(true),
+        super::node_params::declare(NodeOptions::new().enable_rosout(true), &raw, changes_tx),
     )?;
     let spinner = tokio::spawn(node.spinner()?.spin());
     let sensor = qos_sensor(config.node.sensor_qos);
@@ -483,7 +496,7 @@ async fn serve(config: Config, mut p: Pipeline, store: ModelStore) -> Result<()>
         forget_srv,
         save_srv,
     };
-    let result = run_loop(&config, &mut p, &store, &entities).await;
+    let result = run_loop(&config, &mut p, &store, &entities, changes_rx, &node).await;
     // Clean shutdown: entities, then the node, then the spinner, the context last.
     drop(entities);
     drop(node);
@@ -513,6 +526,8 @@ async fn run_loop(
     p: &mut Pipeline,
     store: &ModelStore,
     en: &Entities,
+    mut changes: tokio::sync::mpsc::UnboundedReceiver<Config>,
+    node: &Node,
 ) -> Result<()> {
     let mut joint_stream = std::pin::pin!(en.joints.async_stream());
     let mut tactile_stream = std::pin::pin!(en.tactile.async_stream());
@@ -530,30 +545,30 @@ async fn run_loop(
         out.clear();
         tokio::select! {
             Some(r) = joint_stream.next() => match r {
-                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m) { log::warn!("joint state refused: {e}") },
-                Err(e) => log::warn!("joint state unreadable: {e:?}"),
+                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m) { say!(node, Warn, "joint state refused: {e}") },
+                Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),
             },
             Some(r) = tactile_stream.next() => match r {
                 Ok((m, _)) => {
                     let t0 = Instant::now();
                     match p.on_tactile(&m, &mut out) {
                         Ok(()) => if !out.is_empty() { latency.add(t0.elapsed().as_secs_f64()) },
-                        Err(e) => log::warn!("tactile state refused: {e}"),
+                        Err(e) => say!(node, Warn, "tactile state refused: {e}"),
                     }
                 }
-                Err(e) => log::warn!("tactile state unreadable: {e:?}"),
+                Err(e) => say!(node, Warn, "tactile state unreadable: {e:?}"),
             },
             Some(r) = event_stream.next() => match r {
-                Ok((m, _)) => if let Err(e) = p.on_grasp_event(&m, &mut out) { log::warn!("grasp event refused: {e}") },
-                Err(e) => log::warn!("grasp event unreadable: {e:?}"),
+                Ok((m, _)) => if let Err(e) = p.on_grasp_event(&m, &mut out) { say!(node, Warn, "grasp event refused: {e}") },
+                Err(e) => say!(node, Warn, "grasp event unreadable: {e:?}"),
             },
             Some(r) = label_stream.next() => if let Ok((id, req)) = r {
                 let resp = label(p, store, &req);
-                if resp.success { log::info!("{}", resp.message) } else { log::warn!("label refused: {}", resp.message) }
-                if let Err(e) = en.label_srv.async_send_response(id, resp).await { log::warn!("label response not sent: {e:?}") }
+                if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
+                if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
             },
             Some(r) = list_stream.next() => if let Ok((id, _)) = r {
-                if let Err(e) = en.list_srv.async_send_response(id, p.list_classes()).await { log::warn!("list response not sent: {e:?}") }
+                if let Err(e) = en.list_srv.async_send_response(id, p.list_classes()).await { say!(node, Warn, "list response not sent: {e:?}") }
             },
             Some(r) = forget_stream.next() => if let Ok((id, req)) = r {
                 let resp = if !p.has_class(&req.label) {
@@ -569,7 +584,7 @@ async fn run_loop(
                         },
                     }
                 };
-                if let Err(e) = en.forget_srv.async_send_response(id, resp).await { log::warn!("forget response not sent: {e:?}") }
+                if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
             },
             Some(r) = save_stream.next() => if let Ok((id, _)) = r {
                 let mut failed = None;
@@ -581,11 +596,12 @@ async fn run_loop(
                     message: failed.unwrap_or_else(|| format!("{} experts saved", p.classifier().registry().len())),
                     path: store.dir().display().to_string(),
                 };
-                if let Err(e) = en.save_srv.async_send_response(id, resp).await { log::warn!("save response not sent: {e:?}") }
+                if let Err(e) = en.save_srv.async_send_response(id, resp).await { say!(node, Warn, "save response not sent: {e:?}") }
             },
             _ = tick.tick() => {
-                if let Err(e) = en.diag_pub.async_publish(diagnostics(p, &latency, store)).await { log::warn!("diagnostics not published: {e:?}") }
+                if let Err(e) = en.diag_pub.async_publish(diagnostics(p, &latency, store)).await { say!(node, Warn, "diagnostics not published: {e:?}") }
             },
+            Some(c) = changes.recv() => p.reconfigure(&c),
             _ = tokio::signal::ctrl_c() => break,
             _ = term.recv() => break,
         }
@@ -597,7 +613,9 @@ async fn run_loop(
                     .await
                     .map_err(|e| format!("{e:?}")),
                 Output::Decision(d) => {
-                    log::info!(
+                    say!(
+                        node,
+                        Info,
                         "grasp {}: {:?} ({:.3}{}{}{})",
                         d.grasp_id,
                         d.label,
@@ -613,11 +631,11 @@ async fn run_loop(
                 }
             };
             if let Err(e) = sent {
-                log::warn!("not published: {e}");
+                say!(node, Warn, "not published: {e}");
             }
         }
     }
-    log::info!("shutting down");
+    say!(node, Info, "shutting down");
     Ok(())
 }
 

@@ -39,7 +39,7 @@ class NodeProcess:
         self.log = model_dir.parent / f"node-{model_dir.name}.log"
 
     def start(self):
-        env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info"))
+        env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info,rustdds=warn,ros2_client=warn"))
         self.logf = open(self.log, "ab")
         self.proc = subprocess.Popen(
             [stork_binary(), "node", "--config", str(ROOT / "config/stork.yaml"),

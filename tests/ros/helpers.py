@@ -5,6 +5,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy, HistoryPolicy
 from sensor_msgs.msg import ChannelFloat32, JointState
@@ -36,6 +37,8 @@ class Client(Node):
         self.create_subscription(ClassPosterior, "/stork/posterior", self.posteriors.append, RELIABLE)
         self.create_subscription(GraspDecision, "/stork/decision", self.decisions.append, RELIABLE)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, RELIABLE)
+        self.rosout = []
+        self.create_subscription(Log, "/rosout", self.rosout.append, RELIABLE)
         self.label_cli = self.create_client(LabelFeedback, "/stork/label")
         self.list_cli = self.create_client(ListClasses, "/stork/list_classes")
         self.forget_cli = self.create_client(ForgetClass, "/stork/forget_class")

@@ -43,6 +43,8 @@ def test_grasps_posteriors_decisions_labels_and_class_list(client):
     lst = client.list_classes()
     assert lst.success and list(lst.classes) == ["book", "lotion"]
     assert list(lst.grasps_learned) == [2, 1] and all(b > 0 for b in lst.basis_vectors)
+    assert client.spin_until(lambda: any("learned as \"book\"" in m.msg and m.name == "stork"
+                                         for m in client.rosout), 5.0), "label logged to /rosout"
     assert client.spin_until(lambda: any(
         kv.key == "classes" and kv.value == "2"
         for d in client.diagnostics for s in d.status for kv in s.values), 5.0), "diagnostics at 1 Hz"
@@ -120,3 +122,41 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
         assert int(keys.get(k, 0)) >= 1, (k, keys)
     teach(client, 6, "book", 2)
     assert list(client.list_classes().classes) == ["book"]
+
+
+def test_parameters_are_listed_read_and_set(client):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params = AsyncParameterClient(client, "stork")
+    assert params.wait_for_services(timeout_sec=10.0)
+
+    def done(fut):
+        assert client.spin_until(fut.done, 10.0)
+        return fut.result()
+
+    names = done(params.list_parameters()).result.names
+    for k in ["decision.confidence_threshold", "expert.noise_variance", "features.differenced",
+              "node.joint_names"]:
+        assert k in names, names
+    got = done(params.get_parameters(["decision.confidence_threshold", "features.differenced"]))
+    assert got.values[0].double_value == 0.99 and got.values[1].bool_value is False
+
+    # Early decisions happen with the default 2 steps; with 1000 steps none can.
+    teach(client, 1, "book", 1)
+    teach(client, 2, "lotion", 1)
+    client.send_grasp(read_grasp(DATASET / "book_3.txt"), 3)
+    assert any(d.early for d in client.decisions if d.grasp_id == 3)
+    res = done(params.set_parameters([Parameter("decision.early_decision_steps", Parameter.Type.INTEGER, 1000)]))
+    assert res.results[0].successful, res.results[0].reason
+    client.send_grasp(read_grasp(DATASET / "book_4.txt"), 4)
+    assert not any(d.early for d in client.decisions if d.grasp_id == 4)
+
+    for name, ptype, value, words in [
+        ("decision.confidence_threshold", Parameter.Type.DOUBLE, 1.5, "must be in (0, 1]"),
+        ("features.differenced", Parameter.Type.BOOL, True, "cannot change while the node runs"),
+    ]:
+        res = done(params.set_parameters([Parameter(name, ptype, value)]))
+        assert not res.results[0].successful and words in res.results[0].reason, res.results[0].reason
+    got = done(params.get_parameters(["decision.confidence_threshold", "decision.early_decision_steps"]))
+    assert got.values[0].double_value == 0.99 and got.values[1].integer_value == 1000
