@@ -69,3 +69,13 @@ node:
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled
   diagnostics_period: 1.0   # s
+  # Grasp boundaries from the sensors instead of /stork/grasp_event: a grasp starts when the
+  # highest taxel pressure reaches contact_threshold, and ends when it falls below
+  # release_threshold or when no encoder moves more than still_tolerance (degrees) for
+  # still_time (s; the paper's controller used 0.5 s).
+  auto_grasp:
+    enabled: false
+    contact_threshold: 20.0
+    release_threshold: 15.0
+    still_time: 0.5
+    still_tolerance: 0.5

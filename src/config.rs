@@ -128,6 +128,34 @@ pub const ICUB_RIGHT_HAND_JOINTS: [&str; 9] = [
     "r_pinky",
 ];
 
+/// `node.auto_grasp:` grasp boundaries from the sensors instead of `/stork/grasp_event`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutoGrasp {
+    /// Detect grasps automatically.
+    pub enabled: bool,
+    /// A grasp starts when the highest taxel pressure reaches this.
+    pub contact_threshold: f64,
+    /// It ends when the highest pressure falls below this (contact lost)...
+    pub release_threshold: f64,
+    /// ...or when no encoder has moved more than `still_tolerance` degrees for this long, s.
+    pub still_time: f64,
+    /// Encoder movement below this counts as still, degrees.
+    pub still_tolerance: f64,
+}
+
+impl Default for AutoGrasp {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            contact_threshold: 20.0,
+            release_threshold: 15.0,
+            still_time: 0.5,
+            still_tolerance: 0.5,
+        }
+    }
+}
+
 /// `node:` section: the ROS 2 node's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -148,6 +176,8 @@ pub struct RawNode {
     pub finished_grasps_kept: usize,
     /// Period of `/diagnostics`, seconds.
     pub diagnostics_period: f64,
+    /// Automatic grasp boundaries.
+    pub auto_grasp: AutoGrasp,
 }
 
 impl Default for RawNode {
@@ -161,6 +191,7 @@ impl Default for RawNode {
             model_dir: String::new(),
             finished_grasps_kept: 16,
             diagnostics_period: 1.0,
+            auto_grasp: AutoGrasp::default(),
         }
     }
 }
@@ -216,6 +247,8 @@ pub struct NodeConfig {
     pub finished_grasps_kept: usize,
     /// Diagnostics period, seconds.
     pub diagnostics_period: f64,
+    /// Automatic grasp boundaries.
+    pub auto_grasp: AutoGrasp,
 }
 
 /// The checked configuration.
@@ -356,7 +389,31 @@ impl RawConfig {
             model_dir: n.model_dir.clone(),
             finished_grasps_kept: n.finished_grasps_kept,
             diagnostics_period: n.diagnostics_period,
+            auto_grasp: n.auto_grasp,
         };
+        let a = &n.auto_grasp;
+        for (key, v) in [
+            ("node.auto_grasp.contact_threshold", a.contact_threshold),
+            ("node.auto_grasp.release_threshold", a.release_threshold),
+            ("node.auto_grasp.still_time", a.still_time),
+            ("node.auto_grasp.still_tolerance", a.still_tolerance),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(invalid(
+                    key,
+                    format!("must be finite and non-negative, got {v}"),
+                ));
+            }
+        }
+        if a.release_threshold > a.contact_threshold {
+            return Err(invalid(
+                "node.auto_grasp.release_threshold",
+                format!(
+                    "must not exceed contact_threshold ({}), got {}",
+                    a.contact_threshold, a.release_threshold
+                ),
+            ));
+        }
         if !(n.sync_tolerance.is_finite() && n.sync_tolerance >= 0.0) {
             return Err(invalid(
                 "node.sync_tolerance",

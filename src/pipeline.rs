@@ -9,7 +9,7 @@
 //! in place.
 
 use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
-use crate::config::Config;
+use crate::config::{AutoGrasp, Config};
 use crate::interfaces::{
     ClassPosterior, GraspDecision, GraspEvent, Header, JointState, ListClassesResponse,
     TactileState,
@@ -202,6 +202,10 @@ struct Active {
     id: u64,
     decided: bool,
     novelty: f64,
+    /// Started by contact (automatic boundaries), so it also ends by them.
+    automatic: bool,
+    /// Encoders and stamp when they last moved more than the tolerance.
+    last_motion: Option<(f64, [f64; N_ENCODERS])>,
 }
 
 /// A label trained aside, waiting to be saved and committed.
@@ -237,6 +241,10 @@ pub struct Pipeline {
     finger_names: [String; N_FINGERS],
     tolerance: f64,
     keep: usize,
+    auto: AutoGrasp,
+    /// An automatic start needs a release first after an automatic end (no restart on the
+    /// same contact).
+    armed: bool,
     joints: Option<(f64, [f64; N_ENCODERS])>,
     last_joint_stamp: Option<f64>,
     last_tactile_stamp: Option<f64>,
@@ -261,6 +269,8 @@ impl Pipeline {
             finger_names: config.node.finger_names.clone(),
             tolerance: config.node.sync_tolerance,
             keep: config.node.finished_grasps_kept,
+            auto: config.node.auto_grasp,
+            armed: true,
             joints: None,
             last_joint_stamp: None,
             last_tactile_stamp: None,
@@ -272,12 +282,13 @@ impl Pipeline {
     }
 
     /// Applies the settings that may change while running: decision settings, the
-    /// configuration of experts created from now on, the pairing tolerance. Features, names and
-    /// the experts already learned are left as they are.
+    /// configuration of experts created from now on, the pairing tolerance, automatic grasp
+    /// boundaries. Features, names and the experts already learned are left as they are.
     pub fn reconfigure(&mut self, config: &Config) {
         self.tc.set_params(config.decision);
         self.tc.set_expert_template(config.expert.clone());
         self.tolerance = config.node.sync_tolerance;
+        self.auto = config.node.auto_grasp;
     }
 
     /// The classifier.
@@ -408,6 +419,17 @@ impl Pipeline {
         };
         self.last_tactile_stamp = Some(t);
         self.counters.tactile += 1;
+        if self.auto.enabled {
+            let conv = self.features.convention();
+            let peak = taxels
+                .iter()
+                .flatten()
+                .map(|&r| conv.pressure(r))
+                .fold(f64::NEG_INFINITY, f64::max);
+            if self.auto_boundary(&msg.header, peak, out) {
+                return Ok(());
+            }
+        }
         if self.active.is_none() {
             self.counters.outside_grasp += 1;
             return Ok(());
@@ -460,6 +482,64 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Automatic boundaries for one tactile message whose highest pressure is `peak`: starts a
+    /// grasp on contact; ends an automatic grasp on release or when the encoders stayed still.
+    /// Returns whether the message ended a grasp (and is not an observation of it).
+    fn auto_boundary(&mut self, header: &Header, peak: f64, out: &mut Vec<Output>) -> bool {
+        let t = stamp_of(header);
+        if peak < self.auto.release_threshold {
+            self.armed = true;
+        }
+        match &mut self.active {
+            None if self.armed && peak >= self.auto.contact_threshold => {
+                let start = GraspEvent {
+                    header: header.clone(),
+                    event: GraspEvent::START,
+                    grasp_id: 0,
+                };
+                if self.on_grasp_event(&start, out).is_ok() {
+                    if let Some(a) = &mut self.active {
+                        a.automatic = true;
+                    }
+                }
+                false
+            }
+            Some(a) if a.automatic => {
+                let still = match (self.joints, a.last_motion) {
+                    (Some((_, now)), Some((since, then))) => {
+                        let moved = now
+                            .iter()
+                            .zip(&then)
+                            .any(|(x, y)| (x - y).abs() > self.auto.still_tolerance);
+                        if moved {
+                            a.last_motion = Some((t, now));
+                            false
+                        } else {
+                            t - since >= self.auto.still_time
+                        }
+                    }
+                    (Some((_, now)), None) => {
+                        a.last_motion = Some((t, now));
+                        false
+                    }
+                    _ => false,
+                };
+                if peak < self.auto.release_threshold || still {
+                    let end = GraspEvent {
+                        header: header.clone(),
+                        event: GraspEvent::END,
+                        grasp_id: a.id,
+                    };
+                    // Ended by stillness with contact held: no restart on this contact.
+                    self.armed = peak < self.auto.release_threshold;
+                    return self.on_grasp_event(&end, out).is_ok();
+                }
+                false
+            }
+            _ => false,
+        }
+    }
+
     /// A grasp event: START begins a grasp (id 0 = the next free id), END decides it (the
     /// decision goes to `out`) and keeps it for a label.
     pub fn on_grasp_event(
@@ -493,6 +573,8 @@ impl Pipeline {
                     id,
                     decided: false,
                     novelty: 0.0,
+                    automatic: false,
+                    last_motion: None,
                 });
                 Ok(())
             }

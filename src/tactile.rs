@@ -147,6 +147,11 @@ impl FeatureExtractor {
         }
     }
 
+    /// The raw-taxel convention.
+    pub fn convention(&self) -> TaxelConvention {
+        self.convention
+    }
+
     /// Whether observations are differenced against the grasp's first one.
     pub fn differenced(&self) -> bool {
         self.differenced

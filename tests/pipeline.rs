@@ -320,3 +320,59 @@ fn bad_input_is_refused_named_and_counted() {
     }
     assert_eq!(p.list_classes().classes, ["book"]);
 }
+
+#[test]
+fn automatic_boundaries_follow_contact_and_stillness() {
+    let cfg = Config::from_yaml(
+        "expert: {capacity: 80}\nnode: {auto_grasp: {enabled: true, contact_threshold: 10, \
+         release_threshold: 5, still_time: 0.5, still_tolerance: 0.5}}",
+    )
+    .unwrap();
+    let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
+    let g = grasp("book", 4);
+    let untouched = [[252.0; 12]; 5]; // pressure 3: no contact
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    let mut step =
+        |p: &mut Pipeline, enc: &[f64; 9], taxels: &[[f64; 12]; 5], out: &mut Vec<Output>| {
+            t += 0.1;
+            p.on_joint_state(&joint_state(t, enc)).unwrap();
+            p.on_tactile(&tactile(t, taxels), out).unwrap();
+        };
+    let rest = g.slices[0].encoders;
+    for _ in 0..3 {
+        step(&mut p, &rest, &untouched, &mut out);
+    }
+    assert_eq!(p.active_grasp(), None);
+    for s in &g.slices {
+        step(&mut p, &s.encoders, &s.taxels, &mut out);
+    }
+    assert_eq!(p.active_grasp(), Some(1), "contact started grasp 1");
+    step(&mut p, &rest, &untouched, &mut out);
+    assert_eq!(p.active_grasp(), None, "release ended it");
+    let decisions: Vec<&GraspDecision> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Decision(d) if !d.early => Some(d),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(decisions.len(), 1);
+    assert_eq!(decisions[0].steps as usize, g.slices.len());
+
+    // Contact held with the hand still: the grasp ends after still_time and does not restart
+    // until the contact is released.
+    let held = g.slices[g.slices.len() - 1].clone();
+    for _ in 0..12 {
+        step(&mut p, &held.encoders, &held.taxels, &mut out);
+    }
+    assert_eq!(p.active_grasp(), None);
+    assert_eq!(p.counters().grasps, 2);
+    step(&mut p, &rest, &untouched, &mut out);
+    step(&mut p, &held.encoders, &held.taxels, &mut out);
+    assert_eq!(
+        p.active_grasp(),
+        Some(3),
+        "a new contact after release starts grasp 3"
+    );
+}

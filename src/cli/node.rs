@@ -61,7 +61,10 @@ pub(crate) fn set_key(root: &mut Value, key: &str, value: Value) -> Result<()> {
 
 /// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
 fn parse_value(text: &str) -> Value {
-    serde_saphyr::from_str::<Value>(text).unwrap_or_else(|_| Value::String(text.to_string()))
+    match serde_saphyr::from_str::<Value>(text) {
+        Ok(Value::Null) | Err(_) => Value::String(text.to_string()),
+        Ok(v) => v,
+    }
 }
 
 /// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration.
@@ -672,6 +675,16 @@ mod tests {
         assert_eq!(raw.decision.early_decision_steps, 4);
         assert_eq!(raw.expert.capacity, 77);
         assert_eq!(raw.node.namespace, "/right_hand");
+        let raw = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "node.model_dir:=", "-r", "__ns:=/"]),
+        )
+        .unwrap();
+        assert_eq!(
+            (raw.node.model_dir.as_str(), raw.node.namespace.as_str()),
+            ("", "/")
+        );
+        raw.validate().unwrap();
         let e = apply_ros_args(
             &RawConfig::default(),
             &args(&["--ros-args", "-p", "expert.capacity:=many"]),

@@ -1,7 +1,8 @@
-//! The node's ROS parameters: the configuration's keys, readable by any parameter client;
-//! those whose change makes sense while running (decision settings, the hyper-parameters of
-//! experts created from now on, the pairing tolerance) are settable, each change checked as the
-//! configuration file is and handed to the state task.
+//! The node's ROS parameters: the configuration's keys, readable by any parameter client.
+//! Those whose change makes sense while running are settable: decision settings, the
+//! hyper-parameters of experts created from now on, the pairing tolerance and the automatic
+//! grasp boundaries. Each change is checked as the configuration file is, then handed to the
+//! state task.
 
 use super::node::set_key;
 use ros2_client::{NodeOptions, ParameterValue};
@@ -11,7 +12,7 @@ use stork::config::{Config, RawConfig};
 use tokio::sync::mpsc::UnboundedSender;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 15] = [
+pub const SETTABLE: [&str; 20] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -27,6 +28,11 @@ pub const SETTABLE: [&str; 15] = [
     "expert.noise_variance",
     "expert.novelty_eps",
     "node.sync_tolerance",
+    "node.auto_grasp.enabled",
+    "node.auto_grasp.contact_threshold",
+    "node.auto_grasp.release_threshold",
+    "node.auto_grasp.still_time",
+    "node.auto_grasp.still_tolerance",
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).

@@ -1,0 +1,29 @@
+"""ROS 2 launch file for the stork node: `ros2 launch launch_scripts/stork.launch.py
+[config:=config/stork.yaml] [model_dir:=DIR] [namespace:=/NS]`.
+
+The node is a plain executable (Rust, no ROS package install needed), started through
+ExecuteProcess; ROS arguments are passed as the node understands them (`--ros-args -r __ns:=`).
+"""
+import os
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, ExecuteProcess
+from launch.substitutions import LaunchConfiguration
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def generate_launch_description():
+    stork = os.environ.get("STORK_BIN", os.path.join(ROOT, "target", "release", "stork"))
+    args = [
+        DeclareLaunchArgument("config", default_value=os.path.join(ROOT, "config", "stork.yaml")),
+        DeclareLaunchArgument("model_dir", default_value=""),
+        DeclareLaunchArgument("namespace", default_value="/"),
+    ]
+    cmd = [stork, "node", "--config", LaunchConfiguration("config"),
+           "--ros-args", "-r", ["__ns:=", LaunchConfiguration("namespace")],
+           "-p", ["node.model_dir:=", LaunchConfiguration("model_dir")]]
+    return LaunchDescription(args + [
+        ExecuteProcess(cmd=cmd, output="screen", name="stork",
+                       additional_env={"ROS_DISTRO": "kilted"}),
+    ])
