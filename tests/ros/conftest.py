@@ -32,14 +32,16 @@ def stork_binary():
 
 
 class NodeProcess:
-    def __init__(self, model_dir, extra=()):
+    def __init__(self, model_dir, extra=(), env=None):
         self.model_dir = model_dir
         self.extra = list(extra)
+        self.env = dict(env or {})
         self.proc = None
         self.log = model_dir.parent / f"node-{model_dir.name}.log"
 
     def start(self):
         env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info,rustdds=warn,ros2_client=warn"))
+        env.update(self.env)
         self.logf = open(self.log, "ab")
         self.proc = subprocess.Popen(
             [stork_binary(), "node", "--config", str(ROOT / "config/stork.yaml"),

@@ -100,6 +100,10 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     missing.name = missing.name[:-1]
     missing.position = missing.position[:-1]
     client.joints.publish(missing)
+    client.joints.publish(client.joint_msg(client.clock_t - 50.0, enc))  # stamp going backwards
+    four = client.tactile_msg(client.clock_t, taxels)
+    four.sensors = four.sensors[:4]  # four fingertips
+    client.tactile.publish(four)
     client.event(0, 5)  # nested START
     client.spin_for(0.3)
     r = client.label(5, "book")
@@ -116,12 +120,16 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     keys = {}
     assert client.spin_until(lambda: keys.update({kv.key: kv.value for d in client.diagnostics
                                                    for s in d.status for kv in s.values})
-                             or int(keys.get("rejected", 0)) >= 6, 5.0), keys
+                             or int(keys.get("rejected", 0)) >= 8, 5.0), keys
     for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_unknown_finger",
-              "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start"]:
+              "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",
+              "rejected_backwards_stamp", "rejected_missing_finger"]:
         assert int(keys.get(k, 0)) >= 1, (k, keys)
     teach(client, 6, "book", 2)
+    r = client.label(6, "lotion")
+    assert not r.success and "already labelled" in r.message, r.message
     assert list(client.list_classes().classes) == ["book"]
+    assert stork_node.alive()
 
 
 def test_parameters_are_listed_read_and_set(client):
@@ -160,3 +168,39 @@ def test_parameters_are_listed_read_and_set(client):
         assert not res.results[0].successful and words in res.results[0].reason, res.results[0].reason
     got = done(params.get_parameters(["decision.confidence_threshold", "decision.early_decision_steps"]))
     assert got.values[0].double_value == 0.99 and got.values[1].integer_value == 1000
+
+
+PROBE = """
+import sys, time, rclpy
+from stork_msgs.srv import ListClasses
+rclpy.init()
+n = rclpy.create_node("probe")
+c = n.create_client(ListClasses, sys.argv[1])
+ok = c.wait_for_service(timeout_sec=float(sys.argv[2]))
+if ok:
+    f = c.call_async(ListClasses.Request())
+    end = time.time() + 10
+    while not f.done() and time.time() < end:
+        rclpy.spin_once(n, timeout_sec=0.05)
+    ok = f.done() and f.result().success
+print("FOUND" if ok else "ABSENT")
+"""
+
+
+def test_domain_id_and_namespace_are_honoured(model_dir):
+    import os
+    import subprocess
+    import sys
+
+    node = NodeProcess(model_dir, extra=["--ros-args", "-r", "__ns:=/right_hand"],
+                       env={"ROS_DOMAIN_ID": "7"}).start()
+    try:
+        def probe(domain, service, wait):
+            env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+            out = subprocess.run([sys.executable, "-c", PROBE, service, str(wait)], env=env,
+                                 capture_output=True, text=True, timeout=60)
+            return out.stdout.strip().splitlines()[-1] if out.stdout.strip() else out.stderr
+        assert probe(7, "/right_hand/stork/list_classes", 15) == "FOUND"
+        assert probe(0, "/right_hand/stork/list_classes", 3) == "ABSENT"
+    finally:
+        node.stop()
