@@ -1,13 +1,17 @@
 #!/usr/bin/env bash
-# The main job on a fresh machine: build stork and run STORK-GP one-step-ahead prediction on a
-# shipped series (the reference Lorenz data), printing the prediction error.
-# (Until the tactile replay demo exists, this is the end-to-end demo.)
+# The main job on a fresh machine (no ROS needed): build stork, replay the shipped bag of 200
+# real iCub grasps through the node's pipeline (a decision per grasp, then the true label is
+# taught), then STORK-GP on shipped regression series and the online evaluation protocol.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "error: cargo (the Rust toolchain) is required" >&2; exit 1; }
 cargo build --release --locked --bin stork
 out="${STORK_DEMO_OUT:-target/demo}"
 mkdir -p "$out"
+echo "== stork replay: 200 real grasps of 10 objects, shuffled, learning from each label"
+./target/release/stork replay bags/icub_grasps.mcap --config config/stork.yaml \
+  --order shuffled --seed 1 --plot-dir "$out/plots"
+echo
 echo "== STORK-GP on the Lorenz series (x(t) -> x(t+1), tau = 5, 200 basis vectors, 4000 steps)"
 ./target/release/stork predict \
   --input data/reference/otl/input_lorenz.csv --steps 4000 \

@@ -19,6 +19,11 @@ enum Command {
     /// The online protocol on the iCub grasp dataset: STORK-TC beside a nearest-class-mean
     /// baseline, mean (sd) over shuffles.
     Evaluate(cli::evaluate::EvaluateArgs),
+    /// Replays a bag of grasps through the node's pipeline without DDS: decisions grasp by
+    /// grasp, the recorded true label taught after each, a summary at the end.
+    Replay(cli::replay::ReplayArgs),
+    /// Converts the iCub grasp dataset into a rosbag2 MCAP file (no ROS needed).
+    DatasetToBag(cli::replay::DatasetToBagArgs),
     /// The ROS 2 node: classifies grasps from /joint_states and /tactile_states, learns from
     /// /stork/label (run it in a loopback-only network namespace on shared machines).
     Node(cli::node::NodeArgs),
@@ -35,6 +40,8 @@ fn main() -> std::process::ExitCode {
         Command::Evaluate(args) => cli::evaluate::run(args),
         Command::Bench(cmd) => cli::bench::run(cmd),
         Command::Node(args) => cli::node::run(args),
+        Command::Replay(args) => cli::replay::run(args),
+        Command::DatasetToBag(args) => cli::replay::dataset_to_bag(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -12,4 +12,5 @@ pub mod offline;
 pub mod plot;
 pub mod predict;
 pub mod progress;
+pub mod replay;
 pub mod store;

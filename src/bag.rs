@@ -1,0 +1,338 @@
+//! rosbag2 MCAP files of grasps, in memory: the iCub dataset written as the messages the node
+//! receives (schemas embedded as `ros2msg` text, payloads CDR little-endian with the 4-byte
+//! encapsulation header), and such a file read back as typed messages. Reading and writing files
+//! is the caller's job.
+//!
+//! Per grasp: `/stork/grasp_event` START, then per 10 Hz time slice `/joint_states` (the 9
+//! encoders under the iCub right hand's joint names) and `/tactile_states` (raw taxels, as the
+//! dataset has them), then END, then the true label on `/stork/true_label` (std_msgs/String).
+
+use crate::config::ICUB_RIGHT_HAND_JOINTS;
+use crate::dataset::Grasp;
+use crate::interfaces::{
+    ChannelFloat32, GraspEvent, Header, JointState, StringMsg, TactileState, Time,
+};
+use crate::tactile::FINGER_NAMES;
+use byteorder::LittleEndian;
+use serde::{de::DeserializeOwned, Serialize};
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use thiserror::Error;
+
+/// Topic of joint states.
+pub const JOINT_TOPIC: &str = "/joint_states";
+/// Topic of tactile states.
+pub const TACTILE_TOPIC: &str = "/tactile_states";
+/// Topic of grasp events.
+pub const EVENT_TOPIC: &str = "/stork/grasp_event";
+/// Topic of the recorded true labels.
+pub const LABEL_TOPIC: &str = "/stork/true_label";
+/// Seconds between time slices (the dataset's 10 Hz).
+pub const SLICE_PERIOD: f64 = 0.1;
+/// Seconds between the end of one grasp and the start of the next.
+pub const GRASP_GAP: f64 = 1.0;
+/// Bag time of the first message, seconds.
+pub const START_TIME: f64 = 1_700_000_000.0;
+/// The CDR little-endian encapsulation header.
+const CDR_LE: [u8; 4] = [0, 1, 0, 0];
+const SEPARATOR: &str =
+    "================================================================================";
+
+/// A bag that cannot be read or written.
+#[derive(Debug, Error)]
+pub enum BagError {
+    /// The MCAP container is malformed.
+    #[error("not a readable MCAP file: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// A payload does not decode as its topic's message type.
+    #[error("message {index} on {topic} does not decode as {ty}: {reason}")]
+    Payload {
+        /// Message index in log-time order.
+        index: usize,
+        /// Topic.
+        topic: String,
+        /// Expected type.
+        ty: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// Serialising a message failed.
+    #[error("cannot encode a {ty} message: {reason}")]
+    Encode {
+        /// Type.
+        ty: &'static str,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A message of a bag, decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BagMessage {
+    /// `/joint_states`.
+    Joint(JointState),
+    /// `/tactile_states`.
+    Tactile(TactileState),
+    /// `/stork/grasp_event`.
+    Event(GraspEvent),
+    /// `/stork/true_label`.
+    Label(StringMsg),
+}
+
+/// A decoded message with its log time (nanoseconds).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stamped {
+    /// Log time, nanoseconds since the epoch.
+    pub log_time: u64,
+    /// The message.
+    pub message: BagMessage,
+}
+
+/// `ros2msg` definitions, dependencies appended the way rosbag2 writes them.
+fn definition(ty: &str) -> String {
+    const TIME: &str = "int32 sec\nuint32 nanosec\n";
+    const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
+    const CHANNEL: &str = "string name\nfloat32[] values\n";
+    let dep = |name: &str, text: &str| format!("{SEPARATOR}\nMSG: {name}\n{text}");
+    let header_deps = dep("std_msgs/Header", HEADER) + &dep("builtin_interfaces/Time", TIME);
+    match ty {
+        "sensor_msgs/msg/JointState" => format!(
+            "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n{header_deps}"
+        ),
+        "stork_msgs/msg/TactileState" => format!(
+            "{}{header_deps}{}",
+            include_str!("../msg/msg/TactileState.msg"),
+            dep("sensor_msgs/ChannelFloat32", CHANNEL)
+        ),
+        "stork_msgs/msg/GraspEvent" => {
+            format!("{}{header_deps}", include_str!("../msg/msg/GraspEvent.msg"))
+        }
+        "std_msgs/msg/String" => "string data\n".to_string(),
+        other => unreachable!("no definition for {other}"),
+    }
+}
+
+/// CDR payload of a message (encapsulation header, then the little-endian body).
+pub fn encode_cdr<T: Serialize>(ty: &'static str, msg: &T) -> Result<Vec<u8>, BagError> {
+    let body = cdr_encoding::to_vec::<T, LittleEndian>(msg).map_err(|e| BagError::Encode {
+        ty,
+        reason: e.to_string(),
+    })?;
+    Ok([&CDR_LE[..], &body].concat())
+}
+
+/// Decodes a CDR payload (little-endian encapsulation only).
+pub fn decode_cdr<T: DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+    match data.get(..4) {
+        Some(h) if h == CDR_LE => {}
+        Some(h) => return Err(format!("encapsulation {h:02x?} is not CDR little-endian")),
+        None => return Err("shorter than the encapsulation header".into()),
+    }
+    cdr_encoding::from_bytes::<T, LittleEndian>(&data[4..])
+        .map(|(v, _)| v)
+        .map_err(|e| e.to_string())
+}
+
+fn header(t: f64) -> Header {
+    Header {
+        stamp: Time::from_secs_f64(t),
+        frame_id: "r_hand".into(),
+    }
+}
+
+/// Writes grasps as a rosbag2 MCAP file, in the given order.
+pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .profile("ros2")
+        .library("stork")
+        .create(Cursor::new(Vec::new()))?;
+    let mut channels = BTreeMap::new();
+    for (topic, ty) in [
+        (JOINT_TOPIC, "sensor_msgs/msg/JointState"),
+        (TACTILE_TOPIC, "stork_msgs/msg/TactileState"),
+        (EVENT_TOPIC, "stork_msgs/msg/GraspEvent"),
+        (LABEL_TOPIC, "std_msgs/msg/String"),
+    ] {
+        let schema = w.add_schema(ty, "ros2msg", definition(ty).as_bytes())?;
+        let meta = BTreeMap::new();
+        channels.insert(topic, w.add_channel(schema, topic, "cdr", &meta)?);
+    }
+    let mut sequence = 0u32;
+    let mut put = |w: &mut mcap::Writer<_>, topic: &str, t: f64, data: Vec<u8>| {
+        sequence += 1;
+        let ns = (t * 1e9).round() as u64;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channels[topic],
+                sequence,
+                log_time: ns,
+                publish_time: ns,
+            },
+            &data,
+        )
+    };
+    let mut t = START_TIME;
+    for (k, g) in grasps.iter().enumerate() {
+        let id = k as u64 + 1;
+        let event = |t: f64, event: u8| GraspEvent {
+            header: header(t),
+            event,
+            grasp_id: id,
+        };
+        put(
+            &mut w,
+            EVENT_TOPIC,
+            t,
+            encode_cdr("GraspEvent", &event(t, GraspEvent::START))?,
+        )?;
+        for s in &g.slices {
+            t += SLICE_PERIOD;
+            let joints = JointState {
+                header: header(t),
+                name: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
+                position: s.encoders.to_vec(),
+                ..Default::default()
+            };
+            let tactile = TactileState {
+                header: header(t),
+                sensors: FINGER_NAMES
+                    .iter()
+                    .zip(&s.taxels)
+                    .map(|(n, v)| ChannelFloat32 {
+                        name: n.to_string(),
+                        values: v.iter().map(|&x| x as f32).collect(),
+                    })
+                    .collect(),
+            };
+            put(
+                &mut w,
+                JOINT_TOPIC,
+                t - 0.005,
+                encode_cdr("JointState", &joints)?,
+            )?;
+            put(
+                &mut w,
+                TACTILE_TOPIC,
+                t,
+                encode_cdr("TactileState", &tactile)?,
+            )?;
+        }
+        t += SLICE_PERIOD;
+        put(
+            &mut w,
+            EVENT_TOPIC,
+            t,
+            encode_cdr("GraspEvent", &event(t, GraspEvent::END))?,
+        )?;
+        let label = StringMsg {
+            data: g.class.clone(),
+        };
+        put(&mut w, LABEL_TOPIC, t + 0.05, encode_cdr("String", &label)?)?;
+        t += GRASP_GAP;
+    }
+    w.finish()?;
+    Ok(w.into_inner().into_inner())
+}
+
+/// Reads a bag's messages on the four topics, in log-time order (other topics are skipped).
+pub fn read_bag(bytes: &[u8]) -> Result<Vec<Stamped>, BagError> {
+    let mut out = Vec::new();
+    for (index, m) in mcap::MessageStream::new(bytes)?.enumerate() {
+        let m = m?;
+        let topic = m.channel.topic.as_str();
+        let fail = |ty: &'static str, reason: String| BagError::Payload {
+            index,
+            topic: topic.to_string(),
+            ty,
+            reason,
+        };
+        let message = match topic {
+            JOINT_TOPIC => {
+                BagMessage::Joint(decode_cdr(&m.data).map_err(|e| fail("JointState", e))?)
+            }
+            TACTILE_TOPIC => {
+                BagMessage::Tactile(decode_cdr(&m.data).map_err(|e| fail("TactileState", e))?)
+            }
+            EVENT_TOPIC => {
+                BagMessage::Event(decode_cdr(&m.data).map_err(|e| fail("GraspEvent", e))?)
+            }
+            LABEL_TOPIC => BagMessage::Label(decode_cdr(&m.data).map_err(|e| fail("String", e))?),
+            _ => continue,
+        };
+        out.push(Stamped {
+            log_time: m.log_time,
+            message,
+        });
+    }
+    out.sort_by_key(|s| s.log_time);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tactile::RawSlice;
+
+    fn grasp(class: &str, n: usize) -> Grasp {
+        Grasp {
+            class: class.into(),
+            trial: 1,
+            slices: (0..n)
+                .map(|k| RawSlice {
+                    encoders: [k as f64 + 0.5; 9],
+                    taxels: [[240.0 - k as f64; 12]; 5],
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn written_bags_read_back_exactly() {
+        let (a, b) = (grasp("book", 3), grasp("blue bear", 2));
+        let bytes = write_grasp_bag(&[&a, &b]).unwrap();
+        let msgs = read_bag(&bytes).unwrap();
+        // Per grasp: START, 2 per slice, END, label.
+        assert_eq!(msgs.len(), (3 + 3 * 2) + (3 + 2 * 2));
+        let kinds: Vec<&str> = msgs[..9]
+            .iter()
+            .map(|m| match &m.message {
+                BagMessage::Event(e) if e.event == GraspEvent::START => "start",
+                BagMessage::Event(_) => "end",
+                BagMessage::Joint(_) => "joint",
+                BagMessage::Tactile(_) => "tactile",
+                BagMessage::Label(_) => "label",
+            })
+            .collect();
+        assert_eq!(
+            kinds,
+            ["start", "joint", "tactile", "joint", "tactile", "joint", "tactile", "end", "label"]
+        );
+        let BagMessage::Tactile(t) = &msgs[4].message else {
+            panic!()
+        };
+        assert_eq!(t.sensors.len(), 5);
+        assert_eq!(t.sensors[2].values, vec![239.0f32; 12]);
+        let BagMessage::Joint(j) = &msgs[3].message else {
+            panic!()
+        };
+        assert_eq!(j.position, vec![1.5; 9]);
+        assert_eq!(j.name[8], "r_pinky");
+        let BagMessage::Label(l) = &msgs[15].message else {
+            panic!()
+        };
+        assert_eq!(l.data, "blue bear");
+        assert!(msgs.windows(2).all(|w| w[0].log_time <= w[1].log_time));
+    }
+
+    #[test]
+    fn cdr_layout_is_what_ros_expects() {
+        // std_msgs/String "ab": encapsulation, uint32 length 3 (with NUL), "ab\0".
+        let b = encode_cdr("String", &StringMsg { data: "ab".into() }).unwrap();
+        assert_eq!(b, [0, 1, 0, 0, 3, 0, 0, 0, b'a', b'b', 0]);
+        assert_eq!(decode_cdr::<StringMsg>(&b).unwrap().data, "ab");
+        assert!(decode_cdr::<StringMsg>(&b[..2]).is_err());
+        assert!(decode_cdr::<StringMsg>(&[0, 0, 0, 0, 3, 0, 0, 0]).is_err());
+        assert!(read_bag(b"not an mcap file").is_err());
+    }
+}

@@ -1,0 +1,248 @@
+//! `stork dataset-to-bag` (the iCub dataset as a rosbag2 MCAP file) and `stork replay` (a bag
+//! through the node's pipeline, without DDS).
+
+use super::config::load_config;
+use super::dataset::load_dataset;
+use super::plot::{line_chart, ChartSpec, Series};
+use anyhow::{ensure, Context, Result};
+use std::path::PathBuf;
+use stork::bag::{read_bag, write_grasp_bag};
+use stork::replay::{order, replay, split_grasps, GraspResult};
+
+/// Arguments of `stork dataset-to-bag`.
+#[derive(Debug, clap::Args)]
+pub struct DatasetToBagArgs {
+    /// Dataset directory of `<class>_<trial>.txt` files.
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Output MCAP file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Trials per class (the paper's 20; `full_coke` is always left out).
+    #[arg(long, default_value_t = 20)]
+    max_trial: u32,
+    /// Only these classes (comma-separated) [default: all 10].
+    #[arg(long, value_delimiter = ',')]
+    classes: Vec<String>,
+    /// Order of the grasps: interleaved rounds (trial 1 of every class, then trial 2, ...) or
+    /// sorted by class.
+    #[arg(long, default_value = "rounds")]
+    layout: Layout,
+}
+
+/// Grasp order in a written bag.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Layout {
+    /// Trial 1 of every class, then trial 2, ...
+    Rounds,
+    /// Every trial of one class, then the next class.
+    ByClass,
+}
+
+/// Runs `stork dataset-to-bag`.
+pub fn dataset_to_bag(args: DatasetToBagArgs) -> Result<()> {
+    let ds = load_dataset(&args.dataset)?.paper_selection(args.max_trial);
+    let ds = if args.classes.is_empty() {
+        ds
+    } else {
+        for c in &args.classes {
+            ensure!(
+                ds.classes().contains(c),
+                "--classes: the dataset has no class {c:?}"
+            );
+        }
+        ds.filter(|g| args.classes.contains(&g.class))
+    };
+    let mut grasps: Vec<_> = ds.grasps().iter().collect();
+    if let Layout::Rounds = args.layout {
+        grasps.sort_by(|a, b| (a.trial, &a.class).cmp(&(b.trial, &b.class)));
+    }
+    let bytes = write_grasp_bag(&grasps)?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    std::fs::write(&args.out, &bytes)
+        .with_context(|| format!("cannot write --out {}", args.out.display()))?;
+    let slices: usize = grasps.iter().map(|g| g.slices.len()).sum();
+    println!(
+        "wrote {}: {} grasps of {} classes, {} time slices, {:.2} MB",
+        args.out.display(),
+        grasps.len(),
+        ds.classes().len(),
+        slices,
+        bytes.len() as f64 / 1e6
+    );
+    Ok(())
+}
+
+/// Replay order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Order {
+    /// The grasps shuffled with `--seed`.
+    Shuffled,
+    /// The grasps in the bag's order.
+    AsRecorded,
+}
+
+/// Arguments of `stork replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// rosbag2 MCAP file of grasps (e.g. bags/icub_grasps.mcap).
+    bag: PathBuf,
+    /// Configuration file [default: config/stork.yaml if present, else built-in defaults].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Grasp order.
+    #[arg(long, value_enum, default_value = "as-recorded")]
+    order: Order,
+    /// Seed of the shuffled order.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write PNG plots here.
+    #[arg(long)]
+    plot_dir: Option<PathBuf>,
+    /// Print one line per grasp (decision, confidence, running accuracy).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    verbose: bool,
+}
+
+/// Runs `stork replay`.
+pub fn run(args: ReplayArgs) -> Result<()> {
+    let config = load_config(args.config.as_deref())?;
+    let bytes =
+        std::fs::read(&args.bag).with_context(|| format!("cannot read {}", args.bag.display()))?;
+    let messages = read_bag(&bytes).with_context(|| format!("in {}", args.bag.display()))?;
+    let grasps = split_grasps(&messages).with_context(|| format!("in {}", args.bag.display()))?;
+    ensure!(!grasps.is_empty(), "{} holds no grasp", args.bag.display());
+    let idx = order(
+        grasps.len(),
+        (args.order == Order::Shuffled).then_some(args.seed),
+    );
+    let ordered: Vec<_> = idx.iter().map(|&i| &grasps[i]).collect();
+    let bar = super::progress::bar(ordered.len() as u64, "replay");
+    let (mut known, mut hits) = (0usize, 0usize);
+    let (results, tc) = replay(&config, &ordered, |k, r: &GraspResult| {
+        if !r.created {
+            known += 1;
+            hits += usize::from(r.correct());
+        }
+        if args.verbose {
+            let early = r.early.as_ref().map_or(String::new(), |e| {
+                format!(", early {:?} after {} steps", e.label, e.steps)
+            });
+            let mark = if r.created {
+                "new class".to_string()
+            } else if r.correct() {
+                "right".to_string()
+            } else {
+                "WRONG".to_string()
+            };
+            let line = format!(
+                "grasp {:>3} {:<20} -> {:<20} {:.3}{}{} [{mark}]  accuracy {}",
+                k + 1,
+                r.truth,
+                format!("{:?}", r.decision.label),
+                r.decision.confidence,
+                if r.decision.passed { " pass" } else { "" },
+                early,
+                if known == 0 {
+                    "-".to_string()
+                } else {
+                    format!("{:.3} ({hits}/{known})", hits as f64 / known as f64)
+                }
+            );
+            // Above the bar on a terminal; plain lines on stdout otherwise.
+            if bar.is_hidden() {
+                println!("{line}");
+            } else {
+                bar.println(line);
+            }
+        }
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    print_summary(&results, tc.classes().map(str::to_string).collect());
+    if let Some(dir) = &args.plot_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
+        let path = dir.join("replay_accuracy.png");
+        let (mut n, mut h, mut pts) = (0, 0, Vec::new());
+        for (k, r) in results.iter().enumerate() {
+            if !r.created {
+                n += 1;
+                h += usize::from(r.correct());
+                pts.push(((k + 1) as f64, h as f64 / n as f64));
+            }
+        }
+        line_chart(
+            &path,
+            &ChartSpec::new(
+                "Running accuracy of stork replay",
+                "grasp",
+                "accuracy so far",
+            ),
+            &[Series::line("STORK-TC", pts)],
+        )?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_summary(results: &[GraspResult], classes: Vec<String>) {
+    let scored: Vec<&GraspResult> = results.iter().filter(|r| !r.created).collect();
+    let hits = scored.iter().filter(|r| r.correct()).count();
+    let early: Vec<&GraspResult> = scored
+        .iter()
+        .copied()
+        .filter(|r| r.early.is_some())
+        .collect();
+    let early_hits = early
+        .iter()
+        .filter(|r| r.early.as_ref().is_some_and(|e| e.label == r.truth))
+        .count();
+    let passed = scored.iter().filter(|r| r.decision.passed).count();
+    let frac = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    println!(
+        "\nsummary: {} grasps, {} classes ({} grasps taught a new class)",
+        results.len(),
+        classes.len(),
+        results.len() - scored.len()
+    );
+    println!(
+        "{:<40} {:>8}",
+        "accuracy (grasps of known classes)",
+        format!("{:.3}", frac(hits, scored.len()))
+    );
+    println!(
+        "{:<40} {:>8}",
+        "early decisions made",
+        format!("{:.3}", frac(early.len(), scored.len()))
+    );
+    println!(
+        "{:<40} {:>8}",
+        "accuracy of early decisions",
+        format!("{:.3}", frac(early_hits, early.len()))
+    );
+    println!(
+        "{:<40} {:>8}",
+        "passed (below the threshold)",
+        format!("{:.3}", frac(passed, scored.len()))
+    );
+    println!("\nconfusion (rows: true class, columns: decided)");
+    print!("{:<22}", "");
+    for i in 0..classes.len() {
+        print!("{i:>5}");
+    }
+    println!();
+    for (i, c) in classes.iter().enumerate() {
+        print!("{:<22}", format!("{i} {c}"));
+        for d in &classes {
+            let n = scored
+                .iter()
+                .filter(|r| &r.truth == c && &r.decision.label == d)
+                .count();
+            print!("{n:>5}");
+        }
+        println!();
+    }
+}

@@ -1,0 +1,221 @@
+//! Replaying a bag of grasps through the node's pipeline, without DDS: the same message
+//! handling, decisions and learning as `stork node`, grasp by grasp, with the recorded true label
+//! taught after each grasp.
+//!
+//! Grasps can be replayed as recorded or shuffled; either way their messages are re-timed onto
+//! one increasing clock and their grasp ids left to the pipeline (0 = the next free id).
+
+use crate::bag::{BagMessage, Stamped};
+use crate::classifier::StorkTc;
+use crate::config::Config;
+use crate::interfaces::{GraspDecision, GraspEvent, Header, Time};
+use crate::pipeline::{InputError, LabelError, Output, Pipeline};
+use crate::rng::SplitMix64;
+use thiserror::Error;
+
+/// A bag that cannot be replayed.
+#[derive(Debug, Error)]
+pub enum ReplayError {
+    /// The bag's grasp structure is broken.
+    #[error("bag message {index}: {what}")]
+    Structure {
+        /// Message index.
+        index: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// The pipeline refused a recorded message.
+    #[error("grasp {grasp} ({class}): {source}")]
+    Input {
+        /// Grasp number in replay order, 1-based.
+        grasp: usize,
+        /// Its class.
+        class: String,
+        /// The refusal.
+        source: InputError,
+    },
+    /// A recorded label could not be learned.
+    #[error("grasp {grasp} ({class}): label not learned: {source}")]
+    Label {
+        /// Grasp number in replay order, 1-based.
+        grasp: usize,
+        /// Its class.
+        class: String,
+        /// The refusal.
+        source: LabelError,
+    },
+}
+
+/// One recorded grasp: its messages from START to END and its true label.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedGrasp {
+    /// START, joint and tactile states, END.
+    pub messages: Vec<Stamped>,
+    /// The label recorded after END.
+    pub label: String,
+}
+
+/// Splits a bag into grasps (START ... END, then the label).
+pub fn split_grasps(messages: &[Stamped]) -> Result<Vec<RecordedGrasp>, ReplayError> {
+    let mut grasps = Vec::new();
+    let mut current: Option<Vec<Stamped>> = None;
+    let mut ended: Option<Vec<Stamped>> = None;
+    let err = |index: usize, what: &str| ReplayError::Structure {
+        index,
+        what: what.to_string(),
+    };
+    for (i, m) in messages.iter().enumerate() {
+        match &m.message {
+            BagMessage::Event(e) if e.event == GraspEvent::START => {
+                if current.is_some() || ended.is_some() {
+                    return Err(err(
+                        i,
+                        "START before the previous grasp ended and was labelled",
+                    ));
+                }
+                current = Some(vec![m.clone()]);
+            }
+            BagMessage::Event(e) if e.event == GraspEvent::END => {
+                let mut g = current.take().ok_or_else(|| err(i, "END without START"))?;
+                g.push(m.clone());
+                ended = Some(g);
+            }
+            BagMessage::Event(e) => {
+                return Err(err(i, &format!("unknown grasp event {}", e.event)))
+            }
+            BagMessage::Label(l) => {
+                let g = ended
+                    .take()
+                    .ok_or_else(|| err(i, "a label outside a finished grasp"))?;
+                grasps.push(RecordedGrasp {
+                    messages: g,
+                    label: l.data.clone(),
+                });
+            }
+            BagMessage::Joint(_) | BagMessage::Tactile(_) => {
+                if let Some(g) = current.as_mut() {
+                    g.push(m.clone());
+                }
+            }
+        }
+    }
+    if current.is_some() || ended.is_some() {
+        return Err(err(
+            messages.len(),
+            "the bag ends inside a grasp or before its label",
+        ));
+    }
+    Ok(grasps)
+}
+
+/// The outcome of one replayed grasp.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraspResult {
+    /// True label.
+    pub truth: String,
+    /// The end-of-grasp decision.
+    pub decision: GraspDecision,
+    /// The early decision, if one was made.
+    pub early: Option<GraspDecision>,
+    /// Whether the label created a class.
+    pub created: bool,
+}
+
+impl GraspResult {
+    /// Whether the end decision was right.
+    pub fn correct(&self) -> bool {
+        self.decision.label == self.truth
+    }
+}
+
+fn shift(h: &mut Header, delta: f64) {
+    h.stamp = Time::from_secs_f64(h.stamp.as_secs_f64() + delta);
+}
+
+/// Replays grasps in order through a fresh pipeline with `config` (no experts at start);
+/// `on_grasp` sees each result as it comes. Returns every result and the final classifier.
+pub fn replay(
+    config: &Config,
+    grasps: &[&RecordedGrasp],
+    mut on_grasp: impl FnMut(usize, &GraspResult),
+) -> Result<(Vec<GraspResult>, StorkTc), ReplayError> {
+    let mut p = Pipeline::new(config, StorkTc::new(config.expert.clone(), config.decision));
+    let mut out = Vec::new();
+    let mut results = Vec::with_capacity(grasps.len());
+    let mut clock = crate::bag::START_TIME;
+    for (k, g) in grasps.iter().enumerate() {
+        let input = |source| ReplayError::Input {
+            grasp: k + 1,
+            class: g.label.clone(),
+            source,
+        };
+        let first = g.messages.first().map_or(0.0, |m| m.log_time as f64 * 1e-9);
+        let delta = clock - first;
+        out.clear();
+        for m in &g.messages {
+            match m.message.clone() {
+                BagMessage::Joint(mut j) => {
+                    shift(&mut j.header, delta);
+                    p.on_joint_state(&j).map_err(input)?;
+                }
+                BagMessage::Tactile(mut t) => {
+                    shift(&mut t.header, delta);
+                    p.on_tactile(&t, &mut out).map_err(input)?;
+                }
+                BagMessage::Event(mut e) => {
+                    shift(&mut e.header, delta);
+                    e.grasp_id = 0;
+                    p.on_grasp_event(&e, &mut out).map_err(input)?;
+                }
+                BagMessage::Label(_) => {}
+            }
+        }
+        let last = g
+            .messages
+            .last()
+            .map_or(first, |m| m.log_time as f64 * 1e-9);
+        clock += last - first + crate::bag::GRASP_GAP;
+        let decisions: Vec<&GraspDecision> = out
+            .iter()
+            .filter_map(|o| match o {
+                Output::Decision(d) => Some(d),
+                Output::Posterior(_) => None,
+            })
+            .collect();
+        let decision = decisions
+            .iter()
+            .rev()
+            .find(|d| !d.early)
+            .map(|d| (*d).clone())
+            .ok_or_else(|| ReplayError::Structure {
+                index: k,
+                what: "the grasp gave no decision".into(),
+            })?;
+        let early = decisions.iter().find(|d| d.early).map(|d| (*d).clone());
+        let label = |source| ReplayError::Label {
+            grasp: k + 1,
+            class: g.label.clone(),
+            source,
+        };
+        let pending = p.prepare_label(0, &g.label).map_err(label)?;
+        let learned = p.commit_label(pending).map_err(label)?;
+        let r = GraspResult {
+            truth: g.label.clone(),
+            decision,
+            early,
+            created: learned.created,
+        };
+        on_grasp(k, &r);
+        results.push(r);
+    }
+    Ok((results, p.classifier().clone()))
+}
+
+/// The order of replay: as recorded, or shuffled with a seed.
+pub fn order(n: usize, shuffled: Option<u64>) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..n).collect();
+    if let Some(seed) = shuffled {
+        SplitMix64::new(seed).shuffle(&mut idx);
+    }
+    idx
+}
