@@ -62,7 +62,7 @@ node:
                 r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
   # The 5 fingertips of /tactile_states (TactileState.sensors[].name), in observation order.
   finger_names: [thumb, index, middle, ring, little]
-  # A tactile message is paired with the newest joint state at most this far away in time (s);
+  # A tactile message is paired with the joint state closest to it in time, if at most this far (s);
   # otherwise the step is dropped and counted.
   sync_tolerance: 0.05
   sensor_qos: best_effort  # best_effort (sensor data) or reliable

@@ -1,7 +1,7 @@
 //! The node's logic without ROS or I/O: messages in, messages out. It pairs each tactile message
-//! with the newest joint state, turns them into an observation, drives STORK-TC through grasps
-//! (grasp events), and serves labels, class lists and forgetting. `stork node` and `stork replay`
-//! are thin shells around it.
+//! with the joint state closest to it in time, turns them into an observation, drives STORK-TC
+//! through grasps (grasp events), and serves labels, class lists and forgetting. `stork node`
+//! and `stork replay` are thin shells around it.
 //!
 //! Every bad input is refused with an [`InputError`] naming what was wrong and counted in
 //! [`Counters`]; nothing is half-applied. Labels are transactional: [`Pipeline::prepare_label`]
@@ -245,7 +245,8 @@ pub struct Pipeline {
     /// An automatic start needs a release first after an automatic end (no restart on the
     /// same contact).
     armed: bool,
-    joints: Option<(f64, [f64; N_ENCODERS])>,
+    /// The most recent joint states (stamp, values), oldest first, at most [`JOINT_HISTORY`].
+    joints: VecDeque<(f64, [f64; N_ENCODERS])>,
     last_joint_stamp: Option<f64>,
     last_tactile_stamp: Option<f64>,
     active: Option<Active>,
@@ -253,6 +254,10 @@ pub struct Pipeline {
     used_ids: u64,
     counters: Counters,
 }
+
+/// Joint states kept for pairing: a tactile message is paired with the one closest to it in
+/// time, so one that arrives after newer joint states still finds its own.
+pub const JOINT_HISTORY: usize = 16;
 
 /// Seconds of a header stamp.
 fn stamp_of(h: &Header) -> f64 {
@@ -271,7 +276,7 @@ impl Pipeline {
             keep: config.node.finished_grasps_kept,
             auto: config.node.auto_grasp,
             armed: true,
-            joints: None,
+            joints: VecDeque::with_capacity(JOINT_HISTORY),
             last_joint_stamp: None,
             last_tactile_stamp: None,
             active: None,
@@ -317,7 +322,10 @@ impl Pipeline {
             Ok(values) => {
                 let t = stamp_of(&msg.header);
                 self.last_joint_stamp = Some(t);
-                self.joints = Some((t, values));
+                if self.joints.len() == JOINT_HISTORY {
+                    self.joints.pop_front();
+                }
+                self.joints.push_back((t, values));
                 self.counters.joint_states += 1;
                 Ok(())
             }
@@ -398,8 +406,9 @@ impl Pipeline {
         Ok(taxels)
     }
 
-    /// A tactile message: inside a grasp, paired with the newest joint state and classified (a
-    /// posterior, and an early decision when one is made, go to `out`); outside, counted.
+    /// A tactile message: inside a grasp, paired with the joint state closest in time and
+    /// classified (a posterior, and an early decision when one is made, go to `out`); outside,
+    /// counted.
     pub fn on_tactile(
         &mut self,
         msg: &TactileState,
@@ -434,8 +443,12 @@ impl Pipeline {
             self.counters.outside_grasp += 1;
             return Ok(());
         }
-        let encoders = match self.joints {
-            Some((tj, e)) if (t - tj).abs() <= self.tolerance => e,
+        let closest = self
+            .joints
+            .iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
+        let encoders = match closest {
+            Some(&(tj, e)) if (t - tj).abs() <= self.tolerance => e,
             _ => {
                 return self.reject(InputError::Unpaired {
                     stamp: t,
@@ -505,7 +518,7 @@ impl Pipeline {
                 false
             }
             Some(a) if a.automatic => {
-                let still = match (self.joints, a.last_motion) {
+                let still = match (self.joints.back().copied(), a.last_motion) {
                     (Some((_, now)), Some((since, then))) => {
                         let moved = now
                             .iter()

@@ -546,7 +546,10 @@ async fn run_loop(
 
     loop {
         out.clear();
+        // Biased: joint states are drained before tactile states, and both before grasp
+        // events, so a tactile message finds its joint state even when both were queued.
         tokio::select! {
+            biased;
             Some(r) = joint_stream.next() => match r {
                 Ok((m, _)) => if let Err(e) = p.on_joint_state(&m) { say!(node, Warn, "joint state refused: {e}") },
                 Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),

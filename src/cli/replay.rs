@@ -101,6 +101,10 @@ pub struct ReplayArgs {
     /// Write PNG plots here.
     #[arg(long)]
     plot_dir: Option<PathBuf>,
+    /// Write the decisions grasp by grasp as JSON (`[{"grasp", "truth", "label", "confidence",
+    /// "passed", "early_label", "early_steps", "steps"}]`).
+    #[arg(long)]
+    json: Option<PathBuf>,
     /// Print one line per grasp (decision, confidence, running accuracy).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     verbose: bool,
@@ -162,6 +166,26 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     })?;
     bar.finish_and_clear();
     print_summary(&results, tc.classes().map(str::to_string).collect());
+    if let Some(path) = &args.json {
+        let rows: Vec<serde_json::Value> = results
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                serde_json::json!({
+                    "grasp": k + 1,
+                    "truth": r.truth,
+                    "label": r.decision.label,
+                    "confidence": r.decision.confidence,
+                    "passed": r.decision.passed,
+                    "steps": r.decision.steps,
+                    "early_label": r.early.as_ref().map(|e| e.label.clone()),
+                    "early_steps": r.early.as_ref().map(|e| e.steps),
+                })
+            })
+            .collect();
+        std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")
+            .with_context(|| format!("cannot write --json {}", path.display()))?;
+    }
     if let Some(dir) = &args.plot_dir {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
