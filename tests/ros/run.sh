@@ -12,7 +12,7 @@ export STORK_BIN=${STORK_BIN:-$ROOT/target/debug/stork}
 [ -x "$STORK_BIN" ] || { echo "error: $STORK_BIN is missing: cargo build first" >&2; exit 1; }
 inner="ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && \
   set +u && source '$VENV/bin/activate' && source '$BUILD/install/setup.bash' && set -u && \
-  export ROS_DISTRO=kilted && python -m pytest -q -p no:cacheprovider tests/ros $*"
+  export ROS_DISTRO=kilted && python -m pytest -q -s -p no:cacheprovider tests/ros $*"
 if [ "$(id -u)" = 0 ]; then
   unshare -n bash -c "$inner"
 else
