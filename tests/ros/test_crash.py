@@ -1,0 +1,97 @@
+"""Crash safety: the node is killed with SIGKILL at random points while it trains and saves
+after labels; after each restart every acknowledged label is present and every model file loads.
+STORK_CRASH_TRIALS sets the number of trials (default 5; the issue's 50 with
+STORK_CRASH_TRIALS=50)."""
+import os
+import random
+import signal
+import time
+
+import rclpy
+from conftest import DATASET, NodeProcess
+from helpers import Client, read_grasp
+from stork_msgs.srv import LabelFeedback
+
+CLASSES = ["book", "lotion", "none"]
+
+
+def test_kill_9_never_loses_an_acknowledged_label(ros, model_dir):
+    trials = int(os.environ.get("STORK_CRASH_TRIALS", "5"))
+    rng = random.Random(int(os.environ.get("STORK_CRASH_SEED", "7")))
+    acked = {c: 0 for c in CLASSES}      # labels the node acknowledged
+    attempted = {c: 0 for c in CLASSES}  # labels sent, acknowledged or not
+    killed_before_ack = 0
+    for trial in range(trials):
+        node = NodeProcess(model_dir).start()
+        c = Client()
+        try:
+            c.wait_connected()
+            lst = c.list_classes()
+            learned = dict(zip(lst.classes, lst.grasps_learned))
+            for cls in CLASSES:
+                # Every acknowledged label survived; nothing appeared that was never sent.
+                assert acked[cls] <= learned.get(cls, 0) <= attempted[cls], (trial, cls, learned, acked)
+            assert not list(model_dir.glob("*.corrupt-*")), "a model file did not load"
+            cls = rng.choice(CLASSES)
+            trial_no = rng.randint(1, 20)
+            c.send_grasp(read_grasp(DATASET / f"{cls}_{trial_no}.txt"), trial + 1)
+            attempted[cls] += 1
+            fut = c.label_cli.call_async(LabelFeedback.Request(grasp_id=0, label=cls))
+            # Kill somewhere between sending the request and well after the reply.
+            deadline = time.time() + rng.uniform(0.0, 0.15)
+            while time.time() < deadline:
+                rclpy.spin_once(c, timeout_sec=0.001)
+            if fut.done() and fut.result().success:
+                acked[cls] += 1
+            else:
+                killed_before_ack += 1
+            node.stop(signal.SIGKILL)
+        finally:
+            c.destroy_node()
+            node.stop()
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        lst = c.list_classes()
+        learned = dict(zip(lst.classes, lst.grasps_learned))
+        for cls in CLASSES:
+            assert acked[cls] <= learned.get(cls, 0) <= attempted[cls], (cls, learned, acked)
+        assert not list(model_dir.glob("*.corrupt-*"))
+        assert not list(model_dir.glob(".tmp-*")), "a leftover temporary file was not cleaned"
+    finally:
+        c.destroy_node()
+        node.stop()
+    print(f"crash trials {trials}: {sum(acked.values())} labels acknowledged and kept, "
+          f"{killed_before_ack} killed before the acknowledgement")
+
+
+def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        for k, cls in enumerate(["book", "lotion", "none"]):
+            c.send_grasp(read_grasp(DATASET / f"{cls}_1.txt"), k + 1)
+            assert c.label(0, cls).success
+    finally:
+        c.destroy_node()
+        node.stop()
+    lotion = model_dir / "lotion.expert"
+    data = bytearray(lotion.read_bytes())
+    data[len(data) // 2] ^= 0x40  # one flipped bit
+    lotion.write_bytes(bytes(data))
+    book = model_dir / "book.expert"
+    book.write_bytes(book.read_bytes()[:100])  # cut short
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        assert list(c.list_classes().classes) == ["none"]
+    finally:
+        c.destroy_node()
+        node.stop()
+    moved = sorted(p.name.split(".corrupt-")[0] for p in model_dir.glob("*.corrupt-*"))
+    assert moved == ["book.expert", "lotion.expert"]
+    log = node.log.read_text()
+    assert "CRC-32" in log and "cut short" in log, log[-2000:]
