@@ -196,3 +196,36 @@ fn offline_baselines_run_through_scikit_learn() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("scripts/setup_python.sh"), "{err}");
 }
+
+#[test]
+fn soak_reports_flat_memory_once_experts_are_full() {
+    let out = stork()
+        .args([
+            "bench",
+            "soak",
+            "--grasps",
+            "60",
+            "--every",
+            "20",
+            "--capacity",
+            "20",
+        ])
+        .args(["--dataset", &dataset()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        stdout
+            .lines()
+            .filter(|l| l.trim_start().starts_with(char::is_numeric))
+            .count(),
+        3,
+        "{stdout}"
+    );
+    assert!(stdout.contains("every expert at capacity (20)"), "{stdout}");
+}

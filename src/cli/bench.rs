@@ -16,6 +16,9 @@ use stork::table::Table;
 pub enum BenchCommand {
     /// The regression benchmarks of the paper's Table I: five models on six series.
     Regression(RegressionArgs),
+    /// Grasps replayed at full speed through the classifier with labels; memory (RSS) reported
+    /// at intervals (it must stay flat once every expert is at capacity).
+    Soak(super::soak::SoakArgs),
 }
 
 /// How GP hyper-parameters are fitted.
@@ -92,6 +95,7 @@ fn shipped(problem: Problem) -> &'static str {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Regression(args) => regression(args),
+        BenchCommand::Soak(args) => super::soak::run(args),
     }
 }
 

@@ -13,4 +13,5 @@ pub mod plot;
 pub mod predict;
 pub mod progress;
 pub mod replay;
+pub mod soak;
 pub mod store;
