@@ -121,6 +121,15 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
     serde_json::from_value(v).context("ROS parameters do not fit the configuration")
 }
 
+/// Services queue up to this many requests (a burst of calls is answered, not dropped).
+const SERVICE_QUEUE: usize = 2000;
+
+fn qos_service() -> QosProfile {
+    qos_reliable().history(History::KeepLast {
+        depth: SERVICE_QUEUE,
+    })
+}
+
 fn qos_reliable() -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
@@ -185,8 +194,8 @@ where
         ServiceMapping::Enhanced,
         &name(ns, service)?,
         &ServiceTypeName::new("stork_msgs", ty),
-        qos_reliable(),
-        qos_reliable(),
+        qos_service(),
+        qos_service(),
     )?)
 }
 

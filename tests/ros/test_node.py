@@ -5,7 +5,7 @@ import pytest
 
 from conftest import DATASET, NodeProcess
 from helpers import Client, read_grasp
-from stork_msgs.srv import ForgetClass, SaveModels
+from stork_msgs.srv import ForgetClass, LabelFeedback, SaveModels
 
 
 @pytest.fixture
@@ -204,3 +204,23 @@ def test_domain_id_and_namespace_are_honoured(model_dir):
         assert probe(0, "/right_hand/stork/list_classes", 3) == "ABSENT"
     finally:
         node.stop()
+
+
+def test_a_burst_of_1000_service_calls_is_answered(client, stork_node):
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from stork_msgs.srv import ListClasses
+    teach(client, 1, "book", 1)
+    # A client whose own queue holds the whole burst (the default keeps the last 10).
+    deep = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    lister = client.create_client(ListClasses, "/stork/list_classes", qos_profile=deep)
+    labeller = client.create_client(LabelFeedback, "/stork/label", qos_profile=deep)
+    assert client.spin_until(lambda: lister.service_is_ready() and labeller.service_is_ready(), 10.0)
+    client.spin_for(0.5)
+    futures = [lister.call_async(ListClasses.Request()) for _ in range(1000)]
+    futures += [labeller.call_async(LabelFeedback.Request(grasp_id=77, label="x")) for _ in range(100)]
+    assert client.spin_until(lambda: all(f.done() for f in futures), 60.0), \
+        f"{sum(f.done() for f in futures)} of {len(futures)} answered"
+    assert all(f.result().success and list(f.result().classes) == ["book"] for f in futures[:1000])
+    assert all(not f.result().success and "no finished grasp 77" in f.result().message for f in futures[1000:])
+    assert stork_node.alive()
+    assert list(client.list_classes().classes) == ["book"]
