@@ -144,6 +144,19 @@ struct ExpertRecord {
 }
 
 impl Expert {
+    /// An expert for `label` around an existing model (no grasps learned, no history), e.g. an
+    /// imported or a benchmark model.
+    pub fn new(label: &str, model: StorkGp) -> Result<Self, RegistryError> {
+        validate_label(label)?;
+        Ok(Self {
+            name: label.to_string(),
+            model,
+            grasps_learned: 0,
+            history: RunningStats::default(),
+            residuals: Residuals::default(),
+        })
+    }
+
     /// The class label.
     pub fn name(&self) -> &str {
         &self.name

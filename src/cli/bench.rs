@@ -19,6 +19,9 @@ pub enum BenchCommand {
     /// Grasps replayed at full speed through the classifier with labels; memory (RSS) reported
     /// at intervals (it must stay flat once every expert is at capacity).
     Soak(super::soak::SoakArgs),
+    /// Predict and train per model at 100, 250 and 500 basis vectors, classification per
+    /// observation with 10, 50 and 100 experts; min, median and max.
+    Speed(super::speed::SpeedArgs),
 }
 
 /// How GP hyper-parameters are fitted.
@@ -96,6 +99,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Regression(args) => regression(args),
         BenchCommand::Soak(args) => super::soak::run(args),
+        BenchCommand::Speed(args) => super::speed::run(args),
     }
 }
 

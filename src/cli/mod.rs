@@ -14,4 +14,5 @@ pub mod predict;
 pub mod progress;
 pub mod replay;
 pub mod soak;
+pub mod speed;
 pub mod store;

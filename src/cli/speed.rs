@@ -1,0 +1,175 @@
+//! `stork bench speed`: the cost of one model's predict and train steps at 100, 250 and 500
+//! basis vectors (D = P = 34, tau = 5), and of classifying one observation with 10, 50 and 100
+//! experts of 500 basis vectors; min / median / max over repeats.
+
+use anyhow::{Context, Result};
+use serde_json::{json, Map, Value};
+use std::path::PathBuf;
+use std::time::Instant;
+use stork::classifier::{DecisionParams, Expert, ExpertRegistry, StorkTc};
+use stork::gp::{StorkGp, StorkParams, TrainOutcome};
+use stork::rng::SplitMix64;
+use stork::tactile::OBS_DIM;
+
+/// Arguments of `stork bench speed`.
+#[derive(Debug, clap::Args)]
+pub struct SpeedArgs {
+    /// Repeats per figure (each a batch of calls; min, median and max over the repeats).
+    #[arg(long, default_value_t = 15)]
+    repeats: usize,
+    /// Write the medians as JSON (`predict_us`, `train_full_us`, `train_sparse_us`,
+    /// `classify_us`).
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The classifier's expert settings at a capacity (the shipped configuration's, D = P = 34).
+fn params(capacity: usize) -> StorkParams {
+    StorkParams {
+        input_dim: OBS_DIM,
+        output_dim: OBS_DIM,
+        tau: 5,
+        capacity,
+        length_scales: vec![3.0],
+        rho: 0.99,
+        signal_variance: 1.0,
+        noise_variance: 0.01,
+        novelty_eps: 1e-4,
+    }
+}
+
+fn fill(rng: &mut SplitMix64, v: &mut [f64]) {
+    v.iter_mut().for_each(|x| *x = 2.0 * rng.next_f64() - 1.0);
+}
+
+/// A model filled to its capacity with random inputs (every one novel).
+fn full_model(capacity: usize, rng: &mut SplitMix64) -> Result<StorkGp> {
+    let mut m = StorkGp::new(params(capacity).validate()?);
+    let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
+    while m.n_basis() < capacity {
+        fill(rng, &mut u);
+        fill(rng, &mut y);
+        m.push(&u);
+        m.predict(&mut mean);
+        m.train(&y);
+    }
+    Ok(m)
+}
+
+/// min, median, max.
+fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[0], v[v.len() / 2], v[v.len() - 1])
+}
+
+fn row(name: &str, unit: &str, s: (f64, f64, f64)) {
+    println!(
+        "{name:<44} {:>10.1} {:>10.1} {:>10.1} {unit}",
+        s.0, s.1, s.2
+    );
+}
+
+/// Runs `stork bench speed`.
+pub fn run(args: SpeedArgs) -> Result<()> {
+    anyhow::ensure!(args.repeats >= 1, "--repeats must be at least 1");
+    let mut rng = SplitMix64::new(42);
+    let mut out = Map::new();
+    let (mut predict, mut full, mut sparse) = (Map::new(), Map::new(), Map::new());
+    println!(
+        "{:<44} {:>10} {:>10} {:>10}",
+        "figure (D = P = 34, tau = 5)", "min", "median", "max"
+    );
+    for n in [100, 250, 500] {
+        let base = full_model(n, &mut rng)?;
+        let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
+        let batch = 50;
+        let (mut p_us, mut f_us, mut s_us) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..args.repeats {
+            let mut m = base.clone();
+            let t = Instant::now();
+            for _ in 0..batch {
+                fill(&mut rng, &mut u);
+                m.push(&u);
+                std::hint::black_box(m.predict(&mut mean));
+            }
+            p_us.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
+            // Full updates with deletion: novel random inputs at capacity.
+            let (mut tf, mut nf, mut ts, mut ns) = (0.0, 0, 0.0, 0);
+            for _ in 0..batch {
+                fill(&mut rng, &mut u);
+                fill(&mut rng, &mut y);
+                m.push(&u);
+                m.predict(&mut mean);
+                let t = Instant::now();
+                let o = m.train(&y);
+                let dt = t.elapsed().as_secs_f64();
+                if matches!(o, TrainOutcome::FullWithDeletion { .. }) {
+                    tf += dt;
+                    nf += 1;
+                }
+                // The same state again is no longer novel: a sparse update.
+                let t = Instant::now();
+                let o = m.train(&y);
+                let dt = t.elapsed().as_secs_f64();
+                if matches!(o, TrainOutcome::Sparse) {
+                    ts += dt;
+                    ns += 1;
+                }
+            }
+            f_us.push(tf * 1e6 / nf.max(1) as f64);
+            s_us.push(ts * 1e6 / ns.max(1) as f64);
+        }
+        let (p, f, s) = (stats(p_us), stats(f_us), stats(s_us));
+        row(&format!("predict (push + predict), {n} BVs"), "us", p);
+        row(
+            &format!("train, full update with deletion, {n} BVs"),
+            "us",
+            f,
+        );
+        row(&format!("train, sparse update, {n} BVs"), "us", s);
+        predict.insert(n.to_string(), json!(p.1));
+        full.insert(n.to_string(), json!(f.1));
+        sparse.insert(n.to_string(), json!(s.1));
+    }
+    let mut classify = Map::new();
+    let model = full_model(500, &mut rng)?;
+    for experts in [10, 50, 100] {
+        let mut reg = ExpertRegistry::new(params(500).validate()?);
+        for c in 0..experts {
+            reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
+        }
+        let mut tc = StorkTc::with_registry(reg, DecisionParams::default());
+        let steps = 12;
+        let mut times = Vec::new();
+        for _ in 0..args.repeats.min(5) {
+            tc.start_grasp()?;
+            let t = Instant::now();
+            for _ in 0..steps {
+                let mut o = [0.0; OBS_DIM];
+                fill(&mut rng, &mut o);
+                tc.observe(&o)?;
+            }
+            times.push(t.elapsed().as_secs_f64() * 1e6 / steps as f64);
+            tc.abort_grasp();
+        }
+        let s = stats(times);
+        row(
+            &format!("classify one observation, {experts} experts of 500 BVs"),
+            "us",
+            s,
+        );
+        classify.insert(experts.to_string(), json!(s.1));
+    }
+    out.insert("predict_us".into(), Value::Object(predict));
+    out.insert("train_full_us".into(), Value::Object(full));
+    out.insert("train_sparse_us".into(), Value::Object(sparse));
+    out.insert("classify_us".into(), Value::Object(classify));
+    if let Some(path) = &args.json {
+        std::fs::write(
+            path,
+            serde_json::to_string_pretty(&Value::Object(out))? + "\n",
+        )
+        .with_context(|| format!("cannot write --json {}", path.display()))?;
+    }
+    Ok(())
+}
