@@ -426,10 +426,13 @@ impl RawConfig {
                 "must be at least 1, got 0",
             ));
         }
-        if !(n.diagnostics_period.is_finite() && n.diagnostics_period > 0.0) {
+        if !(0.001..=86_400.0).contains(&n.diagnostics_period) {
             return Err(invalid(
                 "node.diagnostics_period",
-                format!("must be positive and finite, got {}", n.diagnostics_period),
+                format!(
+                    "must be between 0.001 and 86400 s, got {}",
+                    n.diagnostics_period
+                ),
             ));
         }
         if !(n.namespace.is_empty() || n.namespace.starts_with('/')) {

@@ -100,8 +100,10 @@ pub enum InputError {
         /// Grasp ended.
         ended: u64,
     },
-    /// A grasp id seen before.
-    #[error("grasp id {0} was used before: ids must be new (or 0 for the next free one)")]
+    /// A grasp id of a finished grasp still kept for a label.
+    #[error(
+        "grasp id {0} belongs to a finished grasp: ids must be new (or 0 for the next free one)"
+    )]
     ReusedId(u64),
     /// The classifier refused (e.g. a non-finite observation).
     #[error("{0}")]
@@ -428,6 +430,12 @@ impl Pipeline {
         };
         self.last_tactile_stamp = Some(t);
         self.counters.tactile += 1;
+        let paired = self
+            .joints
+            .iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .filter(|(tj, _)| (t - tj).abs() <= self.tolerance)
+            .map(|&(_, e)| e);
         if self.auto.enabled {
             let conv = self.features.convention();
             let peak = taxels
@@ -435,7 +443,8 @@ impl Pipeline {
                 .flatten()
                 .map(|&r| conv.pressure(r))
                 .fold(f64::NEG_INFINITY, f64::max);
-            if self.auto_boundary(&msg.header, peak, out) {
+            // An unpaired message cannot start a grasp (nothing is half-applied).
+            if paired.is_some() && self.auto_boundary(&msg.header, peak, out) {
                 return Ok(());
             }
         }
@@ -443,18 +452,11 @@ impl Pipeline {
             self.counters.outside_grasp += 1;
             return Ok(());
         }
-        let closest = self
-            .joints
-            .iter()
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
-        let encoders = match closest {
-            Some(&(tj, e)) if (t - tj).abs() <= self.tolerance => e,
-            _ => {
-                return self.reject(InputError::Unpaired {
-                    stamp: t,
-                    tolerance: self.tolerance,
-                })
-            }
+        let Some(encoders) = paired else {
+            return self.reject(InputError::Unpaired {
+                stamp: t,
+                tolerance: self.tolerance,
+            });
         };
         let o = match self.features.observe(&RawSlice { encoders, taxels }) {
             Ok(o) => o,
@@ -543,9 +545,10 @@ impl Pipeline {
                         event: GraspEvent::END,
                         grasp_id: a.id,
                     };
+                    let ended = self.on_grasp_event(&end, out).is_ok();
                     // Ended by stillness with contact held: no restart on this contact.
                     self.armed = peak < self.auto.release_threshold;
-                    return self.on_grasp_event(&end, out).is_ok();
+                    return ended;
                 }
                 false
             }
@@ -569,12 +572,18 @@ impl Pipeline {
                         new: msg.grasp_id,
                     });
                 }
+                let known = |id: u64| self.finished.iter().any(|f| f.id == id);
                 let id = if msg.grasp_id == 0 {
-                    self.used_ids + 1
+                    // The next id after the last one, skipping 0 and ids still kept.
+                    let mut id = self.used_ids.wrapping_add(1);
+                    while id == 0 || known(id) {
+                        id = id.wrapping_add(1);
+                    }
+                    id
                 } else {
                     msg.grasp_id
                 };
-                if id <= self.used_ids {
+                if known(id) {
                     return self.reject(InputError::ReusedId(id));
                 }
                 if let Err(e) = self.tc.start_grasp() {
@@ -604,6 +613,8 @@ impl Pipeline {
                 }
                 let id = a.id;
                 self.active = None;
+                // No automatic start on the contact the grasp ended with: wait for a release.
+                self.armed = false;
                 let (decision, record) = match self.tc.end_grasp() {
                     Ok(r) => r,
                     Err(e) => return self.reject(InputError::Classifier(e.to_string())),

@@ -59,6 +59,24 @@ pub(crate) fn set_key(root: &mut Value, key: &str, value: Value) -> Result<()> {
     Ok(())
 }
 
+/// Nested maps as dotted keys: `{decision: {confidence_threshold: 0.9}}` becomes
+/// `decision.confidence_threshold: 0.9` (so a nested params file changes only what it names).
+fn flatten(prefix: &str, map: &serde_json::Map<String, Value>) -> Vec<(String, Value)> {
+    let mut out = Vec::new();
+    for (k, v) in map {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            Value::Object(m) => out.extend(flatten(&key, m)),
+            other => out.push((key, other.clone())),
+        }
+    }
+    out
+}
+
 /// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
 fn parse_value(text: &str) -> Value {
     match serde_saphyr::from_str::<Value>(text) {
@@ -99,8 +117,8 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
                         .with_context(|| {
                             format!("--params-file {path}: {node} has no ros__parameters")
                         })?;
-                    for (k, val) in params {
-                        set_key(&mut v, k, val.clone())?;
+                    for (k, val) in flatten("", params) {
+                        set_key(&mut v, &k, val)?;
                     }
                 }
             }
@@ -550,6 +568,7 @@ async fn run_loop(
     let mut save_stream = std::pin::pin!(en.save_srv.receive_request_stream());
     let mut tick = tokio::time::interval(Duration::from_secs_f64(config.node.diagnostics_period));
     let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut interrupt = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())?;
     let mut out = Vec::new();
     let mut latency = Latency::default();
 
@@ -581,9 +600,13 @@ async fn run_loop(
                 let resp = label(p, store, &req);
                 if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
                 if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
+            } else if let Err(e) = r {
+                say!(node, Warn, "label request unreadable: {e:?}");
             },
             Some(r) = list_stream.next() => if let Ok((id, _)) = r {
                 if let Err(e) = en.list_srv.async_send_response(id, p.list_classes()).await { say!(node, Warn, "list response not sent: {e:?}") }
+            } else if let Err(e) = r {
+                say!(node, Warn, "list request unreadable: {e:?}");
             },
             Some(r) = forget_stream.next() => if let Ok((id, req)) = r {
                 let resp = if !p.has_class(&req.label) {
@@ -600,6 +623,8 @@ async fn run_loop(
                     }
                 };
                 if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
+            } else if let Err(e) = r {
+                say!(node, Warn, "forget request unreadable: {e:?}");
             },
             Some(r) = save_stream.next() => if let Ok((id, _)) = r {
                 let mut failed = None;
@@ -612,12 +637,14 @@ async fn run_loop(
                     path: store.dir().display().to_string(),
                 };
                 if let Err(e) = en.save_srv.async_send_response(id, resp).await { say!(node, Warn, "save response not sent: {e:?}") }
+            } else if let Err(e) = r {
+                say!(node, Warn, "save request unreadable: {e:?}");
             },
             _ = tick.tick() => {
                 if let Err(e) = en.diag_pub.async_publish(diagnostics(p, &latency, store)).await { say!(node, Warn, "diagnostics not published: {e:?}") }
             },
             Some(c) = changes.recv() => p.reconfigure(&c),
-            _ = tokio::signal::ctrl_c() => break,
+            _ = interrupt.recv() => break,
             _ = term.recv() => break,
         }
         for o in out.drain(..) {
@@ -667,7 +694,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("stork-params-{}.yaml", std::process::id()));
         std::fs::write(
             &dir,
-            "stork:\n  ros__parameters:\n    decision.early_decision_steps: 4\n    expert.capacity: 77\n",
+            "stork:\n  ros__parameters:\n    decision.early_decision_steps: 4\n    expert:\n      capacity: 77\n",
         )
         .unwrap();
         let raw = apply_ros_args(
@@ -686,6 +713,10 @@ mod tests {
         assert_eq!(raw.decision.confidence_threshold, 0.9);
         assert_eq!(raw.decision.early_decision_steps, 4);
         assert_eq!(raw.expert.capacity, 77);
+        assert_eq!(
+            raw.expert.tau, 5,
+            "a nested section changes only the keys it names"
+        );
         assert_eq!(raw.node.namespace, "/right_hand");
         let raw = apply_ros_args(
             &RawConfig::default(),

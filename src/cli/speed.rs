@@ -1,6 +1,7 @@
 //! `stork bench speed`: the cost of one model's predict and train steps at 100, 250 and 500
-//! basis vectors (D = P = 34, tau = 5), and of classifying one observation with 10, 50 and 100
-//! experts of 500 basis vectors; min / median / max over repeats.
+//! basis vectors (the shipped expert settings: D = P = 34, tau = 5), and of classifying one
+//! observation with 10, 50 and 100 experts of 500 basis vectors; min / median / max over
+//! repeats, on random observation-like inputs.
 
 use anyhow::{Context, Result};
 use serde_json::{json, Map, Value};
@@ -23,28 +24,24 @@ pub struct SpeedArgs {
     json: Option<PathBuf>,
 }
 
-/// The classifier's expert settings at a capacity (the shipped configuration's, D = P = 34).
-fn params(capacity: usize) -> StorkParams {
-    StorkParams {
-        input_dim: OBS_DIM,
-        output_dim: OBS_DIM,
-        tau: 5,
-        capacity,
-        length_scales: vec![3.0],
-        rho: 0.99,
-        signal_variance: 1.0,
-        noise_variance: 0.01,
-        novelty_eps: 1e-4,
-    }
+/// The shipped configuration's expert settings (D = P = 34) at a capacity.
+fn params(capacity: usize) -> Result<StorkParams> {
+    let mut p = stork::config::Config::from_yaml("")?
+        .expert
+        .params()
+        .clone();
+    p.capacity = capacity;
+    Ok(p)
 }
 
+/// Random observation-like values, 0 to 100 (the scale of encoders and pressures).
 fn fill(rng: &mut SplitMix64, v: &mut [f64]) {
-    v.iter_mut().for_each(|x| *x = 2.0 * rng.next_f64() - 1.0);
+    v.iter_mut().for_each(|x| *x = 100.0 * rng.next_f64());
 }
 
 /// A model filled to its capacity with random inputs (every one novel).
 fn full_model(capacity: usize, rng: &mut SplitMix64) -> Result<StorkGp> {
-    let mut m = StorkGp::new(params(capacity).validate()?);
+    let mut m = StorkGp::new(params(capacity)?.validate()?);
     let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
     while m.n_basis() < capacity {
         fill(rng, &mut u);
@@ -134,7 +131,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     let mut classify = Map::new();
     let model = full_model(500, &mut rng)?;
     for experts in [10, 50, 100] {
-        let mut reg = ExpertRegistry::new(params(500).validate()?);
+        let mut reg = ExpertRegistry::new(params(500)?.validate()?);
         for c in 0..experts {
             reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
         }

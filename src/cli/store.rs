@@ -49,8 +49,16 @@ impl ModelStore {
     /// temporary files of an interrupted write are removed; files that do not load are moved
     /// aside as `<name>.corrupt-<unix seconds>` and returned.
     pub fn open(dir: &Path) -> Result<(Self, Vec<Expert>, Vec<Rejected>)> {
+        let existed = dir.is_dir();
         fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the model directory {}", dir.display()))?;
+        if !existed {
+            // The new directory's own entry must be durable before a label is acknowledged.
+            sync_dir(dir)?;
+            if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+                sync_dir(parent)?;
+            }
+        }
         let mut names: Vec<PathBuf> = fs::read_dir(dir)
             .with_context(|| format!("cannot list the model directory {}", dir.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -73,7 +81,7 @@ impl ModelStore {
                 .map_err(|e| e.to_string())
                 .and_then(|b| decode(&b).map_err(|e| e.to_string()))
                 .and_then(|e| match label_of(name) {
-                    Some(l) if l == e.name() => Ok(e),
+                    Some(l) if l == e.name() && file_name(&l) == name => Ok(e),
                     _ => Err(format!(
                         "holds class {:?}, whose file would be {}",
                         e.name(),
