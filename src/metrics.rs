@@ -8,7 +8,7 @@ fn steps(pred: &[f64], target: &[f64], p: usize) -> Option<usize> {
         "prediction and target lengths differ"
     );
     assert!(
-        p > 0 && target.len() % p == 0,
+        p > 0 && target.len().is_multiple_of(p),
         "length is not a multiple of P"
     );
     let n = target.len() / p;

@@ -119,6 +119,8 @@ pub struct GraspResult {
     pub early: Option<GraspDecision>,
     /// Whether the label created a class.
     pub created: bool,
+    /// Sensor messages of the grasp the pipeline refused (skipped, as the node does).
+    pub refused: usize,
 }
 
 impl GraspResult {
@@ -152,15 +154,17 @@ pub fn replay(
         let first = g.messages.first().map_or(0.0, |m| m.log_time as f64 * 1e-9);
         let delta = clock - first;
         out.clear();
+        let mut refused = 0;
         for m in &g.messages {
             match m.message.clone() {
                 BagMessage::Joint(mut j) => {
                     shift(&mut j.header, delta);
-                    p.on_joint_state(&j).map_err(input)?;
+                    // Refused sensor messages are skipped and counted, as the node does.
+                    refused += usize::from(p.on_joint_state(&j).is_err());
                 }
                 BagMessage::Tactile(mut t) => {
                     shift(&mut t.header, delta);
-                    p.on_tactile(&t, &mut out).map_err(input)?;
+                    refused += usize::from(p.on_tactile(&t, &mut out).is_err());
                 }
                 BagMessage::Event(mut e) => {
                     shift(&mut e.header, delta);
@@ -187,9 +191,10 @@ pub fn replay(
             .rev()
             .find(|d| !d.early)
             .map(|d| (*d).clone())
-            .ok_or_else(|| ReplayError::Structure {
-                index: k,
-                what: "the grasp gave no decision".into(),
+            .ok_or_else(|| ReplayError::Input {
+                grasp: k + 1,
+                class: g.label.clone(),
+                source: InputError::Classifier("the grasp gave no decision".into()),
             })?;
         let early = decisions.iter().find(|d| d.early).map(|d| (*d).clone());
         let label = |source| ReplayError::Label {
@@ -204,6 +209,7 @@ pub fn replay(
             decision,
             early,
             created: learned.created,
+            refused,
         };
         on_grasp(k, &r);
         results.push(r);

@@ -245,7 +245,13 @@ impl Latency {
     }
 }
 
-fn diagnostics(p: &Pipeline, lat: &Latency, store: &ModelStore) -> DiagnosticArray {
+/// `/diagnostics`: WARN when input was refused since the previous report (`rejected_before`).
+fn diagnostics(
+    p: &Pipeline,
+    lat: &Latency,
+    store: &ModelStore,
+    rejected_before: u64,
+) -> DiagnosticArray {
     let c = p.counters();
     let tc = p.classifier();
     let bvs: usize = tc
@@ -307,7 +313,11 @@ fn diagnostics(p: &Pipeline, lat: &Latency, store: &ModelStore) -> DiagnosticArr
             frame_id: String::new(),
         },
         status: vec![DiagnosticStatus {
-            level: if c.rejected_total() > 0 { 1 } else { 0 },
+            level: if c.rejected_total() > rejected_before {
+                1
+            } else {
+                0
+            },
             name: "stork: classifier".into(),
             message: format!(
                 "{} classes, {} observations, {} rejected",
@@ -571,6 +581,7 @@ async fn run_loop(
     let mut interrupt = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())?;
     let mut out = Vec::new();
     let mut latency = Latency::default();
+    let mut rejected_at_last_report = 0;
 
     loop {
         out.clear();
@@ -641,7 +652,9 @@ async fn run_loop(
                 say!(node, Warn, "save request unreadable: {e:?}");
             },
             _ = tick.tick() => {
-                if let Err(e) = en.diag_pub.async_publish(diagnostics(p, &latency, store)).await { say!(node, Warn, "diagnostics not published: {e:?}") }
+                let report = diagnostics(p, &latency, store, rejected_at_last_report);
+                rejected_at_last_report = p.counters().rejected_total();
+                if let Err(e) = en.diag_pub.async_publish(report).await { say!(node, Warn, "diagnostics not published: {e:?}") }
             },
             Some(c) = changes.recv() => p.reconfigure(&c),
             _ = interrupt.recv() => break,

@@ -225,6 +225,7 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
         .filter(|r| r.early.as_ref().is_some_and(|e| e.label == r.truth))
         .count();
     let passed = scored.iter().filter(|r| r.decision.passed).count();
+    let refused: usize = results.iter().map(|r| r.refused).sum();
     let frac = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
     println!(
         "\nsummary: {} grasps, {} classes ({} grasps taught a new class)",
@@ -252,6 +253,7 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
         "passed (below the threshold)",
         format!("{:.3}", frac(passed, scored.len()))
     );
+    println!("{:<40} {:>8}", "sensor messages refused (skipped)", refused);
     println!("\nconfusion (rows: true class, columns: decided)");
     print!("{:<22}", "");
     for i in 0..classes.len() {

@@ -33,9 +33,11 @@ pub struct Rejected {
     pub moved_to: PathBuf,
 }
 
-/// A model directory.
+/// A model directory, locked for this process (`.lock`, an advisory file lock) so that two
+/// nodes never write the same experts.
 pub struct ModelStore {
     dir: PathBuf,
+    _lock: File,
 }
 
 fn sync_dir(dir: &Path) -> Result<()> {
@@ -59,6 +61,21 @@ impl ModelStore {
                 sync_dir(parent)?;
             }
         }
+        let lock_path = dir.join(".lock");
+        let lock = File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .with_context(|| format!("cannot open {}", lock_path.display()))?;
+        if lock.try_lock().is_err() {
+            anyhow::bail!(
+                "the model directory {} is in use by another stork process ({} is locked): \
+                 give each node its own --model-dir",
+                dir.display(),
+                lock_path.display()
+            );
+        }
         let mut names: Vec<PathBuf> = fs::read_dir(dir)
             .with_context(|| format!("cannot list the model directory {}", dir.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -74,7 +91,7 @@ impl ModelStore {
                 let _ = fs::remove_file(&path);
                 continue;
             }
-            if path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
+            if name == ".lock" || path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
                 continue;
             }
             let loaded = fs::read(&path)
@@ -112,6 +129,7 @@ impl ModelStore {
         Ok((
             Self {
                 dir: dir.to_path_buf(),
+                _lock: lock,
             },
             experts,
             rejected,
@@ -184,6 +202,11 @@ mod tests {
         let dir = tmpdir("roundtrip");
         let (store, experts, rejected) = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty() && rejected.is_empty());
+        let e = ModelStore::open(&dir)
+            .err()
+            .expect("the directory is locked")
+            .to_string();
+        assert!(e.contains("in use by another stork process"), "{e}");
         for l in ["book", "blue bear", "lotion"] {
             store.save(&expert(l)).unwrap();
         }
@@ -198,6 +221,7 @@ mod tests {
         fs::write(&book, &b[..b.len() - 3]).unwrap();
         fs::write(dir.join(".tmp-1-x.expert"), b"half").unwrap();
         fs::write(dir.join("notes.txt"), b"kept").unwrap();
+        drop(store);
 
         let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
         assert_eq!(
@@ -223,6 +247,7 @@ mod tests {
         assert_eq!((experts.len(), rejected.len()), (1, 0));
         store.remove("blue bear").unwrap();
         store.remove("never there").unwrap();
+        drop(store);
         let (_, experts, _) = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty());
         fs::remove_dir_all(&dir).unwrap();
@@ -234,6 +259,7 @@ mod tests {
         let (store, ..) = ModelStore::open(&dir).unwrap();
         let path = store.save(&expert("book")).unwrap();
         fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
+        drop(store);
         let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty());
         assert!(

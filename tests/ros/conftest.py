@@ -43,6 +43,7 @@ class NodeProcess:
         env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info,rustdds=warn,ros2_client=warn"))
         env.update(self.env)
         self.logf = open(self.log, "ab")
+        offset = self.log.stat().st_size  # this run's lines only
         self.proc = subprocess.Popen(
             [stork_binary(), "node", "--config", str(ROOT / "config/stork.yaml"),
              "--model-dir", str(self.model_dir), *self.extra],
@@ -50,8 +51,8 @@ class NodeProcess:
         deadline = time.time() + 30
         while time.time() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"stork node exited: {self.log.read_text()[-2000:]}")
-            if b"stork node ready" in self.log.read_bytes():
+                raise RuntimeError(f"stork node exited: {self.log.read_bytes()[offset:][-2000:].decode()}")
+            if b"stork node ready" in self.log.read_bytes()[offset:]:
                 return self
             time.sleep(0.05)
         raise RuntimeError("stork node did not start in 30 s")

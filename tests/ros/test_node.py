@@ -67,7 +67,7 @@ def test_forget_save_and_restart_keep_the_classes(ros, model_dir):
     finally:
         c.destroy_node()
         node.stop()
-    assert sorted(p.name for p in model_dir.iterdir()) == ["book.expert", "lotion.expert"]
+    assert sorted(p.name for p in model_dir.glob("*.expert")) == ["book.expert", "lotion.expert"]
     node = NodeProcess(model_dir).start()
     c = Client()
     try:
@@ -224,3 +224,9 @@ def test_a_burst_of_1000_service_calls_is_answered(client, stork_node):
     assert all(not f.result().success and "no finished grasp 77" in f.result().message for f in futures[1000:])
     assert stork_node.alive()
     assert list(client.list_classes().classes) == ["book"]
+
+
+def test_a_second_node_on_the_same_model_directory_is_refused(ros, stork_node, model_dir):
+    with pytest.raises(RuntimeError, match="in use by another stork process"):
+        NodeProcess(model_dir).start()
+    assert stork_node.alive()
