@@ -210,3 +210,22 @@ fn short_evaluation_reaches_a_stated_accuracy() {
         assert!(r.stork.all >= floor, "differenced {differenced}: {r:?}");
     }
 }
+
+#[test]
+fn experts_on_two_threads_give_bit_identical_posteriors() {
+    let ds = dataset();
+    let mut serial = classifier();
+    for (i, c) in ["book", "blue_bear", "lotion", "none"].iter().enumerate() {
+        let (_, _, record) = classify(&mut serial, &observations(&ds, c, 1 + i as u32 % 2, false));
+        serial.learn(c, &record).unwrap();
+    }
+    let mut parallel = serial.clone();
+    serial.set_parallel_min_work(usize::MAX);
+    parallel.set_parallel_min_work(0);
+    for (c, t) in [("lotion", 5), ("book", 7), ("none", 9)] {
+        let probe = observations(&ds, c, t, false);
+        let (a, pa, _) = classify(&mut serial, &probe);
+        let (b, pb, _) = classify(&mut parallel, &probe);
+        assert_eq!((a, pa), (b, pb));
+    }
+}
