@@ -37,6 +37,11 @@ decision:
   confidence_threshold: 0.99
   # An early decision once one class has stayed at or above the threshold this many steps.
   early_decision_steps: 2
+  # Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
+  # Eq. 18 counts the 34 outputs as independent evidence, so the posterior saturates within a
+  # step or two and the threshold passes on nothing; e.g. 300-1000 makes the confidence
+  # meaningful (README). The decision at grasp end does not depend on it.
+  likelihood_temperature: 1.0
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
   # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean

@@ -355,6 +355,15 @@ impl RawConfig {
                 format!("must be at least 2, got {}", d.max_grasp_steps),
             ));
         }
+        if !(d.likelihood_temperature.is_finite() && d.likelihood_temperature >= 1.0) {
+            return Err(invalid(
+                "decision.likelihood_temperature",
+                format!(
+                    "must be finite and at least 1, got {}",
+                    d.likelihood_temperature
+                ),
+            ));
+        }
         if !(d.calibration_prior_steps.is_finite() && d.calibration_prior_steps >= 0.0) {
             return Err(invalid(
                 "decision.calibration_prior_steps",

@@ -78,6 +78,17 @@ impl BayesFilter {
     /// # Panics
     /// If `log_likelihoods` does not have one value per class.
     pub fn update(&mut self, log_likelihoods: &[f64]) -> bool {
+        self.update_tempered(log_likelihoods, 1.0)
+    }
+
+    /// [`update`](Self::update) with the step's log-likelihoods divided by `temperature` in the
+    /// posterior (eq. 17 with a tempered likelihood: `temperature` > 1 counts each step as less
+    /// evidence, for outputs that are not independent). The cumulative log-likelihoods stay
+    /// untempered. `temperature` 1 is eq. 17 itself.
+    ///
+    /// # Panics
+    /// If `log_likelihoods` does not have one value per class.
+    pub fn update_tempered(&mut self, log_likelihoods: &[f64], temperature: f64) -> bool {
         assert_eq!(log_likelihoods.len(), self.log_posterior.len());
         let usable = log_likelihoods.iter().any(|l| l.is_finite())
             && !log_likelihoods
@@ -93,7 +104,7 @@ impl BayesFilter {
             .zip(&mut self.cumulative)
             .zip(log_likelihoods)
         {
-            *lp += l;
+            *lp += l / temperature;
             *c += l;
         }
         let z = log_sum_exp(&self.log_posterior);
@@ -194,6 +205,16 @@ mod tests {
         }
         assert!((f.posterior().iter().sum::<f64>() - 1.0).abs() < 1e-15);
         assert_eq!(f.best(), Some((2, f.posterior()[2])));
+    }
+
+    #[test]
+    fn tempering_divides_the_evidence_not_the_record() {
+        let mut f = BayesFilter::new();
+        f.reset(2);
+        f.update_tempered(&[-1.0, -3.0], 2.0);
+        let direct = 1.0 / (1.0 + (-1.0f64).exp()); // exp(-0.5) / (exp(-0.5) + exp(-1.5))
+        assert!((f.posterior()[0] - direct).abs() < 1e-15);
+        assert_eq!(f.cumulative_log_likelihoods(), &[-1.0, -3.0]);
     }
 
     #[test]

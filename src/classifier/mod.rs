@@ -37,6 +37,12 @@ pub struct DecisionParams {
     /// measured mean squared error per output on its own past grasps (scored before learning
     /// them). `false`: the shared variance alone, as the reference implementation.
     pub calibrated_variance: bool,
+    /// Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
+    /// Eq. 18 treats the 34 outputs as independent, so one step counts as much evidence as 34
+    /// and the posterior saturates within a step or two; a larger value keeps the confidence
+    /// meaningful for the threshold and early decisions. The decision at grasp end does not
+    /// depend on it.
+    pub likelihood_temperature: f64,
     /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
     /// with few grasps stays close to the shared variance.
     pub calibration_prior_steps: f64,
@@ -51,6 +57,7 @@ impl Default for DecisionParams {
             early_decision_steps: 2,
             max_grasp_steps: 600,
             calibrated_variance: false,
+            likelihood_temperature: 1.0,
             calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
         }
@@ -387,7 +394,8 @@ impl StorkTc {
                     *s += (v - y) * (v - y);
                 }
             }
-            self.filter.update(&self.step_ll);
+            self.filter
+                .update_tempered(&self.step_ll, self.params.likelihood_temperature);
         }
         predict_all(
             self.registry.experts_mut(),

@@ -12,11 +12,12 @@ use stork::config::{Config, RawConfig};
 use tokio::sync::mpsc::UnboundedSender;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 20] = [
+pub const SETTABLE: [&str; 21] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
     "decision.calibration_prior_steps",
+    "decision.likelihood_temperature",
     "decision.novelty.min_history",
     "decision.novelty.min_sd",
     "decision.novelty.threshold",
