@@ -5,8 +5,8 @@
 //! random matrix scaled to the requested spectral radius, `V` and `b` uniform in
 //! `[-input_scaling, input_scaling]` and `[-bias_scaling, bias_scaling]`.
 
-use super::rng::SplitMix64;
 use super::BenchError;
+use crate::rng::SplitMix64;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 

@@ -10,7 +10,6 @@ pub mod fit;
 pub mod lbfgs;
 pub mod models;
 pub mod regression;
-pub mod rng;
 pub mod series;
 
 use crate::gp::ParamError;

@@ -5,7 +5,7 @@
 //! and the noise columns draw from [`SplitMix64`], not from numpy's generator, so a generated
 //! series has the dynamics and statistics of the shipped one, not its values.
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use crate::table::Table;
 
 /// Henon iterates dropped before the first sample.

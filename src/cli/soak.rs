@@ -72,7 +72,7 @@ pub fn run(args: SoakArgs) -> Result<()> {
             .map(|s| {
                 let mut s = s.clone();
                 for v in s.taxels.iter_mut().flatten() {
-                    *v += args.taxel_noise * noise.normal();
+                    *v += args.taxel_noise * noise.normal_unpaired();
                 }
                 Ok(fx.observe(&s)?)
             })

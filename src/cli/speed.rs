@@ -36,7 +36,7 @@ fn params(capacity: usize) -> Result<StorkParams> {
 
 /// Random observation-like values, 0 to 100 (the scale of encoders and pressures).
 fn fill(rng: &mut SplitMix64, v: &mut [f64]) {
-    v.iter_mut().for_each(|x| *x = 100.0 * rng.next_f64());
+    v.iter_mut().for_each(|x| *x = 100.0 * rng.uniform());
 }
 
 /// A model filled to its capacity with random inputs (every one novel).

@@ -154,7 +154,7 @@ fn grasp_observations(
             let raw = if perturbation.taxel_noise_sd != 0.0 || drift != 0.0 {
                 let mut p: RawSlice = raw.clone();
                 for v in p.taxels.iter_mut().flatten() {
-                    *v += drift + perturbation.taxel_noise_sd * rng.normal();
+                    *v += drift + perturbation.taxel_noise_sd * rng.normal_unpaired();
                 }
                 perturbed = p;
                 &perturbed
