@@ -82,10 +82,17 @@ def main():
             if conn.topic == "/stork/grasp_event":
                 ev = reader.deserialize(raw, conn.msgtype)
                 grasp_id = ev.grasp_id
+                # Topics are not ordered with each other: give the grasp's last sensor messages
+                # time to arrive before its END (and the node time to see START first).
+                t_settle = time.monotonic() + 0.02
+                while time.monotonic() < t_settle:
+                    rclpy.spin_once(player, timeout_sec=0.001)
             if conn.topic != "/stork/true_label":
                 player.pubs[conn.topic].publish(bytes(raw))
-                # Keep the joint state ahead of its tactile state on the wire.
-                t_next = time.monotonic() + 0.003
+                # Keep the joint state ahead of its tactile state on the wire, and a grasp
+                # event ahead of the sensor messages after it.
+                gap = 0.02 if conn.topic == "/stork/grasp_event" else 0.003
+                t_next = time.monotonic() + gap
                 while time.monotonic() < t_next:
                     rclpy.spin_once(player, timeout_sec=0.001)
                 continue

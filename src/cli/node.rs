@@ -148,11 +148,15 @@ fn qos_service() -> QosProfile {
     })
 }
 
+/// Messages a topic queues while the state task is busy (a label's training and fsync can take
+/// tens of milliseconds; at 100 Hz this is a second of messages).
+const TOPIC_QUEUE: usize = 100;
+
 fn qos_reliable() -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
+        .history(History::KeepLast { depth: TOPIC_QUEUE })
 }
 
 fn qos_sensor(kind: SensorQos) -> QosProfile {
@@ -160,7 +164,7 @@ fn qos_sensor(kind: SensorQos) -> QosProfile {
         SensorQos::BestEffort => QosProfile::subscription_default()
             .reliability_best_effort()
             .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 10 }),
+            .history(History::KeepLast { depth: TOPIC_QUEUE }),
         SensorQos::Reliable => qos_reliable(),
     }
 }

@@ -19,7 +19,7 @@ def test_node_and_player_decide_like_native_replay(ros, model_dir, tmp_path):
     node = NodeProcess(model_dir, extra=["--ros-args", "-p", "node.sensor_qos:=reliable"]).start()
     played = tmp_path / "played.json"
     try:
-        rate = os.environ.get("STORK_REPLAY_RATE", "20")
+        rate = os.environ.get("STORK_REPLAY_RATE", "10")
         out = subprocess.run([sys.executable, str(ROOT / "launch_scripts/replay_bag.py"), str(BAG),
                               "--rate", rate, "--reliable", "--json", str(played)],
                              capture_output=True, text=True, timeout=600)
