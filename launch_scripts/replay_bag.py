@@ -21,7 +21,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from stork_msgs.msg import GraspDecision, GraspEvent, TactileState
+from stork_msgs.msg import ClassPosterior, GraspDecision, GraspEvent, TactileState
 from stork_msgs.srv import LabelFeedback
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -36,12 +36,17 @@ class Player(Node):
                                               else RELIABLE)
                      for t, ty in TYPES.items() if t != "/stork/true_label"}
         self.decisions = {}
+        self.posteriors = {}
         self.create_subscription(GraspDecision, "/stork/decision", self.on_decision, RELIABLE)
+        self.create_subscription(ClassPosterior, "/stork/posterior", self.on_posterior, RELIABLE)
         self.label = self.create_client(LabelFeedback, "/stork/label")
 
     def on_decision(self, d):
         if not d.early:
             self.decisions[d.grasp_id] = d
+
+    def on_posterior(self, p):
+        self.posteriors[p.grasp_id] = self.posteriors.get(p.grasp_id, 0) + 1
 
     def spin_until(self, cond, timeout):
         end = time.time() + timeout
@@ -58,6 +63,8 @@ def main():
                     help="publish the sensor topics reliably (for a node with node.sensor_qos: reliable)")
     ap.add_argument("--json", help="write the decisions grasp by grasp")
     ap.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for discovery and replies")
+    ap.add_argument("--settle", type=float, default=2.0,
+                    help="seconds an END waits for the posteriors of the grasp's tactile messages")
     args = ap.parse_args()
     if args.rate <= 0:
         sys.exit("--rate must be positive")
@@ -69,7 +76,7 @@ def main():
         sys.exit("no stork node found (topics and /stork/label)")
     player.spin_until(lambda: False, 0.5)  # let discovery settle both ways
 
-    rows, grasp_id, hits, known, seen = [], None, 0, 0, set()
+    rows, grasp_id, hits, known, seen, sent = [], None, 0, 0, set(), 0
     with AnyReader([Path(args.bag)]) as reader:
         conns = [c for c in reader.connections if c.topic in TYPES]
         t_bag0, t_wall0 = None, time.monotonic()
@@ -82,16 +89,22 @@ def main():
             if conn.topic == "/stork/grasp_event":
                 ev = reader.deserialize(raw, conn.msgtype)
                 grasp_id = ev.grasp_id
-                # Topics are not ordered with each other: give the grasp's last sensor messages
-                # time to arrive before its END (and the node time to see START first).
-                t_settle = time.monotonic() + 0.02
-                while time.monotonic() < t_settle:
-                    rclpy.spin_once(player, timeout_sec=0.001)
+                if ev.event == GraspEvent.END:
+                    # Topics are not ordered with each other: the END waits until the node
+                    # has classified every tactile message of the grasp (or gives up).
+                    if not player.spin_until(lambda: player.posteriors.get(grasp_id, 0) >= sent,
+                                             args.settle):
+                        print(f"grasp {grasp_id}: {player.posteriors.get(grasp_id, 0)} of {sent} "
+                              f"steps classified before END", file=sys.stderr, flush=True)
+                sent = 0
+            elif conn.topic == "/tactile_states":
+                sent += 1
             if conn.topic != "/stork/true_label":
                 player.pubs[conn.topic].publish(bytes(raw))
                 # Keep the joint state ahead of its tactile state on the wire, and a grasp
-                # event ahead of the sensor messages after it.
-                gap = 0.02 if conn.topic == "/stork/grasp_event" else 0.003
+                # event ahead of the sensor messages after it (a START they overtake adopts
+                # them anyway, by their stamps).
+                gap = 0.005 if conn.topic == "/stork/grasp_event" else 0.003
                 t_next = time.monotonic() + gap
                 while time.monotonic() < t_next:
                     rclpy.spin_once(player, timeout_sec=0.001)

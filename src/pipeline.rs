@@ -170,6 +170,10 @@ pub struct Counters {
     pub observations: u64,
     /// Tactile messages outside any grasp (ignored).
     pub outside_grasp: u64,
+    /// Tactile messages that arrived before their grasp's START but are stamped at or after
+    /// it, classified in that grasp when the START came (counted in `observations`, not in
+    /// `outside_grasp`).
+    pub adopted: u64,
     /// Grasps finished.
     pub grasps: u64,
     /// Labels learned.
@@ -192,12 +196,29 @@ pub enum Output {
     Posterior(ClassPosterior),
     /// `/stork/decision`.
     Decision(GraspDecision),
+    /// A tactile message held for its joint state and then refused (counted like any refusal;
+    /// the caller reports it as it reports the errors it is returned).
+    Refused(InputError),
 }
 
 struct Finished {
     id: u64,
     record: GraspRecord,
     label: Option<String>,
+}
+
+/// A paired tactile message seen outside a grasp, kept in case its grasp's START arrives
+/// after it.
+struct Early {
+    header: Header,
+    encoders: [f64; N_ENCODERS],
+    taxels: [[f64; TAXELS_PER_FINGER]; N_FINGERS],
+}
+
+/// A tactile message of the active grasp waiting for a joint state within the tolerance.
+struct Held {
+    header: Header,
+    taxels: [[f64; TAXELS_PER_FINGER]; N_FINGERS],
 }
 
 struct Active {
@@ -249,6 +270,12 @@ pub struct Pipeline {
     armed: bool,
     /// The most recent joint states (stamp, values), oldest first, at most [`JOINT_HISTORY`].
     joints: VecDeque<(f64, [f64; N_ENCODERS])>,
+    /// The most recent paired tactile messages outside a grasp, oldest first, at most
+    /// [`EARLY_KEPT`].
+    early: VecDeque<Early>,
+    /// Tactile messages of the active grasp waiting for their joint state, oldest first, at
+    /// most [`HELD_KEPT`].
+    held: VecDeque<Held>,
     last_joint_stamp: Option<f64>,
     last_tactile_stamp: Option<f64>,
     active: Option<Active>,
@@ -260,6 +287,21 @@ pub struct Pipeline {
 /// Joint states kept for pairing: a tactile message is paired with the one closest to it in
 /// time, so one that arrives after newer joint states still finds its own.
 pub const JOINT_HISTORY: usize = 16;
+
+/// Paired tactile messages kept while no grasp is active. Topics are not ordered with each
+/// other: a grasp's first sensor messages can reach the node before its START (on a loaded
+/// machine, or when another process publishes the events). A START adopts the kept messages
+/// stamped at or after its own stamp (not when its stamp is zero, i.e. unset), so the grasp
+/// keeps every one of its steps.
+pub const EARLY_KEPT: usize = 8;
+
+/// Tactile messages of a grasp held for their joint state. A joint state can reach the node
+/// after the tactile message it pairs with (they come on different topics): a tactile message
+/// with no joint state within the tolerance waits while one may still come (no joint state
+/// stamped beyond its stamp plus the tolerance yet), and later messages of the grasp wait
+/// behind it so the steps stay in order. The oldest is refused as unpaired when more wait; all
+/// are settled at the grasp's END.
+pub const HELD_KEPT: usize = 8;
 
 /// Seconds of a header stamp.
 fn stamp_of(h: &Header) -> f64 {
@@ -279,6 +321,8 @@ impl Pipeline {
             auto: config.node.auto_grasp,
             armed: true,
             joints: VecDeque::with_capacity(JOINT_HISTORY),
+            early: VecDeque::with_capacity(EARLY_KEPT),
+            held: VecDeque::with_capacity(HELD_KEPT),
             last_joint_stamp: None,
             last_tactile_stamp: None,
             active: None,
@@ -318,8 +362,13 @@ impl Pipeline {
         Err(e)
     }
 
-    /// A joint state: the configured joints are kept for pairing.
-    pub fn on_joint_state(&mut self, msg: &JointState) -> Result<(), InputError> {
+    /// A joint state: the configured joints are kept for pairing, and tactile messages held
+    /// for it are classified (their posteriors, and refusals, go to `out`).
+    pub fn on_joint_state(
+        &mut self,
+        msg: &JointState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
         match self.joint_values(msg) {
             Ok(values) => {
                 let t = stamp_of(&msg.header);
@@ -329,6 +378,7 @@ impl Pipeline {
                 }
                 self.joints.push_back((t, values));
                 self.counters.joint_states += 1;
+                self.release_held(false, out);
                 Ok(())
             }
             Err(e) => self.reject(e),
@@ -430,12 +480,7 @@ impl Pipeline {
         };
         self.last_tactile_stamp = Some(t);
         self.counters.tactile += 1;
-        let paired = self
-            .joints
-            .iter()
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .filter(|(tj, _)| (t - tj).abs() <= self.tolerance)
-            .map(|&(_, e)| e);
+        let paired = self.pair(t);
         if self.auto.enabled {
             let conv = self.features.convention();
             let peak = taxels
@@ -450,14 +495,122 @@ impl Pipeline {
         }
         if self.active.is_none() {
             self.counters.outside_grasp += 1;
+            if let Some(encoders) = paired {
+                self.keep_early(&msg.header, encoders, taxels);
+            }
+            return Ok(());
+        }
+        if !self.held.is_empty() || (paired.is_none() && self.may_pair_later(t)) {
+            if self.held.len() == HELD_KEPT {
+                let oldest = self.held.pop_front().expect("the queue is full");
+                let e = self.unpaired::<()>(stamp_of(&oldest.header)).unwrap_err();
+                out.push(Output::Refused(e));
+            }
+            self.held.push_back(Held {
+                header: msg.header.clone(),
+                taxels,
+            });
+            self.release_held(false, out);
             return Ok(());
         }
         let Some(encoders) = paired else {
-            return self.reject(InputError::Unpaired {
-                stamp: t,
-                tolerance: self.tolerance,
-            });
+            return self.unpaired(t);
         };
+        self.classify(&msg.header, encoders, taxels, out)
+    }
+
+    /// The encoders of the joint state closest in time to `t`, if within the tolerance.
+    fn pair(&self, t: f64) -> Option<[f64; N_ENCODERS]> {
+        self.joints
+            .iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .filter(|(tj, _)| (t - tj).abs() <= self.tolerance)
+            .map(|&(_, e)| e)
+    }
+
+    /// Whether a joint state within the tolerance of `t` may still come (joint states come in
+    /// stamp order).
+    fn may_pair_later(&self, t: f64) -> bool {
+        self.last_joint_stamp
+            .is_none_or(|last| last < t + self.tolerance)
+    }
+
+    fn unpaired<T>(&mut self, stamp: f64) -> Result<T, InputError> {
+        self.reject(InputError::Unpaired {
+            stamp,
+            tolerance: self.tolerance,
+        })
+    }
+
+    /// Classifies the held messages that found their joint state, oldest first, and refuses
+    /// those that cannot find one any more (all that wait, when `settle`); stops at the first
+    /// that may still find one.
+    fn release_held(&mut self, settle: bool, out: &mut Vec<Output>) {
+        while let Some(h) = self.held.front() {
+            let t = stamp_of(&h.header);
+            let paired = self.pair(t);
+            if paired.is_none() && !settle && self.may_pair_later(t) {
+                break;
+            }
+            let h = self.held.pop_front().expect("a message is held");
+            let result = match paired {
+                Some(encoders) => self.classify(&h.header, encoders, h.taxels, out),
+                None => self.unpaired(t),
+            };
+            if let Err(e) = result {
+                out.push(Output::Refused(e));
+            }
+        }
+    }
+
+    /// Keeps a paired message seen outside a grasp (reusing the oldest slot when full).
+    fn keep_early(
+        &mut self,
+        header: &Header,
+        encoders: [f64; N_ENCODERS],
+        taxels: [[f64; TAXELS_PER_FINGER]; N_FINGERS],
+    ) {
+        let mut slot = if self.early.len() == EARLY_KEPT {
+            self.early.pop_front().expect("the buffer is full")
+        } else {
+            Early {
+                header: Header::default(),
+                encoders,
+                taxels,
+            }
+        };
+        slot.header.stamp = header.stamp.clone();
+        slot.header.frame_id.clone_from(&header.frame_id);
+        slot.encoders = encoders;
+        slot.taxels = taxels;
+        self.early.push_back(slot);
+    }
+
+    /// Classifies the kept messages stamped at or after `start` in the grasp just started
+    /// (none when `start` is zero), and forgets all kept messages.
+    fn adopt_early(&mut self, start: f64, out: &mut Vec<Output>) {
+        let mut early = std::mem::take(&mut self.early);
+        if start > 0.0 {
+            for e in early.iter().filter(|e| stamp_of(&e.header) >= start) {
+                if self.classify(&e.header, e.encoders, e.taxels, out).is_ok() {
+                    self.counters.outside_grasp -= 1;
+                    self.counters.adopted += 1;
+                }
+            }
+        }
+        early.clear();
+        self.early = early;
+    }
+
+    /// One observation of the active grasp: features, classifier step, posterior (and an early
+    /// decision when one is made) to `out`.
+    fn classify(
+        &mut self,
+        header: &Header,
+        encoders: [f64; N_ENCODERS],
+        taxels: [[f64; TAXELS_PER_FINGER]; N_FINGERS],
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
         let o = match self.features.observe(&RawSlice { encoders, taxels }) {
             Ok(o) => o,
             Err(e) => return self.reject(InputError::Classifier(e.to_string())),
@@ -480,7 +633,7 @@ impl Pipeline {
             None => (String::new(), 0.0),
         };
         out.push(Output::Posterior(ClassPosterior {
-            header: msg.header.clone(),
+            header: header.clone(),
             grasp_id,
             step: step.step,
             classes: self.tc.classes().map(str::to_string).collect(),
@@ -492,7 +645,7 @@ impl Pipeline {
             novelty,
         }));
         if let Some(d) = step.early_decision {
-            out.push(Output::Decision(decision_msg(&msg.header, grasp_id, &d)));
+            out.push(Output::Decision(decision_msg(header, grasp_id, &d)));
         }
         Ok(())
     }
@@ -507,6 +660,8 @@ impl Pipeline {
         }
         match &mut self.active {
             None if self.armed && peak >= self.auto.contact_threshold => {
+                // Contact starts the grasp at this message: nothing earlier belongs to it.
+                self.early.clear();
                 let start = GraspEvent {
                     header: header.clone(),
                     event: GraspEvent::START,
@@ -598,6 +753,7 @@ impl Pipeline {
                     automatic: false,
                     last_motion: None,
                 });
+                self.adopt_early(stamp_of(&msg.header), out);
                 Ok(())
             }
             GraspEvent::END => {
@@ -612,6 +768,8 @@ impl Pipeline {
                     });
                 }
                 let id = a.id;
+                // The grasp's held messages are settled before it is decided.
+                self.release_held(true, out);
                 self.active = None;
                 // No automatic start on the contact the grasp ended with: wait for a release.
                 self.armed = false;

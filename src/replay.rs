@@ -160,7 +160,7 @@ pub fn replay(
                 BagMessage::Joint(mut j) => {
                     shift(&mut j.header, delta);
                     // Refused sensor messages are skipped and counted, as the node does.
-                    refused += usize::from(p.on_joint_state(&j).is_err());
+                    refused += usize::from(p.on_joint_state(&j, &mut out).is_err());
                 }
                 BagMessage::Tactile(mut t) => {
                     shift(&mut t.header, delta);
@@ -179,11 +179,15 @@ pub fn replay(
             .last()
             .map_or(first, |m| m.log_time as f64 * 1e-9);
         clock += last - first + crate::bag::GRASP_GAP;
+        refused += out
+            .iter()
+            .filter(|o| matches!(o, Output::Refused(_)))
+            .count();
         let decisions: Vec<&GraspDecision> = out
             .iter()
             .filter_map(|o| match o {
                 Output::Decision(d) => Some(d),
-                Output::Posterior(_) => None,
+                Output::Posterior(_) | Output::Refused(_) => None,
             })
             .collect();
         let decision = decisions

@@ -72,29 +72,7 @@ struct Run {
 
 /// Sends one grasp (START, joint + tactile per slice, END) from time `t0`.
 fn send(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64) -> Run {
-    let mut out = Vec::new();
-    p.on_grasp_event(&event(t0, GraspEvent::START, id), &mut out)
-        .unwrap();
-    for (k, s) in g.slices.iter().enumerate() {
-        let t = t0 + 0.1 * (k + 1) as f64;
-        p.on_joint_state(&joint_state(t - 0.01, &s.encoders))
-            .unwrap();
-        p.on_tactile(&tactile(t, &s.taxels), &mut out).unwrap();
-    }
-    let end = t0 + 0.1 * (g.slices.len() + 1) as f64;
-    p.on_grasp_event(&event(end, GraspEvent::END, id), &mut out)
-        .unwrap();
-    let mut run = Run {
-        posteriors: vec![],
-        decisions: vec![],
-    };
-    for o in out {
-        match o {
-            Output::Posterior(m) => run.posteriors.push(m),
-            Output::Decision(d) => run.decisions.push(d),
-        }
-    }
-    run
+    send_with_late_start(p, g, id, t0, 0)
 }
 
 fn pipeline() -> (Config, Pipeline) {
@@ -177,24 +155,25 @@ fn bad_input_is_refused_named_and_counted() {
     let mut js = joint_state(1.0, &s.encoders);
     js.name.retain(|n| n != "r_pinky");
     js.position.truncate(js.name.len());
-    let e = p.on_joint_state(&js).unwrap_err();
+    let e = p.on_joint_state(&js, &mut Vec::new()).unwrap_err();
     assert_eq!(e, InputError::MissingJoint("r_pinky".into()));
     let mut js = joint_state(1.0, &s.encoders);
     js.position[3] = f64::NAN;
     assert!(p
-        .on_joint_state(&js)
+        .on_joint_state(&js, &mut Vec::new())
         .unwrap_err()
         .to_string()
         .contains("is NaN"));
     let mut js = joint_state(1.0, &s.encoders);
     js.position.pop();
     assert!(matches!(
-        p.on_joint_state(&js),
+        p.on_joint_state(&js, &mut Vec::new()),
         Err(InputError::JointLengths { .. })
     ));
-    p.on_joint_state(&joint_state(2.0, &s.encoders)).unwrap();
+    p.on_joint_state(&joint_state(2.0, &s.encoders), &mut Vec::new())
+        .unwrap();
     let e = p
-        .on_joint_state(&joint_state(1.5, &s.encoders))
+        .on_joint_state(&joint_state(1.5, &s.encoders), &mut Vec::new())
         .unwrap_err()
         .to_string();
     assert!(e.contains("earlier than the previous one"), "{e}");
@@ -254,19 +233,26 @@ fn bad_input_is_refused_named_and_counted() {
         p.on_tactile(&ts, &mut out).unwrap_err(),
         InputError::DuplicateFinger("thumb".into())
     );
-    let e = p
-        .on_tactile(&tactile(3.0, &s.taxels), &mut out)
-        .unwrap_err();
-    assert!(
-        matches!(e, InputError::Unpaired { .. }),
-        "a joint state 1 s old is too old"
-    );
     assert!(out.is_empty(), "nothing published for refused input");
+    // A joint state 1 s old is too old: the message waits for a newer one, and is refused
+    // when one comes stamped beyond its tolerance.
+    p.on_tactile(&tactile(3.0, &s.taxels), &mut out).unwrap();
+    assert!(out.is_empty(), "held while its joint state may come");
 
     // A label while the grasp is in progress, then for unknown or labelled grasps.
     for (k, sl) in g.slices.iter().enumerate() {
         let t = 4.0 + 0.1 * k as f64;
-        p.on_joint_state(&joint_state(t, &sl.encoders)).unwrap();
+        p.on_joint_state(&joint_state(t, &sl.encoders), &mut out)
+            .unwrap();
+        if k == 0 {
+            assert!(
+                matches!(
+                    out.as_slice(),
+                    [Output::Refused(InputError::Unpaired { .. })]
+                ),
+                "{out:?}"
+            );
+        }
         p.on_tactile(&tactile(t, &sl.taxels), &mut out).unwrap();
     }
     assert!(matches!(
@@ -336,7 +322,8 @@ fn automatic_boundaries_follow_contact_and_stillness() {
     let mut step =
         |p: &mut Pipeline, enc: &[f64; 9], taxels: &[[f64; 12]; 5], out: &mut Vec<Output>| {
             t += 0.1;
-            p.on_joint_state(&joint_state(t, enc)).unwrap();
+            p.on_joint_state(&joint_state(t, enc), &mut Vec::new())
+                .unwrap();
             p.on_tactile(&tactile(t, taxels), out).unwrap();
         };
     let rest = g.slices[0].encoders;
@@ -375,4 +362,172 @@ fn automatic_boundaries_follow_contact_and_stillness() {
         Some(3),
         "a new contact after release starts grasp 3"
     );
+}
+
+/// Sends `g` with its first `overtaking` slices (joint state and tactile message) arriving
+/// before the START they are stamped after, as unordered topics can deliver them.
+fn send_with_late_start(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64, overtaking: usize) -> Run {
+    let mut out = Vec::new();
+    let slice = |p: &mut Pipeline, k: usize, out: &mut Vec<Output>| {
+        let t = t0 + 0.1 * (k + 1) as f64;
+        p.on_joint_state(&joint_state(t - 0.01, &g.slices[k].encoders), out)
+            .unwrap();
+        p.on_tactile(&tactile(t, &g.slices[k].taxels), out).unwrap();
+    };
+    for k in 0..overtaking {
+        slice(p, k, &mut out);
+    }
+    p.on_grasp_event(&event(t0, GraspEvent::START, id), &mut out)
+        .unwrap();
+    for k in overtaking..g.slices.len() {
+        slice(p, k, &mut out);
+    }
+    let end = t0 + 0.1 * (g.slices.len() + 1) as f64;
+    p.on_grasp_event(&event(end, GraspEvent::END, id), &mut out)
+        .unwrap();
+    let (posteriors, decisions, refused) = split(out);
+    assert!(refused.is_empty(), "{refused:?}");
+    Run {
+        posteriors,
+        decisions,
+    }
+}
+
+#[test]
+fn messages_that_overtake_their_start_are_adopted_by_it() {
+    let (_, mut inorder) = pipeline();
+    let (_, mut overtaken) = pipeline();
+    for p in [&mut inorder, &mut overtaken] {
+        send(p, &grasp("book", 1), 1, 10.0);
+        teach(p, "book");
+        send(p, &grasp("lotion", 1), 2, 20.0);
+        teach(p, "lotion");
+    }
+    let g = grasp("lotion", 2);
+    let a = send(&mut inorder, &g, 3, 30.0);
+    let b = send_with_late_start(&mut overtaken, &g, 3, 30.0, 3);
+    assert_eq!(a.posteriors.len(), g.slices.len());
+    assert_eq!(a.posteriors, b.posteriors);
+    assert_eq!(a.decisions, b.decisions);
+    assert_eq!(overtaken.counters().adopted, 3);
+    assert_eq!(overtaken.counters().outside_grasp, 0);
+    assert_eq!(
+        overtaken.counters().observations,
+        inorder.counters().observations
+    );
+
+    // Only messages stamped at or after the START, and at most the last EARLY_KEPT of them.
+    let g = grasp("book", 2);
+    let before = overtaken.counters().clone();
+    let mut out = Vec::new();
+    overtaken
+        .on_joint_state(&joint_state(39.9, &g.slices[0].encoders), &mut Vec::new())
+        .unwrap();
+    overtaken
+        .on_tactile(&tactile(39.95, &g.slices[0].taxels), &mut out)
+        .unwrap();
+    overtaken
+        .on_grasp_event(&event(40.0, GraspEvent::START, 4), &mut out)
+        .unwrap();
+    assert!(
+        out.is_empty(),
+        "a message stamped before START is not adopted"
+    );
+    overtaken
+        .on_grasp_event(&event(41.0, GraspEvent::END, 4), &mut out)
+        .unwrap();
+    let c = overtaken.counters();
+    assert_eq!(c.outside_grasp, before.outside_grasp + 1);
+    assert_eq!(c.adopted, before.adopted);
+
+    let n = stork::pipeline::EARLY_KEPT + 3;
+    let run = send_with_late_start(&mut overtaken, &g, 5, 50.0, n);
+    assert_eq!(run.posteriors.len(), g.slices.len() - 3);
+    assert_eq!(run.posteriors[0].step, 1);
+}
+
+#[test]
+fn a_start_without_a_stamp_adopts_nothing() {
+    let (_, mut p) = pipeline();
+    let g = grasp("book", 1);
+    // The slices are stamped from 0.1 s, after a START stamped 0 (unset): not adopted.
+    let run = send_with_late_start(&mut p, &g, 1, 0.0, 2);
+    assert_eq!(run.posteriors.len(), g.slices.len() - 2);
+    assert_eq!(p.counters().adopted, 0);
+    assert_eq!(p.counters().outside_grasp, 2);
+}
+
+/// Splits a pipeline's outputs.
+fn split(out: Vec<Output>) -> (Vec<ClassPosterior>, Vec<GraspDecision>, Vec<InputError>) {
+    let (mut ps, mut ds, mut rs) = (vec![], vec![], vec![]);
+    for o in out {
+        match o {
+            Output::Posterior(m) => ps.push(m),
+            Output::Decision(d) => ds.push(d),
+            Output::Refused(e) => rs.push(e),
+        }
+    }
+    (ps, ds, rs)
+}
+
+#[test]
+fn tactile_messages_wait_for_a_joint_state_that_comes_after_them() {
+    let (_, mut inorder) = pipeline();
+    let (_, mut swapped) = pipeline();
+    for p in [&mut inorder, &mut swapped] {
+        send(p, &grasp("book", 1), 1, 10.0);
+        teach(p, "book");
+    }
+    let g = grasp("lotion", 1);
+    let a = send(&mut inorder, &g, 2, 20.0);
+    // Every tactile message before its joint state; slice 3 never gets one.
+    let mut out = Vec::new();
+    swapped
+        .on_grasp_event(&event(20.0, GraspEvent::START, 2), &mut out)
+        .unwrap();
+    for (k, sl) in g.slices.iter().enumerate() {
+        let t = 20.0 + 0.1 * (k + 1) as f64;
+        swapped
+            .on_tactile(&tactile(t, &sl.taxels), &mut out)
+            .unwrap();
+        if k == 0 {
+            assert!(out.is_empty(), "held until its joint state comes");
+        }
+        if k != 3 {
+            swapped
+                .on_joint_state(&joint_state(t - 0.01, &sl.encoders), &mut out)
+                .unwrap();
+        }
+    }
+    let end = 20.0 + 0.1 * (g.slices.len() + 1) as f64;
+    swapped
+        .on_grasp_event(&event(end, GraspEvent::END, 2), &mut out)
+        .unwrap();
+    let (ps, ds, rs) = split(out);
+    assert_eq!(ps.len(), g.slices.len() - 1);
+    assert!(
+        matches!(rs.as_slice(), [InputError::Unpaired { stamp, .. }] if (stamp - 20.4).abs() < 1e-6),
+        "{rs:?}"
+    );
+    assert_eq!(ds.len(), a.decisions.len());
+    assert_eq!(rejected(&swapped, "unpaired"), 1);
+    // The steps before the missing joint state are those of the in-order run.
+    assert_eq!(ps[..3], a.posteriors[..3]);
+
+    // A tactile message whose joint state never comes is settled at END.
+    let mut out = Vec::new();
+    swapped
+        .on_grasp_event(&event(30.0, GraspEvent::START, 3), &mut out)
+        .unwrap();
+    swapped
+        .on_tactile(&tactile(30.1, &g.slices[0].taxels), &mut out)
+        .unwrap();
+    swapped
+        .on_grasp_event(&event(30.2, GraspEvent::END, 3), &mut out)
+        .unwrap();
+    let (ps, ds, rs) = split(out);
+    assert!(ps.is_empty());
+    assert_eq!(rs.len(), 1);
+    assert_eq!(ds.len(), 1);
+    assert_eq!(rejected(&swapped, "unpaired"), 2);
 }

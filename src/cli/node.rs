@@ -271,6 +271,7 @@ fn diagnostics(
         ("grasps", c.grasps.to_string()),
         ("labels", c.labels.to_string()),
         ("outside_grasp", c.outside_grasp.to_string()),
+        ("adopted_early", c.adopted.to_string()),
         (
             "dropped_unpaired",
             c.rejected.get("unpaired").copied().unwrap_or(0).to_string(),
@@ -594,7 +595,7 @@ async fn run_loop(
         tokio::select! {
             biased;
             Some(r) = joint_stream.next() => match r {
-                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m) { say!(node, Warn, "joint state refused: {e}") },
+                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") },
                 Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),
             },
             Some(r) = tactile_stream.next() => match r {
@@ -671,6 +672,10 @@ async fn run_loop(
                     .async_publish(m)
                     .await
                     .map_err(|e| format!("{e:?}")),
+                Output::Refused(e) => {
+                    say!(node, Warn, "tactile state refused: {e}");
+                    Ok(())
+                }
                 Output::Decision(d) => {
                     say!(
                         node,

@@ -13,7 +13,7 @@ export STORK_BIN=${STORK_BIN:-$ROOT/target/debug/stork}
 args=$(printf '%q ' "$@")
 inner="ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && \
   set +u && source '$VENV/bin/activate' && source '$BUILD/install/setup.bash' && set -u && \
-  export ROS_DISTRO=kilted && python -m pytest -q -s -p no:cacheprovider tests/ros $args"
+  export ROS_DISTRO=kilted && { python -m pytest -q -s -p no:cacheprovider tests/ros $args; rc=\$?; grep Udp: /proc/net/snmp; exit \$rc; }"
 if [ "$(id -u)" = 0 ]; then
   unshare -n bash -c "$inner"
 else
