@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod config;
 pub mod dataset;
+pub mod e2e;
 pub mod evaluate;
 pub mod evaluate_plots;
 pub mod node;

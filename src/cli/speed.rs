@@ -19,9 +19,20 @@ pub struct SpeedArgs {
     #[arg(long, default_value_t = 15)]
     repeats: usize,
     /// Write the medians as JSON (`predict_us`, `train_full_us`, `train_sparse_us`,
-    /// `classify_us`).
+    /// `classify_us`; with --e2e also `e2e_p50_ms`, `e2e_p99_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Also measure the node end to end: rclpy publishes tactile messages, rclpy receives the
+    /// posteriors, with one expert per class of the dataset, inside a loopback-only network
+    /// namespace (needs launch_scripts/setup_ros_env.sh).
+    #[arg(long)]
+    e2e: bool,
+    /// Streaming time per rate for --e2e, in seconds.
+    #[arg(long, default_value_t = 20.0)]
+    e2e_seconds: f64,
+    /// Message rates for --e2e, in Hz.
+    #[arg(long, num_args = 1.., default_values_t = [10.0, 50.0])]
+    e2e_rates: Vec<f64>,
 }
 
 /// The shipped configuration's expert settings (D = P = 34) at a capacity.
@@ -161,6 +172,9 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     out.insert("train_full_us".into(), Value::Object(full));
     out.insert("train_sparse_us".into(), Value::Object(sparse));
     out.insert("classify_us".into(), Value::Object(classify));
+    if args.e2e {
+        out.extend(super::e2e::run(args.e2e_seconds, &args.e2e_rates)?);
+    }
     if let Some(path) = &args.json {
         std::fs::write(
             path,

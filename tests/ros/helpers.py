@@ -67,8 +67,8 @@ class Client(Node):
         self.spin_for(0.3)
 
     def stamp(self, msg, t):
-        msg.header.stamp.sec = int(t)
-        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        # Rounded to the nanosecond as a whole, so a fraction that rounds up carries a second.
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
         msg.header.frame_id = "r_hand"
 
     def joint_msg(self, t, enc):

@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""End-to-end latency of a stork node: the time from an rclpy publisher's tactile message to the
+posterior for it arriving at an rclpy subscriber, at each --rates (Hz), with one expert per
+class of the iCub dataset taught first (through the topics and /stork/label, like a user).
+
+Starts its own node ($STORK_BIN, fresh model directory) and must run inside a loopback-only
+network namespace (it refuses otherwise):
+
+    bash launch_scripts/in_loopback_ns.sh python launch_scripts/e2e_latency.py --json e2e.json
+
+`stork bench speed --e2e` runs it so. Prints p50, p99, min and max per rate; the JSON has
+`e2e_p50_ms` and `e2e_p99_ms` (maps from rate) and the details.
+"""
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests/ros"))
+from conftest import DATASET, NodeProcess  # noqa: E402  (refuses outside a loopback namespace)
+from helpers import RELIABLE, Client, read_grasp  # noqa: E402
+
+import rclpy  # noqa: E402
+from stork_msgs.msg import ClassPosterior, GraspEvent  # noqa: E402
+
+CLASSES = ["blue_bear", "book", "empty_coke", "empty_vitamin_water", "full_vitamin_water",
+           "lotion", "med_coke", "med_vitamin_water", "monkey_toy", "none"]
+STEPS_PER_GRASP = 250  # below decision.max_grasp_steps (600)
+
+
+def percentile(sorted_v, q):
+    """Nearest-rank percentile of a sorted list."""
+    k = max(0, min(len(sorted_v) - 1, int(round(q / 100 * len(sorted_v) + 0.5)) - 1))
+    return sorted_v[k]
+
+
+def measure(client, rate, seconds, slices, grasp_id):
+    """Streams joint and tactile messages at `rate` for `seconds`; returns latencies in ms and
+    the number of tactile messages without a posterior."""
+    received = {}
+    sub = client.create_subscription(
+        ClassPosterior, "/stork/posterior",
+        lambda m: received.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()),
+        RELIABLE)
+    sent = {}
+    period = 1.0 / rate
+    n = int(seconds * rate)
+    t_next = time.perf_counter()
+    for i in range(n):
+        if i % STEPS_PER_GRASP == 0:
+            if i:
+                # Every step of the grasp classified before its END (as a hand's controller
+                # would end it); the stream restarts after the new START.
+                client.spin_until(lambda: all(k in received for k in sent), 1.0)
+                client.event(GraspEvent.END, grasp_id)
+                grasp_id += 1
+            client.event(GraspEvent.START, grasp_id)
+            client.spin_for(0.05)
+            t_next = time.perf_counter()
+        enc, taxels = slices[i % len(slices)]
+        client.clock_t += period
+        client.joints.publish(client.joint_msg(client.clock_t, enc))
+        msg = client.tactile_msg(client.clock_t, taxels)
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        sent[key] = time.perf_counter()
+        client.tactile.publish(msg)
+        t_next += period
+        while (left := t_next - time.perf_counter()) > 0:
+            rclpy.spin_once(client, timeout_sec=min(left, 0.002))
+    client.spin_until(lambda: all(k in received for k in sent), 2.0)
+    client.event(GraspEvent.END, grasp_id)
+    client.spin_for(0.2)
+    client.destroy_subscription(sub)
+    lat = sorted((received[k] - t) * 1e3 for k, t in sent.items() if k in received)
+    return lat, len(sent) - len(lat), grasp_id + 1
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rates", type=float, nargs="+", default=[10.0, 50.0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="streaming time per rate")
+    ap.add_argument("--teach", type=int, default=2, help="grasps taught per class before measuring")
+    ap.add_argument("--json", help="write the figures here")
+    args = ap.parse_args()
+    rclpy.init()
+    with tempfile.TemporaryDirectory() as tmp:
+        models = Path(tmp) / "models"
+        models.mkdir()
+        node = NodeProcess(models).start()
+        try:
+            client = Client()
+            client.wait_connected()
+            grasp_id = 1
+            for trial in range(1, args.teach + 1):
+                for c in CLASSES:
+                    client.send_grasp(read_grasp(DATASET / f"{c}_{trial}.txt"), grasp_id, period=0.004)
+                    r = client.label(grasp_id, c)
+                    if not r.success:
+                        sys.exit(f"label refused: {r.message}")
+                    grasp_id += 1
+            experts = len(client.list_classes().classes)
+            slices = [s for c in CLASSES for s in read_grasp(DATASET / f"{c}_{args.teach + 1}.txt")]
+            out = {"e2e_p50_ms": {}, "e2e_p99_ms": {}, "e2e": {}}
+            print(f"end-to-end latency, tactile published -> posterior received, {experts} experts")
+            for rate in args.rates:
+                lat, lost, grasp_id = measure(client, rate, args.seconds, slices, grasp_id)
+                if not lat:
+                    sys.exit(f"no posterior received at {rate:g} Hz")
+                key = f"{rate:g}"
+                p50, p99 = percentile(lat, 50), percentile(lat, 99)
+                out["e2e_p50_ms"][key], out["e2e_p99_ms"][key] = p50, p99
+                out["e2e"][key] = {"p50_ms": p50, "p99_ms": p99, "min_ms": lat[0], "max_ms": lat[-1],
+                                   "messages": len(lat) + lost, "lost": lost, "experts": experts}
+                print(f"  {rate:>5g} Hz: p50 {p50:.3f} ms, p99 {p99:.3f} ms, min {lat[0]:.3f}, "
+                      f"max {lat[-1]:.3f} ms over {len(lat)} messages ({lost} without posterior)",
+                      flush=True)
+            client.destroy_node()
+        finally:
+            node.stop()
+    rclpy.shutdown()
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
