@@ -264,6 +264,10 @@ pub struct Config {
     pub node: NodeConfig,
 }
 
+/// Largest `decision.max_grasp_steps`: the classifier reserves memory for that many
+/// observations (272 bytes each) when it is built; 100 000 steps is almost 3 hours at 10 Hz.
+pub const MAX_GRASP_STEPS: usize = 100_000;
+
 /// A list of exactly `N` distinct, non-empty names.
 fn names<const N: usize>(key: &str, list: &[String]) -> Result<[String; N], ConfigError> {
     let arr: [String; N] = list.to_vec().try_into().map_err(|_| {
@@ -349,10 +353,13 @@ impl RawConfig {
                 "must be at least 1, got 0",
             ));
         }
-        if d.max_grasp_steps < 2 {
+        if !(2..=MAX_GRASP_STEPS).contains(&d.max_grasp_steps) {
             return Err(invalid(
                 "decision.max_grasp_steps",
-                format!("must be at least 2, got {}", d.max_grasp_steps),
+                format!(
+                    "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
+                    d.max_grasp_steps
+                ),
             ));
         }
         if !(d.likelihood_temperature.is_finite() && d.likelihood_temperature >= 1.0) {
@@ -528,6 +535,39 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("features.normalisation.encoder_range"), "{e}");
+    }
+
+    #[test]
+    fn sizes_that_cannot_be_allocated_are_refused() {
+        // Reproducers for the config_yaml fuzz target (fuzz/corpus/config_yaml/regression_*): each
+        // passed the checks, then aborted or panicked when the classifier or an expert was built.
+        for (yaml, key, value) in [
+            (
+                "expert: {capacity: 100000000}",
+                "expert.capacity",
+                "capacity 100000000",
+            ),
+            (
+                "expert: {capacity: 30000}",
+                "expert.capacity",
+                "capacity 30000",
+            ),
+            (
+                "expert: {tau: 1000000000000000000}",
+                "expert.tau",
+                "tau 1000000000000000000",
+            ),
+            (
+                "decision: {max_grasp_steps: 100000000000000}",
+                "decision.max_grasp_steps",
+                "got 100000000000000",
+            ),
+        ] {
+            let e = Config::from_yaml(yaml).unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains(value), "{yaml}: {e}");
+        }
+        assert!(Config::from_yaml("decision: {max_grasp_steps: 100000}").is_ok());
+        assert!(Config::from_yaml("expert: {capacity: 8000}").is_ok());
     }
 
     #[test]

@@ -10,7 +10,7 @@ pub mod stork;
 pub mod window;
 
 pub use kernel::RecursiveArdKernel;
-pub use params::{ParamError, StorkConfig, StorkParams};
+pub use params::{ParamError, StorkConfig, StorkParams, MAX_MODEL_VALUES};
 pub use sogp::{Health, Refusal, SparseOnlineGp, TrainOutcome};
 pub use stork::{SnapshotError, StorkGp, SNAPSHOT_FORMAT_VERSION};
 pub use window::Window;

@@ -38,16 +38,53 @@ pub enum ParamError {
         /// Number of length scales given.
         got: usize,
     },
+    /// The model's matrices, allocated at full capacity when it is built, would exceed
+    /// [`MAX_MODEL_VALUES`].
+    #[error(
+        "`{field}` too large: capacity {capacity}, tau {tau}, input_dim {input_dim} and output_dim \
+         {output_dim} need more than {max} values (1 GiB) for the model's matrices"
+    )]
+    TooLarge {
+        /// The field that dominates the size: `capacity`, `tau`, `input_dim` or `output_dim`.
+        field: &'static str,
+        /// Capacity.
+        capacity: usize,
+        /// Window length.
+        tau: usize,
+        /// Input dimension D.
+        input_dim: usize,
+        /// Output dimension P.
+        output_dim: usize,
+        /// [`MAX_MODEL_VALUES`].
+        max: usize,
+    },
 }
 
 impl ParamError {
     /// The field (snake case, as in the YAML config) that broke the rule.
     pub fn field(&self) -> &'static str {
         match self {
-            Self::NotPositive { field, .. } | Self::TooSmall { field, .. } => field,
+            Self::NotPositive { field, .. }
+            | Self::TooSmall { field, .. }
+            | Self::TooLarge { field, .. } => field,
             Self::LengthScaleCount { .. } => "length_scales",
         }
     }
+}
+
+/// Most `f64` values a model may hold (1 GiB): its `S` and `Q` (`(capacity + 1)^2` each), basis
+/// vectors (`(capacity + 1) x tau D`), weights (`(capacity + 1) x P`) and window, all allocated
+/// when it is built. Capacity 500 with tau 5 and D = P = 34 needs about 0.6 million.
+pub const MAX_MODEL_VALUES: usize = 1 << 27;
+
+/// `f64` values a model with these sizes holds ([`MAX_MODEL_VALUES`]), `None` on overflow.
+fn model_values(p: &StorkParams) -> Option<usize> {
+    let m = p.capacity.checked_add(1)?;
+    let state = p.tau.checked_mul(p.input_dim)?;
+    m.checked_mul(m)?
+        .checked_mul(2)?
+        .checked_add(m.checked_mul(state.checked_add(p.output_dim)?)?)?
+        .checked_add(state)
 }
 
 /// Raw STORK-GP hyper-parameters, as written in a config file or on the command line.
@@ -101,6 +138,30 @@ impl StorkParams {
         at_least("output_dim", 1, self.output_dim)?;
         at_least("tau", 1, self.tau)?;
         at_least("capacity", 1, self.capacity)?;
+        if model_values(self).is_none_or(|v| v > MAX_MODEL_VALUES) {
+            let matrices = self.capacity.checked_add(1).and_then(|m| m.checked_mul(m));
+            let field = if matrices.is_none_or(|v| v > MAX_MODEL_VALUES / 2) {
+                "capacity"
+            } else {
+                // Otherwise the window's length dominates; ties name tau.
+                [
+                    ("output_dim", self.output_dim),
+                    ("input_dim", self.input_dim),
+                    ("tau", self.tau),
+                ]
+                .into_iter()
+                .max_by_key(|&(_, v)| v)
+                .map_or("tau", |(f, _)| f)
+            };
+            return Err(ParamError::TooLarge {
+                field,
+                capacity: self.capacity,
+                tau: self.tau,
+                input_dim: self.input_dim,
+                output_dim: self.output_dim,
+                max: MAX_MODEL_VALUES,
+            });
+        }
         if self.length_scales.len() != 1 && self.length_scales.len() != self.input_dim {
             return Err(ParamError::LengthScaleCount {
                 dim: self.input_dim,
@@ -192,6 +253,27 @@ mod tests {
             noise_variance: 0.01,
             novelty_eps: 1e-4,
         }
+    }
+
+    #[test]
+    fn sizes_that_cannot_be_allocated_are_refused() {
+        let mut p = base();
+        p.capacity = 100_000_000;
+        let e = p.validate().unwrap_err();
+        assert_eq!(e.field(), "capacity");
+        assert!(e.to_string().contains("capacity 100000000"), "{e}");
+        let mut p = base();
+        p.tau = usize::MAX / 2;
+        assert_eq!(p.validate().unwrap_err().field(), "tau");
+        let mut p = base();
+        p.tau = 1 << 24;
+        assert_eq!(p.validate().unwrap_err().field(), "tau");
+        let mut p = base();
+        p.input_dim = usize::MAX;
+        assert_eq!(p.validate().unwrap_err().field(), "input_dim");
+        let mut p = base();
+        (p.input_dim, p.output_dim, p.tau, p.capacity) = (34, 34, 5, 8000);
+        assert!(p.validate().is_ok(), "capacity 8000 fits");
     }
 
     #[test]
