@@ -80,13 +80,19 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 
 /// The bytes of an expert file.
 pub fn encode(expert: &Expert) -> Vec<u8> {
-    let payload = expert.to_bytes();
+    frame(&expert.to_bytes())
+}
+
+/// The bytes of an expert file around an already serialised payload ([`Expert::to_bytes`]):
+/// the header with the payload's length and CRC-32, then the payload. [`decode`] checks the
+/// frame, then decodes the payload, so any bytes framed here reach the payload decoder.
+pub fn frame(payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FILE_FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
+    out.extend_from_slice(&crc32(payload).to_le_bytes());
+    out.extend_from_slice(payload);
     out
 }
 

@@ -1,0 +1,2 @@
+expert:
+  rho: -1

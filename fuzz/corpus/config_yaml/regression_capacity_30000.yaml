@@ -1,0 +1,1 @@
+expert: {capacity: 30000}

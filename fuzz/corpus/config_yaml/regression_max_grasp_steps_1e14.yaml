@@ -1,0 +1,1 @@
+decision: {max_grasp_steps: 100000000000000}

@@ -1,0 +1,87 @@
+# stork configuration for differenced streams (o_t - o_first): stork.yaml with
+# features.differenced and decision.calibrated_variance set to true.
+# Every key is optional; a missing key takes the value of stork.yaml.
+
+features:
+  # How a raw taxel reading maps to pressure:
+  #   inverted:    pressure = taxel_full_scale - raw (the iCub dataset and the shipped bags:
+  #                0-255, lower = more pressure)
+  #   compensated: pressure = raw (the iCub compensated skin port: 0 = no pressure)
+  taxel_convention: inverted
+  taxel_full_scale: 255.0
+  # Observations relative to the grasp's first one (o_t - o_first): loses the initial hand
+  # shape, gains robustness to sensor drift.
+  differenced: true
+  # Optional fixed-range normalisation (encoders and pressures mapped by their range to about
+  # [0, 1], std by the pressure range, skewness unchanged). The expert length scales below are
+  # for unnormalised features: scale them with the ranges if you turn this on.
+  # normalisation: {encoder_range: [0.0, 90.0], pressure_range: [0.0, 255.0]}
+  normalisation: null
+
+# The STORK-GP expert every new class gets (input and output: the 34-value observation).
+# The paper's classifier settings (SPEC §5) except the noise: rho follows the paper's convention.
+# The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's predictive variance
+# ~300x smaller than its real one-step errors, and phase-2 accuracy falls to 0.34; 0.1 gave the
+# best accuracy of 0.01 / 0.1 / 1 (README, "Tactile classification").
+expert:
+  tau: 5
+  capacity: 500
+  length_scales: [100.0]   # one shared value, or 34 (ARD)
+  rho: 0.99
+  signal_variance: 1.0
+  noise_variance: 0.1
+  novelty_eps: 1.0e-4
+
+decision:
+  # A grasp whose top posterior ends below this is a "pass" (paper: 0.99).
+  confidence_threshold: 0.99
+  # An early decision once one class has stayed at or above the threshold this many steps.
+  early_decision_steps: 2
+  # Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
+  # Eq. 18 counts the 34 outputs as independent evidence, so the posterior saturates within a
+  # step or two and the threshold passes on nothing; e.g. 300-1000 makes the confidence
+  # meaningful (README). The decision at grasp end does not depend on it.
+  likelihood_temperature: 1.0
+  # Observations kept per grasp to learn from (60 s at 10 Hz).
+  max_grasp_steps: 600
+  # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
+  # squared one-step error per output on its own past grasps (scored before learning them),
+  # estimated from calibration_prior_steps pseudo-steps of zero error plus the real ones.
+  # false: the shared variance alone, as the paper. On normal streams false is better (0.992 vs
+  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886): see
+  # stork_differenced.yaml.
+  calibrated_variance: true
+  calibration_prior_steps: 100.0
+  # Novelty: z-score of the best class's mean per-step log-likelihood against its own past
+  # grasps (pooled over classes until a class has min_history of them).
+  novelty:
+    min_history: 3
+    min_sd: 1.0
+    threshold: 4.0
+
+# The ROS 2 node (`stork node`).
+node:
+  namespace: ""            # "" = the root; e.g. /right_hand
+  # The 9 joints taken from /joint_states, in observation order (iCub right hand, joints 7-15).
+  joint_names: [r_hand_finger, r_thumb_oppose, r_thumb_proximal, r_thumb_distal,
+                r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
+  # The 5 fingertips of /tactile_states (TactileState.sensors[].name), in observation order.
+  finger_names: [thumb, index, middle, ring, little]
+  # A tactile message is paired with the joint state closest to it in time, if at most this far (s);
+  # otherwise the step is dropped and counted.
+  sync_tolerance: 0.05
+  sensor_qos: best_effort  # best_effort (sensor data) or reliable
+  # Where learned experts live; "" = $XDG_DATA_HOME/stork/models, else ~/.local/share/stork/models.
+  model_dir: ""
+  finished_grasps_kept: 16  # finished grasps that can still be labelled
+  diagnostics_period: 1.0   # s
+  # Grasp boundaries from the sensors instead of /stork/grasp_event: a grasp starts when the
+  # highest taxel pressure reaches contact_threshold, and ends when it falls below
+  # release_threshold or when no encoder moves more than still_tolerance (degrees) for
+  # still_time (s; the paper's controller used 0.5 s).
+  auto_grasp:
+    enabled: false
+    contact_threshold: 20.0
+    release_threshold: 15.0
+    still_time: 0.5
+    still_tolerance: 0.5

@@ -1,0 +1,88 @@
+//! Fuzz body: the expert model file loader (`stork::model_file`: header, length, CRC-32) and
+//! the expert and STORK-GP snapshot decoders behind it. Each input is tried three ways: as a
+//! whole file; its payload (the bytes after a header, or all of them) framed with a valid CRC,
+//! so that mutations reach the payload decoder; and as a bare STORK-GP snapshot. Whatever loads
+//! is then used as the node would: re-saved, inserted into a classifier, run through a grasp
+//! and taught one.
+
+use stork::classifier::{Expert, StorkTc};
+use stork::config::Config;
+use stork::gp::StorkGp;
+use stork::model_file::{decode, encode, frame, MAGIC};
+use stork::tactile::{Observation, OBS_DIM};
+
+/// Header bytes of an expert file: magic, version, length, CRC-32.
+const HEADER_LEN: usize = 24;
+
+/// Runs one input; panics only if the library breaks a rule it promises.
+pub fn run(data: &[u8]) {
+    if let Ok(expert) = decode(data) {
+        use_expert(expert);
+    }
+    let payload = if data.starts_with(MAGIC) && data.len() >= HEADER_LEN {
+        &data[HEADER_LEN..]
+    } else {
+        data
+    };
+    match decode(&frame(payload)) {
+        Ok(expert) => use_expert(expert),
+        Err(e) => assert!(e.to_string().contains("payload"), "framed: {e}"),
+    }
+    if let Ok(model) = StorkGp::from_bytes(payload) {
+        use_model(model);
+    }
+}
+
+fn use_expert(expert: Expert) {
+    let bytes = expert.to_bytes();
+    let again = Expert::from_bytes(&bytes).expect("a saved expert loads");
+    assert_eq!(
+        again.to_bytes(),
+        bytes,
+        "saving is a fixed point of loading"
+    );
+    let back = decode(&encode(&expert)).expect("an encoded expert decodes");
+    assert_eq!(back.name(), expert.name());
+    use_model(expert.model().clone());
+    let template = Config::from_yaml("expert: {capacity: 8, tau: 2}")
+        .expect("the harness's configuration is valid")
+        .expert;
+    let cfg = Config::from_yaml("").expect("defaults are valid");
+    let mut tc = StorkTc::new(template, cfg.decision);
+    let name = expert.name().to_string();
+    if tc.insert_expert(expert).is_err() {
+        return;
+    }
+    tc.start_grasp().expect("no grasp is in progress");
+    for o in observations() {
+        let step = tc.observe(&o).expect("a finite observation is classified");
+        assert!(step.step > 0);
+        let p = tc.filter().posterior();
+        assert_eq!(p.len(), 1);
+        assert!(p.iter().all(|v| (0.0..=1.0).contains(v)), "posterior {p:?}");
+    }
+    let (decision, record) = tc.end_grasp().expect("a grasp is in progress");
+    assert!(decision.confidence.is_finite(), "{decision:?}");
+    tc.learn(&name, &record)
+        .expect("a loaded class learns its grasp");
+}
+
+fn use_model(mut model: StorkGp) {
+    let (d, p) = (model.config().input_dim(), model.config().output_dim());
+    let mut mean = vec![0.0; p];
+    for k in 0..3 {
+        model.push(&vec![k as f64 * 0.5; d]);
+        model.predict(&mut mean);
+        model.train(&vec![1.0 - k as f64; p]);
+    }
+    let bytes = model.to_bytes();
+    let again = StorkGp::from_bytes(&bytes).expect("a saved model loads");
+    assert_eq!(again.to_bytes(), bytes);
+}
+
+/// Three observations of a short grasp.
+fn observations() -> [Observation; 3] {
+    let mut ramp = [0.0; OBS_DIM];
+    ramp.iter_mut().enumerate().for_each(|(i, v)| *v = i as f64);
+    [[0.0; OBS_DIM], [1.0; OBS_DIM], ramp]
+}
