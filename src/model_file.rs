@@ -121,7 +121,7 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     let found = body.len() as u64;
     if found < len {
         return Err(ModelFileError::Truncated {
-            expected: HEADER_LEN as u64 + len,
+            expected: (HEADER_LEN as u64).saturating_add(len),
             found: bytes.len() as u64,
         });
     }
@@ -210,6 +210,15 @@ mod tests {
         v2[8] = 2;
         let e = decode(&v2).unwrap_err().to_string();
         assert!(e.contains("layout version 2"), "{e}");
+    }
+
+    #[test]
+    fn a_header_announcing_any_length_is_an_error() {
+        // Found by the model_snapshot fuzz target: the announced length overflowed the sum.
+        let mut bytes = encode(&expert());
+        bytes[12..20].copy_from_slice(&u64::MAX.to_le_bytes());
+        let e = decode(&bytes).unwrap_err().to_string();
+        assert!(e.contains(&format!("announces {}", u64::MAX)), "{e}");
     }
 
     #[test]
