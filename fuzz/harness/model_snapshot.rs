@@ -5,7 +5,7 @@
 //! is then used as the node would: re-saved, inserted into a classifier, run through a grasp
 //! and taught one.
 
-use stork::classifier::{Expert, StorkTc};
+use stork::classifier::{ClassifyError, Expert, RegistryError, StorkTc};
 use stork::config::Config;
 use stork::gp::StorkGp;
 use stork::model_file::{decode, encode, frame, MAGIC};
@@ -63,8 +63,13 @@ fn use_expert(expert: Expert) {
     }
     let (decision, record) = tc.end_grasp().expect("a grasp is in progress");
     assert!(decision.confidence.is_finite(), "{decision:?}");
-    tc.learn(&name, &record)
-        .expect("a loaded class learns its grasp");
+    match tc.learn(&name, &record) {
+        Ok(_) | Err(ClassifyError::Registry(RegistryError::NonFiniteModel(_))) => {}
+        Err(e) => panic!("a loaded class learns its grasp: {e}"),
+    }
+    // Whatever learning did, the node can save the expert and load it again.
+    let saved = encode(&tc.registry().experts()[0]);
+    decode(&saved).expect("a learned expert's file loads");
 }
 
 fn use_model(mut model: StorkGp) {
@@ -75,9 +80,16 @@ fn use_model(mut model: StorkGp) {
         model.predict(&mut mean);
         model.train(&vec![1.0 - k as f64; p]);
     }
+    // Trained directly (not through an expert, which refuses such a grasp), a model with
+    // extreme parameters can overflow; its snapshot loads exactly when it is finite.
     let bytes = model.to_bytes();
-    let again = StorkGp::from_bytes(&bytes).expect("a saved model loads");
-    assert_eq!(again.to_bytes(), bytes);
+    match StorkGp::from_bytes(&bytes) {
+        Ok(again) => {
+            assert!(model.is_finite());
+            assert_eq!(again.to_bytes(), bytes);
+        }
+        Err(e) => assert!(!model.is_finite(), "a finite model does not load: {e}"),
+    }
 }
 
 /// Three observations of a short grasp.

@@ -45,6 +45,10 @@ pub enum RegistryError {
     /// Two saved experts share a label.
     #[error("saved experts hold the label {0:?} twice")]
     DuplicateLabel(String),
+    /// Training would leave a non-finite value in the expert's model (it could not be saved and
+    /// loaded again); the grasp was not learned.
+    #[error("learning this grasp would make expert {0:?} non-finite: the grasp is refused")]
+    NonFiniteModel(String),
 }
 
 /// Longest label once written as a file name (bytes outside `[A-Za-z0-9_.-]` take 3).
@@ -222,7 +226,8 @@ impl Expert {
     }
 
     /// Trains on one grasp (window reset, then for each t: push o_t, train on o_t+1); returns
-    /// the outcome of each step.
+    /// the outcome of each step. A grasp that would leave a non-finite value in the model (finite
+    /// observations near `f64::MAX`) is refused and the expert left as it was.
     pub fn learn_grasp(
         &mut self,
         grasp: &[Observation],
@@ -230,6 +235,7 @@ impl Expert {
         if grasp.len() < 2 {
             return Err(RegistryError::GraspTooShort(grasp.len()));
         }
+        let before = self.model.clone();
         self.model.reset_window();
         let outcomes = grasp
             .windows(2)
@@ -239,6 +245,10 @@ impl Expert {
             })
             .collect();
         self.model.reset_window();
+        if !self.model.is_finite() {
+            self.model = before;
+            return Err(RegistryError::NonFiniteModel(self.name.clone()));
+        }
         self.grasps_learned += 1;
         Ok(outcomes)
     }
@@ -403,6 +413,32 @@ impl ExpertRegistry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grasp_that_would_overflow_the_model_is_refused_and_changes_nothing() {
+        // A loadable expert (every value finite) whose signal variance is subnormal, as a damaged
+        // file with a valid CRC can hold (found by the model_snapshot fuzz target): training
+        // divides by it and overflows.
+        let yaml = "expert: {capacity: 8, tau: 2, signal_variance: 0.123456789}";
+        let cfg = crate::config::Config::from_yaml(yaml).unwrap();
+        let mut reg = ExpertRegistry::new(cfg.expert);
+        reg.get_or_create("book").unwrap();
+        let bytes = reg.forget("book").unwrap().to_bytes();
+        let (sf2, tiny) = (
+            0.123456789f64.to_le_bytes(),
+            1.303759485931873e-309f64.to_le_bytes(),
+        );
+        let at = bytes.windows(8).position(|w| w == sf2).unwrap();
+        let mut damaged = bytes.clone();
+        damaged[at..at + 8].copy_from_slice(&tiny);
+        let mut e = Expert::from_bytes(&damaged).unwrap();
+        let before = e.to_bytes();
+        let grasp: Vec<Observation> = (0..4).map(|t| [t as f64; 34]).collect();
+        let err = e.learn_grasp(&grasp).unwrap_err().to_string();
+        assert!(err.contains("non-finite") && err.contains("book"), "{err}");
+        assert_eq!(e.to_bytes(), before);
+        assert_eq!(e.grasps_learned(), 0);
+    }
 
     #[test]
     fn labels() {

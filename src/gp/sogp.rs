@@ -168,6 +168,16 @@ impl SparseOnlineGp {
         self.n
     }
 
+    /// Whether every value of the learned state is finite (what a snapshot must hold to load).
+    pub fn is_finite(&self) -> bool {
+        let n = self.n;
+        let finite = |v: &f64| v.is_finite();
+        self.basis.rows(0, n).iter().all(finite)
+            && self.alpha.rows(0, n).iter().all(finite)
+            && self.s.view((0, 0), (n, n)).iter().all(finite)
+            && self.q.view((0, 0), (n, n)).iter().all(finite)
+    }
+
     /// Basis-vector capacity.
     pub fn capacity(&self) -> usize {
         self.capacity

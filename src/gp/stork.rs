@@ -132,6 +132,12 @@ impl StorkGp {
         self.gp.n_basis()
     }
 
+    /// Whether the learned state and the window hold only finite values (a model that is not
+    /// cannot be restored from its snapshot).
+    pub fn is_finite(&self) -> bool {
+        self.gp.is_finite() && self.window.state().iter().all(|v| v.is_finite())
+    }
+
     /// Repair and refusal counters.
     pub fn health(&self) -> &Health {
         self.gp.health()
