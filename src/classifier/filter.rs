@@ -107,6 +107,16 @@ impl BayesFilter {
             *lp += l / temperature;
             *c += l;
         }
+        // Shift so that the largest is 0 first: near -1e308 the normaliser would absorb the
+        // differences and every class would get probability 1.
+        let max = self
+            .log_posterior
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        if max.is_finite() {
+            self.log_posterior.iter_mut().for_each(|lp| *lp -= max);
+        }
         let z = log_sum_exp(&self.log_posterior);
         for (lp, p) in self.log_posterior.iter_mut().zip(&mut self.posterior) {
             *lp -= z;
@@ -186,6 +196,20 @@ mod tests {
             .sum();
         let per = gaussian_log_likelihood_per_output(&o, &y, 0.1, &[0.3, 0.5, 1.0]);
         assert!((per - direct).abs() < 1e-13);
+    }
+
+    #[test]
+    fn huge_log_likelihoods_still_give_a_distribution() {
+        // Found by the message_to_observation fuzz target: log-likelihoods near -1e308 gave
+        // every class probability 1.
+        let mut f = BayesFilter::new();
+        f.reset(2);
+        assert!(f.update(&[-1e308, -1e308]));
+        assert_eq!(f.posterior(), &[0.5, 0.5]);
+        assert!(f.update(&[-1.7e308, -1e308]));
+        assert_eq!(f.posterior(), &[0.0, 1.0]);
+        assert!(f.update(&[-1e308, -1e308]));
+        assert_eq!(f.posterior().iter().sum::<f64>(), 1.0);
     }
 
     #[test]
