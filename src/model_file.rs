@@ -80,13 +80,19 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 
 /// The bytes of an expert file.
 pub fn encode(expert: &Expert) -> Vec<u8> {
-    let payload = expert.to_bytes();
+    frame(&expert.to_bytes())
+}
+
+/// The bytes of an expert file around an already serialised payload ([`Expert::to_bytes`]):
+/// the header with the payload's length and CRC-32, then the payload. [`decode`] checks the
+/// frame, then decodes the payload, so any bytes framed here reach the payload decoder.
+pub fn frame(payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FILE_FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
+    out.extend_from_slice(&crc32(payload).to_le_bytes());
+    out.extend_from_slice(payload);
     out
 }
 
@@ -115,7 +121,7 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     let found = body.len() as u64;
     if found < len {
         return Err(ModelFileError::Truncated {
-            expected: HEADER_LEN as u64 + len,
+            expected: (HEADER_LEN as u64).saturating_add(len),
             found: bytes.len() as u64,
         });
     }
@@ -204,6 +210,15 @@ mod tests {
         v2[8] = 2;
         let e = decode(&v2).unwrap_err().to_string();
         assert!(e.contains("layout version 2"), "{e}");
+    }
+
+    #[test]
+    fn a_header_announcing_any_length_is_an_error() {
+        // Found by the model_snapshot fuzz target: the announced length overflowed the sum.
+        let mut bytes = encode(&expert());
+        bytes[12..20].copy_from_slice(&u64::MAX.to_le_bytes());
+        let e = decode(&bytes).unwrap_err().to_string();
+        assert!(e.contains(&format!("announces {}", u64::MAX)), "{e}");
     }
 
     #[test]
