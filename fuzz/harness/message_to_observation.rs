@@ -338,6 +338,7 @@ fn check_outputs(out: &[Output]) {
             Output::Decision(d) => {
                 assert!((0.0..=1.0).contains(&d.confidence), "{d:?}");
             }
+            Output::Refused(e) => assert!(!e.to_string().is_empty()),
         }
     }
 }
@@ -361,11 +362,11 @@ pub fn run(data: &[u8]) {
         out.clear();
         let rejected = p.counters().rejected_total();
         let result = match &op {
-            Op::Joint(m) => p.on_joint_state(&joint_state(m, clock.header(m.stamp))),
+            Op::Joint(m) => p.on_joint_state(&joint_state(m, clock.header(m.stamp)), &mut out),
             Op::Tactile(m) => p.on_tactile(&tactile_state(m, clock.header(m.stamp)), &mut out),
             Op::Step(j, t) => {
                 let header = clock.header(j.stamp);
-                let _ = p.on_joint_state(&joint_state(j, header.clone()));
+                let _ = p.on_joint_state(&joint_state(j, header.clone()), &mut out);
                 p.on_tactile(&tactile_state(t, header), &mut out)
             }
             Op::Event { code, id, stamp } => {
