@@ -285,8 +285,10 @@ pub struct Pipeline {
 }
 
 /// Joint states kept for pairing: a tactile message is paired with the one closest to it in
-/// time, so one that arrives after newer joint states still finds its own.
-pub const JOINT_HISTORY: usize = 16;
+/// time, so one that arrives after newer joint states still finds its own. More than the node's
+/// topic queue (100): the node drains queued joint states before tactile ones, so when it falls
+/// a full queue behind, each tactile message's own joint state is still here.
+pub const JOINT_HISTORY: usize = 128;
 
 /// Paired tactile messages kept while no grasp is active. Topics are not ordered with each
 /// other: a grasp's first sensor messages can reach the node before its START (on a loaded
@@ -299,9 +301,10 @@ pub const EARLY_KEPT: usize = 8;
 /// after the tactile message it pairs with (they come on different topics): a tactile message
 /// with no joint state within the tolerance waits while one may still come (no joint state
 /// stamped beyond its stamp plus the tolerance yet), and later messages of the grasp wait
-/// behind it so the steps stay in order. The oldest is refused as unpaired when more wait; all
-/// are settled at the grasp's END.
-pub const HELD_KEPT: usize = 8;
+/// behind it so the steps stay in order. The oldest is refused as unpaired when more wait (64
+/// is more than the default 0.05 s tolerance holds at 500 Hz); all are settled at the grasp's
+/// END.
+pub const HELD_KEPT: usize = 64;
 
 /// Seconds of a header stamp.
 fn stamp_of(h: &Header) -> f64 {
@@ -869,5 +872,76 @@ fn decision_msg(header: &Header, grasp_id: u64, d: &Decision) -> GraspDecision {
         early: d.early,
         novel: d.novel,
         steps: d.steps,
+    }
+}
+
+/// Counts messages lost in transport from per-publisher sequence numbers (DDS numbers each
+/// writer's samples 1, 2, 3, ...): a jump from n to n + k means k - 1 were never delivered
+/// (dropped by a best-effort reader's full queue, or by the network). A publisher that starts
+/// over (a lower number) is followed from its new number.
+#[derive(Clone, Debug, Default)]
+pub struct SequenceGaps<K> {
+    last: Vec<(K, i64)>,
+    lost: u64,
+}
+
+/// Publishers followed at once by a [`SequenceGaps`]; the one heard from least recently is
+/// forgotten beyond this.
+pub const GAP_PUBLISHERS: usize = 16;
+
+impl<K: PartialEq> SequenceGaps<K> {
+    /// Notes sample `seq` of `publisher`; returns how many of its samples were skipped.
+    pub fn observe(&mut self, publisher: K, seq: i64) -> u64 {
+        let skipped = match self.last.iter().position(|(k, _)| *k == publisher) {
+            Some(i) => {
+                let mut entry = self.last.remove(i);
+                let skipped = (seq - entry.1 - 1).max(0) as u64;
+                entry.1 = seq;
+                self.last.push(entry);
+                skipped
+            }
+            None => {
+                if self.last.len() == GAP_PUBLISHERS {
+                    self.last.remove(0);
+                }
+                self.last.push((publisher, seq));
+                0
+            }
+        };
+        self.lost += skipped;
+        skipped
+    }
+
+    /// All samples skipped so far.
+    pub fn lost(&self) -> u64 {
+        self.lost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_count_skipped_samples_per_publisher() {
+        let mut g = SequenceGaps::default();
+        assert_eq!(g.observe(1, 1), 0);
+        assert_eq!(g.observe(1, 2), 0);
+        assert_eq!(g.observe(2, 7), 0, "a new publisher starts anywhere");
+        assert_eq!(g.observe(1, 5), 2);
+        assert_eq!(g.observe(2, 8), 0);
+        assert_eq!(
+            g.observe(1, 1),
+            0,
+            "a restarted publisher is followed again"
+        );
+        assert_eq!(g.observe(1, 3), 1);
+        assert_eq!(g.lost(), 3);
+        for k in 0..GAP_PUBLISHERS as i64 - 1 {
+            g.observe(100 + k, 1);
+        }
+        assert_eq!(g.observe(1, 4), 0, "the most recent publishers are kept");
+        g.observe(999, 1);
+        assert_eq!(g.observe(2, 10), 0, "the least recent one was forgotten");
     }
 }

@@ -13,7 +13,7 @@ use anyhow::{bail, Context as _, Result};
 use futures::StreamExt;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    Context, ContextOptions, Gid, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
     ServiceMapping, ServiceTypeName,
 };
 use serde::{de::DeserializeOwned, Serialize};
@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 use stork::classifier::{ExpertRegistry, StorkTc};
 use stork::config::{Config, RawConfig, SensorQos};
 use stork::interfaces::*;
-use stork::pipeline::{Output, Pipeline};
+use stork::pipeline::{Output, Pipeline, SequenceGaps};
 
 /// Arguments of `stork node`.
 #[derive(Debug, clap::Args)]
@@ -250,11 +250,25 @@ impl Latency {
 }
 
 /// `/diagnostics`: WARN when input was refused since the previous report (`rejected_before`).
+/// Sensor messages never delivered, from the publishers' sequence numbers.
+#[derive(Default)]
+struct Lost {
+    joints: SequenceGaps<Gid>,
+    tactile: SequenceGaps<Gid>,
+}
+
+impl Lost {
+    fn total(&self) -> u64 {
+        self.joints.lost() + self.tactile.lost()
+    }
+}
+
 fn diagnostics(
     p: &Pipeline,
     lat: &Latency,
     store: &ModelStore,
     rejected_before: u64,
+    lost: &Lost,
 ) -> DiagnosticArray {
     let c = p.counters();
     let tc = p.classifier();
@@ -272,6 +286,8 @@ fn diagnostics(
         ("labels", c.labels.to_string()),
         ("outside_grasp", c.outside_grasp.to_string()),
         ("adopted_early", c.adopted.to_string()),
+        ("lost_joint_states", lost.joints.lost().to_string()),
+        ("lost_tactile", lost.tactile.lost().to_string()),
         (
             "dropped_unpaired",
             c.rejected.get("unpaired").copied().unwrap_or(0).to_string(),
@@ -587,6 +603,8 @@ async fn run_loop(
     let mut out = Vec::new();
     let mut latency = Latency::default();
     let mut rejected_at_last_report = 0;
+    let mut lost = Lost::default();
+    let mut lost_at_last_report = 0;
 
     loop {
         out.clear();
@@ -595,11 +613,15 @@ async fn run_loop(
         tokio::select! {
             biased;
             Some(r) = joint_stream.next() => match r {
-                Ok((m, _)) => if let Err(e) = p.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") },
+                Ok((m, info)) => {
+                    lost.joints.observe(info.publisher_gid(), info.sequence_number());
+                    if let Err(e) = p.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
+                }
                 Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),
             },
             Some(r) = tactile_stream.next() => match r {
-                Ok((m, _)) => {
+                Ok((m, info)) => {
+                    lost.tactile.observe(info.publisher_gid(), info.sequence_number());
                     let t0 = Instant::now();
                     match p.on_tactile(&m, &mut out) {
                         Ok(()) => if !out.is_empty() { latency.add(t0.elapsed().as_secs_f64()) },
@@ -657,8 +679,13 @@ async fn run_loop(
                 say!(node, Warn, "save request unreadable: {e:?}");
             },
             _ = tick.tick() => {
-                let report = diagnostics(p, &latency, store, rejected_at_last_report);
+                let report = diagnostics(p, &latency, store, rejected_at_last_report, &lost);
                 rejected_at_last_report = p.counters().rejected_total();
+                let now_lost = lost.total();
+                if now_lost > lost_at_last_report {
+                    say!(node, Warn, "{} sensor messages lost in transport since the last report ({now_lost} in all): the node falls behind the publishers, or the network drops them", now_lost - lost_at_last_report);
+                }
+                lost_at_last_report = now_lost;
                 if let Err(e) = en.diag_pub.async_publish(report).await { say!(node, Warn, "diagnostics not published: {e:?}") }
             },
             Some(c) = changes.recv() => p.reconfigure(&c),
