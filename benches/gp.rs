@@ -4,9 +4,8 @@
 //! grasp); `predict` includes pushing the input into the window.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use nalgebra::DMatrix;
 use std::hint::black_box;
-use stork::gp::{RecursiveArdKernel, StorkGp, TrainOutcome};
+use stork::gp::{BasisSet, RecursiveArdKernel, StorkGp, TrainOutcome};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -77,14 +76,18 @@ fn bench_steps(c: &mut Criterion) {
         });
 
         let kernel = RecursiveArdKernel::new(&params(n).validate().unwrap());
-        let mut basis = DMatrix::zeros(n + 1, D * TAU);
-        rng.fill(basis.as_mut_slice());
+        let mut basis = BasisSet::new(n + 1, D * TAU);
+        let mut b = vec![0.0; D * TAU];
+        for slot in 0..n {
+            rng.fill(&mut b);
+            basis.set(slot, &b);
+        }
         let mut x = vec![0.0; D * TAU];
         rng.fill(&mut x);
-        let (mut scratch, mut out) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+        let mut out = vec![0.0; n + 1];
         c.bench_function(&format!("kernel_vector/{n}bv"), |b| {
             b.iter(|| {
-                kernel.vector_into(black_box(&x), &basis, n, &mut scratch, &mut out);
+                kernel.vector_into(black_box(&x), &basis, n, &mut out);
                 black_box(out[0])
             })
         });

@@ -22,6 +22,12 @@ pub struct SpeedArgs {
     /// `classify_us`).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Basis-vector counts of the predict and train figures (comma-separated; none: skipped).
+    #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "100,250,500")]
+    basis: Vec<usize>,
+    /// Expert counts of the classification figures (comma-separated; none: skipped).
+    #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "10,50,100")]
+    experts: Vec<usize>,
 }
 
 /// The shipped configuration's expert settings (D = P = 34) at a capacity.
@@ -76,7 +82,8 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         "{:<44} {:>10} {:>10} {:>10}",
         "figure (D = P = 34, tau = 5)", "min", "median", "max"
     );
-    for n in [100, 250, 500] {
+    for &n in &args.basis {
+        anyhow::ensure!(n >= 1, "--basis counts must be at least 1");
         let base = full_model(n, &mut rng)?;
         let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
         let batch = 50;
@@ -129,33 +136,35 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         sparse.insert(n.to_string(), json!(s.1));
     }
     let mut classify = Map::new();
-    let model = full_model(500, &mut rng)?;
-    for experts in [10, 50, 100] {
-        let mut reg = ExpertRegistry::new(params(500)?.validate()?);
-        for c in 0..experts {
-            reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
-        }
-        let mut tc = StorkTc::with_registry(reg, DecisionParams::default());
-        let steps = 12;
-        let mut times = Vec::new();
-        for _ in 0..args.repeats.min(5) {
-            tc.start_grasp()?;
-            let t = Instant::now();
-            for _ in 0..steps {
-                let mut o = [0.0; OBS_DIM];
-                fill(&mut rng, &mut o);
-                tc.observe(&o)?;
+    if !args.experts.is_empty() {
+        let model = full_model(500, &mut rng)?;
+        for &experts in &args.experts {
+            let mut reg = ExpertRegistry::new(params(500)?.validate()?);
+            for c in 0..experts {
+                reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
             }
-            times.push(t.elapsed().as_secs_f64() * 1e6 / steps as f64);
-            tc.abort_grasp();
+            let mut tc = StorkTc::with_registry(reg, DecisionParams::default());
+            let steps = 12;
+            let mut times = Vec::new();
+            for _ in 0..args.repeats.min(5) {
+                tc.start_grasp()?;
+                let t = Instant::now();
+                for _ in 0..steps {
+                    let mut o = [0.0; OBS_DIM];
+                    fill(&mut rng, &mut o);
+                    tc.observe(&o)?;
+                }
+                times.push(t.elapsed().as_secs_f64() * 1e6 / steps as f64);
+                tc.abort_grasp();
+            }
+            let s = stats(times);
+            row(
+                &format!("classify one observation, {experts} experts of 500 BVs"),
+                "us",
+                s,
+            );
+            classify.insert(experts.to_string(), json!(s.1));
         }
-        let s = stats(times);
-        row(
-            &format!("classify one observation, {experts} experts of 500 BVs"),
-            "us",
-            s,
-        );
-        classify.insert(experts.to_string(), json!(s.1));
     }
     out.insert("predict_us".into(), Value::Object(predict));
     out.insert("train_full_us".into(), Value::Object(full));

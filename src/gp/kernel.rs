@@ -3,8 +3,8 @@
 //! A window state holds `tau` slots of a `D`-dimensional input, newest first: slot `j` occupies
 //! `x[j * D .. (j + 1) * D]`. The recursion runs from the oldest slot to the newest.
 
+use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
-use nalgebra::DMatrix;
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,40 +110,36 @@ impl RecursiveArdKernel {
 
     /// The kernel vector `out[j] = k(x, b_j)` for the first `n` basis vectors.
     ///
-    /// `basis` stores one basis vector per row (column `slot * D + i` is contiguous over basis
-    /// vectors, so the inner loops vectorise); `scratch` needs at least `n` entries. Allocates
-    /// nothing.
-    pub fn vector_into(
-        &self,
-        x: &[f64],
-        basis: &DMatrix<f64>,
-        n: usize,
-        scratch: &mut [f64],
-        out: &mut [f64],
-    ) {
+    /// Works through `basis` block by block: the [`LANES`] basis vectors of a block are carried
+    /// together through the recursion (their distances and kernel values stay in registers), so
+    /// the basis is read once, sequentially, and the arithmetic vectorises over basis vectors.
+    /// Each value is computed exactly as [`eval`](Self::eval) does (coordinates summed in order).
+    /// `out` needs at least `n` entries. Allocates nothing.
+    pub fn vector_into(&self, x: &[f64], basis: &BasisSet, n: usize, out: &mut [f64]) {
         debug_assert_eq!(x.len(), self.state_len());
-        debug_assert_eq!(basis.ncols(), self.state_len());
+        debug_assert_eq!(basis.len(), self.state_len());
+        debug_assert!(n <= basis.slots());
         let out = &mut out[..n];
-        let dist = &mut scratch[..n];
-        out.fill(1.0);
-        for j in (0..self.tau).rev() {
-            dist.fill(0.0);
-            for i in 0..self.dim {
-                let c = j * self.dim + i;
-                let xv = x[c];
-                let w = self.half_inv_l2[i];
-                let col = &basis.as_slice()[c * basis.nrows()..c * basis.nrows() + n];
-                for (d, b) in dist.iter_mut().zip(col) {
-                    let t = xv - b;
-                    *d += w * t * t;
+        let d = self.dim;
+        for (b, dst) in out.chunks_mut(LANES).enumerate() {
+            let block = basis.block(b);
+            let mut k = [1.0; LANES];
+            for j in (0..self.tau).rev() {
+                let mut dist = [0.0; LANES];
+                let coords = block[j * d * LANES..(j + 1) * d * LANES].chunks_exact(LANES);
+                for ((col, xv), w) in coords.zip(&x[j * d..(j + 1) * d]).zip(&self.half_inv_l2) {
+                    for (acc, bv) in dist.iter_mut().zip(col) {
+                        let t = xv - bv;
+                        *acc += w * t * t;
+                    }
+                }
+                for (kl, dl) in k.iter_mut().zip(dist) {
+                    *kl = self.recursion_step(dl, *kl);
                 }
             }
-            for (k, d) in out.iter_mut().zip(dist.iter()) {
-                *k = self.recursion_step(*d, *k);
+            for (o, kl) in dst.iter_mut().zip(k) {
+                *o = kl * self.signal_variance;
             }
-        }
-        for k in out.iter_mut() {
-            *k *= self.signal_variance;
         }
     }
 }
@@ -211,19 +207,21 @@ mod tests {
     #[test]
     fn vector_matches_pairwise() {
         let k = kernel(2, 3, vec![0.8, 1.5], 0.95, 1.2);
-        let n = 5;
-        let mut basis = DMatrix::zeros(7, 6);
-        for r in 0..n {
-            for c in 0..6 {
-                basis[(r, c)] = ((r * 6 + c) as f64 * 0.77).sin();
-            }
+        let mut basis = BasisSet::new(20, 6);
+        let rows: Vec<Vec<f64>> = (0..19)
+            .map(|r| (0..6).map(|c| ((r * 6 + c) as f64 * 0.77).sin()).collect())
+            .collect();
+        for (r, b) in rows.iter().enumerate() {
+            basis.set(r, b);
         }
         let (x, _) = states(2, 3);
-        let (mut scratch, mut out) = (vec![0.0; 7], vec![0.0; 7]);
-        k.vector_into(&x, &basis, n, &mut scratch, &mut out);
-        for r in 0..n {
-            let b: Vec<f64> = (0..6).map(|c| basis[(r, c)]).collect();
-            assert!((out[r] - k.eval(&x, &b)).abs() < 1e-15);
+        for n in [0, 5, 8, 19] {
+            let mut out = vec![f64::NAN; 20];
+            k.vector_into(&x, &basis, n, &mut out);
+            for (r, b) in rows.iter().enumerate().take(n) {
+                assert_eq!(out[r].to_bits(), k.eval(&x, b).to_bits());
+            }
+            assert!(out[n..].iter().all(|v| v.is_nan()));
         }
     }
 

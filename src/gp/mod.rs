@@ -3,12 +3,14 @@
 //! [`StorkGp`] is the model to use; [`SparseOnlineGp`] and [`RecursiveArdKernel`] are its
 //! parts, each exposing the equations it implements.
 
+pub mod basis;
 pub mod kernel;
 pub mod params;
 pub mod sogp;
 pub mod stork;
 pub mod window;
 
+pub use basis::BasisSet;
 pub use kernel::RecursiveArdKernel;
 pub use params::{ParamError, StorkConfig, StorkParams};
 pub use sogp::{Health, Refusal, SparseOnlineGp, TrainOutcome};

@@ -1,6 +1,6 @@
 //! The sparse online Gaussian process of Csato and Opper, as STORK-GP uses it (SPEC §2).
 //!
-//! State: up to `capacity` basis vectors (one per row of `basis`), `alpha` (n x P), and the
+//! State: up to `capacity` basis vectors (in `basis`, laid out for the kernel vector), `alpha` (n x P), and the
 //! symmetric matrices `C` and `Q` (n x n), all stored in buffers sized once for `capacity + 1`
 //! basis vectors, so that once built, a prediction or update allocates nothing.
 //!
@@ -16,6 +16,7 @@
 //! Every rank-one term is written as `coef * (a_i * a_j)`, which keeps `S` and `Q` exactly
 //! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
 
+use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
@@ -88,8 +89,6 @@ fn report(counter: &mut u64, what: &str) {
 struct Scratch {
     /// Kernel vector k.
     k: Vec<f64>,
-    /// Per-slot distance accumulator for the kernel vector.
-    dist: Vec<f64>,
     /// `S k`.
     v: Vec<f64>,
     /// `Q k`, then reused as the deleted column of `Q`.
@@ -111,7 +110,7 @@ pub struct SparseOnlineGp {
     noise: f64,
     eps: f64,
     n: usize,
-    basis: DMatrix<f64>,
+    basis: BasisSet,
     alpha: DMatrix<f64>,
     /// `S = C + Q`, positive semi-definite; see the module docs.
     s: DMatrix<f64>,
@@ -140,7 +139,7 @@ impl SparseOnlineGp {
         let kernel = RecursiveArdKernel::new(cfg);
         let p = cfg.output_dim();
         Self {
-            basis: DMatrix::zeros(m, kernel.state_len()),
+            basis: BasisSet::new(m, kernel.state_len()),
             kernel,
             capacity: cfg.capacity(),
             outputs: p,
@@ -152,7 +151,6 @@ impl SparseOnlineGp {
             q: DMatrix::zeros(m, m),
             scratch: Scratch {
                 k: vec![0.0; m],
-                dist: vec![0.0; m],
                 v: vec![0.0; m],
                 e: vec![0.0; m],
                 col: vec![0.0; m],
@@ -202,9 +200,8 @@ impl SparseOnlineGp {
 
     /// Computes the kernel vector `k` of state `x` into the scratch buffers.
     pub(crate) fn prepare(&mut self, x: &[f64]) {
-        let sc = &mut self.scratch;
         self.kernel
-            .vector_into(x, &self.basis, self.n, &mut sc.dist, &mut sc.k);
+            .vector_into(x, &self.basis, self.n, &mut self.scratch.k);
     }
 
     /// Latent mean (into `scratch.mean`), novelty and variance of the prepared input.
@@ -365,9 +362,7 @@ impl SparseOnlineGp {
     }
 
     fn set_basis_row(&mut self, i: usize, x: &[f64]) {
-        for (c, v) in x.iter().enumerate() {
-            self.basis[(i, c)] = *v;
-        }
+        self.basis.set(i, x);
     }
 
     /// Full update (SPEC §2): `x` becomes basis vector `n`.
@@ -507,9 +502,7 @@ impl SparseOnlineGp {
         // Move the last basis vector into slot i.
         let last = n - 1;
         if i != last {
-            for c in 0..self.basis.ncols() {
-                self.basis[(i, c)] = self.basis[(last, c)];
-            }
+            self.basis.copy_slot(last, i);
             for p in 0..self.outputs {
                 self.alpha[(i, p)] = self.alpha[(last, p)];
             }
@@ -533,7 +526,9 @@ impl SparseOnlineGp {
         };
         GpState {
             n,
-            basis: row_major(&self.basis, self.basis.ncols()),
+            basis: (0..n)
+                .flat_map(|i| (0..self.basis.len()).map(move |c| self.basis.get(i, c)))
+                .collect(),
             alpha: row_major(&self.alpha, self.outputs),
             s: row_major(&self.s, n),
             q: row_major(&self.q, n),
@@ -544,7 +539,7 @@ impl SparseOnlineGp {
     /// Restores a state produced by [`SparseOnlineGp::export`] of a model with the same config.
     pub(crate) fn import(&mut self, st: &GpState) -> Result<(), String> {
         let n = st.n;
-        let len = self.basis.ncols();
+        let len = self.basis.len();
         if n > self.capacity {
             return Err(format!(
                 "{n} basis vectors exceed the capacity {}",
@@ -567,9 +562,7 @@ impl SparseOnlineGp {
             return Err(format!("model holds a non-finite value ({v})"));
         }
         for i in 0..n {
-            for c in 0..len {
-                self.basis[(i, c)] = st.basis[i * len + c];
-            }
+            self.basis.set(i, &st.basis[i * len..(i + 1) * len]);
             for p in 0..self.outputs {
                 self.alpha[(i, p)] = st.alpha[i * self.outputs + p];
             }
