@@ -5,6 +5,7 @@
 
 pub mod basis;
 pub mod kernel;
+mod packed;
 pub mod params;
 pub mod sogp;
 pub mod stork;

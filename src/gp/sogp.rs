@@ -18,6 +18,7 @@
 
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
+use super::packed::{dot, mul_vec_pair, SymPacked};
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -91,10 +92,12 @@ struct Scratch {
     k: Vec<f64>,
     /// `S k`.
     v: Vec<f64>,
-    /// `Q k`, then reused as the deleted column of `Q`.
+    /// `Q k`.
     e: Vec<f64>,
-    /// The deleted column of `S`.
+    /// The deleted column of `S` (after the full update), its own entry zeroed.
     col: Vec<f64>,
+    /// The deleted column of `Q` (after the full update), its own entry zeroed.
+    qcol: Vec<f64>,
     /// Predicted mean (P).
     mean: Vec<f64>,
     /// `q` of the update, then the deleted row of alpha (P).
@@ -113,8 +116,8 @@ pub struct SparseOnlineGp {
     basis: BasisSet,
     alpha: DMatrix<f64>,
     /// `S = C + Q`, positive semi-definite; see the module docs.
-    s: DMatrix<f64>,
-    q: DMatrix<f64>,
+    s: SymPacked,
+    q: SymPacked,
     scratch: Scratch,
     health: Health,
 }
@@ -147,13 +150,14 @@ impl SparseOnlineGp {
             eps: cfg.novelty_eps(),
             n: 0,
             alpha: DMatrix::zeros(m, p),
-            s: DMatrix::zeros(m, m),
-            q: DMatrix::zeros(m, m),
+            s: SymPacked::new(m),
+            q: SymPacked::new(m),
             scratch: Scratch {
                 k: vec![0.0; m],
                 v: vec![0.0; m],
                 e: vec![0.0; m],
                 col: vec![0.0; m],
+                qcol: vec![0.0; m],
                 mean: vec![0.0; p],
                 qv: vec![0.0; p],
             },
@@ -224,11 +228,10 @@ impl SparseOnlineGp {
             *m = dot(&a[p * stride..p * stride + n], k);
         }
         let (kq, mut ks) = if with_vectors {
-            sym_mul_vec(&self.q, n, k, &mut sc.e[..n]);
-            sym_mul_vec(&self.s, n, k, &mut sc.v[..n]);
+            mul_vec_pair((&self.q, &mut sc.e), (&self.s, &mut sc.v), n, k);
             (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]))
         } else {
-            (sym_quad_form(&self.q, n, k), sym_quad_form(&self.s, n, k))
+            (self.q.quad_form(n, k), self.s.quad_form(n, k))
         };
         let mut gamma = kstar - kq;
         let indefinite = ks < 0.0;
@@ -258,18 +261,7 @@ impl SparseOnlineGp {
     /// Rounding-error bound of `k^T S k` (Higham: `n u |k|^T |S| |k|`).
     fn ks_rounding_bound(&self) -> f64 {
         let n = self.n;
-        let stride = self.s.nrows();
-        let sm = self.s.as_slice();
-        let k = &self.scratch.k[..n];
-        let total: f64 = k
-            .iter()
-            .enumerate()
-            .map(|(j, kj)| {
-                let col = &sm[j * stride..j * stride + n];
-                kj.abs() * abs_dot(col, k)
-            })
-            .sum();
-        n as f64 * f64::EPSILON * total
+        n as f64 * f64::EPSILON * self.s.abs_quad_form(n, &self.scratch.k)
     }
 
     /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
@@ -328,12 +320,10 @@ impl SparseOnlineGp {
             return TrainOutcome::Refused(Refusal::NonFiniteUpdate);
         }
         if lat.gamma >= self.eps * kstar && lat.gamma > 0.0 {
-            self.full_update(x, lat, denom);
-            if self.n > self.capacity {
-                let deleted = self.delete_lowest_score();
-                return TrainOutcome::FullWithDeletion { deleted };
-            }
-            return TrainOutcome::Full;
+            return match self.full_update(x, lat, denom) {
+                Some(deleted) => TrainOutcome::FullWithDeletion { deleted },
+                None => TrainOutcome::Full,
+            };
         }
         if lat.indefinite || !self.downdate_is_consistent(lat) {
             // The downdate of S would multiply the rounding in S: repeated, that feedback is how
@@ -355,8 +345,8 @@ impl SparseOnlineGp {
             self.alpha[(0, p)] = yv / denom;
         }
         // S = C + Q = 1/k* - 1/(k* + s^2), written without the cancellation.
-        self.s[(0, 0)] = self.noise / (kstar * denom);
-        self.q[(0, 0)] = 1.0 / kstar;
+        self.s.set(0, 0, self.noise / (kstar * denom));
+        self.q.set(0, 0, 1.0 / kstar);
         self.set_basis_row(0, x);
         self.n = 1;
     }
@@ -365,46 +355,140 @@ impl SparseOnlineGp {
         self.basis.set(i, x);
     }
 
-    /// Full update (SPEC §2): `x` becomes basis vector `n`.
+    /// Full update (SPEC §2): `x` becomes basis vector `n`; past capacity, the basis vector of
+    /// lowest score is then deleted (returned).
     ///
     /// With `e = Q k`, `v = S k`, `C k = v - e`, `r = -1 / (s2 + noise)`:
     /// `Q <- [Q 0; 0 0] + e+ e+^T / gamma` with `e+ = [e; -1]`;
     /// `alpha <- [alpha; 0] + [C k; 1] q^T`; and `C <- [C 0; 0 0] + r [C k; 1][C k; 1]^T`,
     /// which for `S` reads `S <- [S 0; 0 0] + r w w^T - r (w e+^T + e+ w^T) + c e+ e+^T` with
     /// `w = [v; 0]` and `c = 1/gamma + r = (k^T S k + noise) / (gamma (s2 + noise))`.
-    fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64) {
+    ///
+    /// The deletion (see [`SparseOnlineGp::delete_terms`]) needs only the diagonal and one column
+    /// of the updated `S` and `Q`, which are computed first (entry by entry as the update computes
+    /// them), so the update and the deletion's rank-one terms go through `S` and `Q` in one
+    /// pass, each entry written once.
+    fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64) -> Option<usize> {
         let n = self.n;
         let r = -1.0 / denom;
         let c = (lat.ks + self.noise) / (lat.gamma * denom);
         let gamma = lat.gamma;
-        let sc = &self.scratch;
-        let (v, e) = (&sc.v[..n], &sc.e[..n]);
+        let g = 1.0 / gamma;
+        let (v, e) = (&self.scratch.v[..n], &self.scratch.e[..n]);
         // alpha <- [alpha; 0] + [C k; 1] q^T
         let stride = self.alpha.nrows();
         let a = self.alpha.as_mut_slice();
-        for (p, qp) in sc.qv.iter().enumerate() {
+        for (p, qp) in self.scratch.qv.iter().enumerate() {
             let col = &mut a[p * stride..p * stride + n + 1];
             for ((ai, vi), ei) in col.iter_mut().zip(v).zip(e) {
                 *ai += (vi - ei) * qp;
             }
             col[n] = *qp;
         }
-        // S: the three symmetric rank-one terms in one pass.
-        let stride = self.s.nrows();
-        let sm = self.s.as_mut_slice();
-        for j in 0..n {
-            let (vj, ej) = (v[j], e[j]);
-            let col = &mut sm[j * stride..j * stride + n];
-            for ((sij, vi), ei) in col.iter_mut().zip(v).zip(e) {
-                *sij += r * (vi * vj) - r * (vi * ej + ei * vj) + c * (ei * ej);
+        // The updated entries (a, j) of S and Q; index n is the new basis vector.
+        let s_new = |old: f64, a: usize, j: usize| match (a == n, j == n) {
+            (false, false) => {
+                old + (r * (v[a] * v[j]) - r * (v[a] * e[j] + e[a] * v[j]) + c * (e[a] * e[j]))
+            }
+            (true, true) => c,
+            (true, false) => r * v[j] - c * e[j],
+            (false, true) => r * v[a] - c * e[a],
+        };
+        let q_new = |old: f64, a: usize, j: usize| match (a == n, j == n) {
+            (false, false) => old + g * (e[a] * e[j]),
+            (true, true) => 1.0 / gamma,
+            (true, false) => -e[j] / gamma,
+            (false, true) => -e[a] / gamma,
+        };
+        let get =
+            |m: &SymPacked, a: usize, j: usize| if a < n && j < n { m.get(a, j) } else { 0.0 };
+        let deleted = (n + 1 > self.capacity).then(|| {
+            // Scores |alpha_i|^2 / S_ii; a non-positive S_ii is a numerically broken basis
+            // vector: delete it first.
+            let mut best = (0, f64::INFINITY);
+            for i in 0..=n {
+                let a2: f64 = (0..self.outputs).map(|p| a[p * stride + i].powi(2)).sum();
+                let d = s_new(get(&self.s, i, i), i, i);
+                let score = if d > 0.0 { a2 / d } else { f64::NEG_INFINITY };
+                if score < best.1 {
+                    best = (i, score);
+                }
+            }
+            best.0
+        });
+        // The deletion's columns (entry `i` zeroed so row and column `i` are left alone) and
+        // the coefficients of its rank-one terms (0 for a term that cannot be applied).
+        let (mut cs, mut cq) = (0.0, 0.0);
+        let (col, qcol) = (&mut self.scratch.col, &mut self.scratch.qcol);
+        if let Some(i) = deleted {
+            for a in 0..=n {
+                col[a] = s_new(get(&self.s, a, i), a, i);
+                qcol[a] = q_new(get(&self.q, a, i), a, i);
+            }
+            let (sstar, qstar) = (col[i], qcol[i]);
+            col[i] = 0.0;
+            qcol[i] = 0.0;
+            if sstar > 0.0 && sstar.is_finite() {
+                cs = 1.0 / -sstar;
+                // alpha <- alpha - S* alpha*^T / s*
+                for p in 0..self.outputs {
+                    let f = a[p * stride + i] / sstar;
+                    for (aj, sj) in a[p * stride..p * stride + n + 1].iter_mut().zip(&col[..]) {
+                        *aj -= sj * f;
+                    }
+                }
+            } else {
+                report(
+                    &mut self.health.deletions_repaired,
+                    "deletion with Q_ii + C_ii <= 0",
+                );
+                col[..=n].fill(0.0);
+            }
+            if qstar > 0.0 && qstar.is_finite() {
+                cq = 1.0 / -qstar;
+            } else {
+                report(
+                    &mut self.health.deletions_repaired,
+                    "deletion with Q_ii <= 0",
+                );
+                qcol[..=n].fill(0.0);
             }
         }
-        set_border(&mut self.s, n, |i| r * v[i] - c * e[i], c);
-        // Q <- [Q 0; 0 0] + e+ e+^T / gamma
-        rank_one_scaled(&mut self.q, n, gamma, e);
-        set_border(&mut self.q, n, |i| -e[i] / gamma, 1.0 / gamma);
+        let (col, qcol) = (&self.scratch.col[..], &self.scratch.qcol[..]);
+        for j in 0..n {
+            let (vj, ej, cj, qj) = (v[j], e[j], col[j], qcol[j]);
+            let sj = self.s.col_mut(j);
+            for (a, (sa, (va, ea))) in sj.iter_mut().zip(v.iter().zip(e)).enumerate() {
+                *sa = (*sa + (r * (va * vj) - r * (va * ej + ea * vj) + c * (ea * ej)))
+                    + cs * (col[a] * cj);
+            }
+            let qj_col = self.q.col_mut(j);
+            for (a, (qa, ea)) in qj_col.iter_mut().zip(e).enumerate() {
+                *qa = (*qa + g * (ea * ej)) + cq * (qcol[a] * qj);
+            }
+        }
+        for a in 0..=n {
+            let sv = s_new(0.0, a, n) + cs * (col[a] * col[n]);
+            let qv = q_new(0.0, a, n) + cq * (qcol[a] * qcol[n]);
+            self.s.set(a, n, sv);
+            self.q.set(a, n, qv);
+        }
         self.set_basis_row(n, x);
-        self.n = n + 1;
+        match deleted {
+            Some(i) => {
+                self.n = n;
+                if i != n {
+                    self.basis.copy_slot(n, i);
+                    for p in 0..self.outputs {
+                        self.alpha[(i, p)] = self.alpha[(n, p)];
+                    }
+                    self.s.move_index(n + 1, n, i);
+                    self.q.move_index(n + 1, n, i);
+                }
+            }
+            None => self.n = n + 1,
+        }
+        deleted
     }
 
     /// Sparse (projected) update (SPEC §2) with `s = C k + Q k = S k = v` and
@@ -424,7 +508,7 @@ impl SparseOnlineGp {
                 *ai += f * vi;
             }
         }
-        rank_one_scaled(&mut self.s, n, -d, v);
+        self.s.rank_one(n, -d, v);
     }
 
     /// Cauchy-Schwarz check of the sparse downdate `S - v v^T / (k^T S k + noise)`: for a
@@ -435,86 +519,16 @@ impl SparseOnlineGp {
         let n = self.n;
         let tol = self.ks_rounding_bound();
         let d = lat.ks + self.noise;
-        let stride = self.s.nrows();
-        let sm = self.s.as_slice();
         self.scratch.v[..n].iter().enumerate().all(|(i, vi)| {
-            let sii = sm[i * stride + i];
+            let sii = self.s.get(i, i);
             vi * vi / d <= sii * (1.0 + 1e-6) + tol
         })
-    }
-
-    /// Deletes the basis vector with the lowest score `|alpha_i|^2 / (Q_ii + C_ii)`; returns
-    /// its index.
-    fn delete_lowest_score(&mut self) -> usize {
-        let n = self.n;
-        let mut best = 0;
-        let mut best_score = f64::INFINITY;
-        for i in 0..n {
-            let a2: f64 = (0..self.outputs).map(|p| self.alpha[(i, p)].powi(2)).sum();
-            let d = self.s[(i, i)];
-            // A non-positive S_ii is a numerically broken basis vector: delete it first.
-            let score = if d > 0.0 { a2 / d } else { f64::NEG_INFINITY };
-            if score < best_score {
-                best_score = score;
-                best = i;
-            }
-        }
-        self.delete(best);
-        best
-    }
-
-    /// Removes basis vector `i` (SPEC §2). With `S* = Q* + C*` and `s* = q* + c*`:
-    /// `alpha <- alpha - S* alpha*^T / s*`, `Q <- Q - Q* Q*^T / q*`, and
-    /// `C <- C + Q* Q*^T / q* - S* S*^T / s*`, that is `S <- S - S* S*^T / s*`.
-    fn delete(&mut self, i: usize) {
-        let n = self.n;
-        let m = self.s.nrows();
-        let qstar = self.q[(i, i)];
-        let sstar = self.s[(i, i)];
-        let sc = &mut self.scratch;
-        // Columns i of Q and S, with entry i zeroed so row/column i is left alone.
-        sc.e[..n].copy_from_slice(&self.q.as_slice()[i * m..i * m + n]);
-        sc.e[i] = 0.0;
-        sc.col[..n].copy_from_slice(&self.s.as_slice()[i * m..i * m + n]);
-        sc.col[i] = 0.0;
-        if sstar > 0.0 && sstar.is_finite() {
-            for p in 0..self.outputs {
-                let f = self.alpha[(i, p)] / sstar;
-                for j in 0..n {
-                    self.alpha[(j, p)] -= sc.col[j] * f;
-                }
-            }
-            rank_one_scaled(&mut self.s, n, -sstar, &sc.col[..n]);
-        } else {
-            report(
-                &mut self.health.deletions_repaired,
-                "deletion with Q_ii + C_ii <= 0",
-            );
-        }
-        if qstar > 0.0 && qstar.is_finite() {
-            rank_one_scaled(&mut self.q, n, -qstar, &sc.e[..n]);
-        } else {
-            report(
-                &mut self.health.deletions_repaired,
-                "deletion with Q_ii <= 0",
-            );
-        }
-        // Move the last basis vector into slot i.
-        let last = n - 1;
-        if i != last {
-            self.basis.copy_slot(last, i);
-            for p in 0..self.outputs {
-                self.alpha[(i, p)] = self.alpha[(last, p)];
-            }
-            move_sym_index(&mut self.s, n, last, i);
-            move_sym_index(&mut self.q, n, last, i);
-        }
-        self.n = last;
     }
 
     /// The learned state, row-major, for snapshots.
     pub(crate) fn export(&self) -> GpState {
         let n = self.n;
+        let row_major_sym = |m: &SymPacked| (0..n * n).map(|t| m.get(t / n, t % n)).collect();
         let row_major = |m: &DMatrix<f64>, cols: usize| {
             let mut v = Vec::with_capacity(n * cols);
             for i in 0..n {
@@ -530,8 +544,8 @@ impl SparseOnlineGp {
                 .flat_map(|i| (0..self.basis.len()).map(move |c| self.basis.get(i, c)))
                 .collect(),
             alpha: row_major(&self.alpha, self.outputs),
-            s: row_major(&self.s, n),
-            q: row_major(&self.q, n),
+            s: row_major_sym(&self.s),
+            q: row_major_sym(&self.q),
             health: self.health,
         }
     }
@@ -566,9 +580,9 @@ impl SparseOnlineGp {
             for p in 0..self.outputs {
                 self.alpha[(i, p)] = st.alpha[i * self.outputs + p];
             }
-            for j in 0..n {
-                self.s[(i, j)] = st.s[i * n + j];
-                self.q[(i, j)] = st.q[i * n + j];
+            for j in i..n {
+                self.s.set(i, j, st.s[i * n + j]);
+                self.q.set(i, j, st.q[i * n + j]);
             }
         }
         self.n = n;
@@ -579,17 +593,17 @@ impl SparseOnlineGp {
     /// The active `n x n` block of `C` (as `S - Q`), for tests and diagnostics.
     pub fn c_matrix(&self) -> DMatrix<f64> {
         let n = self.n;
-        self.s.view((0, 0), (n, n)) - self.q.view((0, 0), (n, n))
+        self.s.to_dense(n) - self.q.to_dense(n)
     }
 
     /// The active `n x n` block of `Q`, for tests and diagnostics.
     pub fn q_matrix(&self) -> DMatrix<f64> {
-        self.q.view((0, 0), (self.n, self.n)).into_owned()
+        self.q.to_dense(self.n)
     }
 
     /// The active `n x n` block of `S = C + Q`, for tests and diagnostics.
     pub fn s_matrix(&self) -> DMatrix<f64> {
-        self.s.view((0, 0), (self.n, self.n)).into_owned()
+        self.s.to_dense(self.n)
     }
 
     /// The active `n x P` block of alpha, for tests and diagnostics.
@@ -607,96 +621,4 @@ pub(crate) struct GpState {
     pub s: Vec<f64>,
     pub q: Vec<f64>,
     pub health: Health,
-}
-
-/// `sum_i f(a_i * b_i)` with four independent accumulators (so it vectorises).
-#[inline(always)]
-fn reduce4(a: &[f64], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| f(x * y))
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += f(x[l] * y[l]);
-        }
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// Dot product.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    reduce4(a, b, |p| p)
-}
-
-/// `sum_i |a_i b_i|`.
-fn abs_dot(a: &[f64], b: &[f64]) -> f64 {
-    reduce4(a, b, f64::abs)
-}
-
-/// `out = M v` over the active `n x n` block of a symmetric, column-major `M`.
-fn sym_mul_vec(m: &DMatrix<f64>, n: usize, v: &[f64], out: &mut [f64]) {
-    let stride = m.nrows();
-    let a = m.as_slice();
-    out.fill(0.0);
-    for (j, vj) in v.iter().enumerate() {
-        let col = &a[j * stride..j * stride + n];
-        for (o, cij) in out.iter_mut().zip(col) {
-            *o += cij * vj;
-        }
-    }
-}
-
-/// `v^T M v` for a symmetric `M`, reading only its lower triangle.
-fn sym_quad_form(m: &DMatrix<f64>, n: usize, v: &[f64]) -> f64 {
-    let stride = m.nrows();
-    let a = m.as_slice();
-    let (mut diag, mut off) = (0.0, 0.0);
-    for (j, vj) in v.iter().enumerate() {
-        let col = &a[j * stride..j * stride + n];
-        diag += col[j] * vj * vj;
-        off += vj * dot(&col[j + 1..], &v[j + 1..]);
-    }
-    diag + 2.0 * off
-}
-
-/// `M_ij += (u_i * u_j) / div` over the active `n x n` block (as a product by `1 / div`).
-fn rank_one_scaled(m: &mut DMatrix<f64>, n: usize, div: f64, u: &[f64]) {
-    let stride = m.nrows();
-    let a = m.as_mut_slice();
-    let coef = 1.0 / div;
-    for (j, uj) in u.iter().enumerate() {
-        let col = &mut a[j * stride..j * stride + n];
-        for (mij, ui) in col.iter_mut().zip(u) {
-            *mij += coef * (ui * uj);
-        }
-    }
-}
-
-/// Writes row and column `n` of a symmetric matrix: `M_in = M_ni = f(i)`, `M_nn = diag`.
-fn set_border(m: &mut DMatrix<f64>, n: usize, f: impl Fn(usize) -> f64, diag: f64) {
-    for i in 0..n {
-        let v = f(i);
-        m[(i, n)] = v;
-        m[(n, i)] = v;
-    }
-    m[(n, n)] = diag;
-}
-
-/// Moves index `from` of a symmetric matrix into index `to` (its row and column), over the
-/// active `n x n` block; index `from` is left stale.
-fn move_sym_index(m: &mut DMatrix<f64>, n: usize, from: usize, to: usize) {
-    let diag = m[(from, from)];
-    for a in 0..n {
-        if a != to {
-            let v = m[(a, from)];
-            m[(a, to)] = v;
-            m[(to, a)] = v;
-        }
-    }
-    m[(to, to)] = diag;
 }

@@ -1,0 +1,243 @@
+//! Symmetric matrices stored as one packed triangle.
+//!
+//! Column `j` of the upper triangle (rows `0..=j`) is stored at `j (j + 1) / 2`, so the active
+//! `n x n` block of a matrix is the first `n (n + 1) / 2` values and growing it by one index
+//! appends one column. Half the bytes of a full matrix: at 500 basis vectors `S` and `Q` take
+//! 1 MB each instead of 2, and every pass over them streams memory sequentially.
+//!
+//! The loops over a column work in chunks of [`CHUNK`] with that many independent accumulators,
+//! so they vectorise on any x86-64 and the order of every sum is fixed by the code alone.
+
+use nalgebra::DMatrix;
+
+/// Width of the unrolled inner loops (independent accumulators of a sum).
+const CHUNK: usize = 8;
+
+/// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SymPacked {
+    dim: usize,
+    data: Vec<f64>,
+}
+
+/// Offset of column `j`.
+#[inline(always)]
+fn start(j: usize) -> usize {
+    j * (j + 1) / 2
+}
+
+impl SymPacked {
+    /// A zero matrix of up to `dim x dim`; the only allocation.
+    pub fn new(dim: usize) -> Self {
+        Self {
+            dim,
+            data: vec![0.0; start(dim)],
+        }
+    }
+
+    /// Column `j` of the upper triangle: `M_ij` for `i` in `0..=j`.
+    #[inline(always)]
+    pub fn col(&self, j: usize) -> &[f64] {
+        &self.data[start(j)..start(j + 1)]
+    }
+
+    /// Column `j` of the upper triangle, writable.
+    #[inline(always)]
+    pub fn col_mut(&mut self, j: usize) -> &mut [f64] {
+        &mut self.data[start(j)..start(j + 1)]
+    }
+
+    /// `M_ij` (either order).
+    #[inline(always)]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        debug_assert!(b < self.dim);
+        self.data[start(b) + a]
+    }
+
+    /// Sets `M_ij = M_ji = v`.
+    #[inline(always)]
+    pub fn set(&mut self, i: usize, j: usize, v: f64) {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        debug_assert!(b < self.dim);
+        self.data[start(b) + a] = v;
+    }
+
+    /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle.
+    pub fn quad_form(&self, n: usize, v: &[f64]) -> f64 {
+        let (mut diag, mut off) = (0.0, 0.0);
+        for (j, vj) in v[..n].iter().enumerate() {
+            let col = self.col(j);
+            diag += col[j] * vj * vj;
+            off += vj * dot(&col[..j], &v[..j]);
+        }
+        diag + 2.0 * off
+    }
+
+    /// `|v|^T |M| |v|` over the active `n x n` block (for rounding-error bounds).
+    pub fn abs_quad_form(&self, n: usize, v: &[f64]) -> f64 {
+        let (mut diag, mut off) = (0.0, 0.0);
+        for (j, vj) in v[..n].iter().enumerate() {
+            let col = self.col(j);
+            diag += (col[j] * vj * vj).abs();
+            off += vj.abs() * reduce(&col[..j], &v[..j], f64::abs);
+        }
+        diag + 2.0 * off
+    }
+
+    /// `M_ij += (u_i * u_j) / div` over the active `n x n` block (as a product by `1 / div`).
+    pub fn rank_one(&mut self, n: usize, div: f64, u: &[f64]) {
+        let coef = 1.0 / div;
+        for (j, uj) in u[..n].iter().enumerate() {
+            for (mij, ui) in self.col_mut(j).iter_mut().zip(u) {
+                *mij += coef * (ui * uj);
+            }
+        }
+    }
+
+    /// Moves index `from` into index `to` (its row and column) within the active `n x n` block;
+    /// index `from` is left stale.
+    pub fn move_index(&mut self, n: usize, from: usize, to: usize) {
+        let diag = self.get(from, from);
+        for a in 0..n {
+            if a != to && a != from {
+                let v = self.get(a, from);
+                self.set(a, to, v);
+            }
+        }
+        self.set(to, to, diag);
+    }
+
+    /// The active `n x n` block as a dense matrix.
+    pub fn to_dense(&self, n: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(n, n, |i, j| self.get(i, j))
+    }
+}
+
+/// `out_a = sum_b M_ab v_b` for two symmetric matrices at once, over the active `n x n` block, in
+/// one pass over each: column `j` adds `M_jj v_j` and its dot product with `v` to `out_j`, and
+/// `M_aj v_j` to every `out_a` above it.
+pub(crate) fn mul_vec_pair(
+    (m1, out1): (&SymPacked, &mut [f64]),
+    (m2, out2): (&SymPacked, &mut [f64]),
+    n: usize,
+    v: &[f64],
+) {
+    let (out1, out2, v) = (&mut out1[..n], &mut out2[..n], &v[..n]);
+    out1.fill(0.0);
+    out2.fill(0.0);
+    for (j, &vj) in v.iter().enumerate() {
+        let (c1, c2) = (m1.col(j), m2.col(j));
+        let d1 = axpy_dot(&mut out1[..j], &c1[..j], vj, &v[..j]);
+        out1[j] += d1 + c1[j] * vj;
+        let d2 = axpy_dot(&mut out2[..j], &c2[..j], vj, &v[..j]);
+        out2[j] += d2 + c2[j] * vj;
+    }
+}
+
+/// `out += col * s` and returns `col . v`, in one pass.
+#[inline(always)]
+fn axpy_dot(out: &mut [f64], col: &[f64], s: f64, v: &[f64]) -> f64 {
+    let mut acc = [0.0; CHUNK];
+    let mut oc = out.chunks_exact_mut(CHUNK);
+    let (mut cc, mut vc) = (col.chunks_exact(CHUNK), v.chunks_exact(CHUNK));
+    for ((o, c), x) in (&mut oc).zip(&mut cc).zip(&mut vc) {
+        for l in 0..CHUNK {
+            o[l] += c[l] * s;
+            acc[l] += c[l] * x[l];
+        }
+    }
+    let mut tail = 0.0;
+    for ((o, c), x) in oc
+        .into_remainder()
+        .iter_mut()
+        .zip(cc.remainder())
+        .zip(vc.remainder())
+    {
+        *o += c * s;
+        tail += c * x;
+    }
+    sum_lanes(&acc) + tail
+}
+
+/// The lanes of an accumulator, summed pairwise.
+#[inline(always)]
+fn sum_lanes(acc: &[f64; CHUNK]) -> f64 {
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+/// `sum_i f(a_i * b_i)` with [`CHUNK`] independent accumulators (so it vectorises).
+#[inline(always)]
+pub(crate) fn reduce(a: &[f64], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0.0; CHUNK];
+    let (ca, cb) = (a.chunks_exact(CHUNK), b.chunks_exact(CHUNK));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| f(x * y))
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..CHUNK {
+            acc[l] += f(x[l] * y[l]);
+        }
+    }
+    sum_lanes(&acc) + tail
+}
+
+/// Dot product.
+#[inline(always)]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    reduce(a, b, |p| p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(n: usize) -> (SymPacked, DMatrix<f64>, Vec<f64>) {
+        let mut m = SymPacked::new(n + 2);
+        for j in 0..n {
+            for i in 0..=j {
+                m.set(i, j, ((i * 31 + j * 17) as f64 * 0.37).sin());
+            }
+        }
+        let v = (0..n).map(|i| (i as f64 * 0.71).cos()).collect();
+        let dense = m.to_dense(n);
+        (m, dense, v)
+    }
+
+    #[test]
+    fn products_match_dense() {
+        for n in [0, 1, 7, 8, 9, 30] {
+            let (m, dense, v) = sample(n);
+            let dv = nalgebra::DVector::from_vec(v.clone());
+            let want = &dense * &dv;
+            let (mut o1, mut o2) = (vec![0.0; n], vec![0.0; n]);
+            mul_vec_pair((&m, &mut o1), (&m, &mut o2), n, &v);
+            for i in 0..n {
+                assert!((o1[i] - want[i]).abs() < 1e-12 && o1[i] == o2[i]);
+            }
+            let q = dv.dot(&want);
+            assert!((m.quad_form(n, &v) - q).abs() < 1e-11);
+            let aq = dense.abs() * dv.abs();
+            assert!((m.abs_quad_form(n, &v) - dv.abs().dot(&aq)).abs() < 1e-11);
+        }
+    }
+
+    #[test]
+    fn rank_one_and_move() {
+        let n = 10;
+        let (mut m, dense, v) = sample(n);
+        m.rank_one(n, 2.0, &v);
+        let dv = nalgebra::DVector::from_vec(v);
+        let want = dense + &dv * dv.transpose() * 0.5;
+        assert!((m.to_dense(n) - &want).abs().max() < 1e-15);
+        m.move_index(n, 9, 3);
+        for a in 0..9 {
+            let w = if a == 3 { want[(9, 9)] } else { want[(a, 9)] };
+            assert_eq!(m.get(a, 3), w);
+            assert_eq!(m.get(3, a), w);
+        }
+    }
+}
