@@ -6,6 +6,8 @@ mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use stork::gp::TrainOutcome;
 
 struct Counting;
@@ -15,7 +17,14 @@ thread_local! {
     static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
+/// Allocations made by all threads.
+static ALL: AtomicUsize = AtomicUsize::new(0);
+
+/// Tests that count allocations of all threads run one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
 fn count() {
+    ALL.fetch_add(1, Ordering::SeqCst);
     // `try_with`: the slot may be gone while a thread shuts down.
     let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
 }
@@ -43,6 +52,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn warm_predict_and_train_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut model = common::trained_model(common::tactile_params(40), 60, 7);
     assert_eq!(model.n_basis(), 40, "warm-up must reach capacity");
     let mut stream = common::Stream::new(99);
@@ -75,45 +85,86 @@ fn warm_predict_and_train_do_not_allocate() {
     );
 }
 
-#[test]
-fn warm_classifier_steps_do_not_allocate() {
+fn grasp(s: &mut common::Stream) -> Vec<[f64; 34]> {
+    (0..12)
+        .map(|_| {
+            let mut o = [0.0; 34];
+            s.fill(&mut o);
+            o
+        })
+        .collect()
+}
+
+/// A classifier of three classes, each taught three grasps.
+fn trained_classifier(stream: &mut common::Stream) -> stork::classifier::StorkTc {
     use stork::classifier::{DecisionParams, StorkTc};
     let cfg = common::tactile_params(40).validate().unwrap();
     let mut tc = StorkTc::new(cfg, DecisionParams::default());
-    let mut stream = common::Stream::new(5);
-    let grasp = |s: &mut common::Stream| -> Vec<[f64; 34]> {
-        (0..12)
-            .map(|_| {
-                let mut o = [0.0; 34];
-                s.fill(&mut o);
-                o
-            })
-            .collect()
-    };
     for label in ["a", "b", "c"] {
         for _ in 0..3 {
             tc.start_grasp().unwrap();
-            for o in &grasp(&mut stream) {
+            for o in &grasp(stream) {
                 tc.observe(o).unwrap();
             }
             let (_, record) = tc.end_grasp().unwrap();
             tc.learn(label, &record).unwrap();
         }
     }
-    let probe = grasp(&mut stream);
+    tc
+}
+
+/// Allocations on this thread and on all threads during the observations of one grasp.
+fn grasp_allocations(tc: &mut stork::classifier::StorkTc, probe: &[[f64; 34]]) -> (usize, usize) {
     tc.start_grasp().unwrap();
-    let before = allocations();
+    let (before, before_all) = (allocations(), ALL.load(Ordering::SeqCst));
     let mut updates = 0;
-    for o in &probe {
+    for o in probe {
         let step = tc.observe(o).unwrap();
         updates += usize::from(step.best.is_some());
     }
-    let after = allocations();
-    assert_eq!(
-        after - before,
-        0,
-        "heap allocations during classifier steps"
+    let counts = (
+        allocations() - before,
+        ALL.load(Ordering::SeqCst) - before_all,
     );
     assert_eq!(updates, probe.len());
     assert_eq!(tc.filter().updates() as usize, probe.len() - 1);
+    tc.abort_grasp();
+    counts
+}
+
+#[test]
+fn warm_classifier_steps_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut stream = common::Stream::new(5);
+    let mut tc = trained_classifier(&mut stream);
+    tc.set_parallel_min_work(usize::MAX);
+    let probe = grasp(&mut stream);
+    assert_eq!(
+        grasp_allocations(&mut tc, &probe).0,
+        0,
+        "heap allocations during classifier steps"
+    );
+}
+
+/// The experts predicting on worker threads: once the workers run, no thread allocates. Counted
+/// over all threads, so the tests of this binary run one at a time; the test harness's own
+/// thread may still allocate when another test ends, so the best of three grasps counts.
+#[test]
+fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut stream = common::Stream::new(6);
+    let mut tc = trained_classifier(&mut stream);
+    tc.set_parallel_min_work(0);
+    let probe = grasp(&mut stream);
+    // Warm: the workers start and their buffers grow.
+    grasp_allocations(&mut tc, &probe);
+    let counts: Vec<(usize, usize)> = (0..3).map(|_| grasp_allocations(&mut tc, &probe)).collect();
+    assert!(
+        counts.iter().all(|c| c.0 == 0),
+        "this thread allocated: {counts:?}"
+    );
+    assert!(
+        counts.iter().any(|c| c.1 == 0),
+        "heap allocations on some thread in every grasp: {counts:?}"
+    );
 }

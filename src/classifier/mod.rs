@@ -8,6 +8,7 @@
 
 pub mod filter;
 pub mod novelty;
+mod pool;
 pub mod registry;
 
 pub use filter::{
@@ -159,56 +160,11 @@ pub enum ClassifyError {
     Registry(#[from] RegistryError),
 }
 
-/// Below this total work (sum over experts of basis vectors squared) the experts predict on one
-/// thread; above it, on two (a thread costs tens of microseconds; 10 experts of 200 basis
-/// vectors take about 250 us serially).
+/// Below this total work (sum over experts of basis vectors squared) the experts predict on the
+/// calling thread alone; above it, split over persistent worker threads (one fewer than the
+/// cores). Handing work to a waiting worker and back costs some microseconds; 10 experts of 200
+/// basis vectors take about 250 us on one thread.
 pub const PARALLEL_MIN_WORK: usize = 400_000;
-
-/// Each expert takes `o` into its window and predicts the next observation. With enough work
-/// and more than one core the experts are split in two halves of about equal cost, one per
-/// thread; every expert's arithmetic is the same either way, so the results are identical. The
-/// one-thread path allocates nothing; the two-thread path starts a scoped thread.
-fn predict_all(
-    experts: &mut [Expert],
-    means: &mut [Observation],
-    vars: &mut [f64],
-    o: &Observation,
-    min_work: usize,
-) {
-    fn run(experts: &mut [Expert], means: &mut [Observation], vars: &mut [f64], o: &Observation) {
-        for ((e, mean), var) in experts.iter_mut().zip(means).zip(vars) {
-            let m = e.model_mut();
-            m.push(o);
-            *var = m.predict(mean);
-        }
-    }
-    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
-    let cost = |e: &Expert| e.model().n_basis().pow(2);
-    let total: usize = experts.iter().map(cost).sum();
-    if experts.len() < 2 || total < min_work {
-        return run(experts, means, vars, o);
-    }
-    // Read once: the lookup reads the machine's CPU and cgroup settings.
-    let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if cores < 2 {
-        return run(experts, means, vars, o);
-    }
-    let mut acc = 0;
-    let mid = experts
-        .iter()
-        .position(|e| {
-            acc += cost(e);
-            2 * acc >= total
-        })
-        .map_or(experts.len() / 2, |i| (i + 1).min(experts.len() - 1));
-    let (e1, e2) = experts.split_at_mut(mid);
-    let (m1, m2) = means.split_at_mut(mid);
-    let (v1, v2) = vars.split_at_mut(mid);
-    std::thread::scope(|s| {
-        s.spawn(|| run(e1, m1, v1, o));
-        run(e2, m2, v2, o);
-    });
-}
 
 /// Records how well an expert explained its own grasp (scored before learning it), then trains
 /// it on the grasp.
@@ -249,6 +205,7 @@ pub struct StorkTc {
     observations: Vec<Observation>,
     grasp: Option<GraspState>,
     parallel_min_work: usize,
+    pool: pool::Pool,
 }
 
 impl StorkTc {
@@ -282,6 +239,7 @@ impl StorkTc {
             observations: Vec::with_capacity(params.max_grasp_steps),
             grasp: None,
             parallel_min_work: PARALLEL_MIN_WORK,
+            pool: pool::Pool::default(),
         }
     }
 
@@ -295,9 +253,9 @@ impl StorkTc {
         &self.params
     }
 
-    /// The work (sum of squared basis-vector counts) above which experts predict on two threads
-    /// ([`PARALLEL_MIN_WORK`] by default; 0 always, `usize::MAX` never). Results are identical
-    /// either way.
+    /// The work (sum of squared basis-vector counts) from which experts predict on worker threads
+    /// as well ([`PARALLEL_MIN_WORK`] by default; 0 always, `usize::MAX` never). Results are
+    /// identical either way.
     pub fn set_parallel_min_work(&mut self, work: usize) {
         self.parallel_min_work = work;
     }
@@ -397,8 +355,9 @@ impl StorkTc {
             self.filter
                 .update_tempered(&self.step_ll, self.params.likelihood_temperature);
         }
-        predict_all(
-            self.registry.experts_mut(),
+        pool::predict_all(
+            &mut self.pool,
+            self.registry.experts_vec_mut(),
             &mut self.means,
             &mut self.variances,
             o,

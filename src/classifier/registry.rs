@@ -323,6 +323,11 @@ impl ExpertRegistry {
         &mut self.experts
     }
 
+    /// The experts' vector, for moving them to worker threads and back in the same order.
+    pub(crate) fn experts_vec_mut(&mut self) -> &mut Vec<Expert> {
+        &mut self.experts
+    }
+
     /// The class labels, in class order.
     pub fn classes(&self) -> impl Iterator<Item = &str> {
         self.experts.iter().map(|e| e.name.as_str())

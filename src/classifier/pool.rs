@@ -1,0 +1,196 @@
+//! The experts' predictions of one observation, spread over persistent worker threads.
+//!
+//! A [`Pool`] keeps `cores - 1` worker threads (started the first time the work pays), each fed
+//! through a pair of one-slot channels. For an observation the experts are cut into `cores`
+//! consecutive parts of about equal cost (basis vectors squared); the calling thread predicts the
+//! first part while each worker gets one of the others, moved to it by value in a [`Job`] whose
+//! buffers are reused from one observation to the next. Moving experts and buffers moves a few
+//! words each: once the workers are started and the buffers have grown, an observation allocates
+//! nothing, on any thread. Every expert's arithmetic is the same on any thread, so the results
+//! are identical whatever the split, and without threads.
+
+use super::registry::Expert;
+use crate::tactile::{Observation, OBS_DIM};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+/// One part of the experts and where their predictions go.
+struct Job {
+    experts: Vec<Expert>,
+    means: Vec<Observation>,
+    vars: Vec<f64>,
+    o: Observation,
+}
+
+impl Default for Job {
+    fn default() -> Self {
+        Self {
+            experts: Vec::new(),
+            means: Vec::new(),
+            vars: Vec::new(),
+            o: [0.0; OBS_DIM],
+        }
+    }
+}
+
+impl Job {
+    fn run(&mut self) {
+        predict_serial(&mut self.experts, &mut self.means, &mut self.vars, &self.o);
+    }
+}
+
+/// Each expert takes `o` into its window and predicts the next observation, in order.
+pub(crate) fn predict_serial(
+    experts: &mut [Expert],
+    means: &mut [Observation],
+    vars: &mut [f64],
+    o: &Observation,
+) {
+    for ((e, mean), var) in experts.iter_mut().zip(means).zip(vars) {
+        let m = e.model_mut();
+        m.push(o);
+        *var = m.predict(mean);
+    }
+}
+
+/// A worker thread, its channels and, while it is idle, its job's buffers.
+struct Worker {
+    to: Option<SyncSender<Job>>,
+    from: Receiver<Job>,
+    idle: Option<Job>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    fn start() -> Option<Self> {
+        let (to, jobs) = sync_channel::<Job>(1);
+        let (done, from) = sync_channel::<Job>(1);
+        let handle = std::thread::Builder::new()
+            .name("stork-experts".into())
+            .spawn(move || {
+                for mut job in jobs {
+                    job.run();
+                    if done.send(job).is_err() {
+                        break;
+                    }
+                }
+            })
+            .ok()?;
+        Some(Self {
+            to: Some(to),
+            from,
+            idle: Some(Job::default()),
+            handle: Some(handle),
+        })
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        // Closing the job channel ends the worker's loop.
+        self.to = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Persistent worker threads for [`predict_all`]; see the module docs.
+#[derive(Default)]
+pub(crate) struct Pool {
+    workers: Vec<Worker>,
+    /// Whether starting the workers has been tried.
+    started: bool,
+}
+
+impl std::fmt::Debug for Pool {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pool")
+            .field("workers", &self.workers.len())
+            .finish()
+    }
+}
+
+impl Clone for Pool {
+    /// A clone starts its own workers when it needs them.
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl Pool {
+    /// The workers, started on first use: one fewer than the cores (none on one core, or if the
+    /// system refuses a thread).
+    fn workers(&mut self) -> &mut [Worker] {
+        if !self.started {
+            self.started = true;
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            self.workers = (1..cores).map_while(|_| Worker::start()).collect();
+        }
+        &mut self.workers
+    }
+}
+
+/// Each expert takes `o` into its window and predicts the next observation (mean into `means`,
+/// variance into `vars`). Below `min_work` (the sum over experts of basis vectors squared), or
+/// with a single core, on the calling thread alone; otherwise in parts on the pool's workers.
+pub(crate) fn predict_all(
+    pool: &mut Pool,
+    experts: &mut Vec<Expert>,
+    means: &mut [Observation],
+    vars: &mut [f64],
+    o: &Observation,
+    min_work: usize,
+) {
+    let cost = |e: &Expert| e.model().n_basis().pow(2);
+    let total: usize = experts.iter().map(cost).sum();
+    if experts.len() < 2 || total < min_work {
+        return predict_serial(experts, means, vars, o);
+    }
+    let workers = pool.workers();
+    let parts = (workers.len() + 1).min(experts.len());
+    if parts < 2 {
+        return predict_serial(experts, means, vars, o);
+    }
+    // cut[w] is where part w starts: the first expert past w / parts of the total cost.
+    let mut cut = [0usize; 65];
+    let parts = parts.min(cut.len() - 1);
+    let mut acc = 0;
+    let mut w = 1;
+    for (i, e) in experts.iter().enumerate() {
+        while w < parts && acc * parts >= total * w {
+            cut[w] = i;
+            w += 1;
+        }
+        acc += cost(e);
+    }
+    for c in &mut cut[w..parts] {
+        *c = experts.len();
+    }
+    cut[parts] = experts.len();
+    // Hand out the parts from the last, each moved off the end of `experts`.
+    for w in (1..parts).rev() {
+        let worker = &mut workers[w - 1];
+        let mut job = worker.idle.take().unwrap_or_default();
+        let len = cut[w + 1] - cut[w];
+        job.experts.extend(experts.drain(cut[w]..));
+        job.means.resize(len, [0.0; OBS_DIM]);
+        job.vars.resize(len, 0.0);
+        job.o = *o;
+        let to = worker.to.as_ref().expect("open while the worker lives");
+        to.send(job).expect("the expert worker thread has stopped");
+    }
+    let first = cut[1];
+    predict_serial(experts, &mut means[..first], &mut vars[..first], o);
+    for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {
+        let mut job = worker
+            .from
+            .recv()
+            .expect("the expert worker thread panicked");
+        let range = cut[w + 1]..cut[w + 2];
+        means[range.clone()].copy_from_slice(&job.means);
+        vars[range].copy_from_slice(&job.vars);
+        experts.append(&mut job.experts);
+        worker.idle = Some(job);
+    }
+}
