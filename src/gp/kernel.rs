@@ -5,6 +5,7 @@
 
 use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
+use super::simd::dispatch;
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,30 +117,56 @@ impl RecursiveArdKernel {
     /// Each value is computed exactly as [`eval`](Self::eval) does (coordinates summed in order).
     /// `out` needs at least `n` entries. Allocates nothing.
     pub fn vector_into(&self, x: &[f64], basis: &BasisSet, n: usize, out: &mut [f64]) {
-        debug_assert_eq!(x.len(), self.state_len());
-        debug_assert_eq!(basis.len(), self.state_len());
-        debug_assert!(n <= basis.slots());
-        let out = &mut out[..n];
-        let d = self.dim;
-        for (b, dst) in out.chunks_mut(LANES).enumerate() {
-            let block = basis.block(b);
-            let mut k = [1.0; LANES];
-            for j in (0..self.tau).rev() {
-                let mut dist = [0.0; LANES];
-                let coords = block[j * d * LANES..(j + 1) * d * LANES].chunks_exact(LANES);
-                for ((col, xv), w) in coords.zip(&x[j * d..(j + 1) * d]).zip(&self.half_inv_l2) {
-                    for (acc, bv) in dist.iter_mut().zip(col) {
-                        let t = xv - bv;
-                        *acc += w * t * t;
-                    }
-                }
-                for (kl, dl) in k.iter_mut().zip(dist) {
-                    *kl = self.recursion_step(dl, *kl);
+        vector_into(self, x, basis, n, out);
+    }
+}
+
+dispatch! {
+    fn vector_into(
+        kernel: &RecursiveArdKernel,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        out: &mut [f64],
+    ) = vector_into_body;
+}
+
+#[inline(always)]
+fn vector_into_body(
+    kernel: &RecursiveArdKernel,
+    x: &[f64],
+    basis: &BasisSet,
+    n: usize,
+    out: &mut [f64],
+) {
+    let this = kernel;
+    debug_assert_eq!(x.len(), this.state_len());
+    debug_assert_eq!(basis.len(), this.state_len());
+    debug_assert!(n <= basis.slots());
+    let out = &mut out[..n];
+    let d = this.dim;
+    for (b, dst) in out.chunks_mut(LANES).enumerate() {
+        let block = basis.block(b);
+        let mut k = [1.0; LANES];
+        for j in (0..this.tau).rev() {
+            let mut dist = [0.0; LANES];
+            let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
+            for ((col, xv), w) in coords
+                .iter()
+                .zip(&x[j * d..(j + 1) * d])
+                .zip(&this.half_inv_l2)
+            {
+                for (acc, bv) in dist.iter_mut().zip(col) {
+                    let t = xv - bv;
+                    *acc += w * t * t;
                 }
             }
-            for (o, kl) in dst.iter_mut().zip(k) {
-                *o = kl * self.signal_variance;
+            for (kl, dl) in k.iter_mut().zip(dist) {
+                *kl = this.recursion_step(dl, *kl);
             }
+        }
+        for (o, kl) in dst.iter_mut().zip(k) {
+            *o = kl * this.signal_variance;
         }
     }
 }

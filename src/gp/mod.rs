@@ -7,6 +7,7 @@ pub mod basis;
 pub mod kernel;
 mod packed;
 pub mod params;
+mod simd;
 pub mod sogp;
 pub mod stork;
 pub mod window;

@@ -8,6 +8,7 @@
 //! The loops over a column work in chunks of [`CHUNK`] with that many independent accumulators,
 //! so they vectorise on any x86-64 and the order of every sum is fixed by the code alone.
 
+use super::simd::dispatch;
 use nalgebra::DMatrix;
 
 /// Width of the unrolled inner loops (independent accumulators of a sum).
@@ -65,13 +66,7 @@ impl SymPacked {
 
     /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle.
     pub fn quad_form(&self, n: usize, v: &[f64]) -> f64 {
-        let (mut diag, mut off) = (0.0, 0.0);
-        for (j, vj) in v[..n].iter().enumerate() {
-            let col = self.col(j);
-            diag += col[j] * vj * vj;
-            off += vj * dot(&col[..j], &v[..j]);
-        }
-        diag + 2.0 * off
+        quad_form(self, n, v)
     }
 
     /// `|v|^T |M| |v|` over the active `n x n` block (for rounding-error bounds).
@@ -114,10 +109,35 @@ impl SymPacked {
     }
 }
 
-/// `out_a = sum_b M_ab v_b` for two symmetric matrices at once, over the active `n x n` block, in
-/// one pass over each: column `j` adds `M_jj v_j` and its dot product with `v` to `out_j`, and
-/// `M_aj v_j` to every `out_a` above it.
-pub(crate) fn mul_vec_pair(
+dispatch! {
+    fn quad_form(m: &SymPacked, n: usize, v: &[f64]) -> f64 = quad_form_body;
+}
+
+#[inline(always)]
+fn quad_form_body(m: &SymPacked, n: usize, v: &[f64]) -> f64 {
+    let (mut diag, mut off) = (0.0, 0.0);
+    for (j, vj) in v[..n].iter().enumerate() {
+        let col = m.col(j);
+        diag += col[j] * vj * vj;
+        off += vj * dot(&col[..j], &v[..j]);
+    }
+    diag + 2.0 * off
+}
+
+dispatch! {
+    /// `out_a = sum_b M_ab v_b` for two symmetric matrices at once, over the active `n x n`
+    /// block, in one pass over each: column `j` adds `M_jj v_j` and its dot product with `v` to
+    /// `out_j`, and `M_aj v_j` to every `out_a` above it.
+    pub(crate) fn mul_vec_pair(
+        first: (&SymPacked, &mut [f64]),
+        second: (&SymPacked, &mut [f64]),
+        n: usize,
+        v: &[f64],
+    ) = mul_vec_pair_body;
+}
+
+#[inline(always)]
+fn mul_vec_pair_body(
     (m1, out1): (&SymPacked, &mut [f64]),
     (m2, out2): (&SymPacked, &mut [f64]),
     n: usize,
@@ -135,49 +155,86 @@ pub(crate) fn mul_vec_pair(
     }
 }
 
+/// The coefficients of a full update followed by a deletion (see `SparseOnlineGp::full_update`):
+/// `S_aj <- (S_aj + r v_a v_j - r (v_a e_j + e_a v_j) + c e_a e_j) + cs col_a col_j` and
+/// `Q_aj <- (Q_aj + g e_a e_j) + cq qcol_a qcol_j`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct UpdateCoefs {
+    pub r: f64,
+    pub c: f64,
+    pub g: f64,
+    pub cs: f64,
+    pub cq: f64,
+}
+
+dispatch! {
+    /// The full update and deletion terms of [`UpdateCoefs`] over columns `0..n` of `S` and `Q`,
+    /// each entry read and written once.
+    pub(crate) fn full_update_pass(
+        sq: (&mut SymPacked, &mut SymPacked),
+        n: usize,
+        ve: (&[f64], &[f64]),
+        cols: (&[f64], &[f64]),
+        k: UpdateCoefs,
+    ) = full_update_pass_body;
+}
+
+#[inline(always)]
+fn full_update_pass_body(
+    (s, q): (&mut SymPacked, &mut SymPacked),
+    n: usize,
+    (v, e): (&[f64], &[f64]),
+    (col, qcol): (&[f64], &[f64]),
+    k: UpdateCoefs,
+) {
+    let UpdateCoefs { r, c, g, cs, cq } = k;
+    for j in 0..n {
+        let (vj, ej, cj, qj) = (v[j], e[j], col[j], qcol[j]);
+        let lanes = v.iter().zip(e).zip(col);
+        for (sa, ((va, ea), ca)) in s.col_mut(j).iter_mut().zip(lanes) {
+            *sa =
+                (*sa + (r * (va * vj) - r * (va * ej + ea * vj) + c * (ea * ej))) + cs * (ca * cj);
+        }
+        for (qa, (ea, qca)) in q.col_mut(j).iter_mut().zip(e.iter().zip(qcol)) {
+            *qa = (*qa + g * (ea * ej)) + cq * (qca * qj);
+        }
+    }
+}
+
 /// `out += col * s` and returns `col . v`, in one pass.
 #[inline(always)]
 fn axpy_dot(out: &mut [f64], col: &[f64], s: f64, v: &[f64]) -> f64 {
     let mut acc = [0.0; CHUNK];
-    let mut oc = out.chunks_exact_mut(CHUNK);
-    let (mut cc, mut vc) = (col.chunks_exact(CHUNK), v.chunks_exact(CHUNK));
-    for ((o, c), x) in (&mut oc).zip(&mut cc).zip(&mut vc) {
+    let (oc, ot) = out.as_chunks_mut::<CHUNK>();
+    let ((cc, ct), (vc, vt)) = (col.as_chunks::<CHUNK>(), v.as_chunks::<CHUNK>());
+    for ((o, c), x) in oc.iter_mut().zip(cc).zip(vc) {
         for l in 0..CHUNK {
             o[l] += c[l] * s;
             acc[l] += c[l] * x[l];
         }
     }
     let mut tail = 0.0;
-    for ((o, c), x) in oc
-        .into_remainder()
-        .iter_mut()
-        .zip(cc.remainder())
-        .zip(vc.remainder())
-    {
+    for ((o, c), x) in ot.iter_mut().zip(ct).zip(vt) {
         *o += c * s;
         tail += c * x;
     }
     sum_lanes(&acc) + tail
 }
 
-/// The lanes of an accumulator, summed pairwise.
+/// The lanes of an accumulator, summed as a vector reduction does it (halves added, then halves
+/// of the result), so the loops need no shuffles for SSE2, AVX2 or AVX-512 alike.
 #[inline(always)]
 fn sum_lanes(acc: &[f64; CHUNK]) -> f64 {
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
 }
 
 /// `sum_i f(a_i * b_i)` with [`CHUNK`] independent accumulators (so it vectorises).
 #[inline(always)]
 pub(crate) fn reduce(a: &[f64], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let mut acc = [0.0; CHUNK];
-    let (ca, cb) = (a.chunks_exact(CHUNK), b.chunks_exact(CHUNK));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| f(x * y))
-        .sum();
-    for (x, y) in ca.zip(cb) {
+    let ((ca, ta), (cb, tb)) = (a.as_chunks::<CHUNK>(), b.as_chunks::<CHUNK>());
+    let tail: f64 = ta.iter().zip(tb).map(|(x, y)| f(x * y)).sum();
+    for (x, y) in ca.iter().zip(cb) {
         for l in 0..CHUNK {
             acc[l] += f(x[l] * y[l]);
         }

@@ -18,7 +18,7 @@
 
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
-use super::packed::{dot, mul_vec_pair, SymPacked};
+use super::packed::{dot, full_update_pass, mul_vec_pair, SymPacked, UpdateCoefs};
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -455,18 +455,8 @@ impl SparseOnlineGp {
             }
         }
         let (col, qcol) = (&self.scratch.col[..], &self.scratch.qcol[..]);
-        for j in 0..n {
-            let (vj, ej, cj, qj) = (v[j], e[j], col[j], qcol[j]);
-            let sj = self.s.col_mut(j);
-            for (a, (sa, (va, ea))) in sj.iter_mut().zip(v.iter().zip(e)).enumerate() {
-                *sa = (*sa + (r * (va * vj) - r * (va * ej + ea * vj) + c * (ea * ej)))
-                    + cs * (col[a] * cj);
-            }
-            let qj_col = self.q.col_mut(j);
-            for (a, (qa, ea)) in qj_col.iter_mut().zip(e).enumerate() {
-                *qa = (*qa + g * (ea * ej)) + cq * (qcol[a] * qj);
-            }
-        }
+        let coefs = UpdateCoefs { r, c, g, cs, cq };
+        full_update_pass((&mut self.s, &mut self.q), n, (v, e), (col, qcol), coefs);
         for a in 0..=n {
             let sv = s_new(0.0, a, n) + cs * (col[a] * col[n]);
             let qv = q_new(0.0, a, n) + cq * (qcol[a] * qcol[n]);
