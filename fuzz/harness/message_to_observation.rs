@@ -7,7 +7,7 @@
 
 use arbitrary::{Arbitrary, Unstructured};
 use std::sync::OnceLock;
-use stork::classifier::StorkTc;
+use stork::classifier::{ExpertRegistry, StorkTc};
 use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
 use stork::interfaces::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
 use stork::model_file::{decode, encode};
@@ -297,10 +297,11 @@ fn tactile_state(m: &TactileMsg, header: Header) -> TactileState {
     TactileState { header, sensors }
 }
 
-/// Two experts, each taught one synthetic grasp (built once).
-fn experts() -> &'static StorkTc {
-    static TC: OnceLock<StorkTc> = OnceLock::new();
-    TC.get_or_init(|| {
+/// Two experts, each taught one synthetic grasp (built once; the registry, since a classifier
+/// owns its worker threads).
+fn experts() -> &'static ExpertRegistry {
+    static REGISTRY: OnceLock<ExpertRegistry> = OnceLock::new();
+    REGISTRY.get_or_init(|| {
         let cfg = Setup::default().config();
         let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
         for (c, label) in LABELS[..2].iter().enumerate() {
@@ -313,7 +314,7 @@ fn experts() -> &'static StorkTc {
             let (_, record) = tc.end_grasp().expect("a grasp is in progress");
             tc.learn(label, &record).expect("the grasp is learnable");
         }
-        tc
+        tc.registry().clone()
     })
 }
 
@@ -350,8 +351,7 @@ pub fn run(data: &[u8]) {
         return;
     };
     let cfg = setup.config();
-    let mut tc = experts().clone();
-    tc.set_params(cfg.decision);
+    let tc = StorkTc::with_registry(experts().clone(), cfg.decision);
     let mut p = Pipeline::new(&cfg, tc);
     let mut clock = Clock(1.0);
     let mut out = Vec::new();

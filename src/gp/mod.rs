@@ -3,12 +3,16 @@
 //! [`StorkGp`] is the model to use; [`SparseOnlineGp`] and [`RecursiveArdKernel`] are its
 //! parts, each exposing the equations it implements.
 
+pub mod basis;
 pub mod kernel;
+mod packed;
 pub mod params;
+mod simd;
 pub mod sogp;
 pub mod stork;
 pub mod window;
 
+pub use basis::BasisSet;
 pub use kernel::RecursiveArdKernel;
 pub use params::{ParamError, StorkConfig, StorkParams, MAX_MODEL_VALUES};
 pub use sogp::{Health, Refusal, SparseOnlineGp, TrainOutcome};
