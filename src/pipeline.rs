@@ -53,6 +53,17 @@ pub enum InputError {
         /// The previous stamp.
         previous: f64,
     },
+    /// A tactile message stamped exactly as the previous one: a repeat, which would count one
+    /// step twice (joint states with equal stamps are harmless and kept).
+    #[error(
+        "{topic} stamp {stamp:.6} s repeats the previous one: a repeated message is not a new step"
+    )]
+    DuplicateStamp {
+        /// Topic.
+        topic: &'static str,
+        /// The stamp.
+        stamp: f64,
+    },
     /// A fingertip name that is not configured.
     #[error("tactile state has an unknown fingertip {0:?} (configured: node.finger_names)")]
     UnknownFinger(String),
@@ -119,6 +130,7 @@ impl InputError {
             Self::DuplicateJoint(_) => "duplicate_joint",
             Self::NonFinite { .. } => "non_finite",
             Self::Backwards { .. } => "backwards_stamp",
+            Self::DuplicateStamp { .. } => "duplicate_stamp",
             Self::UnknownFinger(_) => "unknown_finger",
             Self::MissingFinger(_) => "missing_finger",
             Self::DuplicateFinger(_) => "duplicate_finger",
@@ -475,6 +487,12 @@ impl Pipeline {
                 topic: "tactile_states",
                 stamp: t,
                 previous,
+            });
+        }
+        if self.last_tactile_stamp == Some(t) {
+            return self.reject(InputError::DuplicateStamp {
+                topic: "tactile_states",
+                stamp: t,
             });
         }
         let taxels = match self.taxels(msg) {

@@ -255,6 +255,14 @@ fn bad_input_is_refused_named_and_counted() {
         }
         p.on_tactile(&tactile(t, &sl.taxels), &mut out).unwrap();
     }
+    // The last tactile message again: a repeat, not a new step.
+    let last = 4.0 + 0.1 * (g.slices.len() - 1) as f64;
+    let steps = p.counters().observations;
+    assert!(matches!(
+        p.on_tactile(&tactile(last, &s.taxels), &mut out),
+        Err(InputError::DuplicateStamp { .. })
+    ));
+    assert_eq!(p.counters().observations, steps);
     assert!(matches!(
         p.prepare_label(0, "book"),
         Err(LabelError::NoFinishedGrasp)
@@ -292,6 +300,7 @@ fn bad_input_is_refused_named_and_counted() {
         ("non_finite", 2),
         ("joint_lengths", 1),
         ("backwards_stamp", 1),
+        ("duplicate_stamp", 1),
         ("end_without_start", 1),
         ("unknown_event", 1),
         ("nested_start", 1),

@@ -104,6 +104,10 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     four = client.tactile_msg(client.clock_t, taxels)
     four.sensors = four.sensors[:4]  # four fingertips
     client.tactile.publish(four)
+    client.tactile.publish(client.tactile_msg(client.clock_t, taxels))  # good: one step
+    client.tactile.publish(client.tactile_msg(client.clock_t, taxels))  # the same stamp again
+    client.clock_t += 0.1
+    client.tactile.publish(client.tactile_msg(client.clock_t, taxels))  # no joint state: refused at END
     client.event(0, 5)  # nested START
     client.spin_for(0.3)
     r = client.label(5, "book")
@@ -120,10 +124,11 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     keys = {}
     assert client.spin_until(lambda: keys.update({kv.key: kv.value for d in client.diagnostics
                                                    for s in d.status for kv in s.values})
-                             or int(keys.get("rejected", 0)) >= 8, 5.0), keys
+                             or int(keys.get("rejected", 0)) >= 10, 5.0), keys
     for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_unknown_finger",
               "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",
-              "rejected_backwards_stamp", "rejected_missing_finger"]:
+              "rejected_backwards_stamp", "rejected_missing_finger", "rejected_duplicate_stamp",
+              "dropped_unpaired"]:
         assert int(keys.get(k, 0)) >= 1, (k, keys)
     teach(client, 6, "book", 2)
     r = client.label(6, "lotion")
