@@ -23,6 +23,7 @@ bash launch_scripts/setup_ros_env.sh
 cargo test --locked --benches
 # rclpy end-to-end tests of `stork node`, in a loopback-only network namespace.
 cargo build --locked --bin stork
-bash tests/ros/run.sh
+# The 50 kill -9 trials (about 50 s); STORK_CRASH_TRIALS overrides.
+STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
 # Every unit, integration, golden and property test.
 cargo test --locked --lib --bins --tests
