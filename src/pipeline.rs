@@ -372,9 +372,14 @@ impl Pipeline {
         self.active.as_ref().map(|a| a.id)
     }
 
-    fn reject<T>(&mut self, e: InputError) -> Result<T, InputError> {
+    /// Counts a refusal and returns it.
+    fn count(&mut self, e: InputError) -> InputError {
         *self.counters.rejected.entry(e.key()).or_default() += 1;
-        Err(e)
+        e
+    }
+
+    fn reject<T>(&mut self, e: InputError) -> Result<T, InputError> {
+        Err(self.count(e))
     }
 
     /// A joint state: the configured joints are kept for pairing, and tactile messages held
@@ -524,7 +529,7 @@ impl Pipeline {
         if !self.held.is_empty() || (paired.is_none() && self.may_pair_later(t)) {
             if self.held.len() == HELD_KEPT {
                 let oldest = self.held.pop_front().expect("the queue is full");
-                let e = self.unpaired::<()>(stamp_of(&oldest.header)).unwrap_err();
+                let e = self.unpaired(stamp_of(&oldest.header));
                 out.push(Output::Refused(e));
             }
             self.held.push_back(Held {
@@ -535,7 +540,7 @@ impl Pipeline {
             return Ok(());
         }
         let Some(encoders) = paired else {
-            return self.unpaired(t);
+            return Err(self.unpaired(t));
         };
         self.classify(&msg.header, encoders, taxels, out)
     }
@@ -556,8 +561,10 @@ impl Pipeline {
             .is_none_or(|last| last < t + self.tolerance)
     }
 
-    fn unpaired<T>(&mut self, stamp: f64) -> Result<T, InputError> {
-        self.reject(InputError::Unpaired {
+    /// Counts and returns the refusal of a tactile message stamped `stamp` without a joint
+    /// state within the tolerance.
+    fn unpaired(&mut self, stamp: f64) -> InputError {
+        self.count(InputError::Unpaired {
             stamp,
             tolerance: self.tolerance,
         })
@@ -576,7 +583,7 @@ impl Pipeline {
             let h = self.held.pop_front().expect("a message is held");
             let result = match paired {
                 Some(encoders) => self.classify(&h.header, encoders, h.taxels, out),
-                None => self.unpaired(t),
+                None => Err(self.unpaired(t)),
             };
             if let Err(e) = result {
                 out.push(Output::Refused(e));

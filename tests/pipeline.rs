@@ -402,16 +402,22 @@ fn send_with_late_start(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64, overtakin
     }
 }
 
+/// Two pipelines taught the same: trial 1 of each class, grasp k + 1 from time 10 (k + 1) s.
+fn twins(classes: &[&str]) -> (Pipeline, Pipeline) {
+    let (_, mut a) = pipeline();
+    let (_, mut b) = pipeline();
+    for p in [&mut a, &mut b] {
+        for (k, c) in classes.iter().enumerate() {
+            send(p, &grasp(c, 1), k as u64 + 1, 10.0 * (k + 1) as f64);
+            teach(p, c);
+        }
+    }
+    (a, b)
+}
+
 #[test]
 fn messages_that_overtake_their_start_are_adopted_by_it() {
-    let (_, mut inorder) = pipeline();
-    let (_, mut overtaken) = pipeline();
-    for p in [&mut inorder, &mut overtaken] {
-        send(p, &grasp("book", 1), 1, 10.0);
-        teach(p, "book");
-        send(p, &grasp("lotion", 1), 2, 20.0);
-        teach(p, "lotion");
-    }
+    let (mut inorder, mut overtaken) = twins(&["book", "lotion"]);
     let g = grasp("lotion", 2);
     let a = send(&mut inorder, &g, 3, 30.0);
     let b = send_with_late_start(&mut overtaken, &g, 3, 30.0, 3);
@@ -481,12 +487,7 @@ fn split(out: Vec<Output>) -> (Vec<ClassPosterior>, Vec<GraspDecision>, Vec<Inpu
 
 #[test]
 fn tactile_messages_wait_for_a_joint_state_that_comes_after_them() {
-    let (_, mut inorder) = pipeline();
-    let (_, mut swapped) = pipeline();
-    for p in [&mut inorder, &mut swapped] {
-        send(p, &grasp("book", 1), 1, 10.0);
-        teach(p, "book");
-    }
+    let (mut inorder, mut swapped) = twins(&["book"]);
     let g = grasp("lotion", 1);
     let a = send(&mut inorder, &g, 2, 20.0);
     // Every tactile message before its joint state; slice 3 never gets one.

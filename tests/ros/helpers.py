@@ -109,6 +109,10 @@ class Client(Node):
         assert ok, f"no decision for grasp {grasp_id}"
         return [d for d in self.decisions if d.grasp_id == grasp_id and not d.early][-1]
 
+    def diagnostics_values(self):
+        """Every key and value of the /diagnostics reports received so far (the latest wins)."""
+        return {kv.key: kv.value for d in self.diagnostics for s in d.status for kv in s.values}
+
     def call(self, client, request, timeout=10.0):
         fut = client.call_async(request)
         ok = self.spin_until(fut.done, timeout)

@@ -122,8 +122,7 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     assert stork_node.alive()
     assert list(client.list_classes().classes) == []
     keys = {}
-    assert client.spin_until(lambda: keys.update({kv.key: kv.value for d in client.diagnostics
-                                                   for s in d.status for kv in s.values})
+    assert client.spin_until(lambda: keys.update(client.diagnostics_values())
                              or int(keys.get("rejected", 0)) >= 10, 5.0), keys
     for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_unknown_finger",
               "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",

@@ -24,10 +24,6 @@ def rss_kib(pid):
     raise AssertionError("no VmRSS")
 
 
-def diagnostics(client):
-    return {kv.key: kv.value for d in client.diagnostics for s in d.status for kv in s.values}
-
-
 def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, stork_node):
     for k, c in enumerate(CLASSES):
         teach(client, k + 1, c, 1)
@@ -37,7 +33,7 @@ def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, st
     joints = [client.joint_msg(0.0, enc) for enc, _ in slices]
     tactile = [client.tactile_msg(0.0, tax) for _, tax in slices]
     before = {}
-    assert client.spin_until(lambda: before.update(diagnostics(client)) or
+    assert client.spin_until(lambda: before.update(client.diagnostics_values()) or
                              int(before.get("grasps", 0)) >= len(CLASSES), 5.0), before
     client.diagnostics.clear()
     received = {}
@@ -80,7 +76,7 @@ def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, st
 
     early, late = p99(delays[:third]), p99(delays[-third:])
     keys = {}
-    assert client.spin_until(lambda: keys.update(diagnostics(client)) or
+    assert client.spin_until(lambda: keys.update(client.diagnostics_values()) or
                              int(keys.get("grasps", 0)) >= int(before["grasps"]) + n // 500, 5.0), keys
 
     def grown(k):
