@@ -21,9 +21,26 @@ export STORK_PYTHON="$PWD/.venv/bin/python"
 bash launch_scripts/setup_ros_env.sh
 # Each benchmark once, as a smoke test.
 cargo test --locked --benches
-# rclpy end-to-end tests of `stork node`, in a loopback-only network namespace.
+# The DDS Security build (`--features security`) links OpenSSL; the keystore script needs the
+# openssl command.
+if ! pkg-config --exists openssl 2>/dev/null || ! command -v openssl >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libssl-dev pkg-config openssl
+  else
+    echo "error: the security build needs libssl-dev, pkg-config and openssl (Debian packages)" >&2
+    exit 1
+  fi
+fi
+if cargo clippy --version >/dev/null 2>&1; then
+  cargo clippy --locked --features security --bin stork -- -D warnings
+fi
+cargo build --locked --features security --bin stork
+cp target/debug/stork target/debug/stork-security
+# rclpy end-to-end tests of `stork node`, in a loopback-only network namespace (the security
+# tests against the security build).
 cargo build --locked --bin stork
 # The 50 kill -9 trials (about 50 s); STORK_CRASH_TRIALS overrides.
-STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
+STORK_SECURE_BIN=$PWD/target/debug/stork-security \
+  STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
 # Every unit, integration, golden and property test.
 cargo test --locked --lib --bins --tests

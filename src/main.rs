@@ -27,19 +27,30 @@ enum Command {
     /// The ROS 2 node: classifies grasps from /joint_states and /tactile_states, learns from
     /// /stork/label (run it in a loopback-only network namespace on shared machines).
     Node(cli::node::NodeArgs),
+    /// Calls a service of a running node (`label`, `list-classes`, `forget-class`,
+    /// `save-models`), with DDS Security if asked.
+    Call(cli::client::CallArgs),
+    /// Publishes a bag's grasps to a running node with their recorded timing and teaches each
+    /// recorded label once the node has decided the grasp.
+    Play(cli::client::PlayArgs),
     /// Benchmarks (`regression`: the paper's Table I).
     #[command(subcommand)]
     Bench(cli::bench::BenchCommand),
 }
 
 fn main() -> std::process::ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("warn,rustdds::network::udp_sender=error"),
+    )
+    .init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Predict(args) => cli::predict::run(args),
         Command::Evaluate(args) => cli::evaluate::run(args),
         Command::Bench(cmd) => cli::bench::run(cmd),
         Command::Node(args) => cli::node::run(args),
+        Command::Call(args) => cli::client::call(args),
+        Command::Play(args) => cli::client::play(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::DatasetToBag(args) => cli::replay::dataset_to_bag(args),
     };

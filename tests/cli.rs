@@ -129,3 +129,55 @@ fn malformed_csv_names_the_line() {
         "{err}"
     );
 }
+
+/// An enclave directory with every file present (contents are not read before the check).
+fn fake_enclave(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("stork-cli-enclave-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    for f in [
+        "identity_ca.cert.pem",
+        "cert.pem",
+        "key.pem",
+        "permissions_ca.cert.pem",
+        "governance.p7s",
+        "permissions.p7s",
+    ] {
+        std::fs::write(d.join(f), "x").unwrap();
+    }
+    d
+}
+
+#[test]
+fn a_missing_enclave_file_is_named_before_any_dds() {
+    let d = fake_enclave("missing");
+    std::fs::remove_file(d.join("permissions.p7s")).unwrap();
+    for args in [
+        &["node"][..],
+        &["call", "list-classes"],
+        &["play", "bags/icub_small.mcap"],
+    ] {
+        let out = stork()
+            .args(args)
+            .arg("--security-enclave")
+            .arg(&d)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("lacks permissions.p7s"), "{args:?}: {err}");
+    }
+}
+
+#[cfg(not(feature = "security"))]
+#[test]
+fn security_without_the_feature_says_how_to_build_it() {
+    let d = fake_enclave("nofeature");
+    let out = stork()
+        .args(["call", "list-classes", "--security-enclave"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--features security"), "{err}");
+}

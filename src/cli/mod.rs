@@ -2,6 +2,7 @@
 //! library, plus the helpers they share (plots, progress bars).
 
 pub mod bench;
+pub mod client;
 pub mod config;
 pub mod dataset;
 pub mod e2e;
@@ -14,6 +15,7 @@ pub mod plot;
 pub mod predict;
 pub mod progress;
 pub mod replay;
+pub mod ros;
 pub mod soak;
 pub mod speed;
 pub mod store;

@@ -8,20 +8,16 @@
 //! acknowledged only once its expert is durably saved.
 
 use super::config::load_config;
+use super::ros::{publisher, qos_reliable, qos_sensor, server, subscribe, SecurityArgs};
 use super::store::{default_dir, ModelStore};
 use anyhow::{bail, Context as _, Result};
 use futures::StreamExt;
-use ros2_client::{
-    qos::{Durability, History, WhenFull},
-    Context, ContextOptions, Gid, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
-    ServiceMapping, ServiceTypeName,
-};
-use serde::{de::DeserializeOwned, Serialize};
+use ros2_client::{Gid, Node, NodeName, NodeOptions};
 use serde_json::Value;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use stork::classifier::{ExpertRegistry, StorkTc};
-use stork::config::{Config, RawConfig, SensorQos};
+use stork::config::{Config, RawConfig};
 use stork::interfaces::*;
 use stork::pipeline::{Output, Pipeline, SequenceGaps};
 
@@ -34,6 +30,8 @@ pub struct NodeArgs {
     /// Model directory, overriding node.model_dir.
     #[arg(long)]
     model_dir: Option<PathBuf>,
+    #[command(flatten)]
+    security: SecurityArgs,
     /// ROS arguments: `--ros-args [-p KEY:=VALUE]... [--params-file FILE] [-r __ns:=/NS]`.
     /// Keys are the configuration's dotted keys, e.g. `decision.confidence_threshold`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
@@ -86,6 +84,17 @@ fn parse_value(text: &str) -> Value {
 }
 
 /// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration.
+/// The `--enclave NAME` of the ROS arguments, if any (checked by [`apply_ros_args`]).
+fn enclave_arg(args: &[String]) -> Option<String> {
+    let mut it = args.iter().skip_while(|a| *a != "--ros-args").skip(1);
+    while let Some(a) = it.next() {
+        if a == "-e" || a == "--enclave" {
+            return it.next().cloned();
+        }
+    }
+    None
+}
+
 fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
     let mut v = serde_json::to_value(raw)?;
     let mut it = args.iter().skip_while(|a| *a != "--ros-args").skip(1);
@@ -122,6 +131,12 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
                     }
                 }
             }
+            "-e" | "--enclave" => {
+                let e = it.next().context("--enclave needs a name")?;
+                if !e.starts_with('/') {
+                    bail!("--enclave {e}: an enclave name is absolute, e.g. /stork");
+                }
+            }
             "-r" | "--remap" => {
                 let r = it.next().context("-r needs FROM:=TO")?;
                 match r.split_once(":=") {
@@ -132,93 +147,11 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
                 }
             }
             other => bail!(
-                "unsupported ROS argument {other:?} (supported: -p, --params-file, -r __ns:=)"
+                "unsupported ROS argument {other:?} (supported: -p, --params-file, -r __ns:=, --enclave)"
             ),
         }
     }
     serde_json::from_value(v).context("ROS parameters do not fit the configuration")
-}
-
-/// Services queue up to this many requests (a burst of calls is answered, not dropped).
-const SERVICE_QUEUE: usize = 2000;
-
-fn qos_service() -> QosProfile {
-    qos_reliable().history(History::KeepLast {
-        depth: SERVICE_QUEUE,
-    })
-}
-
-/// Messages a topic queues while the state task is busy (a label's training and fsync can take
-/// tens of milliseconds; at 100 Hz this is a second of messages).
-const TOPIC_QUEUE: usize = 100;
-
-fn qos_reliable() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: TOPIC_QUEUE })
-}
-
-fn qos_sensor(kind: SensorQos) -> QosProfile {
-    match kind {
-        SensorQos::BestEffort => QosProfile::subscription_default()
-            .reliability_best_effort()
-            .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: TOPIC_QUEUE }),
-        SensorQos::Reliable => qos_reliable(),
-    }
-}
-
-/// A topic or service name under the namespace.
-fn name(ns: &str, rel: &str) -> Result<Name> {
-    let full = format!("{}/{rel}", ns.trim_end_matches('/'));
-    let (base_ns, base) = full.rsplit_once('/').expect("has a slash");
-    let base_ns = if base_ns.is_empty() { "/" } else { base_ns };
-    Name::new(base_ns, base).with_context(|| format!("invalid ROS name {full}"))
-}
-
-fn subscribe<M: 'static + DeserializeOwned>(
-    node: &mut Node,
-    ns: &str,
-    topic: &str,
-    ty: (&str, &str),
-    qos: &QosProfile,
-) -> Result<ros2_client::Subscription<M>> {
-    let t = node.create_topic(&name(ns, topic)?, MessageTypeName::new(ty.0, ty.1), qos)?;
-    Ok(node.create_subscription::<M>(&t, None)?)
-}
-
-fn publisher<M: Serialize>(
-    node: &mut Node,
-    ns: &str,
-    topic: &str,
-    ty: (&str, &str),
-) -> Result<ros2_client::Publisher<M>> {
-    let t = node.create_topic(
-        &name(ns, topic)?,
-        MessageTypeName::new(ty.0, ty.1),
-        &qos_reliable(),
-    )?;
-    Ok(node.create_publisher::<M>(&t, None)?)
-}
-
-fn server<Req, Resp>(
-    node: &mut Node,
-    ns: &str,
-    service: &str,
-    ty: &str,
-) -> Result<ros2_client::Server<Req, Resp>>
-where
-    Req: ros2_client::Message + Clone + 'static,
-    Resp: ros2_client::Message + 'static,
-{
-    Ok(node.create_server::<Req, Resp>(
-        ServiceMapping::Enhanced,
-        &name(ns, service)?,
-        &ServiceTypeName::new("stork_msgs", ty),
-        qos_service(),
-        qos_service(),
-    )?)
 }
 
 /// Logs to stderr (the `log` crate) and to `/rosout`.
@@ -412,6 +345,16 @@ pub fn run(args: NodeArgs) -> Result<()> {
         }
     };
     let raw = apply_ros_args(&base, &args.ros_args)?;
+    // As with rcl: ROS_SECURITY_ENCLAVE_OVERRIDE wins over `--ros-args --enclave`.
+    let enclave_name = enclave_arg(&args.ros_args);
+    let enclave = super::ros::resolve_enclave(&args.security, |k| {
+        let v = std::env::var(k).ok();
+        if k == "ROS_SECURITY_ENCLAVE_OVERRIDE" {
+            v.or_else(|| enclave_name.clone())
+        } else {
+            v
+        }
+    })?;
     let config: Config = raw
         .validate()
         .context("configuration with ROS parameters")?;
@@ -447,20 +390,17 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(serve(raw, config, pipeline, store))
+    runtime.block_on(serve(raw, config, pipeline, store, enclave))
 }
 
-async fn serve(raw: RawConfig, config: Config, mut p: Pipeline, store: ModelStore) -> Result<()> {
-    let domain: u16 = match std::env::var("ROS_DOMAIN_ID") {
-        Ok(s) if !s.trim().is_empty() => s
-            .trim()
-            .parse()
-            .ok()
-            .filter(|d| *d <= 232)
-            .with_context(|| format!("ROS_DOMAIN_ID must be 0-232, got {s:?}"))?,
-        _ => 0,
-    };
-    let context = Context::with_options(ContextOptions::new().domain_id(domain))?;
+async fn serve(
+    raw: RawConfig,
+    config: Config,
+    mut p: Pipeline,
+    store: ModelStore,
+    enclave: Option<PathBuf>,
+) -> Result<()> {
+    let (context, domain) = super::ros::context(enclave.as_deref())?;
     let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
     let ns = config.node.namespace.clone();
     let node_ns = if ns.is_empty() {
@@ -500,18 +440,21 @@ async fn serve(raw: RawConfig, config: Config, mut p: Pipeline, store: ModelStor
         &ns,
         "stork/posterior",
         ("stork_msgs", "ClassPosterior"),
+        &qos_reliable(),
     )?;
     let decision_pub = publisher::<GraspDecision>(
         &mut node,
         &ns,
         "stork/decision",
         ("stork_msgs", "GraspDecision"),
+        &qos_reliable(),
     )?;
     let diag_pub = publisher::<DiagnosticArray>(
         &mut node,
         &ns,
         "diagnostics",
         ("diagnostic_msgs", "DiagnosticArray"),
+        &qos_reliable(),
     )?;
     let label_srv = server::<LabelFeedbackRequest, LabelFeedbackResponse>(
         &mut node,
@@ -541,8 +484,12 @@ async fn serve(raw: RawConfig, config: Config, mut p: Pipeline, store: ModelStor
         "node {} up (ROS domain {domain})",
         node.fully_qualified_name()
     );
+    let secured = match &enclave {
+        Some(dir) => format!(", DDS Security with the enclave {}", dir.display()),
+        None => String::new(),
+    };
     eprintln!(
-        "stork node ready: {} (domain {domain})",
+        "stork node ready: {} (domain {domain}{secured})",
         node.fully_qualified_name()
     );
     let entities = Entities {
@@ -794,15 +741,16 @@ mod tests {
             &args(&["--ros-args", "--enclave", "x"])
         )
         .is_err());
+        let with_enclave = args(&[
+            "--ros-args",
+            "-p",
+            "decision.confidence_threshold:=0.8",
+            "-e",
+            "/s",
+        ]);
+        assert!(apply_ros_args(&RawConfig::default(), &with_enclave).is_ok());
+        assert_eq!(enclave_arg(&with_enclave).as_deref(), Some("/s"));
+        assert_eq!(enclave_arg(&args(&["--ros-args"])), None);
         assert!(apply_ros_args(&RawConfig::default(), &args(&["stray"])).is_err());
-    }
-
-    #[test]
-    fn names_under_a_namespace() {
-        assert_eq!(name("", "stork/label").unwrap().to_string(), "/stork/label");
-        assert_eq!(
-            name("/right_hand", "joint_states").unwrap().to_string(),
-            "/right_hand/joint_states"
-        );
     }
 }
