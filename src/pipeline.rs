@@ -620,9 +620,12 @@ impl Pipeline {
         let mut early = std::mem::take(&mut self.early);
         if start > 0.0 {
             for e in early.iter().filter(|e| stamp_of(&e.header) >= start) {
-                if self.classify(&e.header, e.encoders, e.taxels, out).is_ok() {
-                    self.counters.outside_grasp -= 1;
-                    self.counters.adopted += 1;
+                // No longer outside a grasp: classified, or refused (and reported) as held
+                // messages are.
+                self.counters.outside_grasp -= 1;
+                match self.classify(&e.header, e.encoders, e.taxels, out) {
+                    Ok(()) => self.counters.adopted += 1,
+                    Err(err) => out.push(Output::Refused(err)),
                 }
             }
         }
