@@ -3,6 +3,9 @@
 
 The node is a plain executable (Rust, no ROS package install needed), started through
 ExecuteProcess; ROS arguments are passed as the node understands them (`--ros-args -r __ns:=`).
+DDS Security: a stork built with `--features security` and the usual variables in the
+environment (ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce, ROS_SECURITY_KEYSTORE,
+ROS_SECURITY_ENCLAVE_OVERRIDE=/stork), which the process inherits; docs/dds-security.md.
 """
 import os
 
