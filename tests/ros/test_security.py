@@ -18,6 +18,9 @@ SECURE_BIN = os.environ.get("STORK_SECURE_BIN")
 pytestmark = pytest.mark.skipif(
     not SECURE_BIN, reason="STORK_SECURE_BIN is unset (cargo build --features security)")
 BAG = ROOT / "bags/icub_grasps.mcap"
+# A permitted peer normally finds the node within 1-3 s (authentication, then key exchange);
+# one CI run once needed more than 10 s, so peers that must succeed get 30 s.
+PERMITTED_S = 30
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +53,7 @@ def secure_node(keys, tmp_path_factory):
     n.stop()
 
 
-def stork(*args, enclave=None, timeout=10, env=None):
+def stork(*args, enclave=None, timeout=PERMITTED_S, env=None):
     cmd = [SECURE_BIN, *map(str, args), "--timeout", str(timeout)]
     if enclave is not None:
         cmd += ["--security-enclave", str(enclave)]
@@ -65,7 +68,7 @@ def classes(keys):
 
 
 def test_a_permitted_labeller_teaches_and_an_observer_lists(secure_node, keys):
-    r = stork("play", BAG, "--grasps", 2, "--rate", 5, enclave=keys["labeller"], timeout=20)
+    r = stork("play", BAG, "--grasps", 2, "--rate", 5, enclave=keys["labeller"])
     assert r.returncode == 0, r.stderr[-3000:]
     assert 'grasp 1 learned as "blue_bear"' in r.stdout, r.stdout
     assert 'grasp 2 learned as "book"' in r.stdout, r.stdout
