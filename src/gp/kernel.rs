@@ -145,17 +145,26 @@ fn vector_into_body(
     debug_assert!(n <= basis.slots());
     let out = &mut out[..n];
     let d = this.dim;
+    let blocks = n.div_ceil(LANES);
     for (b, dst) in out.chunks_mut(LANES).enumerate() {
         let block = basis.block(b);
+        // The next block, fetched line by line as this one is read (see `prefetch`).
+        let next = (b + 1 < blocks).then(|| basis.block(b + 1));
         let mut k = [1.0; LANES];
         for j in (0..this.tau).rev() {
             let mut dist = [0.0; LANES];
-            let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
-            for ((col, xv), w) in coords
+            let slot = j * d * LANES..(j + 1) * d * LANES;
+            let (coords, _) = block[slot.clone()].as_chunks::<LANES>();
+            let ahead = next.map(|nb| &nb[slot]);
+            for (c, ((col, xv), w)) in coords
                 .iter()
                 .zip(&x[j * d..(j + 1) * d])
                 .zip(&this.half_inv_l2)
+                .enumerate()
             {
+                if let Some(nb) = ahead {
+                    prefetch(&nb[c * LANES]);
+                }
                 for (acc, bv) in dist.iter_mut().zip(col) {
                     let t = xv - bv;
                     *acc += w * t * t;
@@ -169,6 +178,26 @@ fn vector_into_body(
             *o = kl * this.signal_variance;
         }
     }
+}
+
+/// Asks the CPU to bring the cache line holding `v` into L1 ahead of its use.
+///
+/// The kernel vector reads the slots of a block from the oldest (at the end of the block) to the
+/// newest, so its reads jump backwards within a block, which the hardware prefetchers follow
+/// poorly: with the basis out of L2 (as after the passes over `S` and `Q` at a few hundred basis
+/// vectors), the kernel vector waited on memory for about half its time. Each coordinate of a
+/// block is one cache line ([`LANES`] values), so fetching the same line of the next block as
+/// each one is read keeps one block ahead. A hint only: it changes no result.
+#[inline(always)]
+fn prefetch(v: &f64) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and writes nothing; the pointer comes from a reference.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
 }
 
 #[cfg(test)]

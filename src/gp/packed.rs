@@ -64,11 +64,6 @@ impl SymPacked {
         self.data[start(b) + a] = v;
     }
 
-    /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle.
-    pub fn quad_form(&self, n: usize, v: &[f64]) -> f64 {
-        quad_form(self, n, v)
-    }
-
     /// `|v|^T |M| |v|` over the active `n x n` block (for rounding-error bounds).
     pub fn abs_quad_form(&self, n: usize, v: &[f64]) -> f64 {
         let (mut diag, mut off) = (0.0, 0.0);
@@ -110,18 +105,24 @@ impl SymPacked {
 }
 
 dispatch! {
-    fn quad_form(m: &SymPacked, n: usize, v: &[f64]) -> f64 = quad_form_body;
+    /// `(v^T M1 v, v^T M2 v)` over the active `n x n` block (each the diagonal plus twice the
+    /// strict triangle), in one pass over both matrices: a prediction reads `S` and `Q` side by
+    /// side, each once. Each form is summed as it would be alone, whatever the other matrix.
+    pub(crate) fn quad_form_pair(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64)
+        = quad_form_pair_body;
 }
 
 #[inline(always)]
-fn quad_form_body(m: &SymPacked, n: usize, v: &[f64]) -> f64 {
-    let (mut diag, mut off) = (0.0, 0.0);
+fn quad_form_pair_body(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64) {
+    let (mut diag1, mut off1, mut diag2, mut off2) = (0.0, 0.0, 0.0, 0.0);
     for (j, vj) in v[..n].iter().enumerate() {
-        let col = m.col(j);
-        diag += col[j] * vj * vj;
-        off += vj * dot(&col[..j], &v[..j]);
+        let (c1, c2) = (m1.col(j), m2.col(j));
+        diag1 += c1[j] * vj * vj;
+        off1 += vj * dot(&c1[..j], &v[..j]);
+        diag2 += c2[j] * vj * vj;
+        off2 += vj * dot(&c2[..j], &v[..j]);
     }
-    diag + 2.0 * off
+    (diag1 + 2.0 * off1, diag2 + 2.0 * off2)
 }
 
 dispatch! {
@@ -276,7 +277,11 @@ mod tests {
                 assert!((o1[i] - want[i]).abs() < 1e-12 && o1[i] == o2[i]);
             }
             let q = dv.dot(&want);
-            assert!((m.quad_form(n, &v) - q).abs() < 1e-11);
+            let (f1, f2) = quad_form_pair(&m, &m, n, &v);
+            assert!((f1 - q).abs() < 1e-11 && f1.to_bits() == f2.to_bits());
+            let mut m2 = m.clone();
+            m2.rank_one(n, 3.0, &v);
+            assert_eq!(quad_form_pair(&m2, &m, n, &v).1.to_bits(), f1.to_bits());
             let aq = dense.abs() * dv.abs();
             assert!((m.abs_quad_form(n, &v) - dv.abs().dot(&aq)).abs() < 1e-11);
         }

@@ -18,7 +18,7 @@
 
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
-use super::packed::{dot, full_update_pass, mul_vec_pair, SymPacked, UpdateCoefs};
+use super::packed::{dot, full_update_pass, mul_vec_pair, quad_form_pair, SymPacked, UpdateCoefs};
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -241,7 +241,7 @@ impl SparseOnlineGp {
             mul_vec_pair((&self.q, &mut sc.e), (&self.s, &mut sc.v), n, k);
             (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]))
         } else {
-            (self.q.quad_form(n, k), self.s.quad_form(n, k))
+            quad_form_pair(&self.q, &self.s, n, k)
         };
         let mut gamma = kstar - kq;
         let indefinite = ks < 0.0;
