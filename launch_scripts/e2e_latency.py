@@ -23,7 +23,8 @@ from conftest import DATASET, NodeProcess  # noqa: E402  (refuses outside a loop
 from helpers import RELIABLE, Client, read_grasp  # noqa: E402
 
 import rclpy  # noqa: E402
-from stork_msgs.msg import ClassPosterior, GraspEvent  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from stork_msgs.msg import ClassPosterior, GraspEvent, TactileState  # noqa: E402
 
 CLASSES = ["blue_bear", "book", "empty_coke", "empty_vitamin_water", "full_vitamin_water",
            "lotion", "med_coke", "med_vitamin_water", "monkey_toy", "none"]
@@ -36,14 +37,24 @@ def percentile(sorted_v, q):
     return sorted_v[k]
 
 
-def measure(client, rate, seconds, slices, grasp_id):
-    """Streams joint and tactile messages at `rate` for `seconds`; returns latencies in ms and
-    the number of tactile messages without a posterior."""
-    received = {}
-    sub = client.create_subscription(
-        ClassPosterior, "/stork/posterior",
-        lambda m: received.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()),
-        RELIABLE)
+def measure(client, rate, seconds, slices, grasp_id, breakdown):
+    """Streams joint and tactile messages at `rate` for `seconds`; returns latencies in ms, the
+    number of tactile messages without a posterior, the next grasp id and, with `breakdown`,
+    where the time goes (see `parts`)."""
+    received, looped, infos, sent_wall = {}, {}, {}, {}
+
+    def on_posterior(m, info):
+        key = (m.header.stamp.sec, m.header.stamp.nanosec)
+        received.setdefault(key, time.perf_counter())
+        infos.setdefault(key, (info["source_timestamp"], info["received_timestamp"], time.time_ns()))
+
+    sub = client.create_subscription(ClassPosterior, "/stork/posterior", on_posterior, RELIABLE)
+    loop_sub = breakdown and client.create_subscription(
+        TactileState, "/tactile_states",
+        lambda m: looped.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()),
+        qos_profile_sensor_data)
+    if loop_sub:
+        client.spin_for(0.3)  # discovery of the client's own subscription
     sent = {}
     period = 1.0 / rate
     n = int(seconds * rate)
@@ -64,6 +75,7 @@ def measure(client, rate, seconds, slices, grasp_id):
         client.joints.publish(client.joint_msg(client.clock_t, enc))
         msg = client.tactile_msg(client.clock_t, taxels)
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        sent_wall[key] = time.time_ns()
         sent[key] = time.perf_counter()
         client.tactile.publish(msg)
         t_next += period
@@ -73,8 +85,29 @@ def measure(client, rate, seconds, slices, grasp_id):
     client.event(GraspEvent.END, grasp_id)
     client.spin_for(0.2)
     client.destroy_subscription(sub)
+    if loop_sub:
+        client.destroy_subscription(loop_sub)
     lat = sorted((received[k] - t) * 1e3 for k, t in sent.items() if k in received)
-    return lat, len(sent) - len(lat), grasp_id + 1
+    return lat, len(sent) - len(lat), grasp_id + 1, breakdown and parts(sent, looped, sent_wall, infos)
+
+
+def parts(sent, looped, sent_wall, infos):
+    """p50 and p99 in ms of the pieces of the path, from the posteriors' DDS timestamps (one
+    clock, this machine's): `to_node_written` from the tactile publish to the node's write of
+    the posterior (rclpy publish, transport, the node's DDS reception, its handler, its write);
+    `back_transport` from that write to Fast DDS receiving it; `client_dispatch` from there to
+    the rclpy callback; and `loopback` (the client receiving its own tactile message: one hop of
+    rclpy and DDS without the node). The loopback subscription shares the client's executor
+    with the posteriors', so the end-to-end figures of such a run are a little perturbed."""
+    def p(v):
+        v = sorted(v)
+        return {"p50_ms": percentile(v, 50), "p99_ms": percentile(v, 99), "max_ms": v[-1]} if v else {}
+    return {
+        "to_node_written": p((src - sent_wall[k]) * 1e-6 for k, (src, _, _) in infos.items()),
+        "back_transport": p((rcv - src) * 1e-6 for src, rcv, _ in infos.values()),
+        "client_dispatch": p((cb - rcv) * 1e-6 for _, rcv, cb in infos.values()),
+        "loopback": p((looped[k] - t) * 1e3 for k, t in sent.items() if k in looped),
+    }
 
 
 def main():
@@ -83,6 +116,9 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0, help="streaming time per rate")
     ap.add_argument("--teach", type=int, default=2, help="grasps taught per class before measuring")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also report where the time goes (from DDS timestamps, and a loopback "
+                         "subscription that perturbs the end-to-end figures a little)")
     args = ap.parse_args()
     rclpy.init()
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,7 +141,8 @@ def main():
             out = {"e2e_p50_ms": {}, "e2e_p99_ms": {}, "e2e": {}}
             print(f"end-to-end latency, tactile published -> posterior received, {experts} experts")
             for rate in args.rates:
-                lat, lost, grasp_id = measure(client, rate, args.seconds, slices, grasp_id)
+                lat, lost, grasp_id, pieces = measure(client, rate, args.seconds, slices, grasp_id,
+                                                      args.breakdown)
                 if not lat:
                     sys.exit(f"no posterior received at {rate:g} Hz")
                 key = f"{rate:g}"
@@ -116,6 +153,19 @@ def main():
                 print(f"  {rate:>5g} Hz: p50 {p50:.3f} ms, p99 {p99:.3f} ms, min {lat[0]:.3f}, "
                       f"max {lat[-1]:.3f} ms over {len(lat)} messages ({lost} without posterior)",
                       flush=True)
+                if pieces:
+                    out["e2e"][key]["parts"] = pieces
+                    for name, f in pieces.items():
+                        print(f"         {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in f.items()),
+                              flush=True)
+            # The node's own figures: the time in its tactile handler for a step that produced a
+            # posterior, mean and max over all its steps (teaching included).
+            client.spin_for(1.5)
+            diag = client.diagnostics_values()
+            node_figs = {k: float(diag[k]) for k in ("step_latency_mean_ms", "step_latency_max_ms",
+                                                 "basis_vectors") if k in diag}
+            out["e2e_node"] = node_figs
+            print("  node's tactile handler: " + ", ".join(f"{k} {v:g}" for k, v in node_figs.items()))
             client.destroy_node()
         finally:
             node.stop()
