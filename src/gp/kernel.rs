@@ -5,7 +5,7 @@
 
 use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
-use super::simd::dispatch;
+use super::simd::{dispatch, prefetch};
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -148,7 +148,12 @@ fn vector_into_body(
     let blocks = n.div_ceil(LANES);
     for (b, dst) in out.chunks_mut(LANES).enumerate() {
         let block = basis.block(b);
-        // The next block, fetched line by line as this one is read (see `prefetch`).
+        // The slots of a block are read from the oldest (at the end of the block) to the newest,
+        // so the reads jump backwards within a block, which the hardware prefetchers follow
+        // poorly: with the basis out of L2 (as after the passes over `S` and `Q` at a few
+        // hundred basis vectors), the kernel vector waited on memory for about half its time.
+        // Each coordinate of a block is one cache line (LANES values): fetching the same line of
+        // the next block as each one is read keeps one block ahead.
         let next = (b + 1 < blocks).then(|| basis.block(b + 1));
         let mut k = [1.0; LANES];
         for j in (0..this.tau).rev() {
@@ -178,26 +183,6 @@ fn vector_into_body(
             *o = kl * this.signal_variance;
         }
     }
-}
-
-/// Asks the CPU to bring the cache line holding `v` into L1 ahead of its use.
-///
-/// The kernel vector reads the slots of a block from the oldest (at the end of the block) to the
-/// newest, so its reads jump backwards within a block, which the hardware prefetchers follow
-/// poorly: with the basis out of L2 (as after the passes over `S` and `Q` at a few hundred basis
-/// vectors), the kernel vector waited on memory for about half its time. Each coordinate of a
-/// block is one cache line ([`LANES`] values), so fetching the same line of the next block as
-/// each one is read keeps one block ahead. A hint only: it changes no result.
-#[inline(always)]
-fn prefetch(v: &f64) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults and writes nothing; the pointer comes from a reference.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = v;
 }
 
 #[cfg(test)]

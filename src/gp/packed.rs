@@ -8,11 +8,18 @@
 //! The loops over a column work in chunks of [`CHUNK`] with that many independent accumulators,
 //! so they vectorise on any x86-64 and the order of every sum is fixed by the code alone.
 
-use super::simd::dispatch;
+use super::simd::{dispatch, prefetch};
 use nalgebra::DMatrix;
 
-/// Width of the unrolled inner loops (independent accumulators of a sum).
+/// Width of the unrolled inner loops (independent accumulators of a sum); one cache line.
 const CHUNK: usize = 8;
+
+/// How far (in values) [`quad_form_pair`] prefetches ahead of its reads. A model out of L2 (a
+/// classifier's experts are: 2.7 MB each at 500 basis vectors, more than a core's 2 MB L2) is
+/// streamed from L3 or memory, where the hardware prefetchers alone fall short: on the 2-core VM
+/// of issue 8 the hint took one observation of 10 such experts from 3.1-4.5 ms to 1.9-2.4 ms on
+/// one thread. The training passes (which also write) measured slower with it, so go without.
+const PREFETCH_AHEAD: usize = 512;
 
 /// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +47,19 @@ impl SymPacked {
     #[inline(always)]
     pub fn col(&self, j: usize) -> &[f64] {
         &self.data[start(j)..start(j + 1)]
+    }
+
+    /// Prefetches (see [`prefetch`]) the lines [`PREFETCH_AHEAD`] values past column `j`, one
+    /// per line of the column: called before reading each column of a pass in order, it keeps
+    /// the stream that far ahead of the reads.
+    #[inline(always)]
+    fn prefetch_ahead(&self, j: usize) {
+        let ahead = self
+            .data
+            .get(start(j) + PREFETCH_AHEAD..start(j + 1) + PREFETCH_AHEAD);
+        for v in ahead.unwrap_or_default().iter().step_by(CHUNK) {
+            prefetch(v);
+        }
     }
 
     /// Column `j` of the upper triangle, writable.
@@ -116,6 +136,8 @@ dispatch! {
 fn quad_form_pair_body(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64) {
     let (mut diag1, mut off1, mut diag2, mut off2) = (0.0, 0.0, 0.0, 0.0);
     for (j, vj) in v[..n].iter().enumerate() {
+        m1.prefetch_ahead(j);
+        m2.prefetch_ahead(j);
         let (c1, c2) = (m1.col(j), m2.col(j));
         diag1 += c1[j] * vj * vj;
         off1 += vj * dot(&c1[..j], &v[..j]);

@@ -29,3 +29,17 @@ macro_rules! dispatch {
 }
 
 pub(crate) use dispatch;
+
+/// Asks the CPU to bring the cache line holding `v` into L1 ahead of its use: a hint only, it
+/// changes no result (nothing on other architectures).
+#[inline(always)]
+pub(crate) fn prefetch(v: &f64) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and writes nothing; the pointer comes from a reference.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
+}
