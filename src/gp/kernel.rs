@@ -5,7 +5,7 @@
 
 use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
-use super::simd::dispatch;
+use super::simd::{dispatch, prefetch};
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -145,17 +145,31 @@ fn vector_into_body(
     debug_assert!(n <= basis.slots());
     let out = &mut out[..n];
     let d = this.dim;
+    let blocks = n.div_ceil(LANES);
     for (b, dst) in out.chunks_mut(LANES).enumerate() {
         let block = basis.block(b);
+        // The slots of a block are read from the oldest (at the end of the block) to the newest,
+        // so the reads jump backwards within a block, which the hardware prefetchers follow
+        // poorly: with the basis out of L2 (as after the passes over `S` and `Q` at a few
+        // hundred basis vectors), the kernel vector waited on memory for about half its time.
+        // Each coordinate of a block is one cache line (LANES values): fetching the same line of
+        // the next block as each one is read keeps one block ahead.
+        let next = (b + 1 < blocks).then(|| basis.block(b + 1));
         let mut k = [1.0; LANES];
         for j in (0..this.tau).rev() {
             let mut dist = [0.0; LANES];
-            let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
-            for ((col, xv), w) in coords
+            let slot = j * d * LANES..(j + 1) * d * LANES;
+            let (coords, _) = block[slot.clone()].as_chunks::<LANES>();
+            let ahead = next.map(|nb| &nb[slot]);
+            for (c, ((col, xv), w)) in coords
                 .iter()
                 .zip(&x[j * d..(j + 1) * d])
                 .zip(&this.half_inv_l2)
+                .enumerate()
             {
+                if let Some(nb) = ahead {
+                    prefetch(&nb[c * LANES]);
+                }
                 for (acc, bv) in dist.iter_mut().zip(col) {
                     let t = xv - bv;
                     *acc += w * t * t;

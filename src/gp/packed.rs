@@ -8,11 +8,18 @@
 //! The loops over a column work in chunks of [`CHUNK`] with that many independent accumulators,
 //! so they vectorise on any x86-64 and the order of every sum is fixed by the code alone.
 
-use super::simd::dispatch;
+use super::simd::{dispatch, prefetch};
 use nalgebra::DMatrix;
 
-/// Width of the unrolled inner loops (independent accumulators of a sum).
+/// Width of the unrolled inner loops (independent accumulators of a sum); one cache line.
 const CHUNK: usize = 8;
+
+/// How far (in values) [`quad_form_pair`] prefetches ahead of its reads. A model out of L2 (a
+/// classifier's experts are: 2.7 MB each at 500 basis vectors, more than a core's 2 MB L2) is
+/// streamed from L3 or memory, where the hardware prefetchers alone fall short: on the 2-core VM
+/// of issue 8 the hint took one observation of 10 such experts from 3.1-4.5 ms to 1.9-2.4 ms on
+/// one thread. The training passes (which also write) measured slower with it, so go without.
+const PREFETCH_AHEAD: usize = 512;
 
 /// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,6 +49,19 @@ impl SymPacked {
         &self.data[start(j)..start(j + 1)]
     }
 
+    /// Prefetches (see [`prefetch`]) the lines [`PREFETCH_AHEAD`] values past column `j`, one
+    /// per line of the column: called before reading each column of a pass in order, it keeps
+    /// the stream that far ahead of the reads.
+    #[inline(always)]
+    fn prefetch_ahead(&self, j: usize) {
+        let ahead = self
+            .data
+            .get(start(j) + PREFETCH_AHEAD..start(j + 1) + PREFETCH_AHEAD);
+        for v in ahead.unwrap_or_default().iter().step_by(CHUNK) {
+            prefetch(v);
+        }
+    }
+
     /// Column `j` of the upper triangle, writable.
     #[inline(always)]
     pub fn col_mut(&mut self, j: usize) -> &mut [f64] {
@@ -62,11 +82,6 @@ impl SymPacked {
         let (a, b) = if i <= j { (i, j) } else { (j, i) };
         debug_assert!(b < self.dim);
         self.data[start(b) + a] = v;
-    }
-
-    /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle.
-    pub fn quad_form(&self, n: usize, v: &[f64]) -> f64 {
-        quad_form(self, n, v)
     }
 
     /// `|v|^T |M| |v|` over the active `n x n` block (for rounding-error bounds).
@@ -110,18 +125,26 @@ impl SymPacked {
 }
 
 dispatch! {
-    fn quad_form(m: &SymPacked, n: usize, v: &[f64]) -> f64 = quad_form_body;
+    /// `(v^T M1 v, v^T M2 v)` over the active `n x n` block (each the diagonal plus twice the
+    /// strict triangle), in one pass over both matrices: a prediction reads `S` and `Q` side by
+    /// side, each once. Each form is summed as it would be alone, whatever the other matrix.
+    pub(crate) fn quad_form_pair(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64)
+        = quad_form_pair_body;
 }
 
 #[inline(always)]
-fn quad_form_body(m: &SymPacked, n: usize, v: &[f64]) -> f64 {
-    let (mut diag, mut off) = (0.0, 0.0);
+fn quad_form_pair_body(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64) {
+    let (mut diag1, mut off1, mut diag2, mut off2) = (0.0, 0.0, 0.0, 0.0);
     for (j, vj) in v[..n].iter().enumerate() {
-        let col = m.col(j);
-        diag += col[j] * vj * vj;
-        off += vj * dot(&col[..j], &v[..j]);
+        m1.prefetch_ahead(j);
+        m2.prefetch_ahead(j);
+        let (c1, c2) = (m1.col(j), m2.col(j));
+        diag1 += c1[j] * vj * vj;
+        off1 += vj * dot(&c1[..j], &v[..j]);
+        diag2 += c2[j] * vj * vj;
+        off2 += vj * dot(&c2[..j], &v[..j]);
     }
-    diag + 2.0 * off
+    (diag1 + 2.0 * off1, diag2 + 2.0 * off2)
 }
 
 dispatch! {
@@ -276,7 +299,11 @@ mod tests {
                 assert!((o1[i] - want[i]).abs() < 1e-12 && o1[i] == o2[i]);
             }
             let q = dv.dot(&want);
-            assert!((m.quad_form(n, &v) - q).abs() < 1e-11);
+            let (f1, f2) = quad_form_pair(&m, &m, n, &v);
+            assert!((f1 - q).abs() < 1e-11 && f1.to_bits() == f2.to_bits());
+            let mut m2 = m.clone();
+            m2.rank_one(n, 3.0, &v);
+            assert_eq!(quad_form_pair(&m2, &m, n, &v).1.to_bits(), f1.to_bits());
             let aq = dense.abs() * dv.abs();
             assert!((m.abs_quad_form(n, &v) - dv.abs().dot(&aq)).abs() < 1e-11);
         }
