@@ -159,10 +159,12 @@ def main():
                         print(f"         {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in f.items()),
                               flush=True)
             # The node's own figures: the time in its tactile handler for a step that produced a
-            # posterior, mean and max over all its steps (teaching included).
+            # posterior, mean and max over all its steps (teaching included), p99 of the last
+            # 1024; and the p99 delay from the publisher's source timestamp to the handler.
             client.spin_for(1.5)
             diag = client.diagnostics_values()
             node_figs = {k: float(diag[k]) for k in ("step_latency_mean_ms", "step_latency_max_ms",
+                                                 "step_latency_p99_ms", "input_delay_p99_ms",
                                                  "basis_vectors") if k in diag}
             out["e2e_node"] = node_figs
             print("  node's tactile handler: " + ", ".join(f"{k} {v:g}" for k, v in node_figs.items()))

@@ -166,12 +166,59 @@ macro_rules! say {
     }};
 }
 
-/// Per-step latency figures for the diagnostics.
+/// Steps whose figures the diagnostics' percentiles cover.
+const RECENT_STEPS: usize = 1024;
+
+/// The last [`RECENT_STEPS`] values of a figure, in seconds, and its 99th percentile; sized
+/// once, so the hot path does not allocate.
+struct Recent {
+    values: Vec<f64>,
+    next: usize,
+    scratch: Vec<f64>,
+}
+
+impl Default for Recent {
+    fn default() -> Self {
+        Recent {
+            values: Vec::with_capacity(RECENT_STEPS),
+            next: 0,
+            scratch: Vec::with_capacity(RECENT_STEPS),
+        }
+    }
+}
+
+impl Recent {
+    fn add(&mut self, s: f64) {
+        if self.values.len() < RECENT_STEPS {
+            self.values.push(s);
+        } else {
+            self.values[self.next] = s;
+        }
+        self.next = (self.next + 1) % RECENT_STEPS;
+    }
+
+    /// The 99th percentile (nearest rank), 0 when empty.
+    fn p99(&mut self) -> f64 {
+        if self.values.is_empty() {
+            return 0.0;
+        }
+        self.scratch.clear();
+        self.scratch.extend_from_slice(&self.values);
+        let rank = (self.scratch.len() * 99).div_ceil(100) - 1;
+        *self.scratch.select_nth_unstable_by(rank, f64::total_cmp).1
+    }
+}
+
+/// Per-step latency figures for the diagnostics: the tactile handler's time (since the start,
+/// and its recent p99), and the delay from the publisher's DDS source timestamp to the handler's
+/// start (recent p99; meaningful when the clocks agree, as on one machine).
 #[derive(Default)]
 struct Latency {
     count: u64,
     sum: f64,
     max: f64,
+    recent: Recent,
+    delay: Recent,
 }
 
 impl Latency {
@@ -179,6 +226,15 @@ impl Latency {
         self.count += 1;
         self.sum += s;
         self.max = self.max.max(s);
+        self.recent.add(s);
+    }
+
+    /// Records how long ago (by the system clock) a message stamped `source_ns` was sent.
+    fn add_delay(&mut self, source_ns: i64) {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i64);
+        self.delay.add((now - source_ns).max(0) as f64 * 1e-9);
     }
 }
 
@@ -198,7 +254,7 @@ impl Lost {
 
 fn diagnostics(
     p: &Pipeline,
-    lat: &Latency,
+    lat: &mut Latency,
     store: &ModelStore,
     rejected_before: u64,
     lost: &Lost,
@@ -238,6 +294,14 @@ fn diagnostics(
             ),
         ),
         ("step_latency_max_ms", format!("{:.3}", lat.max * 1e3)),
+        (
+            "step_latency_p99_ms",
+            format!("{:.3}", lat.recent.p99() * 1e3),
+        ),
+        (
+            "input_delay_p99_ms",
+            format!("{:.3}", lat.delay.p99() * 1e3),
+        ),
         ("model_dir", store.dir().display().to_string()),
     ];
     let rejected: Vec<(String, String)> = c
@@ -569,6 +633,7 @@ async fn run_loop(
             Some(r) = tactile_stream.next() => match r {
                 Ok((m, info)) => {
                     lost.tactile.observe(info.publisher_gid(), info.sequence_number());
+                    if let Some(t) = info.source_timestamp() { latency.add_delay(t.to_nanos()) }
                     let t0 = Instant::now();
                     match p.on_tactile(&m, &mut out) {
                         Ok(()) => if !out.is_empty() { latency.add(t0.elapsed().as_secs_f64()) },
@@ -626,7 +691,7 @@ async fn run_loop(
                 say!(node, Warn, "save request unreadable: {e:?}");
             },
             _ = tick.tick() => {
-                let report = diagnostics(p, &latency, store, rejected_at_last_report, &lost);
+                let report = diagnostics(p, &mut latency, store, rejected_at_last_report, &lost);
                 rejected_at_last_report = p.counters().rejected_total();
                 let now_lost = lost.total();
                 if now_lost > lost_at_last_report {
@@ -683,6 +748,28 @@ mod tests {
 
     fn args(a: &[&str]) -> Vec<String> {
         a.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn recent_p99_is_the_nearest_rank_of_the_last_values() {
+        let mut r = Recent::default();
+        assert_eq!(r.p99(), 0.0);
+        for v in 1..=100 {
+            r.add(v as f64);
+        }
+        assert_eq!(r.p99(), 99.0);
+        // Only the last RECENT_STEPS values count: large old values are forgotten.
+        for _ in 0..RECENT_STEPS {
+            r.add(0.5);
+        }
+        assert_eq!(r.p99(), 0.5);
+        r.add(7.0);
+        assert_eq!(r.values.len(), RECENT_STEPS);
+        assert_eq!(
+            r.p99(),
+            0.5,
+            "one value in 1024 is above the 99th percentile"
+        );
     }
 
     #[test]

@@ -48,6 +48,10 @@ def test_grasps_posteriors_decisions_labels_and_class_list(client):
     assert client.spin_until(lambda: any(
         kv.key == "classes" and kv.value == "2"
         for d in client.diagnostics for s in d.status for kv in s.values), 5.0), "diagnostics at 1 Hz"
+    v = client.diagnostics_values()
+    # Every step took time in the handler and in transport; the recent p99 is at most the max.
+    assert 0 < float(v["step_latency_p99_ms"]) <= float(v["step_latency_max_ms"]), v
+    assert 0 < float(v["input_delay_p99_ms"]) < 5000, v
 
 
 def test_forget_save_and_restart_keep_the_classes(ros, model_dir):
