@@ -97,13 +97,9 @@ impl ClientNode {
         }
         let enclave = super::ros::resolve_enclave(&common.security, |k| std::env::var(k).ok())?;
         let (context, _) = super::ros::context(enclave.as_deref())?;
-        let ns = if common.namespace.is_empty() {
-            "/".to_string()
-        } else {
-            common.namespace.clone()
-        };
+        let ns = super::ros::node_namespace(&common.namespace);
         let mut node = context.new_node(
-            NodeName::new(&ns, &format!("stork_{role}_{}", std::process::id()))
+            NodeName::new(ns, &format!("stork_{role}_{}", std::process::id()))
                 .context("invalid --namespace")?,
             // No parameter services: a client's permissions need not cover them.
             NodeOptions::new().start_parameter_services(false),

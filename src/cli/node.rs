@@ -467,13 +467,9 @@ async fn serve(
     let (context, domain) = super::ros::context(enclave.as_deref())?;
     let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
     let ns = config.node.namespace.clone();
-    let node_ns = if ns.is_empty() {
-        "/".to_string()
-    } else {
-        ns.clone()
-    };
     let mut node = context.new_node(
-        NodeName::new(&node_ns, "stork").context("invalid node namespace")?,
+        NodeName::new(super::ros::node_namespace(&ns), "stork")
+            .context("invalid node namespace")?,
         super::node_params::declare(NodeOptions::new().enable_rosout(true), &raw, changes_tx),
     )?;
     let spinner = tokio::spawn(node.spinner()?.spin());

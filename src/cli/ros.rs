@@ -43,6 +43,15 @@ pub(crate) fn qos_sensor(kind: SensorQos) -> QosProfile {
     }
 }
 
+/// A node's namespace: the configured one, or `/` when it is empty.
+pub(crate) fn node_namespace(ns: &str) -> &str {
+    if ns.is_empty() {
+        "/"
+    } else {
+        ns
+    }
+}
+
 /// A topic or service name under the namespace.
 pub(crate) fn name(ns: &str, rel: &str) -> Result<Name> {
     let full = format!("{}/{rel}", ns.trim_end_matches('/'));
