@@ -126,41 +126,108 @@ impl ClientNode {
         drop(self.context);
     }
 
-    /// Calls `service` once: waits for the server, then for the answer.
-    async fn call<Req, Resp>(&mut self, service: &str, ty: &str, req: Req) -> Result<Resp>
+    /// Calls `service`; see [`ClientNode::call_with`].
+    async fn call<Req, Resp>(
+        &mut self,
+        service: &str,
+        ty: &str,
+        req: Req,
+        again: AskAgain,
+    ) -> Result<Answer<Resp>>
     where
         Req: ros2_client::Message + Clone + 'static,
         Resp: ros2_client::Message + 'static,
     {
-        let c = client::<Req, Resp>(&mut self.node, &self.ns, service, ty)?;
-        self.call_with(&c, service, req).await
+        let mut c = client::<Req, Resp>(&mut self.node, &self.ns, service, ty)?;
+        self.call_with(&mut c, service, ty, req, again).await
     }
 
+    /// Calls `service` through `c`: waits for the server, then for the answer, both within
+    /// the timeout. With [`AskAgain::Yes`], a request unanswered after [`ASK_AGAIN_AFTER`] is
+    /// sent again from a new client (new DDS endpoints, which `c` then becomes): with DDS
+    /// Security, RustDDS 0.15 can leave a freshly matched pair of endpoints without their
+    /// crypto keys, so that nothing they send ever arrives.
     async fn call_with<Req, Resp>(
-        &self,
-        c: &ros2_client::Client<Req, Resp>,
+        &mut self,
+        c: &mut ros2_client::Client<Req, Resp>,
         service: &str,
+        ty: &str,
         req: Req,
-    ) -> Result<Resp>
+        again: AskAgain,
+    ) -> Result<Answer<Resp>>
     where
         Req: ros2_client::Message + Clone + 'static,
         Resp: ros2_client::Message + 'static,
     {
         let secs = self.timeout.as_secs_f64();
-        tokio::time::timeout(self.timeout, c.wait_for_service(&self.node))
-            .await
-            .map_err(|_| {
-                anyhow::anyhow!(
-                    "no {service} server found within {secs} s (is the node running, on this \
-                     ROS_DOMAIN_ID and namespace; with DDS Security, does it accept this enclave?)"
-                )
-            })?;
-        match tokio::time::timeout(self.timeout, c.async_call_service(req)).await {
-            Err(_) => bail!("{service} did not answer within {secs} s"),
-            Ok(Err(e)) => bail!("{service} failed: {e:?}"),
-            Ok(Ok(r)) => Ok(r),
+        let deadline = Instant::now() + self.timeout;
+        let left = || deadline.saturating_duration_since(Instant::now());
+        let mut asked_again = false;
+        loop {
+            tokio::time::timeout(left(), c.wait_for_service(&self.node))
+                .await
+                .map_err(|_| {
+                    anyhow::anyhow!(
+                        "no {service} server found within {secs} s (is the node running, on this \
+                         ROS_DOMAIN_ID and namespace; with DDS Security, does it accept this \
+                         enclave?)"
+                    )
+                })?;
+            let rest = left();
+            let window = match again {
+                AskAgain::Yes => rest.min(ASK_AGAIN_AFTER),
+                AskAgain::No => rest,
+            };
+            match tokio::time::timeout(window, c.async_call_service(req.clone())).await {
+                Ok(Ok(response)) => {
+                    return Ok(Answer {
+                        response,
+                        asked_again,
+                    })
+                }
+                Ok(Err(e)) => bail!("{service} failed: {e:?}"),
+                Err(_) if window >= rest => bail!("{service} did not answer within {secs} s"),
+                Err(_) => {
+                    log::warn!(
+                        "{service}: no answer within {} s, asking again from new endpoints",
+                        window.as_secs_f64()
+                    );
+                    *c = client::<Req, Resp>(&mut self.node, &self.ns, service, ty)?;
+                    asked_again = true;
+                }
+            }
         }
     }
+}
+
+/// How long a client waits for an answer before it asks again (where it may).
+const ASK_AGAIN_AFTER: Duration = Duration::from_secs(5);
+
+/// Whether a request may be sent again when its answer is late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AskAgain {
+    /// Asking twice does what asking once does, or the repeat is recognised (a repeated
+    /// label of a named grasp is refused as already labelled with that label).
+    Yes,
+    /// A repeat could do something else: forgetting a class (a second request would report
+    /// the class unknown), or labelling "the most recent grasp" (another may have finished).
+    No,
+}
+
+/// A service's answer, and whether the request was sent more than once.
+struct Answer<Resp> {
+    response: Resp,
+    asked_again: bool,
+}
+
+/// Whether `r` refuses a label only because an earlier copy of the same request, sent from
+/// this client, was learned (its answer was lost, so the request was sent again).
+fn is_own_repeat(a: &Answer<LabelFeedbackResponse>, grasp_id: u64, label: &str) -> bool {
+    let repeat = stork::pipeline::LabelError::AlreadyLabelled {
+        grasp: grasp_id,
+        label: label.to_string(),
+    };
+    a.asked_again && !a.response.success && a.response.message == repeat.to_string()
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -184,8 +251,21 @@ async fn call_async(args: CallArgs) -> Result<()> {
 async fn call_one(n: &mut ClientNode, service: Service) -> Result<()> {
     match service {
         Service::Label { label, grasp_id } => {
-            let req = LabelFeedbackRequest { grasp_id, label };
-            let r: LabelFeedbackResponse = n.call("stork/label", "LabelFeedback", req).await?;
+            let again = if grasp_id == 0 {
+                AskAgain::No
+            } else {
+                AskAgain::Yes
+            };
+            let req = LabelFeedbackRequest {
+                grasp_id,
+                label: label.clone(),
+            };
+            let a = n.call("stork/label", "LabelFeedback", req, again).await?;
+            if is_own_repeat(&a, grasp_id, &label) {
+                println!("grasp {grasp_id} learned as {label:?} (answer to a repeated request)");
+                return Ok(());
+            }
+            let r = a.response;
             if !r.success {
                 bail!("label refused: {}", r.message);
             }
@@ -195,7 +275,10 @@ async fn call_one(n: &mut ClientNode, service: Service) -> Result<()> {
             let req = ListClassesRequest {
                 structure_needs_at_least_one_member: 0,
             };
-            let r: ListClassesResponse = n.call("stork/list_classes", "ListClasses", req).await?;
+            let r: ListClassesResponse = n
+                .call("stork/list_classes", "ListClasses", req, AskAgain::Yes)
+                .await?
+                .response;
             if !r.success {
                 bail!("list_classes failed: {}", r.message);
             }
@@ -211,8 +294,10 @@ async fn call_one(n: &mut ClientNode, service: Service) -> Result<()> {
                     "stork/forget_class",
                     "ForgetClass",
                     ForgetClassRequest { label },
+                    AskAgain::No,
                 )
-                .await?;
+                .await?
+                .response;
             if !r.success {
                 bail!("forget_class refused: {}", r.message);
             }
@@ -222,7 +307,10 @@ async fn call_one(n: &mut ClientNode, service: Service) -> Result<()> {
             let req = SaveModelsRequest {
                 structure_needs_at_least_one_member: 0,
             };
-            let r: SaveModelsResponse = n.call("stork/save_models", "SaveModels", req).await?;
+            let r: SaveModelsResponse = n
+                .call("stork/save_models", "SaveModels", req, AskAgain::Yes)
+                .await?
+                .response;
             if !r.success {
                 bail!("save_models failed: {}", r.message);
             }
@@ -323,7 +411,7 @@ async fn play_grasps(
         ("stork_msgs", "GraspDecision"),
         &q,
     )?;
-    let label = if args.no_label {
+    let mut label = if args.no_label {
         None
     } else {
         Some(client::<LabelFeedbackRequest, LabelFeedbackResponse>(
@@ -358,7 +446,7 @@ async fn play_grasps(
         args,
         grasps,
         (&joints, &tactile, &events),
-        &label,
+        &mut label,
         &heard,
     )
     .await;
@@ -374,18 +462,18 @@ type Publishers<'a> = (
 );
 
 async fn publish_grasps(
-    n: &ClientNode,
+    n: &mut ClientNode,
     args: &PlayArgs,
     grasps: &[stork::replay::RecordedGrasp],
     (joints, tactile, events): Publishers<'_>,
-    label: &Option<ros2_client::Client<LabelFeedbackRequest, LabelFeedbackResponse>>,
+    label: &mut Option<ros2_client::Client<LabelFeedbackRequest, LabelFeedbackResponse>>,
     heard: &Mutex<Heard>,
 ) -> Result<()> {
     let found = tokio::time::timeout(n.timeout, async {
         joints.wait_for_subscription(&n.node).await;
         tactile.wait_for_subscription(&n.node).await;
         events.wait_for_subscription(&n.node).await;
-        if let Some(c) = &label {
+        if let Some(c) = label.as_ref() {
             c.wait_for_service(&n.node).await;
         }
     })
@@ -457,16 +545,24 @@ async fn publish_grasps(
         }
         let d = heard.lock().expect("not poisoned").decisions[&id].clone();
         let mut taught = String::new();
-        if let Some(c) = label {
+        if let Some(c) = label.as_mut() {
             let req = LabelFeedbackRequest {
                 grasp_id: id,
                 label: g.label.clone(),
             };
-            let r = n.call_with(c, "stork/label", req).await?;
-            if !r.success {
-                bail!("label of grasp {id} refused: {}", r.message);
-            }
-            taught = format!("; {}", r.message);
+            let a = n
+                .call_with(c, "stork/label", "LabelFeedback", req, AskAgain::Yes)
+                .await?;
+            taught = if is_own_repeat(&a, id, &g.label) {
+                format!(
+                    "; grasp {id} learned as {:?} (answer to a repeated request)",
+                    g.label
+                )
+            } else if a.response.success {
+                format!("; {}", a.response.message)
+            } else {
+                bail!("label of grasp {id} refused: {}", a.response.message);
+            };
         }
         if seen.contains(&g.label) {
             known += 1;

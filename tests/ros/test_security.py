@@ -21,6 +21,11 @@ BAG = ROOT / "bags/icub_grasps.mcap"
 # A permitted peer normally finds the node within 1-3 s (authentication, then key exchange);
 # one CI run once needed more than 10 s, so peers that must succeed get 30 s.
 PERMITTED_S = 30
+# RustDDS 0.15 now and then leaves a new secured participant without the keys of one of the
+# node's endpoints (about 1 process in 100 here, more on a loaded CI machine: "Could not find a
+# remote EndpointCryptoHandle"), and that process never gets through. A permitted command that
+# failed that way, before it changed anything, is run once more as a new process.
+UNREACHED = ("no stork node found", "server found within", "did not answer within")
 
 
 @pytest.fixture(scope="module")
@@ -61,14 +66,26 @@ def stork(*args, enclave=None, timeout=PERMITTED_S, env=None):
                           env=dict(os.environ, **(env or {})))
 
 
+def permitted(*args, **kw):
+    """`stork(...)` for a peer that must get through: run again once if it never reached the
+    node (see UNREACHED)."""
+    r = stork(*args, **kw)
+    # A player that found the node has published: it is not run again.
+    unreached = UNREACHED[:1] if args[0] == "play" else UNREACHED
+    if r.returncode != 0 and any(m in r.stderr for m in unreached):
+        print(f"\nsecured peer {args[:2]} did not reach the node, run again: {r.stderr[-300:]}")
+        r = stork(*args, **kw)
+    return r
+
+
 def classes(keys):
-    r = stork("call", "list-classes", enclave=keys["observer"])
+    r = permitted("call", "list-classes", enclave=keys["observer"])
     assert r.returncode == 0, r.stderr[-2000:]
     return [line.split("\t")[0] for line in r.stdout.splitlines()]
 
 
 def test_a_permitted_labeller_teaches_and_an_observer_lists(secure_node, keys):
-    r = stork("play", BAG, "--grasps", 2, "--rate", 5, enclave=keys["labeller"])
+    r = permitted("play", BAG, "--grasps", 2, "--rate", 5, enclave=keys["labeller"])
     assert r.returncode == 0, r.stderr[-3000:]
     assert 'grasp 1 learned as "blue_bear"' in r.stdout, r.stdout
     assert 'grasp 2 learned as "book"' in r.stdout, r.stdout
@@ -77,7 +94,7 @@ def test_a_permitted_labeller_teaches_and_an_observer_lists(secure_node, keys):
     # The ROS variables find the same enclave in the keystore.
     env = {"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce",
            "ROS_SECURITY_KEYSTORE": str(keys["ks"]), "ROS_SECURITY_ENCLAVE_OVERRIDE": "/observer"}
-    r = stork("call", "list-classes", env=env)
+    r = permitted("call", "list-classes", env=env)
     assert r.returncode == 0 and r.stdout.startswith("blue_bear"), r.stderr[-2000:]
 
 
@@ -121,13 +138,13 @@ def test_an_unsecured_rclpy_peer_is_ignored(ros, secure_node, keys):
             c.spin_for(0.02)
         c.event(GraspEvent.END, 77)
         # Meanwhile a permitted grasp is classified, and rclpy hears none of its posteriors.
-        r = stork("play", BAG, "--skip", 2, "--grasps", 1, "--rate", 5, "--no-label",
-                  enclave=keys["labeller"])
+        r = permitted("play", BAG, "--skip", 2, "--grasps", 1, "--rate", 5, "--no-label",
+                      enclave=keys["labeller"])
         assert r.returncode == 0, r.stderr[-2000:]
         c.spin_for(1.0)
         assert c.posteriors == [] and c.decisions == []
         assert not c.label_cli.service_is_ready()
-        r = stork("call", "label", "lotion", "--grasp-id", 77, enclave=keys["labeller"])
+        r = permitted("call", "label", "lotion", "--grasp-id", 77, enclave=keys["labeller"])
         assert r.returncode != 0 and "no finished grasp 77" in r.stderr, r.stderr[-2000:]
     finally:
         c.destroy_node()
