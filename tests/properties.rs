@@ -71,6 +71,29 @@ proptest! {
         run_checked(&mut model, &values)?;
     }
 
+    /// Predictions read a copy of `C` made from `S` and `Q` after training: a model that
+    /// predicted before every training step and one that never predicted predict alike.
+    #[test]
+    fn predictions_depend_only_on_the_learned_state(p in params(), values in stream(), probe in stream()) {
+        let mut a = StorkGp::new(p.clone().validate().unwrap());
+        run_checked(&mut a, &values)?;
+        let mut b = StorkGp::new(p.validate().unwrap());
+        let (d, out) = (b.config().input_dim(), b.config().output_dim());
+        let rows: Vec<&[f64]> = values.chunks_exact(d).collect();
+        for t in 0..rows.len() - 1 {
+            b.push(rows[t]);
+            let target: Vec<f64> = (0..out).map(|i| rows[t + 1][i % d]).collect();
+            b.train(&target);
+        }
+        for row in probe.chunks_exact(d) {
+            a.push(row);
+            b.push(row);
+            let (mut ma, mut mb) = (vec![0.0; out], vec![0.0; out]);
+            prop_assert_eq!(a.predict(&mut ma).to_bits(), b.predict(&mut mb).to_bits());
+            prop_assert_eq!(ma, mb);
+        }
+    }
+
     #[test]
     fn save_load_round_trip_is_bit_identical(p in params(), first in stream(), second in stream()) {
         let mut model = StorkGp::new(p.validate().unwrap());

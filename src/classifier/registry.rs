@@ -249,6 +249,8 @@ impl Expert {
             self.model = before;
             return Err(RegistryError::NonFiniteModel(self.name.clone()));
         }
+        // Here, off the classification path, rather than at the expert's next prediction.
+        self.model.refresh_predictor();
         self.grasps_learned += 1;
         Ok(outcomes)
     }

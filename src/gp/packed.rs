@@ -14,7 +14,7 @@ use nalgebra::DMatrix;
 /// Width of the unrolled inner loops (independent accumulators of a sum); one cache line.
 const CHUNK: usize = 8;
 
-/// How far (in values) [`quad_form_pair`] prefetches ahead of its reads. A model out of L2 (a
+/// How far (in values) [`quad_form`] prefetches ahead of its reads. A model out of L2 (a
 /// classifier's experts are: 2.7 MB each at 500 basis vectors, more than a core's 2 MB L2) is
 /// streamed from L3 or memory, where the hardware prefetchers alone fall short: on the 2-core VM
 /// of issue 8 the hint took one observation of 10 such experts from 3.1-4.5 ms to 1.9-2.4 ms on
@@ -118,6 +118,17 @@ impl SymPacked {
         self.set(to, to, diag);
     }
 
+    /// `self = a - b` over the active `n x n` block.
+    pub fn set_difference(&mut self, a: &SymPacked, b: &SymPacked, n: usize) {
+        let len = start(n);
+        for (c, (x, y)) in self.data[..len]
+            .iter_mut()
+            .zip(a.data[..len].iter().zip(&b.data[..len]))
+        {
+            *c = x - y;
+        }
+    }
+
     /// The active `n x n` block as a dense matrix.
     pub fn to_dense(&self, n: usize) -> DMatrix<f64> {
         DMatrix::from_fn(n, n, |i, j| self.get(i, j))
@@ -125,26 +136,21 @@ impl SymPacked {
 }
 
 dispatch! {
-    /// `(v^T M1 v, v^T M2 v)` over the active `n x n` block (each the diagonal plus twice the
-    /// strict triangle), in one pass over both matrices: a prediction reads `S` and `Q` side by
-    /// side, each once. Each form is summed as it would be alone, whatever the other matrix.
-    pub(crate) fn quad_form_pair(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64)
-        = quad_form_pair_body;
+    /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle, in
+    /// one pass over the triangle.
+    pub(crate) fn quad_form(m: &SymPacked, n: usize, v: &[f64]) -> f64 = quad_form_body;
 }
 
 #[inline(always)]
-fn quad_form_pair_body(m1: &SymPacked, m2: &SymPacked, n: usize, v: &[f64]) -> (f64, f64) {
-    let (mut diag1, mut off1, mut diag2, mut off2) = (0.0, 0.0, 0.0, 0.0);
+fn quad_form_body(m: &SymPacked, n: usize, v: &[f64]) -> f64 {
+    let (mut diag, mut off) = (0.0, 0.0);
     for (j, vj) in v[..n].iter().enumerate() {
-        m1.prefetch_ahead(j);
-        m2.prefetch_ahead(j);
-        let (c1, c2) = (m1.col(j), m2.col(j));
-        diag1 += c1[j] * vj * vj;
-        off1 += vj * dot(&c1[..j], &v[..j]);
-        diag2 += c2[j] * vj * vj;
-        off2 += vj * dot(&c2[..j], &v[..j]);
+        m.prefetch_ahead(j);
+        let c = m.col(j);
+        diag += c[j] * vj * vj;
+        off += vj * dot(&c[..j], &v[..j]);
     }
-    (diag1 + 2.0 * off1, diag2 + 2.0 * off2)
+    diag + 2.0 * off
 }
 
 dispatch! {
@@ -299,11 +305,14 @@ mod tests {
                 assert!((o1[i] - want[i]).abs() < 1e-12 && o1[i] == o2[i]);
             }
             let q = dv.dot(&want);
-            let (f1, f2) = quad_form_pair(&m, &m, n, &v);
-            assert!((f1 - q).abs() < 1e-11 && f1.to_bits() == f2.to_bits());
+            let f = quad_form(&m, n, &v);
+            assert!((f - q).abs() < 1e-11);
             let mut m2 = m.clone();
             m2.rank_one(n, 3.0, &v);
-            assert_eq!(quad_form_pair(&m2, &m, n, &v).1.to_bits(), f1.to_bits());
+            let mut d = SymPacked::new(n + 2);
+            d.set_difference(&m2, &m, n);
+            let r1 = (&dv * dv.transpose()) / 3.0;
+            assert!((d.to_dense(n) - r1).abs().max() < 1e-15);
             let aq = dense.abs() * dv.abs();
             assert!((m.abs_quad_form(n, &v) - dv.abs().dot(&aq)).abs() < 1e-11);
         }

@@ -13,12 +13,19 @@
 //! quantities is a difference of large numbers. Same mathematics, same results where the
 //! reference is stable (to rounding); finite, positive variances where it is not.
 //!
+//! Prediction reads a third matrix, `C = S - Q`, recomputed from `S` and `Q` (never updated
+//! itself, so no rounding accumulates in it) at the first prediction after training, or by
+//! [`SparseOnlineGp::refresh_predictor`]. One matrix is read instead of two (1 MB instead of 2 at
+//! 500 basis vectors), and `k* + k^T C k` is as accurate as `gamma + k^T S k`: to first order both
+//! err by at most `n u |k|^T (|S| + |Q|) |k|`, which is the error of `gamma = k* - k^T Q k`
+//! alone. Predictions are a function of `S` and `Q` only, whatever came before them.
+//!
 //! Every rank-one term is written as `coef * (a_i * a_j)`, which keeps `S` and `Q` exactly
 //! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
 
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
-use super::packed::{dot, full_update_pass, mul_vec_pair, quad_form_pair, SymPacked, UpdateCoefs};
+use super::packed::{dot, full_update_pass, mul_vec_pair, quad_form, SymPacked, UpdateCoefs};
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -118,6 +125,9 @@ pub struct SparseOnlineGp {
     /// `S = C + Q`, positive semi-definite; see the module docs.
     s: SymPacked,
     q: SymPacked,
+    /// `C = S - Q` for predictions, valid while `c_fresh`; see the module docs.
+    c: SymPacked,
+    c_fresh: bool,
     scratch: Scratch,
     health: Health,
 }
@@ -152,6 +162,8 @@ impl SparseOnlineGp {
             alpha: DMatrix::zeros(m, p),
             s: SymPacked::new(m),
             q: SymPacked::new(m),
+            c: SymPacked::new(m),
+            c_fresh: false,
             scratch: Scratch {
                 k: vec![0.0; m],
                 v: vec![0.0; m],
@@ -198,6 +210,17 @@ impl SparseOnlineGp {
     /// Forgets every basis vector (the counters are kept).
     pub fn clear(&mut self) {
         self.n = 0;
+        self.c_fresh = false;
+    }
+
+    /// Recomputes the predict-only `C = S - Q` if training has changed `S` or `Q` since; the
+    /// first prediction after training does it otherwise. Call it after a series of training
+    /// steps to keep that pass (about a third of a training step) off the next prediction.
+    pub fn refresh_predictor(&mut self) {
+        if !self.c_fresh {
+            self.c.set_difference(&self.s, &self.q, self.n);
+            self.c_fresh = true;
+        }
     }
 
     /// Predictive mean (into `mean`, P values) and variance (returned, includes the noise).
@@ -218,31 +241,53 @@ impl SparseOnlineGp {
             .vector_into(x, &self.basis, self.n, &mut self.scratch.k);
     }
 
-    /// Latent mean (into `scratch.mean`), novelty and variance of the prepared input.
-    ///
-    /// For a prediction, `k^T Q k` and `k^T S k` are quadratic forms over one triangle of each
-    /// matrix; for training, the vectors `e = Q k` and `v = S k` that the update needs are
-    /// computed and the forms taken from them, so the update and its checks agree.
-    ///
-    /// In exact arithmetic `gamma >= 0` and `k^T S k >= 0`. Rounding within a quarter of the
-    /// noise variance is kept as computed (as the reference does); beyond that the value is
-    /// floored at 0 and counted, so the predictive variance is always at least half the noise.
-    fn latent(&mut self, with_vectors: bool) -> Latent {
+    /// Latent mean of the prepared input, into `scratch.mean`.
+    fn latent_mean(&mut self) {
         let n = self.n;
-        let kstar = self.kernel.self_value();
-        let sc = &mut self.scratch;
         let stride = self.alpha.nrows();
         let a = self.alpha.as_slice();
+        let sc = &mut self.scratch;
         let k = &sc.k[..n];
         for (p, m) in sc.mean.iter_mut().enumerate() {
             *m = dot(&a[p * stride..p * stride + n], k);
         }
-        let (kq, mut ks) = if with_vectors {
-            mul_vec_pair((&self.q, &mut sc.e), (&self.s, &mut sc.v), n, k);
-            (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]))
-        } else {
-            quad_form_pair(&self.q, &self.s, n, k)
-        };
+    }
+
+    /// Latent mean (into `scratch.mean`) and variance `k* + k^T C k` of the prepared input, from
+    /// the refreshed `C` (one quadratic form over one triangle).
+    ///
+    /// In exact arithmetic the variance is `>= 0`. Rounding within a quarter of the noise
+    /// variance is kept as computed (as the reference does); beyond that it is floored at 0 and
+    /// counted, so the predictive variance is always at least three quarters of the noise.
+    fn predictive_latent(&mut self) -> f64 {
+        self.refresh_predictor();
+        self.latent_mean();
+        let s2 = self.kernel.self_value() + quad_form(&self.c, self.n, &self.scratch.k);
+        if s2 < -0.25 * self.noise {
+            report(
+                &mut self.health.variance_clamped,
+                "negative latent variance k* + k^T C k floored",
+            );
+            return 0.0;
+        }
+        s2
+    }
+
+    /// Latent mean (into `scratch.mean`), novelty and variance of the prepared input for a
+    /// training step, with the vectors `e = Q k` and `v = S k` that the update needs, the
+    /// forms taken from them so that the update and its checks agree.
+    ///
+    /// In exact arithmetic `gamma >= 0` and `k^T S k >= 0`. Rounding within a quarter of the
+    /// noise variance is kept as computed (as the reference does); beyond that the value is
+    /// floored at 0 and counted.
+    fn latent(&mut self) -> Latent {
+        let n = self.n;
+        let kstar = self.kernel.self_value();
+        self.latent_mean();
+        let sc = &mut self.scratch;
+        let k = &sc.k[..n];
+        mul_vec_pair((&self.q, &mut sc.e), (&self.s, &mut sc.v), n, k);
+        let (kq, mut ks) = (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]));
         let mut gamma = kstar - kq;
         let indefinite = ks < 0.0;
         let slack = -0.25 * self.noise;
@@ -281,7 +326,7 @@ impl SparseOnlineGp {
             mean.fill(0.0);
             return kstar + self.noise;
         }
-        let var = self.latent(false).s2 + self.noise;
+        let var = self.predictive_latent() + self.noise;
         if !var.is_finite() || self.scratch.mean.iter().any(|m| !m.is_finite()) {
             report(
                 &mut self.health.predictions_fallback,
@@ -305,12 +350,13 @@ impl SparseOnlineGp {
             return TrainOutcome::Refused(Refusal::NonFiniteInput);
         }
         let kstar = self.kernel.self_value();
+        self.c_fresh = false; // S and Q change below, unless the update is refused
         if self.n == 0 {
             self.first_point(x, y, kstar);
             return TrainOutcome::First;
         }
         let n = self.n;
-        let lat = self.latent(true);
+        let lat = self.latent();
         let denom = lat.s2 + self.noise;
         for (qv, (yv, m)) in self
             .scratch
@@ -587,6 +633,8 @@ impl SparseOnlineGp {
         }
         self.n = n;
         self.health = st.health;
+        self.c_fresh = false;
+        self.refresh_predictor();
         Ok(())
     }
 

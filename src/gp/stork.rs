@@ -132,6 +132,12 @@ impl StorkGp {
         self.gp.n_basis()
     }
 
+    /// Readies the model for predictions after training; see
+    /// [`SparseOnlineGp::refresh_predictor`].
+    pub fn refresh_predictor(&mut self) {
+        self.gp.refresh_predictor();
+    }
+
     /// Whether the learned state and the window hold only finite values (a model that is not
     /// cannot be restored from its snapshot).
     pub fn is_finite(&self) -> bool {
