@@ -487,6 +487,7 @@ async fn publish_grasps(
     }
     tokio::time::sleep(Duration::from_millis(500)).await; // discovery settles both ways
     let settle = Duration::from_secs(2);
+    let mut failed = Unpublished::default();
     let (mut known, mut hits) = (0usize, 0usize);
     let mut seen = std::collections::HashSet::new();
     let t_wall0 = Instant::now();
@@ -505,11 +506,11 @@ async fn publish_grasps(
             tokio::time::sleep_until(due.into()).await;
             let gap = match &m.message {
                 BagMessage::Joint(j) => {
-                    joints.async_publish(j.clone()).await.ok();
+                    failed.note("joint_states", joints.async_publish(j.clone()).await);
                     Duration::from_millis(3)
                 }
                 BagMessage::Tactile(t) => {
-                    tactile.async_publish(t.clone()).await.ok();
+                    failed.note("tactile_states", tactile.async_publish(t.clone()).await);
                     sent += 1;
                     Duration::from_millis(3)
                 }
@@ -528,7 +529,7 @@ async fn publish_grasps(
                             );
                         }
                     }
-                    events.async_publish(e.clone()).await.ok();
+                    failed.note("stork/grasp_event", events.async_publish(e.clone()).await);
                     Duration::from_millis(5)
                 }
                 BagMessage::Label(_) => Duration::ZERO,
@@ -583,5 +584,31 @@ async fn publish_grasps(
             hits as f64 / known as f64
         );
     }
+    if let Some(first) = failed.first {
+        bail!(
+            "{} messages could not be published, so the node saw incomplete grasps (first: {first})",
+            failed.count
+        );
+    }
     Ok(())
+}
+
+/// Messages the player could not publish: how many, and the first error.
+#[derive(Default)]
+struct Unpublished {
+    count: usize,
+    first: Option<String>,
+}
+
+impl Unpublished {
+    /// Counts a failed publish on `topic` (and logs the first).
+    fn note<E: std::fmt::Debug>(&mut self, topic: &str, r: Result<(), E>) {
+        if let Err(e) = r {
+            self.count += 1;
+            if self.first.is_none() {
+                log::warn!("cannot publish on {topic}: {e:?}");
+                self.first = Some(format!("{topic}: {e:?}"));
+            }
+        }
+    }
 }
