@@ -167,8 +167,8 @@ pub enum ClassifyError {
 pub const PARALLEL_MIN_WORK: usize = 400_000;
 
 /// Records how well an expert explained its own grasp (scored before learning it), then trains
-/// it on the grasp.
-fn train_expert(
+/// it on the grasp. On an error the expert is left part-changed: it must be a copy.
+fn train_copy(
     expert: &mut Expert,
     record: &GraspRecord,
 ) -> Result<Vec<TrainOutcome>, ClassifyError> {
@@ -176,11 +176,7 @@ fn train_expert(
         expert.record_own_score(score.mean_log_likelihood);
         expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
     }
-    Ok(expert.learn_grasp(&record.observations)?)
-}
-
-fn expert_bvs(registry: &ExpertRegistry, class: usize) -> usize {
-    registry.experts()[class].model().n_basis()
+    Ok(expert.learn_grasp_unguarded(&record.observations)?)
 }
 
 #[derive(Clone, Debug, Default)]
@@ -461,17 +457,16 @@ impl StorkTc {
     }
 
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
-    /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched.
+    /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched,
+    /// and on an error nothing changes (the expert is trained as a copy, then put in place).
     pub fn learn(
         &mut self,
         label: &str,
         record: &GraspRecord,
     ) -> Result<LearnOutcome, ClassifyError> {
-        self.check_learnable(label, record)?;
-        let (class, created) = self.registry.get_or_create(label)?;
-        let expert = &mut self.registry.experts_mut()[class];
-        let outcomes = train_expert(expert, record)?;
-        Ok(self.outcome(created, class, &outcomes, expert_bvs(&self.registry, class)))
+        let (expert, outcome) = self.learn_aside(label, record)?;
+        self.install(expert)?;
+        Ok(outcome)
     }
 
     /// Learns a labelled grasp aside: the label's expert (a copy, or a new one) trained on the
@@ -492,7 +487,7 @@ impl StorkTc {
                 (e, self.registry.len(), true)
             }
         };
-        let outcomes = train_expert(&mut expert, record)?;
+        let outcomes = train_copy(&mut expert, record)?;
         let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
         outcome.num_classes = self.registry.len() + usize::from(created);
         Ok((expert, outcome))
@@ -557,5 +552,34 @@ impl StorkTc {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
         Ok(self.registry.insert(expert)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::registry::tests::{overflowing_expert, OVERFLOWING_YAML};
+    use super::*;
+
+    #[test]
+    fn a_refused_learn_changes_nothing() {
+        let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
+        let mut tc = StorkTc::new(cfg.expert, cfg.decision);
+        tc.install(overflowing_expert()).unwrap();
+        let before = tc.registry().to_bytes();
+        // Scores of the grasp, which a successful learn would add to book's history.
+        let record = GraspRecord {
+            observations: (0..4).map(|t| [t as f64; OBS_DIM]).collect(),
+            scored_steps: 3,
+            scores: vec![ClassScore {
+                class: "book".into(),
+                mean_log_likelihood: -1.0,
+                squared_errors: [1.0; OBS_DIM],
+            }],
+        };
+        let e = tc.learn("book", &record).unwrap_err().to_string();
+        assert!(e.contains("non-finite"), "{e}");
+        assert!(tc.learn_aside("book", &record).is_err());
+        assert_eq!(tc.registry().to_bytes(), before);
+        assert_eq!(tc.registry().experts()[0].history().count(), 0);
     }
 }

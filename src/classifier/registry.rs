@@ -236,6 +236,23 @@ impl Expert {
             return Err(RegistryError::GraspTooShort(grasp.len()));
         }
         let before = self.model.clone();
+        let learned = self.learn_grasp_unguarded(grasp);
+        if learned.is_err() {
+            self.model = before;
+        }
+        learned
+    }
+
+    /// [`learn_grasp`](Self::learn_grasp) without the copy that undoes a refused grasp: on an
+    /// error the model may be left part-trained, so this is for an expert that is itself a copy,
+    /// dropped on error.
+    pub(crate) fn learn_grasp_unguarded(
+        &mut self,
+        grasp: &[Observation],
+    ) -> Result<Vec<TrainOutcome>, RegistryError> {
+        if grasp.len() < 2 {
+            return Err(RegistryError::GraspTooShort(grasp.len()));
+        }
         self.model.reset_window();
         let outcomes = grasp
             .windows(2)
@@ -246,7 +263,6 @@ impl Expert {
             .collect();
         self.model.reset_window();
         if !self.model.is_finite() {
-            self.model = before;
             return Err(RegistryError::NonFiniteModel(self.name.clone()));
         }
         // Here, off the classification path, rather than at the expert's next prediction.
@@ -418,16 +434,18 @@ impl ExpertRegistry {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    #[test]
-    fn a_grasp_that_would_overflow_the_model_is_refused_and_changes_nothing() {
-        // A loadable expert (every value finite) whose signal variance is subnormal, as a damaged
-        // file with a valid CRC can hold (found by the model_snapshot fuzz target): training
-        // divides by it and overflows.
-        let yaml = "expert: {capacity: 8, tau: 2, signal_variance: 0.123456789}";
-        let cfg = crate::config::Config::from_yaml(yaml).unwrap();
+    /// The configuration of [`overflowing_expert`] (before the damage).
+    pub(crate) const OVERFLOWING_YAML: &str =
+        "expert: {capacity: 8, tau: 2, signal_variance: 0.123456789}";
+
+    /// A loadable expert "book" (every value finite) whose signal variance is subnormal, as a
+    /// damaged file with a valid CRC can hold (found by the model_snapshot fuzz target): training
+    /// divides by it and overflows on any grasp.
+    pub(crate) fn overflowing_expert() -> Expert {
+        let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
         let mut reg = ExpertRegistry::new(cfg.expert);
         reg.get_or_create("book").unwrap();
         let bytes = reg.forget("book").unwrap().to_bytes();
@@ -438,7 +456,12 @@ mod tests {
         let at = bytes.windows(8).position(|w| w == sf2).unwrap();
         let mut damaged = bytes.clone();
         damaged[at..at + 8].copy_from_slice(&tiny);
-        let mut e = Expert::from_bytes(&damaged).unwrap();
+        Expert::from_bytes(&damaged).unwrap()
+    }
+
+    #[test]
+    fn a_grasp_that_would_overflow_the_model_is_refused_and_changes_nothing() {
+        let mut e = overflowing_expert();
         let before = e.to_bytes();
         let grasp: Vec<Observation> = (0..4).map(|t| [t as f64; 34]).collect();
         let err = e.learn_grasp(&grasp).unwrap_err().to_string();
