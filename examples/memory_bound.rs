@@ -1,8 +1,11 @@
 //! Issue 8's memory figures: `cargo run --release --example memory_bound [BVS] [EXPERTS]`.
 //!
-//! 1. The streaming floor: one core summing a buffer of a 500-BV model's size (2.7 MB, more
-//!    than this machine's 2 MiB L2 per core) and of ten such models (27 MB), p10 / median / p90.
-//! 2. One observation classified by EXPERTS experts of BVS basis vectors (default 10 of 500), on
+//! 1. The streaming floor: one core summing a buffer of what one prediction of a 500-BV model
+//!    reads (1.8 MB: `C`, the basis and `alpha`; this machine has 2 MiB of L2 per core) and of
+//!    what ten such predictions read (18 MB), p10 / median / p90.
+//! 2. One model of BVS basis vectors predicting again and again (its data as warm as the caches
+//!    keep it), p10 / median / p90.
+//! 3. One observation classified by EXPERTS experts of BVS basis vectors (default 10 of 500), on
 //!    one thread and split over the cores, alternating, p10 / median / p90 of each: how much the
 //!    figures swing from one observation to the next.
 
@@ -42,7 +45,7 @@ fn main() {
         .map(|s| s.parse::<usize>().expect("a count"));
     let bvs = args.next().unwrap_or(500);
     let experts = args.next().unwrap_or(10);
-    for mb in [2.7, 27.0] {
+    for mb in [1.8, 18.0] {
         let a = vec![1.0; (mb * 1e6 / 8.0) as usize];
         let times: Vec<f64> = (0..(400.0 / mb) as usize)
             .map(|_| {
@@ -75,6 +78,17 @@ fn main() {
         model.predict(&mut mean);
         model.train(&y);
     }
+    let times: Vec<f64> = (0..2000)
+        .map(|_| {
+            fill(&mut rng, &mut u);
+            model.push(&u);
+            let t = Instant::now();
+            black_box(model.predict(&mut mean));
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    let (p10, med, p90) = spread(times[100..].to_vec());
+    println!("predict, one model of {bvs} BVs, warm: p10 {p10:.0} us, median {med:.0} us, p90 {p90:.0} us");
     let mut reg = ExpertRegistry::new(cfg);
     for c in 0..experts {
         reg.insert(Expert::new(&format!("class{c}"), model.clone()).expect("a name"))
