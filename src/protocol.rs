@@ -3,7 +3,7 @@
 //! For t = 0..steps: push the first D columns of row t, predict (mean and variance), train on
 //! the first P columns of row t + 1, record the number of basis vectors.
 
-use crate::gp::StorkGp;
+use crate::gp::{StorkGp, TrainOutcome};
 use crate::table::Table;
 
 /// A protocol that does not fit the table or the model.
@@ -48,6 +48,9 @@ pub struct ProtocolRun {
     pub variances: Vec<f64>,
     /// Basis vectors after training, per step.
     pub n_basis: Vec<usize>,
+    /// The basis vector each step's training deleted (its index before the move of the last
+    /// one into its place), if any.
+    pub deleted: Vec<Option<usize>>,
 }
 
 impl ProtocolRun {
@@ -120,13 +123,18 @@ pub fn run_one_step_ahead(
         means: vec![0.0; steps * p],
         variances: Vec::with_capacity(steps),
         n_basis: Vec::with_capacity(steps),
+        deleted: Vec::with_capacity(steps),
     };
     for t in 0..steps {
         model.push(&table.row(t)[..d]);
         let var = model.predict(&mut run.means[t * p..(t + 1) * p]);
-        model.train(&table.row(t + 1)[..p]);
+        let outcome = model.train(&table.row(t + 1)[..p]);
         run.variances.push(var);
         run.n_basis.push(model.n_basis());
+        run.deleted.push(match outcome {
+            TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
+            _ => None,
+        });
     }
     Ok(run)
 }

@@ -7,7 +7,10 @@
 //! matrices whose condition number reaches about `n / eps`. So besides the reference, each case
 //! is also run on inputs perturbed by one unit in the last place: that run's distance from the
 //! unperturbed one is what rounding alone produces, and the reference must lie within a small
-//! multiple of it (or within 1e-9 relative, whichever is larger).
+//! multiple of it (or within 1e-9 relative, whichever is larger). Both are measured over the
+//! steps before the perturbed run first deletes a different basis vector (where two deletion
+//! scores are within rounding of each other, as on lorenz_ir at step 360): after that, the
+//! perturbed run follows another trajectory and no longer measures rounding.
 
 use std::path::PathBuf;
 use stork::gp::{StorkGp, StorkParams};
@@ -84,7 +87,8 @@ fn perturbed(t: &Table) -> Table {
     Table::from_rows(&rows)
 }
 
-/// Distance between two trajectories over the steps before their basis counts first differ.
+/// Distance between two trajectories over the steps before `upto` and before their basis counts
+/// first differ.
 struct Distance {
     mean: f64,
     var: f64,
@@ -100,13 +104,14 @@ fn distance(
     var: &dyn Fn(usize) -> f64,
     nb: &dyn Fn(usize) -> usize,
     scale: f64,
+    upto: usize,
 ) -> Distance {
     let mut d = Distance {
         mean: 0.0,
         var: 0.0,
         n_basis_split: None,
     };
-    for t in 0..a.steps() {
+    for t in 0..a.steps().min(upto) {
         if a.n_basis[t] != nb(t) {
             d.n_basis_split = Some(t);
             break;
@@ -136,24 +141,34 @@ fn every_reference_trajectory_is_reproduced() {
             .flat_map(|t| input.row(t)[..case.p].iter().map(|v| v.abs()))
             .fold(0.0, f64::max);
         let p = case.p;
-        let reference = distance(
-            &ours,
-            &|t| expected.row(t)[1..=p].to_vec(),
-            &|t| expected.row(t)[p + 1],
-            &|t| expected.row(t)[p + 2] as usize,
-            scale,
+        let deletion_split = (0..steps).find(|&t| ours.deleted[t] != rounding.deleted[t]);
+        let upto = deletion_split.unwrap_or(steps);
+        let (ref_means, ref_var, ref_nb) = (
+            |t: usize| expected.row(t)[1..=p].to_vec(),
+            |t: usize| expected.row(t)[p + 1],
+            |t: usize| expected.row(t)[p + 2] as usize,
         );
-        let own = distance(
-            &ours,
-            &|t| rounding.mean(t).to_vec(),
-            &|t| rounding.variances[t],
-            &|t| rounding.n_basis[t],
-            scale,
-        );
+        let reference = distance(&ours, &ref_means, &ref_var, &ref_nb, scale, upto);
+        let whole = distance(&ours, &ref_means, &ref_var, &ref_nb, scale, steps);
+        let own_within = |upto| {
+            distance(
+                &ours,
+                &|t| rounding.mean(t).to_vec(),
+                &|t| rounding.variances[t],
+                &|t| rounding.n_basis[t],
+                scale,
+                upto,
+            )
+        };
+        let (own, own_whole) = (own_within(upto), own_within(steps));
         eprintln!(
-            "{:38} vs reference: mean {:.1e}, var {:.1e}, n_basis split {:?} | rounding alone: mean {:.1e}, var {:.1e}, split {:?}",
-            case.expected, reference.mean, reference.var, reference.n_basis_split, own.mean, own.var, own.n_basis_split
+            "{:38} vs reference: mean {:.1e}, var {:.1e}, n_basis split {:?} | rounding alone: mean {:.1e}, var {:.1e}, split {:?}, deletion split {:?}",
+            case.expected, reference.mean, reference.var, whole.n_basis_split, own.mean, own.var, own.n_basis_split, deletion_split
         );
+        let reference = Distance {
+            n_basis_split: whole.n_basis_split,
+            ..reference
+        };
         // Basis counts must agree at every step, unless rounding alone splits them too.
         let split_ok = match (reference.n_basis_split, own.n_basis_split) {
             (None, _) => true,
@@ -161,9 +176,11 @@ fn every_reference_trajectory_is_reproduced() {
             (Some(_), None) => false,
         };
         const FACTOR: f64 = 20.0;
-        let ok = split_ok
-            && reference.mean <= (FACTOR * own.mean).max(1e-9)
-            && reference.var <= (FACTOR * own.var).max(1e-9);
+        let within = |r: &Distance, o: &Distance| {
+            r.mean <= (FACTOR * o.mean).max(1e-9) && r.var <= (FACTOR * o.var).max(1e-9)
+        };
+        // Tight before the deletion split; after it, within what the perturbed run strays.
+        let ok = split_ok && within(&reference, &own) && within(&whole, &own_whole);
         if !ok {
             failures.push(case.expected);
         }
