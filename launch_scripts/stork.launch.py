@@ -6,6 +6,9 @@ ExecuteProcess; ROS arguments are passed as the node understands them (`--ros-ar
 DDS Security: a stork built with `--features security` and the usual variables in the
 environment (ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce, ROS_SECURITY_KEYSTORE,
 ROS_SECURITY_ENCLAVE_OVERRIDE=/stork), which the process inherits; docs/dds-security.md.
+
+If the node dies it is started again after 2 s (`respawn`): every acknowledged label is on disk
+before its answer, so a restart loses at most the grasp in progress (tests/ros/test_crash.py).
 """
 import os
 
@@ -28,5 +31,6 @@ def generate_launch_description():
            "-p", ["node.model_dir:=", LaunchConfiguration("model_dir")]]
     return LaunchDescription(args + [
         ExecuteProcess(cmd=cmd, output="screen", name="stork",
-                       additional_env={"ROS_DISTRO": "kilted"}),
+                       additional_env={"ROS_DISTRO": "kilted"},
+                       respawn=True, respawn_delay=2.0),
     ])
