@@ -123,3 +123,48 @@ fn bad_arguments_name_the_flag() {
         "{err}"
     );
 }
+
+#[test]
+fn short_speed_run_prints_every_figure_and_writes_json() {
+    let json = common::tmp("speed.json");
+    let o = stork()
+        .args([
+            "bench",
+            "speed",
+            "--repeats",
+            "2",
+            "--basis",
+            "12,20",
+            "--experts",
+        ])
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "predict (push + predict), 20 BVs",
+        "predict right after training, 20 BVs",
+        "train, full update with deletion, 12 BVs",
+        "train, sparse update, 20 BVs",
+    ] {
+        assert!(stdout.contains(needle), "`{needle}` missing:\n{stdout}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for key in [
+        "predict_us",
+        "predict_after_train_us",
+        "train_full_us",
+        "train_sparse_us",
+    ] {
+        for n in ["12", "20"] {
+            let us = v[key][n]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{key}[{n}] in {v}"));
+            assert!(us.is_finite() && us > 0.0, "{key}[{n}] = {us}");
+        }
+    }
+    assert_eq!(v["classify_us"], serde_json::json!({}));
+}

@@ -144,9 +144,12 @@ impl ClientNode {
 
     /// Calls `service` through `c`: waits for the server, then for the answer, both within
     /// the timeout. With [`AskAgain::Yes`], a request unanswered after [`ASK_AGAIN_AFTER`] is
-    /// sent again from a new client (new DDS endpoints, which `c` then becomes): with DDS
-    /// Security, RustDDS 0.15 can leave a freshly matched pair of endpoints without their
-    /// crypto keys, so that nothing they send ever arrives.
+    /// sent again from a new client (new DDS endpoints, which `c` then becomes), while at least
+    /// 1.5 times that is left: with DDS Security, RustDDS 0.15 can leave a freshly matched pair
+    /// of endpoints without their crypto keys, so that nothing they send ever arrives.
+    ///
+    /// A repeat is recognised only while the node keeps the grasp: after a restart of the node
+    /// it answers "no finished grasp", though the first request's label was saved.
     async fn call_with<Req, Resp>(
         &mut self,
         c: &mut ros2_client::Client<Req, Resp>,
@@ -162,38 +165,48 @@ impl ClientNode {
         let secs = self.timeout.as_secs_f64();
         let deadline = Instant::now() + self.timeout;
         let left = || deadline.saturating_duration_since(Instant::now());
-        let mut asked_again = false;
+        let mut asked = 0u32;
+        let unanswered = |asked: u32| {
+            let times = if asked > 1 {
+                format!(", asked {asked} times")
+            } else {
+                String::new()
+            };
+            anyhow::anyhow!("{service} did not answer within {secs} s{times}")
+        };
         loop {
-            tokio::time::timeout(left(), c.wait_for_service(&self.node))
-                .await
-                .map_err(|_| {
-                    anyhow::anyhow!(
-                        "no {service} server found within {secs} s (is the node running, on this \
-                         ROS_DOMAIN_ID and namespace; with DDS Security, does it accept this \
-                         enclave?)"
-                    )
-                })?;
+            let found = tokio::time::timeout(left(), c.wait_for_service(&self.node)).await;
+            if found.is_err() {
+                if asked > 0 {
+                    return Err(unanswered(asked));
+                }
+                bail!(
+                    "no {service} server found within {secs} s (is the node running, on this \
+                     ROS_DOMAIN_ID and namespace; with DDS Security, does it accept this enclave?)"
+                );
+            }
+            asked += 1;
             let rest = left();
+            // Asking again needs time to find the server and answer: otherwise wait out the rest.
             let window = match again {
-                AskAgain::Yes => rest.min(ASK_AGAIN_AFTER),
-                AskAgain::No => rest,
+                AskAgain::Yes if rest > ASK_AGAIN_AFTER + ASK_AGAIN_AFTER / 2 => ASK_AGAIN_AFTER,
+                _ => rest,
             };
             match tokio::time::timeout(window, c.async_call_service(req.clone())).await {
                 Ok(Ok(response)) => {
                     return Ok(Answer {
                         response,
-                        asked_again,
+                        asked_again: asked > 1,
                     })
                 }
                 Ok(Err(e)) => bail!("{service} failed: {e:?}"),
-                Err(_) if window >= rest => bail!("{service} did not answer within {secs} s"),
+                Err(_) if window >= rest => return Err(unanswered(asked)),
                 Err(_) => {
                     log::warn!(
                         "{service}: no answer within {} s, asking again from new endpoints",
                         window.as_secs_f64()
                     );
                     *c = client::<Req, Resp>(&mut self.node, &self.ns, service, ty)?;
-                    asked_again = true;
                 }
             }
         }

@@ -18,7 +18,7 @@ pub struct SpeedArgs {
     /// Repeats per figure (each a batch of calls; min, median and max over the repeats).
     #[arg(long, default_value_t = 15)]
     repeats: usize,
-    /// Write the medians as JSON (`predict_us`, `train_full_us`, `train_sparse_us`,
+    /// Write the medians as JSON (`predict_us`, `predict_after_train_us`, `train_full_us`, `train_sparse_us`,
     /// `classify_us`; with --e2e also `e2e_p50_ms`, `e2e_p99_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -89,6 +89,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     let mut rng = SplitMix64::new(42);
     let mut out = Map::new();
     let (mut predict, mut full, mut sparse) = (Map::new(), Map::new(), Map::new());
+    let mut after_train = Map::new();
     println!(
         "{:<44} {:>10} {:>10} {:>10}",
         "figure (D = P = 34, tau = 5)", "min", "median", "max"
@@ -99,6 +100,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
         let batch = 50;
         let (mut p_us, mut f_us, mut s_us) = (Vec::new(), Vec::new(), Vec::new());
+        let mut pt_us = Vec::new();
         for _ in 0..args.repeats {
             let mut m = base.clone();
             let t = Instant::now();
@@ -109,12 +111,16 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             }
             p_us.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
             // Full updates with deletion: novel random inputs at capacity.
-            let (mut tf, mut nf, mut ts, mut ns) = (0.0, 0, 0.0, 0);
+            let (mut tf, mut nf, mut ts, mut ns, mut tp) = (0.0, 0, 0.0, 0, 0.0);
             for _ in 0..batch {
                 fill(&mut rng, &mut u);
                 fill(&mut rng, &mut y);
                 m.push(&u);
-                m.predict(&mut mean);
+                // Right after training (the one-step protocol): this prediction first
+                // recomputes `C` from `S` and `Q`.
+                let t = Instant::now();
+                std::hint::black_box(m.predict(&mut mean));
+                tp += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 let o = m.train(&y);
                 let dt = t.elapsed().as_secs_f64();
@@ -131,11 +137,14 @@ pub fn run(args: SpeedArgs) -> Result<()> {
                     ns += 1;
                 }
             }
+            pt_us.push(tp * 1e6 / batch as f64);
             f_us.push(tf * 1e6 / nf.max(1) as f64);
             s_us.push(ts * 1e6 / ns.max(1) as f64);
         }
         let (p, f, s) = (stats(p_us), stats(f_us), stats(s_us));
+        let pt = stats(pt_us);
         row(&format!("predict (push + predict), {n} BVs"), "us", p);
+        row(&format!("predict right after training, {n} BVs"), "us", pt);
         row(
             &format!("train, full update with deletion, {n} BVs"),
             "us",
@@ -143,6 +152,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         );
         row(&format!("train, sparse update, {n} BVs"), "us", s);
         predict.insert(n.to_string(), json!(p.1));
+        after_train.insert(n.to_string(), json!(pt.1));
         full.insert(n.to_string(), json!(f.1));
         sparse.insert(n.to_string(), json!(s.1));
     }
@@ -178,6 +188,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         }
     }
     out.insert("predict_us".into(), Value::Object(predict));
+    out.insert("predict_after_train_us".into(), Value::Object(after_train));
     out.insert("train_full_us".into(), Value::Object(full));
     out.insert("train_sparse_us".into(), Value::Object(sparse));
     out.insert("classify_us".into(), Value::Object(classify));

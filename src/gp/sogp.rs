@@ -16,9 +16,10 @@
 //! Prediction reads a third matrix, `C = S - Q`, recomputed from `S` and `Q` (never updated
 //! itself, so no rounding accumulates in it) at the first prediction after training, or by
 //! [`SparseOnlineGp::refresh_predictor`]. One matrix is read instead of two (1 MB instead of 2 at
-//! 500 basis vectors), and `k* + k^T C k` is as accurate as `gamma + k^T S k`: to first order both
-//! err by at most `n u |k|^T (|S| + |Q|) |k|`, which is the error of `gamma = k* - k^T Q k`
-//! alone. Predictions are a function of `S` and `Q` only, whatever came before them.
+//! 500 basis vectors), and `k* + k^T C k` is about as accurate as `gamma + k^T S k`: to first
+//! order it errs by at most `(n + 1) u |k|^T (|S| + |Q|) |k|` (the `+ 1` for forming `C`), and
+//! `gamma = k* - k^T Q k` alone by `n u |k|^T |Q| |k|`, which dominates since `S` is small
+//! against `Q`. Predictions are a function of `S` and `Q` only, whatever came before them.
 //!
 //! Every rank-one term is written as `coef * (a_i * a_j)`, which keeps `S` and `Q` exactly
 //! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
@@ -259,6 +260,9 @@ impl SparseOnlineGp {
     /// In exact arithmetic the variance is `>= 0`. Rounding within a quarter of the noise
     /// variance is kept as computed (as the reference does); beyond that it is floored at 0 and
     /// counted, so the predictive variance is always at least three quarters of the noise.
+    /// Unlike training, this does not floor `k^T S k` on its own: where rounding has made `S`
+    /// indefinite (counted by training as [`Refusal::Indefinite`]), the variance can come out
+    /// below the novelty `gamma`.
     fn predictive_latent(&mut self) -> f64 {
         self.refresh_predictor();
         self.latent_mean();

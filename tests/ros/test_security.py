@@ -24,7 +24,9 @@ PERMITTED_S = 30
 # RustDDS 0.15 now and then leaves a new secured participant without the keys of one of the
 # node's endpoints (about 1 process in 100 here, more on a loaded CI machine: "Could not find a
 # remote EndpointCryptoHandle"), and that process never gets through. A permitted command that
-# failed that way, before it changed anything, is run once more as a new process.
+# failed that way (no node found, or no answer) is run once more as a new process: only
+# commands whose repeat changes nothing are wrapped (listing classes, a player that found no
+# node, a label for a grasp that does not exist).
 UNREACHED = ("no stork node found", "server found within", "did not answer within")
 
 
