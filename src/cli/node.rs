@@ -84,19 +84,17 @@ fn parse_value(text: &str) -> Value {
 }
 
 /// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration.
-/// The `--enclave NAME` of the ROS arguments, if any (checked by [`apply_ros_args`]).
-fn enclave_arg(args: &[String]) -> Option<String> {
-    let mut it = args.iter().skip_while(|a| *a != "--ros-args").skip(1);
-    while let Some(a) = it.next() {
-        if a == "-e" || a == "--enclave" {
-            return it.next().cloned();
-        }
-    }
-    None
+/// What the ROS arguments (`--ros-args ...`) give: the configuration with their parameters and
+/// namespace applied, and the `--enclave NAME`, if any.
+#[derive(Debug)]
+struct RosArgs {
+    raw: RawConfig,
+    enclave: Option<String>,
 }
 
-fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
+fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs> {
     let mut v = serde_json::to_value(raw)?;
+    let mut enclave = None;
     let mut it = args.iter().skip_while(|a| *a != "--ros-args").skip(1);
     if !args.is_empty() && args.first().map(String::as_str) != Some("--ros-args") {
         bail!("unexpected arguments {args:?}: ROS arguments follow --ros-args");
@@ -136,6 +134,7 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
                 if !e.starts_with('/') {
                     bail!("--enclave {e}: an enclave name is absolute, e.g. /stork");
                 }
+                enclave = Some(e.clone());
             }
             "-r" | "--remap" => {
                 let r = it.next().context("-r needs FROM:=TO")?;
@@ -151,7 +150,8 @@ fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RawConfig> {
             ),
         }
     }
-    serde_json::from_value(v).context("ROS parameters do not fit the configuration")
+    let raw = serde_json::from_value(v).context("ROS parameters do not fit the configuration")?;
+    Ok(RosArgs { raw, enclave })
 }
 
 /// Logs to stderr (the `log` crate) and to `/rosout`.
@@ -408,9 +408,11 @@ pub fn run(args: NodeArgs) -> Result<()> {
             }
         }
     };
-    let raw = apply_ros_args(&base, &args.ros_args)?;
+    let RosArgs {
+        raw,
+        enclave: enclave_name,
+    } = apply_ros_args(&base, &args.ros_args)?;
     // As with rcl: ROS_SECURITY_ENCLAVE_OVERRIDE wins over `--ros-args --enclave`.
-    let enclave_name = enclave_arg(&args.ros_args);
     let enclave = super::ros::resolve_enclave(&args.security, |k| {
         let v = std::env::var(k).ok();
         if k == "ROS_SECURITY_ENCLAVE_OVERRIDE" {
@@ -788,7 +790,8 @@ mod tests {
                 "__ns:=/right_hand",
             ]),
         )
-        .unwrap();
+        .unwrap()
+        .raw;
         assert_eq!(raw.decision.confidence_threshold, 0.9);
         assert_eq!(raw.decision.early_decision_steps, 4);
         assert_eq!(raw.expert.capacity, 77);
@@ -801,7 +804,8 @@ mod tests {
             &RawConfig::default(),
             &args(&["--ros-args", "-p", "node.model_dir:=", "-r", "__ns:=/"]),
         )
-        .unwrap();
+        .unwrap()
+        .raw;
         assert_eq!(
             (raw.node.model_dir.as_str(), raw.node.namespace.as_str()),
             ("", "/")
@@ -831,9 +835,11 @@ mod tests {
             "-e",
             "/s",
         ]);
-        assert!(apply_ros_args(&RawConfig::default(), &with_enclave).is_ok());
-        assert_eq!(enclave_arg(&with_enclave).as_deref(), Some("/s"));
-        assert_eq!(enclave_arg(&args(&["--ros-args"])), None);
+        let parsed = apply_ros_args(&RawConfig::default(), &with_enclave).unwrap();
+        assert_eq!(parsed.enclave.as_deref(), Some("/s"));
+        assert_eq!(parsed.raw.decision.confidence_threshold, 0.8);
+        let none = apply_ros_args(&RawConfig::default(), &args(&["--ros-args"])).unwrap();
+        assert_eq!(none.enclave, None);
         assert!(apply_ros_args(&RawConfig::default(), &args(&["stray"])).is_err());
     }
 }
