@@ -22,7 +22,7 @@ BAG = ROOT / "bags/icub_grasps.mcap"
 # one CI run once needed more than 10 s, so peers that must succeed get 30 s.
 PERMITTED_S = 30
 # RustDDS 0.15 now and then leaves a new secured participant without the keys of one of the
-# node's endpoints (about 1 process in 100 here, more on a loaded CI machine: "Could not find a
+# node's endpoints (1 of about 200 processes in a row here, and once in a CI run: "Could not find a
 # remote EndpointCryptoHandle"), and that process never gets through. A permitted command that
 # failed that way (no node found, or no answer) is run once more as a new process: only
 # commands whose repeat changes nothing are wrapped (listing classes, a player that found no
