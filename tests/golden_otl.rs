@@ -165,12 +165,8 @@ fn every_reference_trajectory_is_reproduced() {
             "{:38} vs reference: mean {:.1e}, var {:.1e}, n_basis split {:?} | rounding alone: mean {:.1e}, var {:.1e}, split {:?}, deletion split {:?}",
             case.expected, reference.mean, reference.var, whole.n_basis_split, own.mean, own.var, own_whole.n_basis_split, deletion_split
         );
-        let reference = Distance {
-            n_basis_split: whole.n_basis_split,
-            ..reference
-        };
         // Basis counts must agree at every step, unless rounding alone splits them too.
-        let split_ok = match (reference.n_basis_split, own_whole.n_basis_split) {
+        let split_ok = match (whole.n_basis_split, own_whole.n_basis_split) {
             (None, _) => true,
             (Some(r), Some(o)) => r >= o / 2,
             (Some(_), None) => false,

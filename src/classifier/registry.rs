@@ -232,9 +232,6 @@ impl Expert {
         &mut self,
         grasp: &[Observation],
     ) -> Result<Vec<TrainOutcome>, RegistryError> {
-        if grasp.len() < 2 {
-            return Err(RegistryError::GraspTooShort(grasp.len()));
-        }
         let before = self.model.clone();
         let learned = self.learn_grasp_unguarded(grasp);
         if learned.is_err() {

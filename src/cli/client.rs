@@ -233,14 +233,29 @@ struct Answer<Resp> {
     asked_again: bool,
 }
 
-/// Whether `r` refuses a label only because an earlier copy of the same request, sent from
-/// this client, was learned (its answer was lost, so the request was sent again).
-fn is_own_repeat(a: &Answer<LabelFeedbackResponse>, grasp_id: u64, label: &str) -> bool {
+/// What a label's answer says: `Ok` with the message of a learned label, `Err` with the node's
+/// reason for refusing it. A refusal only because an earlier copy of the same request, sent
+/// from this client, was learned (its answer was lost, so the request was sent again) counts as
+/// learned.
+fn label_answer(
+    a: &Answer<LabelFeedbackResponse>,
+    grasp_id: u64,
+    label: &str,
+) -> std::result::Result<String, String> {
     let repeat = stork::pipeline::LabelError::AlreadyLabelled {
         grasp: grasp_id,
         label: label.to_string(),
     };
-    a.asked_again && !a.response.success && a.response.message == repeat.to_string()
+    let r = &a.response;
+    if r.success {
+        Ok(r.message.clone())
+    } else if a.asked_again && r.message == repeat.to_string() {
+        Ok(format!(
+            "grasp {grasp_id} learned as {label:?} (answer to a repeated request)"
+        ))
+    } else {
+        Err(r.message.clone())
+    }
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -274,15 +289,10 @@ async fn call_one(n: &mut ClientNode, service: Service) -> Result<()> {
                 label: label.clone(),
             };
             let a = n.call("stork/label", "LabelFeedback", req, again).await?;
-            if is_own_repeat(&a, grasp_id, &label) {
-                println!("grasp {grasp_id} learned as {label:?} (answer to a repeated request)");
-                return Ok(());
+            match label_answer(&a, grasp_id, &label) {
+                Ok(m) => println!("{m} ({} classes)", a.response.num_classes),
+                Err(m) => bail!("label refused: {m}"),
             }
-            let r = a.response;
-            if !r.success {
-                bail!("label refused: {}", r.message);
-            }
-            println!("{} ({} classes)", r.message, r.num_classes);
         }
         Service::ListClasses => {
             let req = ListClassesRequest {
@@ -567,15 +577,9 @@ async fn publish_grasps(
             let a = n
                 .call_with(c, "stork/label", "LabelFeedback", req, AskAgain::Yes)
                 .await?;
-            taught = if is_own_repeat(&a, id, &g.label) {
-                format!(
-                    "; grasp {id} learned as {:?} (answer to a repeated request)",
-                    g.label
-                )
-            } else if a.response.success {
-                format!("; {}", a.response.message)
-            } else {
-                bail!("label of grasp {id} refused: {}", a.response.message);
+            taught = match label_answer(&a, id, &g.label) {
+                Ok(m) => format!("; {m}"),
+                Err(m) => bail!("label of grasp {id} refused: {m}"),
             };
         }
         if seen.contains(&g.label) {

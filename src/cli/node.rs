@@ -83,7 +83,6 @@ fn parse_value(text: &str) -> Value {
     }
 }
 
-/// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration.
 /// What the ROS arguments (`--ros-args ...`) give: the configuration with their parameters and
 /// namespace applied, and the `--enclave NAME`, if any.
 #[derive(Debug)]
@@ -92,6 +91,8 @@ struct RosArgs {
     enclave: Option<String>,
 }
 
+/// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration and
+/// checks `--enclave NAME`.
 fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs> {
     let mut v = serde_json::to_value(raw)?;
     let mut enclave = None;

@@ -18,8 +18,8 @@ pub struct SpeedArgs {
     /// Repeats per figure (each a batch of calls; min, median and max over the repeats).
     #[arg(long, default_value_t = 15)]
     repeats: usize,
-    /// Write the medians as JSON (`predict_us`, `predict_after_train_us`, `train_full_us`, `train_sparse_us`,
-    /// `classify_us`; with --e2e also `e2e_p50_ms`, `e2e_p99_ms`).
+    /// Write the medians as JSON (`predict_us`, `predict_after_train_us`, `train_full_us`,
+    /// `train_sparse_us`, `classify_us`; with --e2e also `e2e_p50_ms`, `e2e_p99_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
     /// Also measure the node end to end: rclpy publishes tactile messages, rclpy receives the
