@@ -18,10 +18,10 @@ features:
   normalisation: null
 
 # The STORK-GP expert every new class gets (input and output: the 34-value observation).
-# The paper's classifier settings (SPEC §5) except the noise: rho follows the paper's convention.
-# The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's predictive variance
-# ~300x smaller than its real one-step errors, and phase-2 accuracy falls to 0.34; 0.1 gave the
-# best accuracy of 0.01 / 0.1 / 1 (README, "Tactile classification").
+# The paper's classifier settings (docs/algorithm.md §5) except the noise: rho follows the
+# paper's convention. The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's
+# predictive variance ~300x smaller than its real one-step errors, and phase-2 accuracy falls to
+# 0.34; 0.1 gives the best accuracy of 0.01 / 0.1 / 1 (docs/benchmarks.md, "Noise variance").
 expert:
   tau: 5
   capacity: 500
@@ -39,7 +39,7 @@ decision:
   # Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
   # Eq. 18 counts the 34 outputs as independent evidence, so the posterior saturates within a
   # step or two and the threshold passes on nothing; e.g. 300-1000 makes the confidence
-  # meaningful (README). The decision at grasp end does not depend on it.
+  # meaningful (docs/benchmarks.md). The decision at grasp end does not depend on it.
   likelihood_temperature: 1.0
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
@@ -47,8 +47,8 @@ decision:
   # squared one-step error per output on its own past grasps (scored before learning them),
   # estimated from calibration_prior_steps pseudo-steps of zero error plus the real ones.
   # false: the shared variance alone, as the paper. On normal streams false is better (0.992 vs
-  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886): see
-  # stork_differenced.yaml.
+  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886; docs/benchmarks.md):
+  # see stork_differenced.yaml.
   calibrated_variance: false
   calibration_prior_steps: 100.0
   # Novelty: z-score of the best class's mean per-step log-likelihood against its own past

@@ -1,7 +1,8 @@
-//! Issue 8's memory figures: `cargo run --release --example memory_bound [BVS] [EXPERTS]`.
+//! The memory figures of docs/benchmarks.md ("Why predict and 10 experts miss their targets"):
+//! `cargo run --release --example memory_bound [BVS] [EXPERTS]`.
 //!
 //! 1. The streaming floor: one core summing a buffer of what one prediction of a 500-BV model
-//!    reads (1.8 MB: `C`, the basis and `alpha`; this machine has 2 MiB of L2 per core) and of
+//!    reads (1.8 MB: `C`, the basis and `alpha`; about one core's L2 where that is 2 MiB) and of
 //!    what ten such predictions read (18 MB), p10 / median / p90.
 //! 2. One model of BVS basis vectors predicting again and again (its data as warm as the caches
 //!    keep it), p10 / median / p90.
@@ -11,7 +12,7 @@
 
 use std::hint::black_box;
 use std::time::Instant;
-use stork::classifier::{DecisionParams, Expert, ExpertRegistry, StorkTc};
+use stork::classifier::{DecisionConfig, Expert, ExpertRegistry, StorkTc};
 use stork::gp::StorkGp;
 use stork::rng::SplitMix64;
 use stork::tactile::OBS_DIM;
@@ -94,7 +95,7 @@ fn main() {
         reg.insert(Expert::new(&format!("class{c}"), model.clone()).expect("a name"))
             .expect("a new class");
     }
-    let mut tc = StorkTc::with_registry(reg, DecisionParams::default());
+    let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
     let (mut one, mut split) = (Vec::new(), Vec::new());
     for round in 0..40 {
         for (min_work, times) in [(usize::MAX, &mut one), (0, &mut split)] {

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# Creates (or updates) a Python 3.12 venv with ROS 2 Kilted from PyPI (rclpy, Fast DDS, the
+# Creates (or updates) a Python 3.12 venv with the ROS 2 Kilted wheels (rclpy, Fast DDS, the
 # standard messages, rosidl and colcon), builds the stork_msgs interface package (msg/) into it,
 # and prints how to source it. Idempotent: fast when everything is already there.
 #
 #   bash launch_scripts/setup_ros_env.sh        # venv in .venv-ros, build in target/ros
 #   source target/ros/install/setup.bash        # (with `set +u` around it under `set -u`)
 #
-# Nothing here opens a DDS participant; processes that do must run in a loopback-only network
-# namespace on these machines (see the README).
+# Nothing here opens a DDS participant; where DDS must stay on loopback, processes that do run
+# in a loopback-only network namespace (README, "Quick start with ROS").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD

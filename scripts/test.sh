@@ -14,6 +14,13 @@ if cargo clippy --version >/dev/null 2>&1; then
 else
   echo "note: clippy is not installed; lint check skipped"
 fi
+# The bare library (`--no-default-features`: no ROS, no async runtime, no command line) builds,
+# lints and passes its unit tests on its own.
+cargo build --locked --lib --no-default-features
+if cargo clippy --version >/dev/null 2>&1; then
+  cargo clippy --locked --lib --no-default-features -- -D warnings
+fi
+cargo test --locked --lib --no-default-features
 # The Python venv (scikit-learn for the offline baselines, tested through `stork evaluate`).
 bash scripts/setup_python.sh
 export STORK_PYTHON="$PWD/.venv/bin/python"
@@ -39,7 +46,7 @@ cp target/debug/stork target/debug/stork-security
 # rclpy end-to-end tests of `stork node`, in a loopback-only network namespace (the security
 # tests against the security build).
 cargo build --locked --bin stork
-# The 50 kill -9 trials (about 50 s); STORK_CRASH_TRIALS overrides.
+# 50 kill -9 trials of tests/ros/test_crash.py (about 50 s); STORK_CRASH_TRIALS overrides.
 STORK_SECURE_BIN=$PWD/target/debug/stork-security \
   STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
 # Every unit, integration, golden and property test.

@@ -9,7 +9,8 @@
 
 use crate::config::ICUB_RIGHT_HAND_JOINTS;
 use crate::dataset::Grasp;
-use crate::interfaces::{
+use crate::ros;
+use crate::ros::msg::{
     ChannelFloat32, GraspEvent, Header, JointState, StringMsg, TactileState, Time,
 };
 use crate::tactile::FINGER_NAMES;
@@ -19,14 +20,43 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use thiserror::Error;
 
-/// Topic of joint states.
-pub const JOINT_TOPIC: &str = "/joint_states";
-/// Topic of tactile states.
-pub const TACTILE_TOPIC: &str = "/tactile_states";
-/// Topic of grasp events.
-pub const EVENT_TOPIC: &str = "/stork/grasp_event";
-/// Topic of the recorded true labels.
-pub const LABEL_TOPIC: &str = "/stork/true_label";
+/// The topics of a bag of grasps, under the root namespace, in channel order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum BagTopic {
+    Joint,
+    Tactile,
+    Event,
+    Label,
+}
+
+impl BagTopic {
+    const ALL: [BagTopic; 4] = [Self::Joint, Self::Tactile, Self::Event, Self::Label];
+
+    /// The topic's name in the bag (the node's topic under the root namespace).
+    fn name(self) -> String {
+        match self {
+            Self::Joint => ros::JOINT_STATES.full_name(""),
+            Self::Tactile => ros::TACTILE_STATES.full_name(""),
+            Self::Event => ros::GRASP_EVENT.full_name(""),
+            Self::Label => ros::TRUE_LABEL.full_name(""),
+        }
+    }
+
+    /// The message type, as rosbag2 writes it.
+    fn type_name(self) -> String {
+        match self {
+            Self::Joint => ros::JOINT_STATES.type_name(),
+            Self::Tactile => ros::TACTILE_STATES.type_name(),
+            Self::Event => ros::GRASP_EVENT.type_name(),
+            Self::Label => ros::TRUE_LABEL.type_name(),
+        }
+    }
+
+    /// The topic a bag's channel name is, if it is one of these.
+    fn of(topic: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == topic)
+    }
+}
 /// Seconds between time slices (the dataset's 10 Hz).
 pub const SLICE_PERIOD: f64 = 0.1;
 /// Seconds between the end of one grasp and the start of the next.
@@ -89,26 +119,25 @@ pub struct Stamped {
 }
 
 /// `ros2msg` definitions, dependencies appended the way rosbag2 writes them.
-fn definition(ty: &str) -> String {
+fn definition(topic: BagTopic) -> String {
     const TIME: &str = "int32 sec\nuint32 nanosec\n";
     const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
     const CHANNEL: &str = "string name\nfloat32[] values\n";
     let dep = |name: &str, text: &str| format!("{SEPARATOR}\nMSG: {name}\n{text}");
     let header_deps = dep("std_msgs/Header", HEADER) + &dep("builtin_interfaces/Time", TIME);
-    match ty {
-        "sensor_msgs/msg/JointState" => format!(
+    match topic {
+        BagTopic::Joint => format!(
             "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n{header_deps}"
         ),
-        "stork_msgs/msg/TactileState" => format!(
+        BagTopic::Tactile => format!(
             "{}{header_deps}{}",
             include_str!("../msg/msg/TactileState.msg"),
             dep("sensor_msgs/ChannelFloat32", CHANNEL)
         ),
-        "stork_msgs/msg/GraspEvent" => {
+        BagTopic::Event => {
             format!("{}{header_deps}", include_str!("../msg/msg/GraspEvent.msg"))
         }
-        "std_msgs/msg/String" => "string data\n".to_string(),
-        other => unreachable!("no definition for {other}"),
+        BagTopic::Label => "string data\n".to_string(),
     }
 }
 
@@ -148,23 +177,18 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
         .library("stork")
         .create(Cursor::new(Vec::new()))?;
     let mut channels = BTreeMap::new();
-    for (topic, ty) in [
-        (JOINT_TOPIC, "sensor_msgs/msg/JointState"),
-        (TACTILE_TOPIC, "stork_msgs/msg/TactileState"),
-        (EVENT_TOPIC, "stork_msgs/msg/GraspEvent"),
-        (LABEL_TOPIC, "std_msgs/msg/String"),
-    ] {
-        let schema = w.add_schema(ty, "ros2msg", definition(ty).as_bytes())?;
+    for topic in BagTopic::ALL {
+        let schema = w.add_schema(&topic.type_name(), "ros2msg", definition(topic).as_bytes())?;
         let meta = BTreeMap::new();
-        channels.insert(topic, w.add_channel(schema, topic, "cdr", &meta)?);
+        channels.insert(topic, w.add_channel(schema, &topic.name(), "cdr", &meta)?);
     }
     let mut sequence = 0u32;
-    let mut put = |w: &mut mcap::Writer<_>, topic: &str, t: f64, data: Vec<u8>| {
+    let mut put = |w: &mut mcap::Writer<_>, topic: BagTopic, t: f64, data: Vec<u8>| {
         sequence += 1;
         let ns = (t * 1e9).round() as u64;
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
-                channel_id: channels[topic],
+                channel_id: channels[&topic],
                 sequence,
                 log_time: ns,
                 publish_time: ns,
@@ -182,7 +206,7 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
         };
         put(
             &mut w,
-            EVENT_TOPIC,
+            BagTopic::Event,
             t,
             encode_cdr("GraspEvent", &event(t, GraspEvent::START))?,
         )?;
@@ -207,13 +231,13 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
             };
             put(
                 &mut w,
-                JOINT_TOPIC,
+                BagTopic::Joint,
                 t - 0.005,
                 encode_cdr("JointState", &joints)?,
             )?;
             put(
                 &mut w,
-                TACTILE_TOPIC,
+                BagTopic::Tactile,
                 t,
                 encode_cdr("TactileState", &tactile)?,
             )?;
@@ -221,14 +245,19 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
         t += SLICE_PERIOD;
         put(
             &mut w,
-            EVENT_TOPIC,
+            BagTopic::Event,
             t,
             encode_cdr("GraspEvent", &event(t, GraspEvent::END))?,
         )?;
         let label = StringMsg {
             data: g.class.clone(),
         };
-        put(&mut w, LABEL_TOPIC, t + 0.05, encode_cdr("String", &label)?)?;
+        put(
+            &mut w,
+            BagTopic::Label,
+            t + 0.05,
+            encode_cdr("String", &label)?,
+        )?;
         t += GRASP_GAP;
     }
     w.finish()?;
@@ -241,24 +270,28 @@ pub fn read_bag(bytes: &[u8]) -> Result<Vec<Stamped>, BagError> {
     for (index, m) in mcap::MessageStream::new(bytes)?.enumerate() {
         let m = m?;
         let topic = m.channel.topic.as_str();
+        let Some(which) = BagTopic::of(topic) else {
+            continue;
+        };
         let fail = |ty: &'static str, reason: String| BagError::Payload {
             index,
             topic: topic.to_string(),
             ty,
             reason,
         };
-        let message = match topic {
-            JOINT_TOPIC => {
+        let message = match which {
+            BagTopic::Joint => {
                 BagMessage::Joint(decode_cdr(&m.data).map_err(|e| fail("JointState", e))?)
             }
-            TACTILE_TOPIC => {
+            BagTopic::Tactile => {
                 BagMessage::Tactile(decode_cdr(&m.data).map_err(|e| fail("TactileState", e))?)
             }
-            EVENT_TOPIC => {
+            BagTopic::Event => {
                 BagMessage::Event(decode_cdr(&m.data).map_err(|e| fail("GraspEvent", e))?)
             }
-            LABEL_TOPIC => BagMessage::Label(decode_cdr(&m.data).map_err(|e| fail("String", e))?),
-            _ => continue,
+            BagTopic::Label => {
+                BagMessage::Label(decode_cdr(&m.data).map_err(|e| fail("String", e))?)
+            }
         };
         out.push(Stamped {
             log_time: m.log_time,

@@ -2,7 +2,7 @@
 //! (every key optional, defaults as the shipped file), [`Config`] is the checked form the rest of
 //! the code trusts. Errors name the key and the rule, or the YAML line and column.
 
-use crate::classifier::{DecisionParams, NoveltyParams};
+use crate::classifier::{DecisionConfig, DecisionParams};
 use crate::gp::{StorkConfig, StorkParams};
 use crate::tactile::{
     FeatureExtractor, Normalisation, TaxelConvention, N_ENCODERS, N_FINGERS, OBS_DIM,
@@ -64,43 +64,6 @@ impl Default for RawFeatures {
             taxel_full_scale: 255.0,
             differenced: false,
             normalisation: None,
-        }
-    }
-}
-
-/// `expert:` section: the hyper-parameters every new class's STORK-GP gets (input and output
-/// are the 34-value observation).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RawExpert {
-    /// Window length.
-    pub tau: usize,
-    /// Basis-vector capacity.
-    pub capacity: usize,
-    /// One shared length scale, or one per observation value (34).
-    pub length_scales: Vec<f64>,
-    /// Recursive kernel's rho (paper convention).
-    pub rho: f64,
-    /// Signal variance.
-    pub signal_variance: f64,
-    /// Noise variance sigma^2.
-    pub noise_variance: f64,
-    /// Relative novelty threshold of the sparse GP.
-    pub novelty_eps: f64,
-}
-
-impl Default for RawExpert {
-    /// The paper's classifier settings (SPEC §5), except a noise variance of 0.1 (see
-    /// `config/stork.yaml`).
-    fn default() -> Self {
-        Self {
-            tau: 5,
-            capacity: 500,
-            length_scales: vec![100.0],
-            rho: 0.99,
-            signal_variance: 1.0,
-            noise_variance: 0.1,
-            novelty_eps: 1e-4,
         }
     }
 }
@@ -202,8 +165,9 @@ impl Default for RawNode {
 pub struct RawConfig {
     /// Observation features.
     pub features: RawFeatures,
-    /// Expert hyper-parameters.
-    pub expert: RawExpert,
+    /// Expert hyper-parameters: STORK-GP's own, as [`StorkParams`] checks them (the
+    /// dimensions are the observation's and need not be written).
+    pub expert: StorkParams,
     /// Decisions and novelty.
     pub decision: DecisionParams,
     /// The ROS 2 node.
@@ -259,14 +223,10 @@ pub struct Config {
     /// New experts' configuration.
     pub expert: StorkConfig,
     /// Decisions and novelty.
-    pub decision: DecisionParams,
+    pub decision: DecisionConfig,
     /// The ROS 2 node.
     pub node: NodeConfig,
 }
-
-/// Largest `decision.max_grasp_steps`: the classifier reserves memory for that many
-/// observations (272 bytes each) when it is built; 100 000 steps is almost 3 hours at 10 Hz.
-pub const MAX_GRASP_STEPS: usize = 100_000;
 
 /// A list of exactly `N` distinct, non-empty names.
 fn names<const N: usize>(key: &str, list: &[String]) -> Result<[String; N], ConfigError> {
@@ -327,74 +287,24 @@ impl RawConfig {
             }
         }
         let e = &self.expert;
-        let expert = StorkParams {
-            input_dim: OBS_DIM,
-            output_dim: OBS_DIM,
-            tau: e.tau,
-            capacity: e.capacity,
-            length_scales: e.length_scales.clone(),
-            rho: e.rho,
-            signal_variance: e.signal_variance,
-            noise_variance: e.noise_variance,
-            novelty_eps: e.novelty_eps,
+        for (key, dim) in [
+            ("expert.input_dim", e.input_dim),
+            ("expert.output_dim", e.output_dim),
+        ] {
+            if dim != OBS_DIM {
+                return Err(invalid(
+                    key,
+                    format!("must be {OBS_DIM}, the size of an observation, got {dim}"),
+                ));
+            }
         }
-        .validate()
-        .map_err(|err| invalid(&format!("expert.{}", err.field()), err.to_string()))?;
-        let d = &self.decision;
-        if !(d.confidence_threshold > 0.0 && d.confidence_threshold <= 1.0) {
-            return Err(invalid(
-                "decision.confidence_threshold",
-                format!("must be in (0, 1], got {}", d.confidence_threshold),
-            ));
-        }
-        if d.early_decision_steps == 0 {
-            return Err(invalid(
-                "decision.early_decision_steps",
-                "must be at least 1, got 0",
-            ));
-        }
-        if !(2..=MAX_GRASP_STEPS).contains(&d.max_grasp_steps) {
-            return Err(invalid(
-                "decision.max_grasp_steps",
-                format!(
-                    "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
-                    d.max_grasp_steps
-                ),
-            ));
-        }
-        if !(d.likelihood_temperature.is_finite() && d.likelihood_temperature >= 1.0) {
-            return Err(invalid(
-                "decision.likelihood_temperature",
-                format!(
-                    "must be finite and at least 1, got {}",
-                    d.likelihood_temperature
-                ),
-            ));
-        }
-        if !(d.calibration_prior_steps.is_finite() && d.calibration_prior_steps >= 0.0) {
-            return Err(invalid(
-                "decision.calibration_prior_steps",
-                format!(
-                    "must be finite and non-negative, got {}",
-                    d.calibration_prior_steps
-                ),
-            ));
-        }
-        let NoveltyParams {
-            min_sd, threshold, ..
-        } = d.novelty;
-        if !(min_sd.is_finite() && min_sd > 0.0) {
-            return Err(invalid(
-                "decision.novelty.min_sd",
-                format!("must be positive and finite, got {min_sd}"),
-            ));
-        }
-        if !threshold.is_finite() {
-            return Err(invalid(
-                "decision.novelty.threshold",
-                format!("must be finite, got {threshold}"),
-            ));
-        }
+        let expert = e
+            .validate()
+            .map_err(|err| invalid(&format!("expert.{}", err.field()), err.to_string()))?;
+        let decision = self
+            .decision
+            .validate()
+            .map_err(|e| invalid(&format!("decision.{}", e.key), e.rule))?;
         let n = &self.node;
         let node = NodeConfig {
             namespace: n.namespace.clone(),
@@ -465,7 +375,7 @@ impl RawConfig {
                 differenced: f.differenced,
             },
             expert,
-            decision: *d,
+            decision,
         })
     }
 }
@@ -487,7 +397,7 @@ mod tests {
         assert_eq!(c.expert.capacity(), 500);
         assert_eq!(c.expert.length_scales(), &[100.0; OBS_DIM][..]);
         assert_eq!(c.features.convention, TaxelConvention::DATASET);
-        assert_eq!(c.decision.confidence_threshold, 0.99);
+        assert_eq!(c.decision.params().confidence_threshold, 0.99);
         let shipped = include_str!("../config/stork.yaml");
         assert_eq!(RawConfig::from_yaml(shipped).unwrap(), RawConfig::default());
         let differenced = include_str!("../config/stork_differenced.yaml");
@@ -539,8 +449,9 @@ mod tests {
 
     #[test]
     fn sizes_that_cannot_be_allocated_are_refused() {
-        // Reproducers for the config_yaml fuzz target (fuzz/corpus/config_yaml/regression_*): each
-        // passed the checks, then aborted or panicked when the classifier or an expert was built.
+        // Reproducers of the config_yaml fuzz target (fuzz/corpus/config_yaml/regression_*):
+        // sizes that simple range checks pass but that cannot be allocated when the classifier
+        // or an expert is built.
         for (yaml, key, value) in [
             (
                 "expert: {capacity: 100000000}",

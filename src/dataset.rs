@@ -76,6 +76,25 @@ pub enum DatasetError {
     },
 }
 
+/// A dataset directory that cannot be read.
+#[derive(Debug, Error)]
+pub enum ReadError {
+    /// A file or the directory cannot be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: std::path::PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// A grasp file does not parse.
+    #[error(transparent)]
+    Parse(#[from] DatasetError),
+    /// The directory holds no grasp file.
+    #[error("{} holds no grasp file (<class>_<trial>.txt)", .0.display())]
+    NoGrasps(std::path::PathBuf),
+}
+
 /// One recorded grasp.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grasp {
@@ -197,6 +216,31 @@ pub fn parse_grasp_file(file: &str, text: &str) -> Result<Grasp, DatasetError> {
         trial,
         slices: parse_grasp_text(file, text)?,
     })
+}
+
+/// Reads every `*.txt` grasp file of a directory (other files are ignored).
+pub fn read_dir(dir: &std::path::Path) -> Result<Dataset, ReadError> {
+    let io = |path: &std::path::Path| {
+        let path = path.to_path_buf();
+        move |source| ReadError::Io { path, source }
+    };
+    let mut grasps = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let path = entry.map_err(io(dir))?.path();
+        if path.extension().and_then(|e| e.to_str()) != Some("txt") {
+            continue;
+        }
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        grasps.push(parse_grasp_file(name, &text)?);
+    }
+    if grasps.is_empty() {
+        return Err(ReadError::NoGrasps(dir.to_path_buf()));
+    }
+    Ok(Dataset::new(grasps))
 }
 
 /// The grasps of a dataset, sorted by class, then trial.

@@ -1,15 +1,19 @@
 //! stork: online tactile object classification with spatio-temporal Gaussian process experts.
 //!
-//! The library holds the mathematics (no ROS, no async runtime, no file I/O): the STORK-GP
-//! model ([`gp`]), the tactile features ([`tactile`]), the STORK-TC classifier
-//! ([`classifier`]), its configuration ([`config`]) and online evaluation ([`evaluation`]), the
-//! iCub dataset's format ([`dataset`]), rosbag2 MCAP bags of grasps ([`bag`]), serde mirrors of
-//! the node's ROS 2 interfaces ([`interfaces`]), the checked file format of a saved expert
-//! ([`model_file`]), the node's logic without ROS ([`pipeline`]) and its replay of bags
-//! ([`replay`]), the regression benchmarks of Table I with their baselines and hyper-parameter
-//! fitting ([`bench`](mod@bench)), error metrics ([`metrics`]), the reference protocol of
-//! one-step-ahead prediction ([`protocol`]), a CSV parser for numeric tables ([`table`]) and a
-//! seeded random generator ([`rng`]). The `stork` binary is a thin shell around it.
+//! The mathematics has no ROS, no async runtime and no file I/O: the STORK-GP model ([`gp`]),
+//! the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]), its
+//! configuration ([`config`]) and online evaluation ([`evaluation`]), the one-step-ahead
+//! protocol of online models ([`protocol`]), the regression benchmarks of Table I with their
+//! baselines and hyper-parameter fitting ([`bench`](mod@bench)), error metrics ([`metrics`]).
+//!
+//! Around it: the iCub dataset's format and loader ([`dataset`]), rosbag2 MCAP bags of grasps
+//! ([`bag`]), the checked file format of a saved expert ([`model_file`]), the node's logic on
+//! messages ([`pipeline`]) and its replay of bags ([`replay`]), a CSV parser ([`table`]) and a
+//! seeded random generator ([`rng`]). The node's interface, topics, services, types and QoS,
+//! is [`ros`]; with the `node` feature, [`node`] is the node's core without ROS (labels,
+//! forgetting, saving, the model directory, parameters, diagnostics); with `ros`, [`ros`] also
+//! holds the DDS event loop and the Rust clients. The `stork` binary (features `ros` and `cli`)
+//! is a thin shell around it.
 
 #![warn(missing_docs)]
 
@@ -20,12 +24,14 @@ pub mod config;
 pub mod dataset;
 pub mod evaluation;
 pub mod gp;
-pub mod interfaces;
 pub mod metrics;
 pub mod model_file;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod pipeline;
 pub mod protocol;
 pub mod replay;
 pub mod rng;
+pub mod ros;
 pub mod table;
 pub mod tactile;

@@ -50,7 +50,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(cmd) => cli::bench::run(cmd),
         Command::Node(args) => cli::node::run(args),
         Command::Call(args) => cli::client::call(args),
-        Command::Play(args) => cli::client::play(args),
+        Command::Play(args) => cli::client::play_bag(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::DatasetToBag(args) => cli::replay::dataset_to_bag(args),
     };

@@ -1,4 +1,4 @@
-//! Error metrics of the regression benchmarks (SPEC §4).
+//! Error metrics of the regression benchmarks (docs/algorithm.md §4).
 
 /// The number of steps N of two `N x P` arrays; `None` below the 2 steps a variance needs.
 fn steps(pred: &[f64], target: &[f64], p: usize) -> Option<usize> {

@@ -214,7 +214,7 @@ mod tests {
 
     #[test]
     fn a_header_announcing_any_length_is_an_error() {
-        // Found by the model_snapshot fuzz target: the announced length overflowed the sum.
+        // A model_snapshot fuzz seed: the announced length must not overflow the sum.
         let mut bytes = encode(&expert());
         bytes[12..20].copy_from_slice(&u64::MAX.to_le_bytes());
         let e = decode(&bytes).unwrap_err().to_string();

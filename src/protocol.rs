@@ -1,10 +1,52 @@
-//! The one-step-ahead protocol of the reference trajectories (`reference/otl/README.md`).
+//! The one-step-ahead protocol of the reference trajectories (`reference/otl/README.md`), for
+//! every online model ([`OnlineModel`]): STORK-GP here, the baselines of the regression
+//! benchmarks in [`crate::bench`].
 //!
 //! For t = 0..steps: push the first D columns of row t, predict (mean and variance), train on
 //! the first P columns of row t + 1, record the number of basis vectors.
 
 use crate::gp::{StorkGp, TrainOutcome};
 use crate::table::Table;
+
+/// What one training step left: the model's basis size and the basis vector it deleted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Trained {
+    /// Basis vectors after training (0 for a model without a basis).
+    pub n_basis: usize,
+    /// The basis vector deleted (its index before the move of the last one into its place).
+    pub deleted: Option<usize>,
+}
+
+/// An online regressor run by the protocol: push `u_t` and predict, then train on `y_t+1`.
+pub trait OnlineModel {
+    /// Input dimension D and output dimension P.
+    fn dims(&self) -> (usize, usize);
+    /// Pushes input `u` (D values) and predicts the next target into `mean` (P values);
+    /// returns the predictive variance (noise included), NaN for a model without one.
+    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) -> f64;
+    /// Trains on target `y` (P values) for the last pushed input.
+    fn train(&mut self, y: &[f64]) -> Trained;
+}
+
+impl OnlineModel for StorkGp {
+    fn dims(&self) -> (usize, usize) {
+        (self.config().input_dim(), self.config().output_dim())
+    }
+    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) -> f64 {
+        self.push(u);
+        self.predict(mean)
+    }
+    fn train(&mut self, y: &[f64]) -> Trained {
+        let outcome = StorkGp::train(self, y);
+        Trained {
+            n_basis: self.n_basis(),
+            deleted: match outcome {
+                TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
+                _ => None,
+            },
+        }
+    }
+}
 
 /// A protocol that does not fit the table or the model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -109,13 +151,22 @@ pub fn check_table(table: &Table, d: usize, p: usize, steps: usize) -> Result<()
 }
 
 /// Runs the protocol for `steps` steps (`None`: every row that has a next row).
-pub fn run_one_step_ahead(
-    model: &mut StorkGp,
+pub fn run_one_step_ahead<M: OnlineModel + ?Sized>(
+    model: &mut M,
     table: &Table,
     steps: Option<usize>,
 ) -> Result<ProtocolRun, ProtocolError> {
-    let d = model.config().input_dim();
-    let p = model.config().output_dim();
+    run_with_progress(model, table, steps, |_| ())
+}
+
+/// [`run_one_step_ahead`], calling `on_step(t)` after each step.
+pub fn run_with_progress<M: OnlineModel + ?Sized>(
+    model: &mut M,
+    table: &Table,
+    steps: Option<usize>,
+    mut on_step: impl FnMut(usize),
+) -> Result<ProtocolRun, ProtocolError> {
+    let (d, p) = model.dims();
     let steps = steps.unwrap_or(table.rows().saturating_sub(1));
     check_table(table, d, p, steps)?;
     let mut run = ProtocolRun {
@@ -126,15 +177,12 @@ pub fn run_one_step_ahead(
         deleted: Vec::with_capacity(steps),
     };
     for t in 0..steps {
-        model.push(&table.row(t)[..d]);
-        let var = model.predict(&mut run.means[t * p..(t + 1) * p]);
-        let outcome = model.train(&table.row(t + 1)[..p]);
+        let var = model.push_predict(&table.row(t)[..d], &mut run.means[t * p..(t + 1) * p]);
+        let trained = model.train(&table.row(t + 1)[..p]);
         run.variances.push(var);
-        run.n_basis.push(model.n_basis());
-        run.deleted.push(match outcome {
-            TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
-            _ => None,
-        });
+        run.n_basis.push(trained.n_basis);
+        run.deleted.push(trained.deleted);
+        on_step(t);
     }
     Ok(run)
 }

@@ -8,9 +8,9 @@
 use crate::bag::{BagMessage, Stamped};
 use crate::classifier::StorkTc;
 use crate::config::Config;
-use crate::interfaces::{GraspDecision, GraspEvent, Header, Time};
 use crate::pipeline::{InputError, LabelError, Output, Pipeline};
 use crate::rng::SplitMix64;
+use crate::ros::msg::{GraspDecision, GraspEvent, Header, Time};
 use thiserror::Error;
 
 /// A bag that cannot be replayed.
@@ -33,6 +33,14 @@ pub enum ReplayError {
         class: String,
         /// The refusal.
         source: InputError,
+    },
+    /// A recorded grasp ended without a decision.
+    #[error("grasp {grasp} ({class}): the grasp gave no decision")]
+    NoDecision {
+        /// Grasp number in replay order, 1-based.
+        grasp: usize,
+        /// Its class.
+        class: String,
     },
     /// A recorded label could not be learned.
     #[error("grasp {grasp} ({class}): label not learned: {source}")]
@@ -195,10 +203,9 @@ pub fn replay(
             .rev()
             .find(|d| !d.early)
             .map(|d| (*d).clone())
-            .ok_or_else(|| ReplayError::Input {
+            .ok_or_else(|| ReplayError::NoDecision {
                 grasp: k + 1,
                 class: g.label.clone(),
-                source: InputError::Classifier("the grasp gave no decision".into()),
             })?;
         let early = decisions.iter().find(|d| d.early).map(|d| (*d).clone());
         let label = |source| ReplayError::Label {

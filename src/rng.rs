@@ -119,5 +119,22 @@ mod tests {
         let mut sorted = v.clone();
         sorted.sort();
         assert_eq!(sorted, (0..10).collect::<Vec<_>>());
+        assert_ne!(v, sorted, "the shuffle moved nothing");
+    }
+
+    #[test]
+    fn shuffles_draw_every_permutation_equally_often() {
+        let mut r = SplitMix64::new(3);
+        let mut counts = std::collections::BTreeMap::new();
+        for _ in 0..60_000 {
+            let mut v = [0u8, 1, 2];
+            r.shuffle(&mut v);
+            *counts.entry(v).or_insert(0usize) += 1;
+        }
+        assert_eq!(counts.len(), 6, "{counts:?}");
+        assert!(
+            counts.values().all(|&c| (9_500..10_500).contains(&c)),
+            "{counts:?}"
+        );
     }
 }

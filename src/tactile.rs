@@ -1,5 +1,5 @@
-//! Observations from the hand (SPEC §1): 9 joint encoders and 5 x 12 fingertip taxels reduced
-//! to one 34-value observation per time step.
+//! Observations from the hand (docs/algorithm.md §1): 9 joint encoders and 5 x 12 fingertip
+//! taxels reduced to one 34-value observation per time step.
 //!
 //! Per finger (thumb, index, middle, ring, little) the 12 pressures give five moments: mean,
 //! standard deviation (n - 1), skewness (population), max and min. The raw-taxel convention, an
@@ -98,7 +98,8 @@ pub enum FeatureError {
 }
 
 /// The five moments of one fingertip's pressures: mean, standard deviation (n - 1 denominator),
-/// skewness (population: m3 / m2^(3/2)), max, min. A non-finite moment becomes 0 (SPEC §1).
+/// skewness (population: m3 / m2^(3/2)), max, min. A non-finite moment becomes 0
+/// (docs/algorithm.md §1).
 pub fn finger_moments(p: &[f64; TAXELS_PER_FINGER]) -> [f64; MOMENTS_PER_FINGER] {
     moments(p)
 }
@@ -162,8 +163,9 @@ impl FeatureExtractor {
         self.first = None;
     }
 
-    /// The observation of one slice (SPEC §1): encoders, then each finger's moments; normalised
-    /// if configured; minus the grasp's first observation in the differenced mode.
+    /// The observation of one slice (docs/algorithm.md §1): encoders, then each finger's
+    /// moments; normalised if configured; minus the grasp's first observation in the
+    /// differenced mode.
     pub fn observe(&mut self, slice: &RawSlice) -> Result<Observation, FeatureError> {
         let mut o = self.absolute(slice)?;
         if self.differenced {

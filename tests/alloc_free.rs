@@ -97,9 +97,9 @@ fn grasp(s: &mut common::Stream) -> Vec<[f64; 34]> {
 
 /// A classifier of three classes, each taught three grasps.
 fn trained_classifier(stream: &mut common::Stream) -> stork::classifier::StorkTc {
-    use stork::classifier::{DecisionParams, StorkTc};
+    use stork::classifier::{DecisionConfig, StorkTc};
     let cfg = common::tactile_params(40).validate().unwrap();
-    let mut tc = StorkTc::new(cfg, DecisionParams::default());
+    let mut tc = StorkTc::new(cfg, DecisionConfig::default());
     for label in ["a", "b", "c"] {
         for _ in 0..3 {
             tc.start_grasp().unwrap();
@@ -156,8 +156,12 @@ fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     let mut tc = trained_classifier(&mut stream);
     tc.set_parallel_min_work(0);
     let probe = grasp(&mut stream);
-    // Warm: the workers start and their buffers grow.
-    grasp_allocations(&mut tc, &probe);
+    // Warm: the workers start and their buffers grow, and this thread blocks on a worker's
+    // channel at least once (the first blocking receive on a thread allocates its waiting
+    // context, once; whether a grasp blocks depends on timing, so three grasps warm it).
+    for _ in 0..3 {
+        grasp_allocations(&mut tc, &probe);
+    }
     let counts: Vec<(usize, usize)> = (0..3).map(|_| grasp_allocations(&mut tc, &probe)).collect();
     assert!(
         counts.iter().all(|c| c.0 == 0),

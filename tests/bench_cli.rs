@@ -1,5 +1,5 @@
 //! A short run of `stork bench regression`: the table, the JSON keys, the plots, and clear
-//! errors. (The full 4000-step run is a benchmark, not a test: see README.)
+//! errors. (The full 4000-step run is a benchmark, not a test: see docs/benchmarks.md.)
 
 mod common;
 

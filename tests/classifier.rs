@@ -3,26 +3,13 @@
 
 mod common;
 
-use std::path::PathBuf;
-use stork::classifier::{DecisionParams, ExpertRegistry, StorkTc};
+use stork::classifier::{DecisionConfig, ExpertRegistry, StorkTc};
 use stork::config::Config;
-use stork::dataset::{parse_grasp_file, Dataset};
+use stork::dataset::Dataset;
 use stork::evaluation::{run_repeat, EvalSettings, Perturbation};
 use stork::tactile::{FeatureExtractor, Observation, TaxelConvention};
 
-fn dataset_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/icub_grasp_dataset/iCubGraspDataset")
-}
-
-fn dataset() -> Dataset {
-    let mut grasps = Vec::new();
-    for e in std::fs::read_dir(dataset_dir()).unwrap() {
-        let path = e.unwrap().path();
-        let name = path.file_name().unwrap().to_str().unwrap().to_string();
-        grasps.push(parse_grasp_file(&name, &std::fs::read_to_string(&path).unwrap()).unwrap());
-    }
-    Dataset::new(grasps)
-}
+use common::dataset;
 
 fn observations(ds: &Dataset, class: &str, trial: u32, differenced: bool) -> Vec<Observation> {
     let g = ds
@@ -196,7 +183,7 @@ fn short_evaluation_reaches_a_stated_accuracy() {
             seed: 3,
             features,
             expert: cfg.expert.clone(),
-            decision: DecisionParams::default(),
+            decision: DecisionConfig::default(),
             perturbation: Perturbation::default(),
             traces: 2,
         };

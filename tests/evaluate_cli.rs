@@ -1,5 +1,5 @@
-//! The `stork evaluate` command: a short run writes every figure the issue names; bad input
-//! names the file and line, or the key.
+//! The `stork evaluate` command: a short run writes every figure of the report (those of
+//! docs/benchmarks.md); bad input names the file and line, or the key.
 
 use std::path::PathBuf;
 use std::process::Command;

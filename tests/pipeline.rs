@@ -2,21 +2,15 @@
 //! posterior per step and a decision equal to the classifier's own; every bad input is refused
 //! with a named error and a counter, and the pipeline keeps working.
 
-use std::path::PathBuf;
+mod common;
+
+use common::grasp;
 use stork::classifier::StorkTc;
 use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
-use stork::dataset::{parse_grasp_file, Grasp};
-use stork::interfaces::*;
-use stork::pipeline::{InputError, LabelError, Output, Pipeline};
+use stork::dataset::Grasp;
+use stork::pipeline::{InputError, LabelError, Output, Pipeline, RejectReason};
+use stork::ros::msg::*;
 use stork::tactile::FINGER_NAMES;
-
-fn grasp(class: &str, trial: u32) -> Grasp {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("data/icub_grasp_dataset/iCubGraspDataset")
-        .join(format!("{class}_{trial}.txt"));
-    let name = path.file_name().unwrap().to_str().unwrap().to_string();
-    parse_grasp_file(&name, &std::fs::read_to_string(&path).unwrap()).unwrap()
-}
 
 fn header(t: f64) -> Header {
     Header {
@@ -141,7 +135,11 @@ fn grasps_as_messages_classify_like_the_library() {
 }
 
 fn rejected(p: &Pipeline, key: &str) -> u64 {
-    p.counters().rejected.get(key).copied().unwrap_or(0)
+    let reason = RejectReason::ALL
+        .into_iter()
+        .find(|r| r.key() == key)
+        .unwrap_or_else(|| panic!("{key} is not a rejection key"));
+    p.counters().rejected.get(reason)
 }
 
 #[test]
@@ -156,7 +154,10 @@ fn bad_input_is_refused_named_and_counted() {
     js.name.retain(|n| n != "r_pinky");
     js.position.truncate(js.name.len());
     let e = p.on_joint_state(&js, &mut Vec::new()).unwrap_err();
-    assert_eq!(e, InputError::MissingJoint("r_pinky".into()));
+    assert!(
+        matches!(&e, InputError::MissingJoint(j) if j == "r_pinky"),
+        "{e}"
+    );
     let mut js = joint_state(1.0, &s.encoders);
     js.position[3] = f64::NAN;
     assert!(p
@@ -182,7 +183,7 @@ fn bad_input_is_refused_named_and_counted() {
     let e = p
         .on_grasp_event(&event(2.0, GraspEvent::END, 4), &mut out)
         .unwrap_err();
-    assert_eq!(e, InputError::EndWithoutStart(4));
+    assert!(matches!(e, InputError::EndWithoutStart(4)), "{e}");
     assert!(matches!(
         p.on_grasp_event(&event(2.0, 7, 1), &mut out),
         Err(InputError::UnknownEvent(7))
@@ -192,20 +193,24 @@ fn bad_input_is_refused_named_and_counted() {
     let e = p
         .on_grasp_event(&event(2.0, GraspEvent::START, 11), &mut out)
         .unwrap_err();
-    assert_eq!(
-        e,
-        InputError::NestedStart {
-            current: 10,
-            new: 11
-        }
+    assert!(
+        matches!(
+            e,
+            InputError::NestedStart {
+                current: 10,
+                new: 11
+            }
+        ),
+        "{e}"
     );
 
     // Tactile states.
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors[1].name = "pinkie".into();
-    assert_eq!(
-        p.on_tactile(&ts, &mut out).unwrap_err(),
-        InputError::UnknownFinger("pinkie".into())
+    let e = p.on_tactile(&ts, &mut out).unwrap_err();
+    assert!(
+        matches!(&e, InputError::UnknownFinger(f) if f == "pinkie"),
+        "{e}"
     );
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors[2].values.pop();
@@ -223,15 +228,17 @@ fn bad_input_is_refused_named_and_counted() {
         .contains("taxel 0 of fingertip \"little\""));
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors.pop();
-    assert_eq!(
-        p.on_tactile(&ts, &mut out).unwrap_err(),
-        InputError::MissingFinger("little".into())
+    let e = p.on_tactile(&ts, &mut out).unwrap_err();
+    assert!(
+        matches!(&e, InputError::MissingFinger(f) if f == "little"),
+        "{e}"
     );
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors[4].name = "thumb".into();
-    assert_eq!(
-        p.on_tactile(&ts, &mut out).unwrap_err(),
-        InputError::DuplicateFinger("thumb".into())
+    let e = p.on_tactile(&ts, &mut out).unwrap_err();
+    assert!(
+        matches!(&e, InputError::DuplicateFinger(f) if f == "thumb"),
+        "{e}"
     );
     assert!(out.is_empty(), "nothing published for refused input");
     // A joint state 1 s old is too old: the message waits for a newer one, and is refused
@@ -285,7 +292,7 @@ fn bad_input_is_refused_named_and_counted() {
     let e = p
         .on_grasp_event(&event(9.5, GraspEvent::START, 10), &mut out)
         .unwrap_err();
-    assert_eq!(e, InputError::ReusedId(10));
+    assert!(matches!(e, InputError::ReusedId(10)), "{e}");
     p.on_grasp_event(&event(9.5, GraspEvent::START, 0), &mut out)
         .unwrap();
     assert_eq!(p.active_grasp(), Some(11));

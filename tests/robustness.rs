@@ -1,7 +1,8 @@
 //! A configuration that makes the reference implementation diverge stays usable here.
 //!
 //! Lorenz x with noise variance 1e-8 x signal variance: OTL's C and Q lose definiteness, the
-//! variance goes negative and predictions reach NaN within about 10 steps (SPEC §2).
+//! variance goes negative and predictions reach NaN within about 10 steps (docs/algorithm.md §2,
+//! docs/numerics.md).
 
 mod common;
 

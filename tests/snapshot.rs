@@ -55,11 +55,17 @@ fn other_format_version_is_named() {
 #[test]
 fn bit_flips_never_panic_and_never_load_non_finite_models() {
     let bytes = common::trained_model(common::tactile_params(5), 10, 2).to_bytes();
+    let (mut loaded, mut refused) = (0, 0);
     for i in 0..bytes.len() {
         for bit in [0, 3, 7] {
             let mut b = bytes.clone();
             b[i] ^= 1 << bit;
-            if let Ok(mut m) = StorkGp::from_bytes(&b) {
+            let Ok(mut m) = StorkGp::from_bytes(&b) else {
+                refused += 1;
+                continue;
+            };
+            loaded += 1;
+            {
                 let mut mean = vec![0.0; m.config().output_dim()];
                 m.push(&vec![0.5; m.config().input_dim()]);
                 let var = m.predict(&mut mean);
@@ -71,4 +77,10 @@ fn bit_flips_never_panic_and_never_load_non_finite_models() {
             }
         }
     }
+    // A snapshot has no checksum of its own (the model file adds one): flips of the stored
+    // values load and must predict finitely; flips of its structure are refused. Both happen.
+    assert!(
+        loaded > 0 && refused > 0,
+        "loaded {loaded}, refused {refused}"
+    );
 }

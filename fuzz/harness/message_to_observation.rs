@@ -9,9 +9,9 @@ use arbitrary::{Arbitrary, Unstructured};
 use std::sync::OnceLock;
 use stork::classifier::{ExpertRegistry, StorkTc};
 use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
-use stork::interfaces::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
 use stork::model_file::{decode, encode};
 use stork::pipeline::{Output, Pipeline};
+use stork::ros::msg::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
 use stork::tactile::{Observation, FINGER_NAMES, TAXELS_PER_FINGER};
 
 /// Operations per input at most (keeps every run short).

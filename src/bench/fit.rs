@@ -1,4 +1,4 @@
-//! Hyper-parameter fitting, two ways (SPEC §3):
+//! Hyper-parameter fitting, two ways (docs/algorithm.md §3):
 //!
 //! (a) ML-II: maximise the log marginal likelihood of a full GP with the model's kernel on the
 //! first steps ([`log_marginal_likelihood`], gradients from eq. 15-16), by L-BFGS over the

@@ -1,4 +1,4 @@
-//! The regression benchmarks of the paper's Table I (SPEC §4): the series and their
+//! The regression benchmarks of the paper's Table I (docs/algorithm.md §4): the series and their
 //! generators ([`series`]), the baselines ([`esn`], [`models`]), hyper-parameter fitting
 //! ([`fit`], [`lbfgs`]), and the benchmark itself ([`regression`]).
 //!

@@ -1,37 +1,33 @@
-//! The models of the regression benchmarks behind one interface, [`OnlineModel`], and the
-//! one-step-ahead protocol that runs any of them on a table.
+//! The models of the regression benchmarks behind the protocol's one interface,
+//! [`OnlineModel`], and their run on a table by that protocol.
 
 use super::esn::{Reservoir, ReservoirParams, RlsEsn, RlsParams};
 use super::BenchError;
-use crate::gp::{SparseOnlineGp, StorkGp, StorkParams, Window};
-use crate::protocol::check_table;
+use crate::gp::{SparseOnlineGp, StorkGp, StorkParams, TrainOutcome, Window};
+use crate::protocol::{check_table, run_with_progress, OnlineModel, Trained};
 use crate::table::Table;
 use serde::{Deserialize, Serialize};
 
-/// An online regressor run by the reference protocol: push `u_t` and predict, then train.
-pub trait OnlineModel {
-    /// Pushes input `u` (D values) and predicts the next target into `mean` (P values).
-    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]);
-    /// Trains on target `y` (P values) for the last pushed input.
-    fn train(&mut self, y: &[f64]);
+/// RLS-ESN with its dimensions, for the protocol.
+struct Esn {
+    model: RlsEsn,
+    dims: (usize, usize),
 }
 
-impl OnlineModel for StorkGp {
-    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) {
-        self.push(u);
-        self.predict(mean);
+impl OnlineModel for Esn {
+    fn dims(&self) -> (usize, usize) {
+        self.dims
     }
-    fn train(&mut self, y: &[f64]) {
-        StorkGp::train(self, y);
+    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) -> f64 {
+        self.model.push_predict(u, mean);
+        f64::NAN
     }
-}
-
-impl OnlineModel for RlsEsn {
-    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) {
-        RlsEsn::push_predict(self, u, mean);
-    }
-    fn train(&mut self, y: &[f64]) {
-        RlsEsn::train(self, y);
+    fn train(&mut self, y: &[f64]) -> Trained {
+        self.model.train(y);
+        Trained {
+            n_basis: 0,
+            deleted: None,
+        }
     }
 }
 
@@ -41,6 +37,7 @@ impl OnlineModel for RlsEsn {
 pub struct FeatureSogp<F> {
     features: F,
     gp: SparseOnlineGp,
+    dims: (usize, usize),
 }
 
 /// A map from the input stream to the feature vector a [`FeatureSogp`] regresses on.
@@ -70,12 +67,22 @@ impl FeatureMap for Reservoir {
 }
 
 impl<F: FeatureMap> OnlineModel for FeatureSogp<F> {
-    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) {
-        self.features.push(u);
-        self.gp.predict(self.features.features(), mean);
+    fn dims(&self) -> (usize, usize) {
+        self.dims
     }
-    fn train(&mut self, y: &[f64]) {
-        self.gp.train(self.features.features(), y);
+    fn push_predict(&mut self, u: &[f64], mean: &mut [f64]) -> f64 {
+        self.features.push(u);
+        self.gp.predict(self.features.features(), mean)
+    }
+    fn train(&mut self, y: &[f64]) -> Trained {
+        let outcome = self.gp.train(self.features.features(), y);
+        Trained {
+            n_basis: self.gp.n_basis(),
+            deleted: match outcome {
+                TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
+                _ => None,
+            },
+        }
     }
 }
 
@@ -196,18 +203,23 @@ impl ModelSpec {
 
     /// Builds the model.
     pub fn build(&self) -> Result<Box<dyn OnlineModel>, BenchError> {
+        let dims = (self.input_dim(), self.output_dim());
         Ok(match self {
             Self::Stork(p) => Box::new(StorkGp::new(p.validate()?)),
             Self::StackedSe { tau, input_dim, gp } => Box::new(FeatureSogp {
                 features: Window::new(*tau, *input_dim),
                 gp: SparseOnlineGp::new(&gp.validate()?),
+                dims,
             }),
             Self::RlsEsn {
                 reservoir,
                 rls,
                 input_dim,
                 output_dim,
-            } => Box::new(RlsEsn::new(reservoir, rls, *input_dim, *output_dim)?),
+            } => Box::new(Esn {
+                model: RlsEsn::new(reservoir, rls, *input_dim, *output_dim)?,
+                dims,
+            }),
             Self::Oesgp {
                 reservoir,
                 input_dim,
@@ -215,6 +227,7 @@ impl ModelSpec {
             } => Box::new(FeatureSogp {
                 features: Reservoir::new(reservoir, *input_dim)?,
                 gp: SparseOnlineGp::new(&gp.validate()?),
+                dims,
             }),
         })
     }
@@ -245,23 +258,14 @@ impl ModelSpec {
     }
 }
 
-/// Runs the reference protocol for `steps` steps: push the first D columns of row t, predict,
-/// train on the first P columns of row t + 1. Returns the predictions, `steps x P` row-major;
-/// `on_step(t)` is called after each step.
+/// Runs the protocol ([`crate::protocol`]) on `spec`'s model for `steps` steps. Returns the
+/// predictions, `steps x P` row-major; `on_step(t)` is called after each step.
 pub fn run_online(
     spec: &ModelSpec,
     table: &Table,
     steps: usize,
-    mut on_step: impl FnMut(usize),
+    on_step: impl FnMut(usize),
 ) -> Result<Vec<f64>, BenchError> {
-    let (d, p) = (spec.input_dim(), spec.output_dim());
-    check_table(table, d, p, steps)?;
     let mut model = spec.build()?;
-    let mut out = vec![0.0; steps * p];
-    for t in 0..steps {
-        model.push_predict(&table.row(t)[..d], &mut out[t * p..(t + 1) * p]);
-        model.train(&table.row(t + 1)[..p]);
-        on_step(t);
-    }
-    Ok(out)
+    Ok(run_with_progress(model.as_mut(), table, Some(steps), on_step)?.means)
 }

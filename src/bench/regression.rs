@@ -1,5 +1,6 @@
 //! The regression benchmark of Table I: six problems, five models, each fitted on the first
-//! 500 steps, then run by the one-step-ahead protocol and scored by MNAE and RMSE (SPEC §4).
+//! 500 steps, then run by the one-step-ahead protocol and scored by MNAE and RMSE
+//! (docs/algorithm.md §4).
 
 use super::esn::{ReservoirParams, RlsParams};
 use super::fit::{fit_marginal_likelihood, online_mnae, pattern_search, MlSettings, SearchSpace};

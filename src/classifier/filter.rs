@@ -200,8 +200,8 @@ mod tests {
 
     #[test]
     fn huge_log_likelihoods_still_give_a_distribution() {
-        // Found by the message_to_observation fuzz target: log-likelihoods near -1e308 gave
-        // every class probability 1.
+        // Log-likelihoods near -1e308 (a message_to_observation fuzz seed): without the shift
+        // the normaliser absorbs their differences and every class gets probability 1.
         let mut f = BayesFilter::new();
         f.reset(2);
         assert!(f.update(&[-1e308, -1e308]));
@@ -248,8 +248,11 @@ mod tests {
         for _ in 0..100 {
             f.update(&[-1e5, -1e5 - 3.0]);
         }
+        // The log-odds are 300 nats: the second class's posterior, about 5e-131, is far above
+        // the smallest double and must come out, not underflow to 0.
         let p = f.posterior();
-        assert!(p[0] > 0.999_999 && p[1] > 0.0 || p[1] == 0.0);
+        assert!(p[1] > 0.0, "the posterior underflowed: {p:?}");
+        assert!((p[1].ln() + 300.0).abs() < 1e-9, "{p:?}");
         assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
     }
 

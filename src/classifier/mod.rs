@@ -1,6 +1,7 @@
-//! STORK-TC (SPEC §5-6): one STORK-GP expert per class predicting the next observation, a Bayes
-//! filter over classes updated at every step of a grasp, decisions (at grasp end, early, with
-//! confidence thresholding) and a novelty flag; learning from the true label after a grasp.
+//! STORK-TC (docs/algorithm.md §5-6): one STORK-GP expert per class predicting the next
+//! observation, a Bayes filter over classes updated at every step of a grasp, decisions (at grasp
+//! end, early, with confidence thresholding) and a novelty flag; learning from the true label
+//! after a grasp.
 //!
 //! Per grasp: [`StorkTc::start_grasp`], [`StorkTc::observe`] each observation (the posterior is
 //! available after every step), [`StorkTc::end_grasp`] for the decision and a [`GraspRecord`],
@@ -8,6 +9,7 @@
 
 pub mod filter;
 pub mod novelty;
+pub mod params;
 mod pool;
 pub mod registry;
 
@@ -15,55 +17,12 @@ pub use filter::{
     gaussian_log_likelihood, gaussian_log_likelihood_per_output, log_sum_exp, BayesFilter,
 };
 pub use novelty::{novelty_score, NoveltyParams, RunningStats};
+pub use params::{DecisionConfig, DecisionError, DecisionParams, MAX_GRASP_STEPS};
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
 use crate::gp::{StorkConfig, TrainOutcome};
 use crate::tactile::{Observation, OBS_DIM};
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
-
-/// Decision settings.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DecisionParams {
-    /// A decision whose top posterior is below this is a "pass" (paper: 0.99).
-    pub confidence_threshold: f64,
-    /// An early decision is made once the same class has stayed at or above the threshold for
-    /// this many consecutive steps.
-    pub early_decision_steps: u32,
-    /// Observations kept per grasp for learning (memory reserved once); later ones are still
-    /// classified but not learned from.
-    pub max_grasp_steps: usize,
-    /// Eq. 18 with a variance per output: each expert's shared predictive variance plus its
-    /// measured mean squared error per output on its own past grasps (scored before learning
-    /// them). `false`: the shared variance alone, as the reference implementation.
-    pub calibrated_variance: bool,
-    /// Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
-    /// Eq. 18 treats the 34 outputs as independent, so one step counts as much evidence as 34
-    /// and the posterior saturates within a step or two; a larger value keeps the confidence
-    /// meaningful for the threshold and early decisions. The decision at grasp end does not
-    /// depend on it.
-    pub likelihood_temperature: f64,
-    /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
-    /// with few grasps stays close to the shared variance.
-    pub calibration_prior_steps: f64,
-    /// The novelty test.
-    pub novelty: NoveltyParams,
-}
-
-impl Default for DecisionParams {
-    fn default() -> Self {
-        Self {
-            confidence_threshold: 0.99,
-            early_decision_steps: 2,
-            max_grasp_steps: 600,
-            calibrated_variance: false,
-            likelihood_temperature: 1.0,
-            calibration_prior_steps: 100.0,
-            novelty: NoveltyParams::default(),
-        }
-    }
-}
 
 /// A decision about one grasp.
 #[derive(Clone, Debug, PartialEq)]
@@ -191,7 +150,7 @@ struct GraspState {
 #[derive(Clone, Debug)]
 pub struct StorkTc {
     registry: ExpertRegistry,
-    params: DecisionParams,
+    params: DecisionConfig,
     filter: BayesFilter,
     means: Vec<Observation>,
     variances: Vec<f64>,
@@ -209,7 +168,7 @@ impl StorkTc {
     ///
     /// # Panics
     /// If `expert` is not a model of observations (input and output dimension 34).
-    pub fn new(expert: StorkConfig, params: DecisionParams) -> Self {
+    pub fn new(expert: StorkConfig, params: DecisionConfig) -> Self {
         Self::with_registry(ExpertRegistry::new(expert), params)
     }
 
@@ -217,7 +176,7 @@ impl StorkTc {
     ///
     /// # Panics
     /// If the registry's template is not a model of observations.
-    pub fn with_registry(registry: ExpertRegistry, params: DecisionParams) -> Self {
+    pub fn with_registry(registry: ExpertRegistry, params: DecisionConfig) -> Self {
         let t = registry.template();
         assert!(
             t.input_dim() == OBS_DIM && t.output_dim() == OBS_DIM,
@@ -232,7 +191,7 @@ impl StorkTc {
             step_ll: Vec::new(),
             extra_variance: Vec::new(),
             squared_errors: Vec::new(),
-            observations: Vec::with_capacity(params.max_grasp_steps),
+            observations: Vec::with_capacity(params.params().max_grasp_steps),
             grasp: None,
             parallel_min_work: PARALLEL_MIN_WORK,
             pool: pool::Pool::default(),
@@ -245,7 +204,7 @@ impl StorkTc {
     }
 
     /// The decision settings.
-    pub fn params(&self) -> &DecisionParams {
+    pub fn params(&self) -> &DecisionConfig {
         &self.params
     }
 
@@ -257,9 +216,10 @@ impl StorkTc {
     }
 
     /// Changes the decision settings (they apply from the next step on).
-    pub fn set_params(&mut self, params: DecisionParams) {
+    pub fn set_params(&mut self, params: DecisionConfig) {
         self.observations.reserve(
             params
+                .params()
                 .max_grasp_steps
                 .saturating_sub(self.observations.len()),
         );
@@ -307,8 +267,8 @@ impl StorkTc {
         self.squared_errors.clear();
         self.squared_errors.resize(n, [0.0; OBS_DIM]);
         let (calibrated, prior) = (
-            self.params.calibrated_variance,
-            self.params.calibration_prior_steps,
+            self.params.params().calibrated_variance,
+            self.params.params().calibration_prior_steps,
         );
         for (extra, e) in self.extra_variance.iter_mut().zip(self.registry.experts()) {
             match calibrated {
@@ -349,7 +309,7 @@ impl StorkTc {
                 }
             }
             self.filter
-                .update_tempered(&self.step_ll, self.params.likelihood_temperature);
+                .update_tempered(&self.step_ll, self.params.params().likelihood_temperature);
         }
         pool::predict_all(
             &mut self.pool,
@@ -359,7 +319,7 @@ impl StorkTc {
             o,
             self.parallel_min_work,
         );
-        if self.observations.len() < self.params.max_grasp_steps {
+        if self.observations.len() < self.params.params().max_grasp_steps {
             self.observations.push(*o);
         }
         grasp.steps += 1;
@@ -367,7 +327,7 @@ impl StorkTc {
         let mut early_decision = None;
         if self.filter.updates() > 0 {
             match best {
-                Some((c, p)) if p >= self.params.confidence_threshold => {
+                Some((c, p)) if p >= self.params.params().confidence_threshold => {
                     if grasp.streak > 0 && grasp.streak_class == c {
                         grasp.streak += 1;
                     } else {
@@ -377,7 +337,8 @@ impl StorkTc {
                 }
                 _ => grasp.streak = 0,
             }
-            if !grasp.early_made && grasp.streak >= self.params.early_decision_steps.max(1) {
+            if !grasp.early_made && grasp.streak >= self.params.params().early_decision_steps.max(1)
+            {
                 grasp.early_made = true;
                 let steps = grasp.steps;
                 early_decision = Some(self.decide(true, steps));
@@ -438,7 +399,7 @@ impl StorkTc {
                 let mut pooled = RunningStats::default();
                 experts.iter().for_each(|e| pooled.merge(e.history()));
                 novelty_score(
-                    &self.params.novelty,
+                    &self.params.params().novelty,
                     mean_ll,
                     experts[best].history(),
                     &pooled,
@@ -448,9 +409,9 @@ impl StorkTc {
         Decision {
             label: experts[best].name().to_string(),
             confidence,
-            passed: confidence < self.params.confidence_threshold,
+            passed: confidence < self.params.params().confidence_threshold,
             early,
-            novel: novelty.is_some_and(|z| z > self.params.novelty.threshold),
+            novel: novelty.is_some_and(|z| z > self.params.params().novelty.threshold),
             novelty: novelty.unwrap_or(0.0),
             steps,
         }

@@ -1,5 +1,5 @@
 //! Novelty of a grasp: how badly the best expert explains it, against how well experts explained
-//! their own classes' grasps before learning them (SPEC §6).
+//! their own classes' grasps before learning them (docs/algorithm.md §6).
 //!
 //! The score is a z-value: `(mean_history - x) / max(sd_history, min_sd)`, with `x` the best
 //! class's mean per-step log-likelihood over the grasp. The best class's own history is used

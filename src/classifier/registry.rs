@@ -439,8 +439,8 @@ pub(crate) mod tests {
         "expert: {capacity: 8, tau: 2, signal_variance: 0.123456789}";
 
     /// A loadable expert "book" (every value finite) whose signal variance is subnormal, as a
-    /// damaged file with a valid CRC can hold (found by the model_snapshot fuzz target): training
-    /// divides by it and overflows on any grasp.
+    /// damaged file with a valid CRC can hold (a model_snapshot fuzz seed): training divides by
+    /// it and overflows on any grasp.
     pub(crate) fn overflowing_expert() -> Expert {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
         let mut reg = ExpertRegistry::new(cfg.expert);

@@ -1,4 +1,4 @@
-//! `stork evaluate`: the online protocol of SPEC §5 on the iCub dataset, STORK-TC beside the
+//! `stork evaluate`: the online protocol of docs/algorithm.md §5 on the iCub dataset, STORK-TC beside the
 //! nearest-class-mean baseline, figures as mean (sd) over repeats.
 
 use super::config::load_config;
@@ -6,6 +6,7 @@ use super::dataset::load_dataset;
 use anyhow::{ensure, Context, Result};
 use serde_json::{json, Value};
 use std::path::PathBuf;
+use stork::classifier::DecisionParams;
 use stork::evaluation::{
     mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult,
 };
@@ -85,7 +86,11 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
             t > 0.0 && t <= 1.0,
             "--threshold must be in (0, 1], got {t}"
         );
-        config.decision.confidence_threshold = t;
+        config.decision = DecisionParams {
+            confidence_threshold: t,
+            ..*config.decision.params()
+        }
+        .validate()?;
     }
     let dataset = load_dataset(&args.dataset)?.paper_selection(args.max_trial);
     let classes = dataset.classes();
@@ -279,7 +284,7 @@ impl Report {
         println!(
             "STORK-TC on {} streams, threshold {}, {} repeats ({paper})",
             if differenced { "differenced" } else { "normal" },
-            settings.decision.confidence_threshold,
+            settings.decision.params().confidence_threshold,
             settings.repeats
         );
         println!(

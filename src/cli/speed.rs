@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use serde_json::{json, Map, Value};
 use std::path::PathBuf;
 use std::time::Instant;
-use stork::classifier::{DecisionParams, Expert, ExpertRegistry, StorkTc};
+use stork::classifier::{DecisionConfig, Expert, ExpertRegistry, StorkTc};
 use stork::gp::{StorkGp, StorkParams, TrainOutcome};
 use stork::rng::SplitMix64;
 use stork::tactile::OBS_DIM;
@@ -164,7 +164,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             for c in 0..experts {
                 reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
             }
-            let mut tc = StorkTc::with_registry(reg, DecisionParams::default());
+            let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
             let steps = 12;
             let mut times = Vec::new();
             for _ in 0..args.repeats.min(5) {

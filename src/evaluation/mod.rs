@@ -1,6 +1,6 @@
-//! The online evaluation protocol of SPEC §5 (paper Table II, Fig. 7) over an in-memory dataset,
-//! with STORK-TC and the nearest-class-mean baseline run side by side on the same presentation
-//! order and the same (optionally perturbed) sensor streams.
+//! The online evaluation protocol of docs/algorithm.md §5 (paper Table II, Fig. 7) over an
+//! in-memory dataset, with STORK-TC and the nearest-class-mean baseline run side by side on the
+//! same presentation order and the same (optionally perturbed) sensor streams.
 //!
 //! Per repeat: phase 1 presents one random grasp of each class (in random class order) and
 //! labels it; phase 2 presents the remaining grasps stratified: in rounds holding one grasp of
@@ -10,7 +10,7 @@
 pub mod baseline;
 pub mod offline;
 
-use crate::classifier::{ClassifyError, DecisionParams, StorkTc};
+use crate::classifier::{ClassifyError, DecisionConfig, StorkTc};
 use crate::config::FeatureConfig;
 use crate::dataset::{Dataset, Grasp};
 use crate::gp::StorkConfig;
@@ -47,7 +47,7 @@ pub struct EvalSettings {
     /// Configuration of every expert.
     pub expert: StorkConfig,
     /// Decision settings.
-    pub decision: DecisionParams,
+    pub decision: DecisionConfig,
     /// Sensor perturbations.
     pub perturbation: Perturbation,
     /// Number of grasps whose posterior over time is kept from the first repeat.

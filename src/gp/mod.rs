@@ -1,4 +1,5 @@
-//! STORK-GP: the spatio-temporal sparse online Gaussian process of the paper (SPEC §2).
+//! STORK-GP: the spatio-temporal sparse online Gaussian process of the paper
+//! (docs/algorithm.md §2).
 //!
 //! [`StorkGp`] is the model to use; [`SparseOnlineGp`] and [`RecursiveArdKernel`] are its
 //! parts, each exposing the equations it implements.

@@ -16,9 +16,9 @@ const CHUNK: usize = 8;
 
 /// How far (in values) [`quad_form`] prefetches ahead of its reads. A model out of L2 (a
 /// classifier's experts are: 10 of them read 18 MB per observation at 500 basis vectors) is
-/// streamed from L3 or memory, where the hardware prefetchers alone fall short: on the 2-core VM
-/// of issue 8 the hint took one observation of 10 such experts from 3.1-4.5 ms to 1.9-2.4 ms on
-/// one thread. The training passes (which also write) measured slower with it, so go without.
+/// streamed from L3 or memory, where the hardware prefetchers alone fall short; the training
+/// passes (which also write) measure slower with the hint, so they go without. Figures:
+/// docs/benchmarks.md, "Reference points".
 const PREFETCH_AHEAD: usize = 512;
 
 /// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns.

@@ -87,9 +87,10 @@ fn model_values(p: &StorkParams) -> Option<usize> {
         .checked_add(state)
 }
 
-/// Raw STORK-GP hyper-parameters, as written in a config file or on the command line.
+/// Raw STORK-GP hyper-parameters, as written in a config file or on the command line. Keys
+/// left out of a config file take the [`Default`]: the settings of STORK-TC's experts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct StorkParams {
     /// Input dimension D of one time step.
     pub input_dim: usize,
@@ -109,6 +110,25 @@ pub struct StorkParams {
     pub noise_variance: f64,
     /// Relative novelty threshold: a point becomes a basis vector when gamma >= eps * k(x, x).
     pub novelty_eps: f64,
+}
+
+impl Default for StorkParams {
+    /// The settings of STORK-TC's experts: the paper's classifier settings (docs/algorithm.md
+    /// §5) on the 34-value observation, except a noise variance of 0.1 (see
+    /// `config/stork.yaml`).
+    fn default() -> Self {
+        Self {
+            input_dim: crate::tactile::OBS_DIM,
+            output_dim: crate::tactile::OBS_DIM,
+            tau: 5,
+            capacity: 500,
+            length_scales: vec![100.0],
+            rho: 0.99,
+            signal_variance: 1.0,
+            noise_variance: 0.1,
+            novelty_eps: 1e-4,
+        }
+    }
 }
 
 impl StorkParams {

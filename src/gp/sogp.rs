@@ -1,4 +1,5 @@
-//! The sparse online Gaussian process of Csato and Opper, as STORK-GP uses it (SPEC §2).
+//! The sparse online Gaussian process of Csato and Opper, as STORK-GP uses it
+//! (docs/algorithm.md §2; the numerics: docs/numerics.md).
 //!
 //! State: up to `capacity` basis vectors (in `basis`, laid out for the kernel vector), `alpha` (n x P), and the
 //! symmetric matrices `C` and `Q` (n x n), all stored in buffers sized once for `capacity + 1`
@@ -415,8 +416,8 @@ impl SparseOnlineGp {
         self.basis.set(i, x);
     }
 
-    /// Full update (SPEC §2): `x` becomes basis vector `n`; past capacity, the basis vector of
-    /// lowest score is then deleted (returned).
+    /// Full update (docs/algorithm.md §2): `x` becomes basis vector `n`; past capacity, the basis
+    /// vector of lowest score is then deleted (returned).
     ///
     /// With `e = Q k`, `v = S k`, `C k = v - e`, `r = -1 / (s2 + noise)`:
     /// `Q <- [Q 0; 0 0] + e+ e+^T / gamma` with `e+ = [e; -1]`;
@@ -541,7 +542,7 @@ impl SparseOnlineGp {
         deleted
     }
 
-    /// Sparse (projected) update (SPEC §2) with `s = C k + Q k = S k = v` and
+    /// Sparse (projected) update (docs/algorithm.md §2) with `s = C k + Q k = S k = v` and
     /// `eta = 1 / (1 + gamma r) = (s2 + noise) / (k^T S k + noise)`:
     /// `alpha <- alpha + eta v q^T`, `S <- S + eta r v v^T = S - v v^T / (k^T S k + noise)`.
     fn sparse_update(&mut self, lat: Latent, denom: f64) {

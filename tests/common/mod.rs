@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
+use stork::dataset::{Dataset, Grasp};
 use stork::gp::{StorkGp, StorkParams};
 use stork::table::Table;
 
@@ -12,6 +13,26 @@ pub fn reference_table(name: &str) -> Table {
         .join(name);
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     Table::parse(&text).unwrap()
+}
+
+/// The shipped iCub grasp dataset's directory.
+pub fn dataset_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/icub_grasp_dataset/iCubGraspDataset")
+}
+
+/// The shipped iCub grasp dataset, every grasp.
+pub fn dataset() -> Dataset {
+    stork::dataset::read_dir(&dataset_dir()).unwrap()
+}
+
+/// One grasp of the shipped dataset.
+pub fn grasp(class: &str, trial: u32) -> Grasp {
+    dataset()
+        .grasps()
+        .iter()
+        .find(|g| g.class == class && g.trial == trial)
+        .unwrap_or_else(|| panic!("no grasp {class}_{trial}"))
+        .clone()
 }
 
 /// A path in this test process's own temporary folder.

@@ -98,6 +98,7 @@ def test_a_repeated_label_of_a_named_grasp_is_recognised(late):
         resp.success = n == 1
         resp.message = (f"grasp {req.grasp_id} learned as \"{req.label}\"" if n == 1 else
                         f"grasp {req.grasp_id} is already labelled \"{req.label}\"")
+        resp.reason = "" if n == 1 else "repeated_label"
         return resp
     s = late("/late2", LabelFeedback, "stork/label", answer)
     r = stork("call", "label", "mug", "--grasp-id", 5, "--namespace", "/late2")
@@ -109,6 +110,7 @@ def test_a_repeated_label_of_a_named_grasp_is_recognised(late):
 def test_a_label_for_another_grasp_is_still_refused_after_asking_again(late):
     def answer(n, req, resp):
         resp.success, resp.message = False, f"grasp {req.grasp_id} is already labelled \"cup\""
+        resp.reason = "already_labelled"
         return resp
     late("/late3", LabelFeedback, "stork/label", answer)
     r = stork("call", "label", "mug", "--grasp-id", 5, "--namespace", "/late3")

@@ -1,7 +1,6 @@
 """Crash safety: the node is killed with SIGKILL at random points while it trains and saves
 after labels; after each restart every acknowledged label is present and every model file loads.
-STORK_CRASH_TRIALS sets the number of trials (default 5; the issue's 50 with
-STORK_CRASH_TRIALS=50)."""
+STORK_CRASH_TRIALS sets the number of trials (default 5; scripts/test.sh runs 50)."""
 import os
 import random
 import signal

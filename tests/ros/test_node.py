@@ -63,9 +63,9 @@ def test_forget_save_and_restart_keep_the_classes(ros, model_dir):
         teach(c, 2, "none", 1)
         teach(c, 3, "lotion", 1)
         r = c.call(c.forget_cli, ForgetClass.Request(label="none"))
-        assert r.success, r.message
+        assert r.success and r.reason == "", (r.message, r.reason)
         r = c.call(c.forget_cli, ForgetClass.Request(label="none"))
-        assert not r.success and "no class" in r.message
+        assert not r.success and "no class" in r.message and r.reason == "unknown_class", r
         r = c.call(c.save_cli, SaveModels.Request())
         assert r.success and r.path == str(model_dir), r.message
     finally:
@@ -119,10 +119,12 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     client.event(1, 5)  # END
     client.event(1, 5)  # END without START
     client.spin_for(0.3)
-    for grasp_id, label, words in [(99, "book", "no finished grasp 99"), (5, "", "must not be empty"),
-                                   (5, "x" * (1 << 20), "at most 128 bytes")]:
+    for grasp_id, label, words, reason in [
+            (99, "book", "no finished grasp 99", "unknown_grasp"),
+            (5, "", "must not be empty", "invalid_label"),
+            (5, "x" * (1 << 20), "at most 128 bytes", "invalid_label")]:
         r = client.label(grasp_id, label)
-        assert not r.success and words in r.message, r.message
+        assert not r.success and words in r.message and r.reason == reason, (r.message, r.reason)
     assert stork_node.alive()
     assert list(client.list_classes().classes) == []
     keys = {}
@@ -136,6 +138,9 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     teach(client, 6, "book", 2)
     r = client.label(6, "lotion")
     assert not r.success and "already labelled" in r.message, r.message
+    assert r.reason == "already_labelled", r.reason
+    r = client.label(6, "book")
+    assert not r.success and r.reason == "repeated_label", (r.message, r.reason)
     assert list(client.list_classes().classes) == ["book"]
     assert stork_node.alive()
 

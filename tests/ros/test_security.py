@@ -1,4 +1,4 @@
-"""DDS Security (issue 7): a node started with `--security-enclave` talks only to participants
+"""DDS Security: a node started with `--security-enclave` talks only to participants
 whose identity its CA signed and whose signed permissions allow what they do. The peers are
 RustDDS (`stork play` / `stork call` with enclaves): the rclpy wheels here are built without
 DDS Security (docs/dds-security.md), so the only rclpy peer is the unsecured one, which must be
@@ -19,11 +19,11 @@ pytestmark = pytest.mark.skipif(
     not SECURE_BIN, reason="STORK_SECURE_BIN is unset (cargo build --features security)")
 BAG = ROOT / "bags/icub_grasps.mcap"
 # A permitted peer normally finds the node within 1-3 s (authentication, then key exchange);
-# one CI run once needed more than 10 s, so peers that must succeed get 30 s.
+# in CI it can take more than 10 s, so peers that must succeed get 30 s.
 PERMITTED_S = 30
 # RustDDS 0.15 now and then leaves a new secured participant without the keys of one of the
-# node's endpoints (1 of about 200 processes in a row here, and once in a CI run: "Could not find a
-# remote EndpointCryptoHandle"), and that process never gets through. A permitted command that
+# node's endpoints (how often: docs/dds-security.md; RustDDS logs "Could not find a remote
+# EndpointCryptoHandle"), and that process never gets through. A permitted command that
 # failed that way (no node found, or no answer) is run once more as a new process: only
 # commands whose repeat changes nothing are wrapped (listing classes, a player that found no
 # node, a label for a grasp that does not exist).

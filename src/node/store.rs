@@ -1,14 +1,59 @@
-//! The model directory: one checksummed file per class (`stork::model_file`), written
-//! atomically (temporary file, fsync, rename, fsync of the directory) so that a crash or kill
-//! never leaves a half-written expert where a good one was. Files that do not load are reported
-//! and moved aside; the others load.
+//! Where the node's experts persist: [`ExpertStore`], and the model directory that implements
+//! it, one checksummed file per class ([`crate::model_file`]), written atomically (temporary
+//! file, fsync, rename, fsync of the directory) so that a crash or kill never leaves a
+//! half-written expert where a good one was. Files that do not load are reported and moved
+//! aside; the others load.
 
-use anyhow::{Context, Result};
+use crate::classifier::Expert;
+use crate::model_file::{decode, encode, file_name, label_of, EXTENSION};
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use stork::classifier::Expert;
-use stork::model_file::{decode, encode, file_name, label_of, EXTENSION};
+use thiserror::Error;
+
+/// A model directory that cannot be used.
+#[derive(Debug, Error)]
+pub enum StoreError {
+    /// A file operation failed.
+    #[error("cannot {what} {}: {source}", path.display())]
+    Io {
+        /// What was attempted, e.g. `write`.
+        what: &'static str,
+        /// The file or directory.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// Another process holds the directory's lock.
+    #[error(
+        "the model directory {} is in use by another stork process ({} is locked): \
+         give each node its own --model-dir",
+        dir.display(),
+        lock.display()
+    )]
+    Locked {
+        /// The directory.
+        dir: PathBuf,
+        /// Its lock file.
+        lock: PathBuf,
+    },
+}
+
+fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> StoreError {
+    let path = path.to_path_buf();
+    move |source| StoreError::Io { what, path, source }
+}
+
+/// Where experts are saved durably: when `save` or `remove` returns `Ok`, the change survives a
+/// crash.
+pub trait ExpertStore {
+    /// Durably writes an expert.
+    fn save(&self, expert: &Expert) -> Result<(), StoreError>;
+    /// Durably removes a class's expert (absent is fine).
+    fn remove(&self, label: &str) -> Result<(), StoreError>;
+    /// Where the experts are, for reports.
+    fn location(&self) -> String;
+}
 
 /// The default model directory: `$XDG_DATA_HOME/stork/models`, else
 /// `$HOME/.local/share/stork/models`, else `./stork-models`.
@@ -40,20 +85,23 @@ pub struct ModelStore {
     _lock: File,
 }
 
-fn sync_dir(dir: &Path) -> Result<()> {
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
     File::open(dir)
         .and_then(|d| d.sync_all())
-        .with_context(|| format!("cannot sync the model directory {}", dir.display()))
+        .map_err(io("sync the model directory", dir))
 }
+
+/// What opening a model directory gives: the store, the experts that load, and the files that
+/// did not (moved aside).
+pub type Opened = (ModelStore, Vec<Expert>, Vec<Rejected>);
 
 impl ModelStore {
     /// Opens (creating it if needed) a model directory and loads its experts. Leftover
     /// temporary files of an interrupted write are removed; files that do not load are moved
     /// aside as `<name>.corrupt-<unix seconds>` and returned.
-    pub fn open(dir: &Path) -> Result<(Self, Vec<Expert>, Vec<Rejected>)> {
+    pub fn open(dir: &Path) -> Result<Opened, StoreError> {
         let existed = dir.is_dir();
-        fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create the model directory {}", dir.display()))?;
+        fs::create_dir_all(dir).map_err(io("create the model directory", dir))?;
         if !existed {
             // The new directory's own entry must be durable before a label is acknowledged.
             sync_dir(dir)?;
@@ -67,17 +115,15 @@ impl ModelStore {
             .truncate(false)
             .write(true)
             .open(&lock_path)
-            .with_context(|| format!("cannot open {}", lock_path.display()))?;
+            .map_err(io("open", &lock_path))?;
         if lock.try_lock().is_err() {
-            anyhow::bail!(
-                "the model directory {} is in use by another stork process ({} is locked): \
-                 give each node its own --model-dir",
-                dir.display(),
-                lock_path.display()
-            );
+            return Err(StoreError::Locked {
+                dir: dir.to_path_buf(),
+                lock: lock_path,
+            });
         }
         let mut names: Vec<PathBuf> = fs::read_dir(dir)
-            .with_context(|| format!("cannot list the model directory {}", dir.display()))?
+            .map_err(io("list the model directory", dir))?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .collect();
         names.sort();
@@ -112,9 +158,8 @@ impl ModelStore {
                         .duration_since(std::time::UNIX_EPOCH)
                         .map_or(0, |d| d.as_secs());
                     let moved_to = path.with_file_name(format!("{name}.corrupt-{stamp}"));
-                    fs::rename(&path, &moved_to).with_context(|| {
-                        format!("cannot move the bad model file {} aside", path.display())
-                    })?;
+                    fs::rename(&path, &moved_to)
+                        .map_err(io("move aside the bad model file", &path))?;
                     rejected.push(Rejected {
                         path,
                         reason,
@@ -142,7 +187,7 @@ impl ModelStore {
     }
 
     /// Durably writes an expert: when this returns, the file is complete on disk.
-    pub fn save(&self, expert: &Expert) -> Result<PathBuf> {
+    pub fn save_file(&self, expert: &Expert) -> Result<PathBuf, StoreError> {
         let target = self.dir.join(file_name(expert.name()));
         let tmp = self.dir.join(format!(
             ".tmp-{}-{}",
@@ -157,30 +202,38 @@ impl ModelStore {
         };
         if let Err(e) = write() {
             let _ = fs::remove_file(&tmp);
-            return Err(e).with_context(|| format!("cannot write {}", tmp.display()));
+            return Err(io("write", &tmp)(e));
         }
-        fs::rename(&tmp, &target)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), target.display()))?;
+        fs::rename(&tmp, &target).map_err(io("rename into place", &tmp))?;
         sync_dir(&self.dir)?;
         Ok(target)
     }
+}
 
-    /// Durably removes a class's file (absent is fine).
-    pub fn remove(&self, label: &str) -> Result<()> {
+impl ExpertStore for ModelStore {
+    fn save(&self, expert: &Expert) -> Result<(), StoreError> {
+        self.save_file(expert).map(|_| ())
+    }
+
+    fn remove(&self, label: &str) -> Result<(), StoreError> {
         let path = self.dir.join(file_name(label));
         match fs::remove_file(&path) {
             Ok(()) => sync_dir(&self.dir),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(e).with_context(|| format!("cannot remove {}", path.display())),
+            Err(e) => Err(io("remove", &path)(e)),
         }
+    }
+
+    fn location(&self) -> String {
+        self.dir.display().to_string()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use stork::classifier::ExpertRegistry;
-    use stork::config::Config;
+    use crate::classifier::ExpertRegistry;
+    use crate::config::Config;
 
     fn expert(label: &str) -> Expert {
         let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
@@ -257,7 +310,7 @@ mod tests {
     fn a_file_under_another_name_is_refused() {
         let dir = tmpdir("renamed");
         let (store, ..) = ModelStore::open(&dir).unwrap();
-        let path = store.save(&expert("book")).unwrap();
+        let path = store.save_file(&expert("book")).unwrap();
         fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
         drop(store);
         let (_, experts, rejected) = ModelStore::open(&dir).unwrap();

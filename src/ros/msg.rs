@@ -273,6 +273,8 @@ ros_struct!(
         created_class: bool,
         /// Classes afterwards.
         num_classes: u32,
+        /// Empty on success, else a machine-readable reason (`already_labelled`, ...).
+        reason: String,
     }
 );
 
@@ -315,6 +317,8 @@ ros_struct!(
         success: bool,
         /// Message.
         message: String,
+        /// Empty on success, else a machine-readable reason (`unknown_class`, ...).
+        reason: String,
     }
 );
 
@@ -392,23 +396,23 @@ mod tests {
 
     #[test]
     fn mirrors_match_the_interface_files_field_by_field() {
-        check::<TactileState>(include_str!("../msg/msg/TactileState.msg"));
-        check::<GraspEvent>(include_str!("../msg/msg/GraspEvent.msg"));
-        check::<ClassPosterior>(include_str!("../msg/msg/ClassPosterior.msg"));
-        check::<GraspDecision>(include_str!("../msg/msg/GraspDecision.msg"));
-        let (req, res) = parts(include_str!("../msg/srv/LabelFeedback.srv"));
+        check::<TactileState>(include_str!("../../msg/msg/TactileState.msg"));
+        check::<GraspEvent>(include_str!("../../msg/msg/GraspEvent.msg"));
+        check::<ClassPosterior>(include_str!("../../msg/msg/ClassPosterior.msg"));
+        check::<GraspDecision>(include_str!("../../msg/msg/GraspDecision.msg"));
+        let (req, res) = parts(include_str!("../../msg/srv/LabelFeedback.srv"));
         check::<LabelFeedbackRequest>(req);
         check::<LabelFeedbackResponse>(res);
-        let (req, res) = parts(include_str!("../msg/srv/ListClasses.srv"));
+        let (req, res) = parts(include_str!("../../msg/srv/ListClasses.srv"));
         check::<ListClassesRequest>(req);
         check::<ListClassesResponse>(res);
-        let (req, res) = parts(include_str!("../msg/srv/ForgetClass.srv"));
+        let (req, res) = parts(include_str!("../../msg/srv/ForgetClass.srv"));
         check::<ForgetClassRequest>(req);
         check::<ForgetClassResponse>(res);
-        let (req, res) = parts(include_str!("../msg/srv/SaveModels.srv"));
+        let (req, res) = parts(include_str!("../../msg/srv/SaveModels.srv"));
         check::<SaveModelsRequest>(req);
         check::<SaveModelsResponse>(res);
-        let ev = include_str!("../msg/msg/GraspEvent.msg");
+        let ev = include_str!("../../msg/msg/GraspEvent.msg");
         assert!(ev.contains("uint8 START=0") && ev.contains("uint8 END=1"));
         assert_eq!((GraspEvent::START, GraspEvent::END), (0, 1));
     }

@@ -1,0 +1,215 @@
+//! The classifier's decision settings, in two stages: [`DecisionParams`] as written in the
+//! configuration, and [`DecisionConfig`], checked, which is all the classifier accepts.
+
+use super::NoveltyParams;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Largest `decision.max_grasp_steps`: the classifier reserves memory for that many
+/// observations (272 bytes each) when it is built; 100 000 steps is almost 3 hours at 10 Hz.
+pub const MAX_GRASP_STEPS: usize = 100_000;
+
+/// A decision setting that breaks a rule.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{key}: {rule}")]
+pub struct DecisionError {
+    /// The key under `decision.`, e.g. `novelty.min_sd`.
+    pub key: &'static str,
+    /// The rule and the value found.
+    pub rule: String,
+}
+
+/// Decision settings as written (the `decision:` section); [`DecisionParams::validate`] checks
+/// them into the [`DecisionConfig`] the classifier takes.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionParams {
+    /// A decision whose top posterior is below this is a "pass" (paper: 0.99).
+    pub confidence_threshold: f64,
+    /// An early decision is made once the same class has stayed at or above the threshold for
+    /// this many consecutive steps.
+    pub early_decision_steps: u32,
+    /// Observations kept per grasp for learning (memory reserved once); later ones are still
+    /// classified but not learned from.
+    pub max_grasp_steps: usize,
+    /// Eq. 18 with a variance per output: each expert's shared predictive variance plus its
+    /// measured mean squared error per output on its own past grasps (scored before learning
+    /// them). `false`: the shared variance alone, as the reference implementation.
+    pub calibrated_variance: bool,
+    /// Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
+    /// Eq. 18 treats the 34 outputs as independent, so one step counts as much evidence as 34
+    /// and the posterior saturates within a step or two; a larger value keeps the confidence
+    /// meaningful for the threshold and early decisions. The decision at grasp end does not
+    /// depend on it.
+    pub likelihood_temperature: f64,
+    /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
+    /// with few grasps stays close to the shared variance.
+    pub calibration_prior_steps: f64,
+    /// The novelty test.
+    pub novelty: NoveltyParams,
+}
+
+impl Default for DecisionParams {
+    fn default() -> Self {
+        Self {
+            confidence_threshold: 0.99,
+            early_decision_steps: 2,
+            max_grasp_steps: 600,
+            calibrated_variance: false,
+            likelihood_temperature: 1.0,
+            calibration_prior_steps: 100.0,
+            novelty: NoveltyParams::default(),
+        }
+    }
+}
+
+impl DecisionParams {
+    /// Checks every rule and returns the settings the classifier trusts.
+    pub fn validate(&self) -> Result<DecisionConfig, DecisionError> {
+        let bad = |key, rule: String| Err(DecisionError { key, rule });
+        let d = self;
+        if !(d.confidence_threshold > 0.0 && d.confidence_threshold <= 1.0) {
+            return bad(
+                "confidence_threshold",
+                format!("must be in (0, 1], got {}", d.confidence_threshold),
+            );
+        }
+        if d.early_decision_steps == 0 {
+            return bad("early_decision_steps", "must be at least 1, got 0".into());
+        }
+        if !(2..=MAX_GRASP_STEPS).contains(&d.max_grasp_steps) {
+            return bad(
+                "max_grasp_steps",
+                format!(
+                    "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
+                    d.max_grasp_steps
+                ),
+            );
+        }
+        if !(d.likelihood_temperature.is_finite() && d.likelihood_temperature >= 1.0) {
+            return bad(
+                "likelihood_temperature",
+                format!(
+                    "must be finite and at least 1, got {}",
+                    d.likelihood_temperature
+                ),
+            );
+        }
+        if !(d.calibration_prior_steps.is_finite() && d.calibration_prior_steps >= 0.0) {
+            return bad(
+                "calibration_prior_steps",
+                format!(
+                    "must be finite and non-negative, got {}",
+                    d.calibration_prior_steps
+                ),
+            );
+        }
+        let NoveltyParams {
+            min_sd, threshold, ..
+        } = d.novelty;
+        if !(min_sd.is_finite() && min_sd > 0.0) {
+            return bad(
+                "novelty.min_sd",
+                format!("must be positive and finite, got {min_sd}"),
+            );
+        }
+        if !threshold.is_finite() {
+            return bad(
+                "novelty.threshold",
+                format!("must be finite, got {threshold}"),
+            );
+        }
+        Ok(DecisionConfig(*self))
+    }
+}
+
+/// Checked decision settings; only [`DecisionParams::validate`] makes one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecisionConfig(DecisionParams);
+
+impl DecisionConfig {
+    /// The settings this was checked from.
+    pub fn params(&self) -> &DecisionParams {
+        &self.0
+    }
+}
+
+impl Default for DecisionConfig {
+    /// The defaults, which pass every check.
+    fn default() -> Self {
+        DecisionConfig(DecisionParams::default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_pass_and_each_rule_names_its_key() {
+        assert_eq!(
+            DecisionParams::default().validate().unwrap(),
+            DecisionConfig::default()
+        );
+        let d = DecisionParams::default;
+        for (params, key) in [
+            (
+                DecisionParams {
+                    confidence_threshold: 0.0,
+                    ..d()
+                },
+                "confidence_threshold",
+            ),
+            (
+                DecisionParams {
+                    early_decision_steps: 0,
+                    ..d()
+                },
+                "early_decision_steps",
+            ),
+            (
+                DecisionParams {
+                    max_grasp_steps: 1,
+                    ..d()
+                },
+                "max_grasp_steps",
+            ),
+            (
+                DecisionParams {
+                    likelihood_temperature: f64::NAN,
+                    ..d()
+                },
+                "likelihood_temperature",
+            ),
+            (
+                DecisionParams {
+                    calibration_prior_steps: -1.0,
+                    ..d()
+                },
+                "calibration_prior_steps",
+            ),
+            (
+                DecisionParams {
+                    novelty: NoveltyParams {
+                        min_sd: 0.0,
+                        ..NoveltyParams::default()
+                    },
+                    ..d()
+                },
+                "novelty.min_sd",
+            ),
+            (
+                DecisionParams {
+                    novelty: NoveltyParams {
+                        threshold: f64::INFINITY,
+                        ..NoveltyParams::default()
+                    },
+                    ..d()
+                },
+                "novelty.threshold",
+            ),
+        ] {
+            assert_eq!(params.validate().unwrap_err().key, key);
+        }
+    }
+}

@@ -1,0 +1,346 @@
+//! The node's core without ROS: a [`NodeCore`] owns the [`Pipeline`] and the store of learned
+//! experts and serves what the node's services ask (`label`, `forget`, `save`, `list`) with
+//! typed results. Its rules: a label is trained aside, saved durably, then put in place (a
+//! crash never loses an acknowledged label, and a refused one changes nothing); forgetting
+//! removes the file first, then the expert; saving writes every expert.
+//!
+//! The ROS event loop ([`crate::ros::node`]) only translates messages and calls it; its
+//! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
+//! here too, so everything the node decides can be tested without DDS.
+
+pub mod diagnostics;
+pub mod params;
+pub mod ros_args;
+pub mod store;
+
+use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
+use crate::config::Config;
+use crate::pipeline::{InputError, LabelError, Output, Pipeline};
+use crate::ros::msg::{
+    ForgetClassResponse, GraspEvent, JointState, LabelFeedbackResponse, ListClassesResponse,
+    SaveModelsResponse, TactileState,
+};
+use store::{ExpertStore, StoreError};
+use thiserror::Error;
+
+/// Why a label was refused, as the `reason` of a `stork/label` response (clients match on
+/// [`code`](Self::code)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelReason {
+    /// No finished grasp has the id (never seen, or no longer kept).
+    UnknownGrasp,
+    /// No grasp has finished yet.
+    NoFinishedGrasp,
+    /// The grasp (or another) is in progress.
+    GraspInProgress,
+    /// The grasp was labelled already, with another label.
+    AlreadyLabelled,
+    /// The grasp was labelled already with this label: the request repeats one learned.
+    RepeatedLabel,
+    /// The label breaks a naming rule.
+    InvalidLabel,
+    /// The grasp has too few observations to train on.
+    GraspTooShort,
+    /// Learning the grasp would make the expert non-finite.
+    NonFiniteModel,
+    /// The trained expert could not be saved (nothing was learned).
+    NotSaved,
+    /// The classifier refused for another reason.
+    Refused,
+}
+
+impl LabelReason {
+    /// The code in the response, e.g. `already_labelled`.
+    pub const fn code(self) -> &'static str {
+        match self {
+            Self::UnknownGrasp => "unknown_grasp",
+            Self::NoFinishedGrasp => "no_finished_grasp",
+            Self::GraspInProgress => "grasp_in_progress",
+            Self::AlreadyLabelled => "already_labelled",
+            Self::RepeatedLabel => "repeated_label",
+            Self::InvalidLabel => "invalid_label",
+            Self::GraspTooShort => "grasp_too_short",
+            Self::NonFiniteModel => "non_finite_model",
+            Self::NotSaved => "not_saved",
+            Self::Refused => "refused",
+        }
+    }
+}
+
+/// A label that was not learned.
+#[derive(Debug, Error)]
+pub enum LabelRefused {
+    /// The pipeline or the classifier refused it.
+    #[error(transparent)]
+    Label(#[from] LabelError),
+    /// The trained expert could not be saved.
+    #[error("not learned: the expert could not be saved: {0}")]
+    NotSaved(#[source] StoreError),
+}
+
+impl LabelRefused {
+    /// The machine-readable reason.
+    pub fn reason(&self) -> LabelReason {
+        match self {
+            Self::NotSaved(_) => LabelReason::NotSaved,
+            Self::Label(e) => match e {
+                LabelError::UnknownGrasp(_) => LabelReason::UnknownGrasp,
+                LabelError::NoFinishedGrasp => LabelReason::NoFinishedGrasp,
+                LabelError::InProgress(_) => LabelReason::GraspInProgress,
+                LabelError::AlreadyLabelled { .. } => LabelReason::AlreadyLabelled,
+                LabelError::Repeated { .. } => LabelReason::RepeatedLabel,
+                LabelError::Classify(c) => match c {
+                    ClassifyError::GraspInProgress { .. } => LabelReason::GraspInProgress,
+                    ClassifyError::Registry(RegistryError::InvalidLabel { .. }) => {
+                        LabelReason::InvalidLabel
+                    }
+                    ClassifyError::Registry(RegistryError::GraspTooShort(_)) => {
+                        LabelReason::GraspTooShort
+                    }
+                    ClassifyError::Registry(RegistryError::NonFiniteModel(_)) => {
+                        LabelReason::NonFiniteModel
+                    }
+                    _ => LabelReason::Refused,
+                },
+            },
+        }
+    }
+}
+
+/// A label learned.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Learned {
+    /// The grasp labelled.
+    pub grasp: u64,
+    /// Its label.
+    pub label: String,
+    /// Training steps run.
+    pub steps: usize,
+    /// Basis vectors of the expert afterwards.
+    pub basis_vectors: usize,
+    /// Whether a new class was created.
+    pub created: bool,
+    /// Classes afterwards.
+    pub num_classes: usize,
+}
+
+/// Why a class was not forgotten, as the `reason` of a `stork/forget_class` response.
+#[derive(Debug, Error)]
+pub enum ForgetRefused {
+    /// No class has the name.
+    #[error("no class is named {0:?}")]
+    UnknownClass(String),
+    /// A grasp is in progress.
+    #[error("grasp {0} is in progress: forget after it ends")]
+    InProgress(u64),
+    /// Its file could not be removed (nothing was forgotten).
+    #[error("not forgotten: {0}")]
+    NotRemoved(#[source] StoreError),
+    /// The classifier refused.
+    #[error(transparent)]
+    Classify(#[from] ClassifyError),
+}
+
+impl ForgetRefused {
+    /// The code in the response, e.g. `unknown_class`.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::UnknownClass(_) => "unknown_class",
+            Self::InProgress(_) | Self::Classify(ClassifyError::GraspInProgress { .. }) => {
+                "grasp_in_progress"
+            }
+            Self::NotRemoved(_) => "not_removed",
+            Self::Classify(_) => "refused",
+        }
+    }
+}
+
+/// A saved expert that does not fit the registry (a duplicate, another shape), left out.
+#[derive(Debug)]
+pub struct LeftOut {
+    /// Its class.
+    pub label: String,
+    /// Why.
+    pub error: ClassifyError,
+}
+
+/// The node's state: the pipeline and where its experts persist.
+pub struct NodeCore<S> {
+    pipeline: Pipeline,
+    store: S,
+}
+
+impl<S: ExpertStore> NodeCore<S> {
+    /// A node with the configuration, its store and the experts loaded from it (those that do
+    /// not fit are left out and returned).
+    pub fn new(config: &Config, store: S, experts: Vec<Expert>) -> (Self, Vec<LeftOut>) {
+        let mut registry = ExpertRegistry::new(config.expert.clone());
+        let mut left_out = Vec::new();
+        for e in experts {
+            let label = e.name().to_string();
+            if let Err(err) = registry.insert(e) {
+                left_out.push(LeftOut {
+                    label,
+                    error: err.into(),
+                });
+            }
+        }
+        let tc = StorkTc::with_registry(registry, config.decision);
+        let core = Self {
+            pipeline: Pipeline::new(config, tc),
+            store,
+        };
+        (core, left_out)
+    }
+
+    /// The pipeline.
+    pub fn pipeline(&self) -> &Pipeline {
+        &self.pipeline
+    }
+
+    /// The store.
+    pub fn store(&self) -> &S {
+        &self.store
+    }
+
+    /// A joint state (see [`Pipeline::on_joint_state`]).
+    pub fn on_joint_state(
+        &mut self,
+        m: &JointState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        self.pipeline.on_joint_state(m, out)
+    }
+
+    /// A tactile message (see [`Pipeline::on_tactile`]).
+    pub fn on_tactile(
+        &mut self,
+        m: &TactileState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        self.pipeline.on_tactile(m, out)
+    }
+
+    /// A grasp event (see [`Pipeline::on_grasp_event`]).
+    pub fn on_grasp_event(
+        &mut self,
+        m: &GraspEvent,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        self.pipeline.on_grasp_event(m, out)
+    }
+
+    /// Applies settings changed while running (see [`Pipeline::reconfigure`]).
+    pub fn reconfigure(&mut self, config: &Config) {
+        self.pipeline.reconfigure(config);
+    }
+
+    /// Learns the true label of a finished grasp (0 = the most recent): trains the expert
+    /// aside, saves it durably, then puts it in place. Refused, nothing changes.
+    pub fn label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
+        let pending = self.pipeline.prepare_label(grasp_id, label)?;
+        self.store
+            .save(pending.expert())
+            .map_err(LabelRefused::NotSaved)?;
+        let grasp = pending.grasp();
+        let o = self.pipeline.commit_label(pending)?;
+        Ok(Learned {
+            grasp,
+            label: label.to_string(),
+            steps: o.steps,
+            basis_vectors: o.basis_vectors,
+            created: o.created,
+            num_classes: o.num_classes,
+        })
+    }
+
+    /// Forgets a class: removes its file durably, then its expert. Not during a grasp.
+    pub fn forget(&mut self, label: &str) -> Result<(), ForgetRefused> {
+        if !self.pipeline.has_class(label) {
+            return Err(ForgetRefused::UnknownClass(label.to_string()));
+        }
+        if let Some(g) = self.pipeline.active_grasp() {
+            return Err(ForgetRefused::InProgress(g));
+        }
+        self.store
+            .remove(label)
+            .map_err(ForgetRefused::NotRemoved)?;
+        self.pipeline.forget(label)?;
+        Ok(())
+    }
+
+    /// Saves every expert; returns how many. Stops at the first that cannot be saved.
+    pub fn save(&self) -> Result<usize, StoreError> {
+        let experts = self.pipeline.classifier().registry().experts();
+        for e in experts {
+            self.store.save(e)?;
+        }
+        Ok(experts.len())
+    }
+
+    /// The classes, grasps learned and basis vectors.
+    pub fn list(&self) -> ListClassesResponse {
+        self.pipeline.list_classes()
+    }
+
+    /// Classes known now.
+    pub fn num_classes(&self) -> usize {
+        self.pipeline.classifier().registry().len()
+    }
+
+    /// [`label`](Self::label) as the `stork/label` service answers it.
+    pub fn label_response(&mut self, grasp_id: u64, label: &str) -> LabelFeedbackResponse {
+        match self.label(grasp_id, label) {
+            Ok(l) => LabelFeedbackResponse {
+                success: true,
+                message: format!(
+                    "grasp {} learned as {:?} ({} steps, {} basis vectors){}",
+                    l.grasp,
+                    l.label,
+                    l.steps,
+                    l.basis_vectors,
+                    if l.created { ", new class" } else { "" }
+                ),
+                created_class: l.created,
+                num_classes: l.num_classes as u32,
+                reason: String::new(),
+            },
+            Err(e) => LabelFeedbackResponse {
+                success: false,
+                message: e.to_string(),
+                created_class: false,
+                num_classes: self.num_classes() as u32,
+                reason: e.reason().code().to_string(),
+            },
+        }
+    }
+
+    /// [`forget`](Self::forget) as the `stork/forget_class` service answers it.
+    pub fn forget_response(&mut self, label: &str) -> ForgetClassResponse {
+        match self.forget(label) {
+            Ok(()) => ForgetClassResponse {
+                success: true,
+                message: format!("class {label:?} forgotten"),
+                reason: String::new(),
+            },
+            Err(e) => ForgetClassResponse {
+                success: false,
+                message: e.to_string(),
+                reason: e.code().to_string(),
+            },
+        }
+    }
+
+    /// [`save`](Self::save) as the `stork/save_models` service answers it.
+    pub fn save_response(&self) -> SaveModelsResponse {
+        let (success, message) = match self.save() {
+            Ok(n) => (true, format!("{n} experts saved")),
+            Err(e) => (false, e.to_string()),
+        };
+        SaveModelsResponse {
+            success,
+            message,
+            path: self.store.location(),
+        }
+    }
+}

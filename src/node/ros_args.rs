@@ -1,0 +1,237 @@
+//! The ROS arguments of `stork node` (`--ros-args -p KEY:=VALUE --params-file FILE
+//! -r __ns:=/NS --enclave /NAME`), applied to the configuration.
+
+use super::params::{flatten, set_key, ParamError};
+use crate::config::RawConfig;
+use serde_json::Value;
+use std::path::PathBuf;
+use thiserror::Error;
+
+/// ROS arguments that cannot be applied.
+#[derive(Debug, Error)]
+pub enum RosArgsError {
+    /// Arguments that are not ROS arguments.
+    #[error("unexpected arguments {0:?}: ROS arguments follow --ros-args")]
+    NotRosArgs(Vec<String>),
+    /// A flag without its value.
+    #[error("{flag} needs {what}")]
+    Missing {
+        /// The flag.
+        flag: &'static str,
+        /// What it needs.
+        what: &'static str,
+    },
+    /// A malformed value.
+    #[error("{flag} {value}: {rule}")]
+    Malformed {
+        /// The flag.
+        flag: &'static str,
+        /// The value given.
+        value: String,
+        /// The rule it breaks.
+        rule: &'static str,
+    },
+    /// A flag stork does not support.
+    #[error("unsupported ROS argument {0:?} (supported: -p, --params-file, -r __ns:=, --enclave)")]
+    Unsupported(String),
+    /// A parameters file that cannot be read.
+    #[error("cannot read --params-file {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// A parameters file that is not a ROS 2 parameters file.
+    #[error("--params-file {}: {reason}", path.display())]
+    ParamsFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A parameter that does not fit the configuration.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+}
+
+/// What the ROS arguments give: the configuration with their parameters and namespace applied,
+/// and the `--enclave NAME`, if any.
+#[derive(Debug)]
+pub struct RosArgs {
+    /// The configuration.
+    pub raw: RawConfig,
+    /// The enclave named by `--enclave`.
+    pub enclave: Option<String>,
+}
+
+/// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
+fn parse_value(text: &str) -> Value {
+    match serde_saphyr::from_str::<Value>(text) {
+        Ok(Value::Null) | Err(_) => Value::String(text.to_string()),
+        Ok(v) => v,
+    }
+}
+
+/// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration and
+/// checks `--enclave NAME`.
+pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosArgsError> {
+    let mut v = serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))?;
+    let mut enclave = None;
+    if !args.is_empty() && args.first().map(String::as_str) != Some("--ros-args") {
+        return Err(RosArgsError::NotRosArgs(args.to_vec()));
+    }
+    let mut it = args.iter().skip(1);
+    let missing = |flag, what| RosArgsError::Missing { flag, what };
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "-p" | "--param" => {
+                let kv = it.next().ok_or(missing("-p", "KEY:=VALUE"))?;
+                let (k, val) = kv.split_once(":=").ok_or_else(|| RosArgsError::Malformed {
+                    flag: "-p",
+                    value: kv.clone(),
+                    rule: "expected KEY:=VALUE",
+                })?;
+                set_key(&mut v, k, parse_value(val))?;
+            }
+            "--params-file" => {
+                let path = PathBuf::from(it.next().ok_or(missing("--params-file", "a file"))?);
+                let text = std::fs::read_to_string(&path).map_err(|source| RosArgsError::Read {
+                    path: path.clone(),
+                    source,
+                })?;
+                let bad = |reason: String| RosArgsError::ParamsFile {
+                    path: path.clone(),
+                    reason,
+                };
+                let doc: Value = serde_saphyr::from_str(&text).map_err(|e| bad(e.to_string()))?;
+                for (node, section) in doc.as_object().into_iter().flatten() {
+                    if !(node == "stork" || node == "/**" || node.ends_with("/stork")) {
+                        continue;
+                    }
+                    let params = section
+                        .get("ros__parameters")
+                        .and_then(Value::as_object)
+                        .ok_or_else(|| bad(format!("{node} has no ros__parameters")))?;
+                    for (k, val) in flatten("", params) {
+                        set_key(&mut v, &k, val)?;
+                    }
+                }
+            }
+            "-e" | "--enclave" => {
+                let e = it.next().ok_or(missing("--enclave", "a name"))?;
+                if !e.starts_with('/') {
+                    return Err(RosArgsError::Malformed {
+                        flag: "--enclave",
+                        value: e.clone(),
+                        rule: "an enclave name is absolute, e.g. /stork",
+                    });
+                }
+                enclave = Some(e.clone());
+            }
+            "-r" | "--remap" => {
+                let r = it.next().ok_or(missing("-r", "FROM:=TO"))?;
+                match r.split_once(":=") {
+                    Some(("__ns", ns)) => {
+                        set_key(&mut v, "node.namespace", Value::String(ns.into()))?
+                    }
+                    _ => {
+                        return Err(RosArgsError::Malformed {
+                            flag: "-r",
+                            value: r.clone(),
+                            rule: "only __ns:=/NAMESPACE is supported",
+                        })
+                    }
+                }
+            }
+            other => return Err(RosArgsError::Unsupported(other.to_string())),
+        }
+    }
+    let raw = serde_json::from_value(v).map_err(|e| ParamError::Shape(e.to_string()))?;
+    Ok(RosArgs { raw, enclave })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn ros_args_override_the_configuration() {
+        let dir = std::env::temp_dir().join(format!("stork-params-{}.yaml", std::process::id()));
+        std::fs::write(
+            &dir,
+            "stork:\n  ros__parameters:\n    decision.early_decision_steps: 4\n    expert:\n      capacity: 77\n",
+        )
+        .unwrap();
+        let raw = apply_ros_args(
+            &RawConfig::default(),
+            &args(&[
+                "--ros-args",
+                "-p",
+                "decision.confidence_threshold:=0.9",
+                "--params-file",
+                dir.to_str().unwrap(),
+                "-r",
+                "__ns:=/right_hand",
+            ]),
+        )
+        .unwrap()
+        .raw;
+        assert_eq!(raw.decision.confidence_threshold, 0.9);
+        assert_eq!(raw.decision.early_decision_steps, 4);
+        assert_eq!(raw.expert.capacity, 77);
+        assert_eq!(
+            raw.expert.tau, 5,
+            "a nested section changes only the keys it names"
+        );
+        assert_eq!(raw.node.namespace, "/right_hand");
+        let raw = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "node.model_dir:=", "-r", "__ns:=/"]),
+        )
+        .unwrap()
+        .raw;
+        assert_eq!(
+            (raw.node.model_dir.as_str(), raw.node.namespace.as_str()),
+            ("", "/")
+        );
+        raw.validate().unwrap();
+        let e = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "expert.capacity:=many"]),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("do not fit"), "{e}");
+        let e = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "decision.nope:=1"]),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("nope"), "{e}");
+        assert!(apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "--enclave", "x"])
+        )
+        .is_err());
+        let with_enclave = args(&[
+            "--ros-args",
+            "-p",
+            "decision.confidence_threshold:=0.8",
+            "-e",
+            "/s",
+        ]);
+        let parsed = apply_ros_args(&RawConfig::default(), &with_enclave).unwrap();
+        assert_eq!(parsed.enclave.as_deref(), Some("/s"));
+        assert_eq!(parsed.raw.decision.confidence_threshold, 0.8);
+        let none = apply_ros_args(&RawConfig::default(), &args(&["--ros-args"])).unwrap();
+        assert_eq!(none.enclave, None);
+        assert!(matches!(
+            apply_ros_args(&RawConfig::default(), &args(&["stray"])),
+            Err(RosArgsError::NotRosArgs(_))
+        ));
+    }
+}

@@ -1,0 +1,422 @@
+//! The node's logic without ROS or I/O: messages in, messages out. It checks each message
+//! ([`input`]), pairs each tactile message with the joint state closest to it in time
+//! ([`pairing`]), finds grasp boundaries from the sensors when asked ([`segmentation`]), drives
+//! STORK-TC through grasps and keeps finished grasps for their labels ([`grasps`]), and counts
+//! what it saw and refused ([`counters`]). `stork node` and `stork replay` are thin shells
+//! around it.
+//!
+//! Every bad input is refused with an [`InputError`] naming what was wrong and counted in
+//! [`Counters`]; nothing is half-applied. Labels are transactional: [`Pipeline::prepare_label`]
+//! trains the expert aside, the caller saves it durably, then [`Pipeline::commit_label`] puts it
+//! in place.
+
+pub mod counters;
+pub mod grasps;
+pub mod input;
+pub mod pairing;
+pub mod segmentation;
+
+pub use counters::{Counters, RejectReason, Rejections};
+pub use grasps::{LabelError, PendingLabel};
+pub use input::InputError;
+pub use pairing::{EARLY_KEPT, HELD_KEPT, JOINT_HISTORY};
+
+use crate::classifier::{ClassifyError, Decision, Expert, LearnOutcome, StorkTc};
+use crate::config::Config;
+use crate::ros::msg::{
+    ClassPosterior, GraspDecision, GraspEvent, Header, JointState, ListClassesResponse,
+    TactileState,
+};
+use crate::tactile::{FeatureExtractor, RawSlice};
+use grasps::Grasps;
+use input::{stamp_of, Encoders, InputChecks, Taxels};
+use pairing::{Pairing, Released};
+use segmentation::{Boundary, Segmenter};
+
+/// A message to publish.
+#[derive(Debug)]
+pub enum Output {
+    /// `/stork/posterior`.
+    Posterior(ClassPosterior),
+    /// `/stork/decision`.
+    Decision(GraspDecision),
+    /// A tactile message held for its joint state and then refused (counted like any refusal;
+    /// the caller reports it as it reports the errors it is returned).
+    Refused(InputError),
+}
+
+/// The node's state.
+pub struct Pipeline {
+    tc: StorkTc,
+    features: FeatureExtractor,
+    input: InputChecks,
+    pairing: Pairing,
+    segmenter: Segmenter,
+    grasps: Grasps,
+    counters: Counters,
+}
+
+impl Pipeline {
+    /// A pipeline with the configuration and the experts of `tc`.
+    pub fn new(config: &Config, tc: StorkTc) -> Self {
+        Self {
+            tc,
+            features: config.features.extractor(),
+            input: InputChecks::new(
+                config.node.joint_names.clone(),
+                config.node.finger_names.clone(),
+            ),
+            pairing: Pairing::new(config.node.sync_tolerance),
+            segmenter: Segmenter::new(config.node.auto_grasp),
+            grasps: Grasps::new(config.node.finished_grasps_kept),
+            counters: Counters::default(),
+        }
+    }
+
+    /// Applies the settings that may change while running: decision settings, the
+    /// configuration of experts created from now on, the pairing tolerance, automatic grasp
+    /// boundaries. Features, names and the experts already learned are left as they are.
+    pub fn reconfigure(&mut self, config: &Config) {
+        self.tc.set_params(config.decision);
+        self.tc.set_expert_template(config.expert.clone());
+        self.pairing.tolerance = config.node.sync_tolerance;
+        self.segmenter.auto = config.node.auto_grasp;
+    }
+
+    /// The classifier.
+    pub fn classifier(&self) -> &StorkTc {
+        &self.tc
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The grasp in progress, if any.
+    pub fn active_grasp(&self) -> Option<u64> {
+        self.grasps.active.as_ref().map(|a| a.id)
+    }
+
+    /// Counts a refusal and returns it.
+    fn count(&mut self, e: InputError) -> InputError {
+        self.counters.rejected.add(e.reason());
+        e
+    }
+
+    fn reject<T>(&mut self, e: InputError) -> Result<T, InputError> {
+        Err(self.count(e))
+    }
+
+    /// A joint state: the configured joints are kept for pairing, and tactile messages held
+    /// for it are classified (their posteriors, and refusals, go to `out`).
+    pub fn on_joint_state(
+        &mut self,
+        msg: &JointState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        match self
+            .input
+            .joint_values(msg, self.pairing.last_joint_stamp())
+        {
+            Ok(values) => {
+                self.pairing.push_joints(stamp_of(&msg.header), values);
+                self.counters.joint_states += 1;
+                self.release_held(false, out);
+                Ok(())
+            }
+            Err(e) => self.reject(e),
+        }
+    }
+
+    /// A tactile message: inside a grasp, paired with the joint state closest in time and
+    /// classified (a posterior, and an early decision when one is made, go to `out`); outside,
+    /// counted.
+    pub fn on_tactile(
+        &mut self,
+        msg: &TactileState,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        let checked = self
+            .input
+            .tactile_stamp(msg)
+            .and_then(|t| Ok((t, self.input.taxels(msg)?)));
+        let (t, taxels) = match checked {
+            Ok(x) => x,
+            Err(e) => return self.reject(e),
+        };
+        self.input.last_tactile_stamp = Some(t);
+        self.counters.tactile += 1;
+        let paired = self.pairing.pair(t);
+        // An unpaired message cannot start or end a grasp (nothing is half-applied).
+        if self.segmenter.enabled() && paired.is_some() && self.auto_boundary(msg, &taxels, out) {
+            return Ok(());
+        }
+        if self.grasps.active.is_none() {
+            self.counters.outside_grasp += 1;
+            if let Some(encoders) = paired {
+                self.pairing.keep_early(&msg.header, encoders, taxels);
+            }
+            return Ok(());
+        }
+        if self.pairing.must_hold(t, paired.is_some()) {
+            if let Some(oldest) = self.pairing.hold(&msg.header, taxels) {
+                let e = self.unpaired(stamp_of(&oldest.header));
+                out.push(Output::Refused(e));
+            }
+            self.release_held(false, out);
+            return Ok(());
+        }
+        let Some(encoders) = paired else {
+            return Err(self.unpaired(t));
+        };
+        self.classify(&msg.header, encoders, taxels, out)
+    }
+
+    /// Counts and returns the refusal of a tactile message stamped `stamp` without a joint
+    /// state within the tolerance.
+    fn unpaired(&mut self, stamp: f64) -> InputError {
+        let tolerance = self.pairing.tolerance;
+        self.count(InputError::Unpaired { stamp, tolerance })
+    }
+
+    /// Classifies the held messages that found their joint state, oldest first, and refuses
+    /// those that cannot find one any more (all that wait, when `settle`); stops at the first
+    /// that may still find one.
+    fn release_held(&mut self, settle: bool, out: &mut Vec<Output>) {
+        while let Some(r) = self.pairing.release(settle) {
+            let result = match r {
+                Released::Paired(h, encoders) => self.classify(&h.header, encoders, h.taxels, out),
+                Released::Unpaired(h) => Err(self.unpaired(stamp_of(&h.header))),
+            };
+            if let Err(e) = result {
+                out.push(Output::Refused(e));
+            }
+        }
+    }
+
+    /// Classifies the kept messages stamped at or after `start` in the grasp just started
+    /// (none when `start` is zero), and forgets all kept messages.
+    fn adopt_early(&mut self, start: f64, out: &mut Vec<Output>) {
+        let early = self.pairing.take_early();
+        if start > 0.0 {
+            for e in early.iter().filter(|e| stamp_of(&e.header) >= start) {
+                // No longer outside a grasp: classified, or refused (and reported) as held
+                // messages are.
+                self.counters.outside_grasp -= 1;
+                match self.classify(&e.header, e.encoders, e.taxels, out) {
+                    Ok(()) => self.counters.adopted += 1,
+                    Err(err) => out.push(Output::Refused(err)),
+                }
+            }
+        }
+        self.pairing.restore_early(early);
+    }
+
+    /// One observation of the active grasp: features, classifier step, posterior (and an early
+    /// decision when one is made) to `out`.
+    fn classify(
+        &mut self,
+        header: &Header,
+        encoders: Encoders,
+        taxels: Taxels,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        let o = match self.features.observe(&RawSlice { encoders, taxels }) {
+            Ok(o) => o,
+            Err(e) => return self.reject(e.into()),
+        };
+        let step = match self.tc.observe(&o) {
+            Ok(s) => s,
+            Err(e) => return self.reject(e.into()),
+        };
+        self.counters.observations += 1;
+        let active = self.grasps.active.as_mut().expect("a grasp is active");
+        let grasp_id = active.id;
+        if let Some(d) = &step.early_decision {
+            active.decided = true;
+            active.novelty = d.novelty;
+        }
+        let (decided, novelty) = (active.decided, active.novelty);
+        let f = self.tc.filter();
+        let (best_class, confidence) = match step.best {
+            Some((c, p)) => (self.tc.classes().nth(c).unwrap_or("").to_string(), p),
+            None => (String::new(), 0.0),
+        };
+        out.push(Output::Posterior(ClassPosterior {
+            header: header.clone(),
+            grasp_id,
+            step: step.step,
+            classes: self.tc.classes().map(str::to_string).collect(),
+            probabilities: f.posterior().to_vec(),
+            log_likelihoods: f.cumulative_log_likelihoods().to_vec(),
+            best_class,
+            confidence,
+            decided,
+            novelty,
+        }));
+        if let Some(d) = step.early_decision {
+            out.push(Output::Decision(decision_msg(header, grasp_id, &d)));
+        }
+        Ok(())
+    }
+
+    /// Automatic boundaries for one paired tactile message: starts a grasp on contact; ends an
+    /// automatic grasp on release or when the encoders stayed still. Returns whether the
+    /// message ended a grasp (and is not an observation of it).
+    fn auto_boundary(
+        &mut self,
+        msg: &TactileState,
+        taxels: &Taxels,
+        out: &mut Vec<Output>,
+    ) -> bool {
+        let conv = self.features.convention();
+        let peak = taxels
+            .iter()
+            .flatten()
+            .map(|&r| conv.pressure(r))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let active = self.grasps.active.as_ref().map(|a| (a.id, a.automatic));
+        let header = &msg.header;
+        match self
+            .segmenter
+            .boundary(stamp_of(header), peak, self.pairing.latest_joints(), active)
+        {
+            Boundary::None => false,
+            Boundary::Start => {
+                // Contact starts the grasp at this message: nothing earlier belongs to it.
+                self.pairing.clear_early();
+                let start = GraspEvent {
+                    header: header.clone(),
+                    event: GraspEvent::START,
+                    grasp_id: 0,
+                };
+                if self.on_grasp_event(&start, out).is_ok() {
+                    if let Some(a) = &mut self.grasps.active {
+                        a.automatic = true;
+                    }
+                }
+                false
+            }
+            Boundary::End(id) => {
+                let end = GraspEvent {
+                    header: header.clone(),
+                    event: GraspEvent::END,
+                    grasp_id: id,
+                };
+                let ended = self.on_grasp_event(&end, out).is_ok();
+                self.segmenter.ended_automatically(peak);
+                ended
+            }
+        }
+    }
+
+    /// A grasp event: START begins a grasp (id 0 = the next free id), END decides it (the
+    /// decision goes to `out`) and keeps it for a label.
+    pub fn on_grasp_event(
+        &mut self,
+        msg: &GraspEvent,
+        out: &mut Vec<Output>,
+    ) -> Result<(), InputError> {
+        match msg.event {
+            GraspEvent::START => {
+                let id = match self.grasps.start_id(msg.grasp_id) {
+                    Ok(id) => id,
+                    Err(e) => return self.reject(e),
+                };
+                if let Err(e) = self.tc.start_grasp() {
+                    return self.reject(e.into());
+                }
+                self.grasps.begin(id);
+                self.segmenter.started();
+                self.features.start_grasp();
+                self.adopt_early(stamp_of(&msg.header), out);
+                Ok(())
+            }
+            GraspEvent::END => {
+                let id = match self.grasps.end_id(msg.grasp_id) {
+                    Ok(id) => id,
+                    Err(e) => return self.reject(e),
+                };
+                // The grasp's held messages are settled before it is decided.
+                self.release_held(true, out);
+                self.grasps.active = None;
+                self.segmenter.ended();
+                let (decision, record) = match self.tc.end_grasp() {
+                    Ok(r) => r,
+                    Err(e) => return self.reject(e.into()),
+                };
+                self.counters.grasps += 1;
+                out.push(Output::Decision(decision_msg(&msg.header, id, &decision)));
+                self.grasps.finish(id, record);
+                Ok(())
+            }
+            other => self.reject(InputError::UnknownEvent(other)),
+        }
+    }
+
+    /// Trains the labelled grasp's expert aside (grasp id 0 = the most recent finished grasp);
+    /// nothing changes until [`commit_label`](Self::commit_label).
+    pub fn prepare_label(&self, grasp_id: u64, label: &str) -> Result<PendingLabel, LabelError> {
+        let f = self.grasps.to_label(grasp_id).map_err(|e| match e {
+            LabelError::AlreadyLabelled { grasp, label: l } if l == label => {
+                LabelError::Repeated { grasp, label: l }
+            }
+            e => e,
+        })?;
+        let (expert, outcome) = self.tc.learn_aside(label, &f.record)?;
+        Ok(PendingLabel {
+            grasp: f.id,
+            expert,
+            outcome,
+        })
+    }
+
+    /// Puts a prepared expert in place and marks its grasp labelled.
+    pub fn commit_label(&mut self, pending: PendingLabel) -> Result<LearnOutcome, LabelError> {
+        let label = pending.expert.name().to_string();
+        let class = self.tc.install(pending.expert)?;
+        self.grasps.mark_labelled(pending.grasp, label);
+        self.counters.labels += 1;
+        Ok(LearnOutcome {
+            class,
+            num_classes: self.tc.registry().len(),
+            ..pending.outcome
+        })
+    }
+
+    /// The classes, grasps learned and basis vectors.
+    pub fn list_classes(&self) -> ListClassesResponse {
+        let experts = self.tc.registry().experts();
+        ListClassesResponse {
+            success: true,
+            message: format!("{} classes", experts.len()),
+            classes: experts.iter().map(|e| e.name().to_string()).collect(),
+            grasps_learned: experts.iter().map(|e| e.grasps_learned()).collect(),
+            basis_vectors: experts.iter().map(|e| e.model().n_basis() as u32).collect(),
+        }
+    }
+
+    /// Whether a class exists.
+    pub fn has_class(&self, label: &str) -> bool {
+        self.tc.registry().index_of(label).is_some()
+    }
+
+    /// Forgets a class (not during a grasp).
+    pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
+        self.tc.forget(label)
+    }
+}
+
+fn decision_msg(header: &Header, grasp_id: u64, d: &Decision) -> GraspDecision {
+    GraspDecision {
+        header: header.clone(),
+        grasp_id,
+        label: d.label.clone(),
+        confidence: d.confidence,
+        passed: d.passed,
+        early: d.early,
+        novel: d.novel,
+        steps: d.steps,
+    }
+}

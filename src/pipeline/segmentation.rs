@@ -1,0 +1,101 @@
+//! Automatic grasp boundaries (`node.auto_grasp`): a grasp starts on contact and ends on
+//! release, or when the encoders have stayed still for a while with contact held.
+
+use super::input::Encoders;
+use crate::config::AutoGrasp;
+
+/// What one tactile message does to the grasp boundaries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Boundary {
+    /// Nothing.
+    None,
+    /// Contact: a grasp starts at this message.
+    Start,
+    /// Release or stillness: the automatic grasp `id` ends at this message.
+    End(u64),
+}
+
+/// The state of automatic boundaries.
+pub(super) struct Segmenter {
+    pub(super) auto: AutoGrasp,
+    /// An automatic start needs a release first after a grasp ended (no restart on the same
+    /// contact).
+    armed: bool,
+    /// Encoders and stamp when they last moved more than the tolerance, in this grasp.
+    last_motion: Option<(f64, Encoders)>,
+}
+
+impl Segmenter {
+    pub(super) fn new(auto: AutoGrasp) -> Self {
+        Self {
+            auto,
+            armed: true,
+            last_motion: None,
+        }
+    }
+
+    /// Whether boundaries come from the sensors.
+    pub(super) fn enabled(&self) -> bool {
+        self.auto.enabled
+    }
+
+    /// The boundary a tactile message stamped `t` with highest pressure `peak` makes, given the
+    /// latest encoders and the grasp in progress (its id, and whether it started by contact).
+    pub(super) fn boundary(
+        &mut self,
+        t: f64,
+        peak: f64,
+        encoders: Option<Encoders>,
+        active: Option<(u64, bool)>,
+    ) -> Boundary {
+        if peak < self.auto.release_threshold {
+            self.armed = true;
+        }
+        match active {
+            None if self.armed && peak >= self.auto.contact_threshold => Boundary::Start,
+            Some((id, true)) => {
+                let still = match (encoders, self.last_motion) {
+                    (Some(now), Some((since, then))) => {
+                        let moved = now
+                            .iter()
+                            .zip(&then)
+                            .any(|(x, y)| (x - y).abs() > self.auto.still_tolerance);
+                        if moved {
+                            self.last_motion = Some((t, now));
+                            false
+                        } else {
+                            t - since >= self.auto.still_time
+                        }
+                    }
+                    (Some(now), None) => {
+                        self.last_motion = Some((t, now));
+                        false
+                    }
+                    _ => false,
+                };
+                if peak < self.auto.release_threshold || still {
+                    Boundary::End(id)
+                } else {
+                    Boundary::None
+                }
+            }
+            _ => Boundary::None,
+        }
+    }
+
+    /// A grasp started (by an event or by contact): its stillness is measured afresh.
+    pub(super) fn started(&mut self) {
+        self.last_motion = None;
+    }
+
+    /// A grasp ended: no automatic start on the contact it ended with, until a release.
+    pub(super) fn ended(&mut self) {
+        self.armed = false;
+    }
+
+    /// An automatic grasp ended at a message of highest pressure `peak`: ended by stillness
+    /// with contact held, the next start waits for a release.
+    pub(super) fn ended_automatically(&mut self, peak: f64) {
+        self.armed = peak < self.auto.release_threshold;
+    }
+}

@@ -1,0 +1,315 @@
+//! The event loop of `stork node`: one task owns the [`NodeCore`] and `select!`s over the
+//! subscriptions, the service requests, a diagnostics timer, parameter changes and shutdown
+//! signals. It only translates messages and calls the core.
+
+use super::dds::{context, dds, publisher, qos, server, subscribe, RosError};
+use super::{
+    node_namespace, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
+    LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
+};
+use crate::config::{Config, RawConfig};
+use crate::node::diagnostics::Diagnostics;
+use crate::node::params::{changed, declared, ParamValue};
+use crate::node::store::ModelStore;
+use crate::node::NodeCore;
+use crate::pipeline::Output;
+use futures::StreamExt;
+use ros2_client::{Gid, Node, NodeName, NodeOptions, ParameterValue};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc::UnboundedSender;
+
+/// Logs to stderr (the `log` crate) and to `/rosout`.
+macro_rules! say {
+    ($node:expr, $level:ident, $($arg:tt)+) => {{
+        let msg = format!($($arg)+);
+        match ros2_client::ros2::LogLevel::$level {
+            ros2_client::ros2::LogLevel::Warn => log::warn!("{msg}"),
+            _ => log::info!("{msg}"),
+        }
+        ros2_client::rosout!(*$node, ros2_client::ros2::LogLevel::$level, "{}", msg);
+    }};
+}
+
+fn to_ros(v: ParamValue) -> ParameterValue {
+    match v {
+        ParamValue::NotSet => ParameterValue::NotSet,
+        ParamValue::Bool(b) => ParameterValue::Boolean(b),
+        ParamValue::Integer(i) => ParameterValue::Integer(i),
+        ParamValue::Double(d) => ParameterValue::Double(d),
+        ParamValue::String(s) => ParameterValue::String(s),
+        ParamValue::ByteArray(a) => ParameterValue::ByteArray(a),
+        ParamValue::BoolArray(a) => ParameterValue::BooleanArray(a),
+        ParamValue::IntegerArray(a) => ParameterValue::IntegerArray(a),
+        ParamValue::DoubleArray(a) => ParameterValue::DoubleArray(a),
+        ParamValue::StringArray(a) => ParameterValue::StringArray(a),
+    }
+}
+
+fn from_ros(v: &ParameterValue) -> ParamValue {
+    match v.clone() {
+        ParameterValue::NotSet => ParamValue::NotSet,
+        ParameterValue::Boolean(b) => ParamValue::Bool(b),
+        ParameterValue::Integer(i) => ParamValue::Integer(i),
+        ParameterValue::Double(d) => ParamValue::Double(d),
+        ParameterValue::String(s) => ParamValue::String(s),
+        ParameterValue::ByteArray(a) => ParamValue::ByteArray(a),
+        ParameterValue::BooleanArray(a) => ParamValue::BoolArray(a),
+        ParameterValue::IntegerArray(a) => ParamValue::IntegerArray(a),
+        ParameterValue::DoubleArray(a) => ParamValue::DoubleArray(a),
+        ParameterValue::StringArray(a) => ParamValue::StringArray(a),
+    }
+}
+
+/// Declares every parameter on `options`; accepted changes go to `changes`.
+fn declare(options: NodeOptions, raw: &RawConfig, changes: UnboundedSender<Config>) -> NodeOptions {
+    let mut options = options;
+    for (key, value) in declared(raw) {
+        options = options.declare_parameter(key, to_ros(value));
+    }
+    let current = Arc::new(Mutex::new(raw.clone()));
+    let for_validator = Arc::clone(&current);
+    options
+        .parameter_validator(Box::new(move |name, value| {
+            let cur = for_validator
+                .lock()
+                .map_err(|_| "parameter state poisoned".to_string())?;
+            changed(&cur, name, &from_ros(value))
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        }))
+        .parameter_set_action(Box::new(move |name, value| {
+            let mut cur = current
+                .lock()
+                .map_err(|_| "parameter state poisoned".to_string())?;
+            let (raw, config) = changed(&cur, name, &from_ros(value)).map_err(|e| e.to_string())?;
+            *cur = raw;
+            changes
+                .send(config)
+                .map_err(|_| "the node is shutting down".to_string())?;
+            log::info!("parameter {name} set to {value:?}");
+            Ok(())
+        }))
+}
+
+/// The node's subscriptions, publishers and servers.
+struct Entities {
+    joints: ros2_client::Subscription<crate::ros::msg::JointState>,
+    tactile: ros2_client::Subscription<crate::ros::msg::TactileState>,
+    events: ros2_client::Subscription<crate::ros::msg::GraspEvent>,
+    posterior_pub: ros2_client::Publisher<crate::ros::msg::ClassPosterior>,
+    decision_pub: ros2_client::Publisher<crate::ros::msg::GraspDecision>,
+    diag_pub: ros2_client::Publisher<crate::ros::msg::DiagnosticArray>,
+    label_srv: ros2_client::Server<
+        crate::ros::msg::LabelFeedbackRequest,
+        crate::ros::msg::LabelFeedbackResponse,
+    >,
+    list_srv: ros2_client::Server<
+        crate::ros::msg::ListClassesRequest,
+        crate::ros::msg::ListClassesResponse,
+    >,
+    forget_srv: ros2_client::Server<
+        crate::ros::msg::ForgetClassRequest,
+        crate::ros::msg::ForgetClassResponse,
+    >,
+    save_srv: ros2_client::Server<
+        crate::ros::msg::SaveModelsRequest,
+        crate::ros::msg::SaveModelsResponse,
+    >,
+}
+
+impl Entities {
+    fn new(node: &mut Node, config: &Config) -> Result<Self, RosError> {
+        let ns = config.node.namespace.as_str();
+        let sensor = config.node.sensor_qos;
+        Ok(Self {
+            joints: subscribe(node, ns, &JOINT_STATES, &qos(JOINT_STATES.qos, sensor))?,
+            tactile: subscribe(node, ns, &TACTILE_STATES, &qos(TACTILE_STATES.qos, sensor))?,
+            events: subscribe(node, ns, &GRASP_EVENT, &qos(GRASP_EVENT.qos, sensor))?,
+            posterior_pub: publisher(node, ns, &POSTERIOR, &qos(POSTERIOR.qos, sensor))?,
+            decision_pub: publisher(node, ns, &DECISION, &qos(DECISION.qos, sensor))?,
+            diag_pub: publisher(node, ns, &DIAGNOSTICS, &qos(DIAGNOSTICS.qos, sensor))?,
+            label_srv: server(node, ns, &LABEL)?,
+            list_srv: server(node, ns, &LIST_CLASSES)?,
+            forget_srv: server(node, ns, &FORGET_CLASS)?,
+            save_srv: server(node, ns, &SAVE_MODELS)?,
+        })
+    }
+}
+
+/// Runs the node until SIGINT or SIGTERM: `raw` and `config` are the configuration (as
+/// written, for the parameters, and checked), `enclave` the DDS Security enclave, if any.
+pub async fn serve(
+    raw: RawConfig,
+    config: Config,
+    mut core: NodeCore<ModelStore>,
+    enclave: Option<PathBuf>,
+) -> Result<(), RosError> {
+    let (context, domain) = context(enclave.as_deref())?;
+    let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
+    let ns = config.node.namespace.clone();
+    let node_name = NodeName::new(node_namespace(&ns), NODE_NAME).map_err(|e| RosError::Name {
+        name: ns.clone(),
+        reason: e.to_string(),
+    })?;
+    let mut node = context
+        .new_node(
+            node_name,
+            declare(NodeOptions::new().enable_rosout(true), &raw, changes_tx),
+        )
+        .map_err(dds("create the node"))?;
+    let spinner = tokio::spawn(node.spinner().map_err(dds("spin the node"))?.spin());
+    let entities = Entities::new(&mut node, &config)?;
+    log::info!(
+        "node {} up (ROS domain {domain})",
+        node.fully_qualified_name()
+    );
+    let secured = match &enclave {
+        Some(dir) => format!(", DDS Security with the enclave {}", dir.display()),
+        None => String::new(),
+    };
+    eprintln!(
+        "stork node ready: {} (domain {domain}{secured})",
+        node.fully_qualified_name()
+    );
+    let result = run_loop(&config, &mut core, &entities, changes_rx, &node).await;
+    // Clean shutdown: entities, then the node, then the spinner, the context last.
+    drop(entities);
+    drop(node);
+    spinner.abort();
+    let _ = spinner.await;
+    drop(context);
+    result
+}
+
+/// Seconds since the epoch by the system clock.
+fn now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// The state task: one `select!` over every input until a shutdown signal.
+async fn run_loop(
+    config: &Config,
+    core: &mut NodeCore<ModelStore>,
+    en: &Entities,
+    mut changes: tokio::sync::mpsc::UnboundedReceiver<Config>,
+    node: &Node,
+) -> Result<(), RosError> {
+    let mut joint_stream = std::pin::pin!(en.joints.async_stream());
+    let mut tactile_stream = std::pin::pin!(en.tactile.async_stream());
+    let mut event_stream = std::pin::pin!(en.events.async_stream());
+    let mut label_stream = std::pin::pin!(en.label_srv.receive_request_stream());
+    let mut list_stream = std::pin::pin!(en.list_srv.receive_request_stream());
+    let mut forget_stream = std::pin::pin!(en.forget_srv.receive_request_stream());
+    let mut save_stream = std::pin::pin!(en.save_srv.receive_request_stream());
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(config.node.diagnostics_period));
+    let signal =
+        |kind| tokio::signal::unix::signal(kind).map_err(dds("listen for shutdown signals"));
+    let mut term = signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut interrupt = signal(tokio::signal::unix::SignalKind::interrupt())?;
+    let mut out = Vec::new();
+    let mut diag = Diagnostics::<Gid>::default();
+
+    loop {
+        out.clear();
+        // Biased: joint states are drained before tactile states, and both before grasp
+        // events, so a tactile message finds its joint state even when both were queued.
+        tokio::select! {
+            biased;
+            Some(r) = joint_stream.next() => match r {
+                Ok((m, info)) => {
+                    diag.lost.joints.observe(info.publisher_gid(), info.sequence_number());
+                    if let Err(e) = core.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
+                }
+                Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),
+            },
+            Some(r) = tactile_stream.next() => match r {
+                Ok((m, info)) => {
+                    diag.lost.tactile.observe(info.publisher_gid(), info.sequence_number());
+                    if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos()) }
+                    let t0 = Instant::now();
+                    match core.on_tactile(&m, &mut out) {
+                        Ok(()) => if !out.is_empty() { diag.latency.add(t0.elapsed().as_secs_f64()) },
+                        Err(e) => say!(node, Warn, "tactile state refused: {e}"),
+                    }
+                }
+                Err(e) => say!(node, Warn, "tactile state unreadable: {e:?}"),
+            },
+            Some(r) = event_stream.next() => match r {
+                Ok((m, _)) => if let Err(e) = core.on_grasp_event(&m, &mut out) { say!(node, Warn, "grasp event refused: {e}") },
+                Err(e) => say!(node, Warn, "grasp event unreadable: {e:?}"),
+            },
+            Some(r) = label_stream.next() => match r {
+                Ok((id, req)) => {
+                    let resp = core.label_response(req.grasp_id, &req.label);
+                    if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
+                    if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
+                }
+                Err(e) => say!(node, Warn, "label request unreadable: {e:?}"),
+            },
+            Some(r) = list_stream.next() => match r {
+                Ok((id, _)) => if let Err(e) = en.list_srv.async_send_response(id, core.list()).await { say!(node, Warn, "list response not sent: {e:?}") },
+                Err(e) => say!(node, Warn, "list request unreadable: {e:?}"),
+            },
+            Some(r) = forget_stream.next() => match r {
+                Ok((id, req)) => {
+                    let resp = core.forget_response(&req.label);
+                    if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
+                }
+                Err(e) => say!(node, Warn, "forget request unreadable: {e:?}"),
+            },
+            Some(r) = save_stream.next() => match r {
+                Ok((id, _)) => if let Err(e) = en.save_srv.async_send_response(id, core.save_response()).await { say!(node, Warn, "save response not sent: {e:?}") },
+                Err(e) => say!(node, Warn, "save request unreadable: {e:?}"),
+            },
+            _ = tick.tick() => {
+                let report = diag.report(core, now());
+                if report.newly_lost > 0 {
+                    say!(node, Warn, "{} sensor messages lost in transport since the last report ({} in all): the node falls behind the publishers, or the network drops them", report.newly_lost, report.lost);
+                }
+                if let Err(e) = en.diag_pub.async_publish(report.message).await { say!(node, Warn, "diagnostics not published: {e:?}") }
+            },
+            Some(c) = changes.recv() => core.reconfigure(&c),
+            _ = interrupt.recv() => break,
+            _ = term.recv() => break,
+        }
+        for o in out.drain(..) {
+            let sent = match o {
+                Output::Posterior(m) => en
+                    .posterior_pub
+                    .async_publish(m)
+                    .await
+                    .map_err(|e| format!("{e:?}")),
+                Output::Refused(e) => {
+                    say!(node, Warn, "tactile state refused: {e}");
+                    Ok(())
+                }
+                Output::Decision(d) => {
+                    say!(
+                        node,
+                        Info,
+                        "grasp {}: {:?} ({:.3}{}{}{})",
+                        d.grasp_id,
+                        d.label,
+                        d.confidence,
+                        if d.early { ", early" } else { "" },
+                        if d.passed { ", pass" } else { "" },
+                        if d.novel { ", novel" } else { "" }
+                    );
+                    en.decision_pub
+                        .async_publish(d)
+                        .await
+                        .map_err(|e| format!("{e:?}"))
+                }
+            };
+            if let Err(e) = sent {
+                say!(node, Warn, "not published: {e}");
+            }
+        }
+    }
+    say!(node, Info, "shutting down");
+    Ok(())
+}
