@@ -74,6 +74,12 @@ node:
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled
   diagnostics_period: 1.0   # s
+  # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
+  # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
+  # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it
+  # (the ones before are refused; a grasp in progress ends there, decided from what it has).
+  future_stamp_tolerance: 1.0
+  stamp_reanchor_after: 3
   # Grasp boundaries from the sensors instead of /stork/grasp_event: a grasp starts when the
   # highest taxel pressure reaches contact_threshold, and ends when it falls below
   # release_threshold or when no encoder moves more than still_tolerance (degrees) for

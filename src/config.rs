@@ -4,6 +4,7 @@
 
 use crate::classifier::{DecisionConfig, DecisionParams};
 use crate::gp::{StorkConfig, StorkParams};
+use crate::pipeline::StampRules;
 use crate::tactile::{
     FeatureExtractor, Normalisation, TaxelConvention, N_ENCODERS, N_FINGERS, OBS_DIM,
 };
@@ -139,6 +140,10 @@ pub struct RawNode {
     pub finished_grasps_kept: usize,
     /// Period of `/diagnostics`, seconds.
     pub diagnostics_period: f64,
+    /// Seconds a sensor or event stamp may be ahead of the node's clock.
+    pub future_stamp_tolerance: f64,
+    /// Messages in order behind a topic's last stamp that move it to their time base.
+    pub stamp_reanchor_after: u32,
     /// Automatic grasp boundaries.
     pub auto_grasp: AutoGrasp,
 }
@@ -154,6 +159,8 @@ impl Default for RawNode {
             model_dir: String::new(),
             finished_grasps_kept: 16,
             diagnostics_period: 1.0,
+            future_stamp_tolerance: 1.0,
+            stamp_reanchor_after: 3,
             auto_grasp: AutoGrasp::default(),
         }
     }
@@ -211,6 +218,8 @@ pub struct NodeConfig {
     pub finished_grasps_kept: usize,
     /// Diagnostics period, seconds.
     pub diagnostics_period: f64,
+    /// Stamp rules.
+    pub stamp_rules: StampRules,
     /// Automatic grasp boundaries.
     pub auto_grasp: AutoGrasp,
 }
@@ -315,8 +324,30 @@ impl RawConfig {
             model_dir: n.model_dir.clone(),
             finished_grasps_kept: n.finished_grasps_kept,
             diagnostics_period: n.diagnostics_period,
+            stamp_rules: StampRules {
+                future_tolerance: n.future_stamp_tolerance,
+                reanchor_after: n.stamp_reanchor_after,
+            },
             auto_grasp: n.auto_grasp,
         };
+        if !(n.future_stamp_tolerance.is_finite() && n.future_stamp_tolerance > 0.0) {
+            return Err(invalid(
+                "node.future_stamp_tolerance",
+                format!(
+                    "must be positive and finite, got {}",
+                    n.future_stamp_tolerance
+                ),
+            ));
+        }
+        if !(1..=10_000).contains(&n.stamp_reanchor_after) {
+            return Err(invalid(
+                "node.stamp_reanchor_after",
+                format!(
+                    "must be between 1 and 10000 messages, got {}",
+                    n.stamp_reanchor_after
+                ),
+            ));
+        }
         let a = &n.auto_grasp;
         for (key, v) in [
             ("node.auto_grasp.contact_threshold", a.contact_threshold),

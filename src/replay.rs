@@ -195,7 +195,7 @@ pub fn replay(
             .iter()
             .filter_map(|o| match o {
                 Output::Decision(d) => Some(d),
-                Output::Posterior(_) | Output::Refused(_) => None,
+                Output::Posterior(_) | Output::Refused(_) | Output::Reanchored { .. } => None,
             })
             .collect();
         let decision = decisions

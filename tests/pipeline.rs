@@ -5,59 +5,12 @@
 mod common;
 
 use common::grasp;
+use common::messages::{event, joint_state, tactile};
 use stork::classifier::StorkTc;
-use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
+use stork::config::Config;
 use stork::dataset::Grasp;
 use stork::pipeline::{InputError, LabelError, Output, Pipeline, RejectReason};
 use stork::ros::msg::*;
-use stork::tactile::FINGER_NAMES;
-
-fn header(t: f64) -> Header {
-    Header {
-        stamp: Time::from_secs_f64(t),
-        frame_id: "r_hand".into(),
-    }
-}
-
-/// A joint state with the hand's joints in reverse order plus one the node must ignore.
-fn joint_state(t: f64, encoders: &[f64; 9]) -> JointState {
-    let mut name: Vec<String> = ICUB_RIGHT_HAND_JOINTS
-        .iter()
-        .rev()
-        .map(|s| s.to_string())
-        .collect();
-    let mut position: Vec<f64> = encoders.iter().rev().copied().collect();
-    name.insert(0, "torso_yaw".into());
-    position.insert(0, 12.5);
-    JointState {
-        header: header(t),
-        name,
-        position,
-        ..Default::default()
-    }
-}
-
-fn tactile(t: f64, taxels: &[[f64; 12]; 5]) -> TactileState {
-    TactileState {
-        header: header(t),
-        sensors: FINGER_NAMES
-            .iter()
-            .zip(taxels)
-            .map(|(n, v)| ChannelFloat32 {
-                name: n.to_string(),
-                values: v.iter().map(|&x| x as f32).collect(),
-            })
-            .collect(),
-    }
-}
-
-fn event(t: f64, event: u8, grasp_id: u64) -> GraspEvent {
-    GraspEvent {
-        header: header(t),
-        event,
-        grasp_id,
-    }
-}
 
 struct Run {
     posteriors: Vec<ClassPosterior>,
@@ -487,6 +440,7 @@ fn split(out: Vec<Output>) -> (Vec<ClassPosterior>, Vec<GraspDecision>, Vec<Inpu
             Output::Posterior(m) => ps.push(m),
             Output::Decision(d) => ds.push(d),
             Output::Refused(e) => rs.push(e),
+            Output::Reanchored { topic, .. } => panic!("{topic} re-anchored"),
         }
     }
     (ps, ds, rs)

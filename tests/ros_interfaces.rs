@@ -45,6 +45,7 @@ fn mirrors_match_the_generated_python_classes() {
     entry::<Header>(&mut map);
     entry::<Time>(&mut map);
     entry::<StringMsg>(&mut map);
+    entry::<Clock>(&mut map);
     let input = tmp_file(&Value::Object(map).to_string());
     let script = format!(
         "set +u; source '{venv}/bin/activate'; source '{setup}'; set -u; \
@@ -60,7 +61,7 @@ fn mirrors_match_the_generated_python_classes() {
     );
     assert_eq!(
         stdout.lines().filter(|l| l.starts_with("ok ")).count(),
-        20,
+        21,
         "{stdout}"
     );
 }

@@ -340,6 +340,7 @@ fn check_outputs(out: &[Output]) {
                 assert!((0.0..=1.0).contains(&d.confidence), "{d:?}");
             }
             Output::Refused(e) => assert!(!e.to_string().is_empty()),
+            Output::Reanchored { from, to, .. } => assert!(to < from, "{from} -> {to}"),
         }
     }
 }

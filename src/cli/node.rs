@@ -51,6 +51,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let RosArgs {
         raw,
         enclave: enclave_name,
+        use_sim_time,
     } = apply_ros_args(&base, &args.ros_args)?;
     // As with rcl: ROS_SECURITY_ENCLAVE_OVERRIDE wins over `--ros-args --enclave`.
     let enclave =
@@ -93,6 +94,12 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(stork::ros::node::serve(raw, config, core, enclave))?;
+    runtime.block_on(stork::ros::node::serve(
+        raw,
+        config,
+        core,
+        enclave,
+        use_sim_time,
+    ))?;
     Ok(())
 }

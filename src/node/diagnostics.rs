@@ -155,13 +155,6 @@ impl<K> Default for Lost<K> {
     }
 }
 
-impl<K: PartialEq> Lost<K> {
-    /// Both topics.
-    pub fn total(&self) -> u64 {
-        self.joints.lost() + self.tactile.lost()
-    }
-}
-
 /// What the diagnostics remember between reports.
 #[derive(Debug)]
 pub struct Diagnostics<K> {
@@ -207,6 +200,13 @@ impl<K: PartialEq> Diagnostics<K> {
             .iter()
             .map(|e| e.model().n_basis())
             .sum();
+        // A message that arrived unreadable left a gap in its publisher's numbers too: it was
+        // delivered, and is counted as malformed, not as lost.
+        use crate::pipeline::RejectReason;
+        let lost_joints = (self.lost.joints.lost())
+            .saturating_sub(c.rejected.get(RejectReason::MalformedJointState));
+        let lost_tactile = (self.lost.tactile.lost())
+            .saturating_sub(c.rejected.get(RejectReason::MalformedTactile));
         let lat = &mut self.latency;
         let mut values = vec![
             ("classes".to_string(), tc.registry().len().to_string()),
@@ -216,16 +216,23 @@ impl<K: PartialEq> Diagnostics<K> {
             ("labels".into(), c.labels.to_string()),
             ("outside_grasp".into(), c.outside_grasp.to_string()),
             ("adopted_early".into(), c.adopted.to_string()),
+            ("lost_joint_states".into(), lost_joints.to_string()),
+            ("lost_tactile".into(), lost_tactile.to_string()),
             (
-                "lost_joint_states".into(),
-                self.lost.joints.lost().to_string(),
+                "reanchored_joint_states".into(),
+                c.reanchored_joint_states.to_string(),
             ),
-            ("lost_tactile".into(), self.lost.tactile.lost().to_string()),
+            (
+                "reanchored_tactile_states".into(),
+                c.reanchored_tactile_states.to_string(),
+            ),
+            (
+                "grasps_ended_by_jump".into(),
+                c.grasps_ended_by_jump.to_string(),
+            ),
             (
                 "dropped_unpaired".into(),
-                c.rejected
-                    .get(crate::pipeline::RejectReason::Unpaired)
-                    .to_string(),
+                c.rejected.get(RejectReason::Unpaired).to_string(),
             ),
             ("rejected".into(), c.rejected_total().to_string()),
             (
@@ -253,8 +260,8 @@ impl<K: PartialEq> Diagnostics<K> {
         );
         let level = u8::from(c.rejected_total() > self.rejected_at_last_report);
         self.rejected_at_last_report = c.rejected_total();
-        let lost = self.lost.total();
-        let newly_lost = lost - self.lost_at_last_report;
+        let lost = lost_joints + lost_tactile;
+        let newly_lost = lost.saturating_sub(self.lost_at_last_report);
         self.lost_at_last_report = lost;
         let message = DiagnosticArray {
             header: Header {

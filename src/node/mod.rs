@@ -230,6 +230,16 @@ impl<S: ExpertStore> NodeCore<S> {
         self.pipeline.on_grasp_event(m, out)
     }
 
+    /// Sets the node's clock (see [`Pipeline::set_clock`]).
+    pub fn set_clock(&mut self, now: Option<f64>) {
+        self.pipeline.set_clock(now);
+    }
+
+    /// Counts a message that could not be read (see [`Pipeline::count_unreadable`]).
+    pub fn count_unreadable(&mut self, reason: crate::pipeline::RejectReason) {
+        self.pipeline.count_unreadable(reason);
+    }
+
     /// Applies settings changed while running (see [`Pipeline::reconfigure`]).
     pub fn reconfigure(&mut self, config: &Config) {
         self.pipeline.reconfigure(config);
@@ -344,3 +354,6 @@ impl<S: ExpertStore> NodeCore<S> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -10,7 +10,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 21] = [
+pub const SETTABLE: [&str; 23] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -27,6 +27,8 @@ pub const SETTABLE: [&str; 21] = [
     "expert.noise_variance",
     "expert.novelty_eps",
     "node.sync_tolerance",
+    "node.future_stamp_tolerance",
+    "node.stamp_reanchor_after",
     "node.auto_grasp.enabled",
     "node.auto_grasp.contact_threshold",
     "node.auto_grasp.release_threshold",
@@ -74,6 +76,24 @@ pub enum ParamValue {
     DoubleArray(Vec<f64>),
     /// `string[]`.
     StringArray(Vec<String>),
+}
+
+impl std::fmt::Display for ParamValue {
+    /// The value as a ROS user writes it, with its type: `double NaN`, `string "x"`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotSet => write!(f, "not set"),
+            Self::Bool(b) => write!(f, "bool {b}"),
+            Self::Integer(i) => write!(f, "integer {i}"),
+            Self::Double(d) => write!(f, "double {d}"),
+            Self::String(s) => write!(f, "string {s:?}"),
+            Self::ByteArray(a) => write!(f, "byte array {a:?}"),
+            Self::BoolArray(a) => write!(f, "bool array {a:?}"),
+            Self::IntegerArray(a) => write!(f, "integer array {a:?}"),
+            Self::DoubleArray(a) => write!(f, "double array {a:?}"),
+            Self::StringArray(a) => write!(f, "string array {a:?}"),
+        }
+    }
 }
 
 /// A parameter change or ROS argument that does not fit the configuration.
@@ -222,6 +242,18 @@ pub fn changed(
     let Some(old) = current(raw, name) else {
         return Err(ParamError::Unknown(name.to_string()));
     };
+    let finite = match value {
+        ParamValue::Double(d) => d.is_finite(),
+        ParamValue::DoubleArray(a) => a.iter().all(|d| d.is_finite()),
+        _ => true,
+    };
+    if !finite {
+        return Err(ParamError::Type {
+            key: name.to_string(),
+            value: value.to_string(),
+            reason: "values must be finite".into(),
+        });
+    }
     if old == *value {
         return Ok((raw.clone(), raw.validate()?));
     }
@@ -232,7 +264,7 @@ pub fn changed(
     set_key(&mut v, name, from_param(value))?;
     let changed: RawConfig = serde_json::from_value(v).map_err(|e| ParamError::Type {
         key: name.to_string(),
-        value: format!("{value:?}"),
+        value: value.to_string(),
         reason: e.to_string(),
     })?;
     let config = changed.validate()?;
@@ -282,6 +314,42 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("expert.capacity") && e.contains("\"x\""), "{e}");
+        for bad in [
+            ParamValue::Double(f64::NAN),
+            ParamValue::Double(f64::INFINITY),
+            ParamValue::DoubleArray(vec![1.0, f64::NAN]),
+        ] {
+            let e = changed(&raw, "expert.length_scales", &bad)
+                .or_else(|_| changed(&raw, "decision.confidence_threshold", &bad))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("must be finite") && e.contains(&bad.to_string()),
+                "{e}"
+            );
+        }
+        let e = changed(
+            &raw,
+            "decision.confidence_threshold",
+            &ParamValue::Double(f64::NAN),
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "parameter decision.confidence_threshold = double NaN: values must be finite"
+        );
+        let e = changed(
+            &raw,
+            "decision.early_decision_steps",
+            &ParamValue::Bool(true),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("decision.early_decision_steps = bool true"),
+            "the key and the value as sent: {e}"
+        );
         assert!(matches!(
             changed(&raw, "nope", &ParamValue::Integer(1)),
             Err(ParamError::Unknown(_))

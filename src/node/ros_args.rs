@@ -56,13 +56,67 @@ pub enum RosArgsError {
 }
 
 /// What the ROS arguments give: the configuration with their parameters and namespace applied,
-/// and the `--enclave NAME`, if any.
+/// the `--enclave NAME`, if any, and `use_sim_time`.
 #[derive(Debug)]
 pub struct RosArgs {
     /// The configuration.
     pub raw: RawConfig,
     /// The enclave named by `--enclave`.
     pub enclave: Option<String>,
+    /// Whether the node follows `/clock` (`-p use_sim_time:=true`, as every ROS node takes it).
+    pub use_sim_time: bool,
+}
+
+/// The ROS parameter every node has, which is not part of the configuration.
+pub const USE_SIM_TIME: &str = "use_sim_time";
+
+/// Sets `key` to `value` in the configuration `v`, refusing, with the key and the value as
+/// given, a value that is not finite or does not fit; `use_sim_time` goes to `sim`.
+fn set_param(
+    v: &mut Value,
+    sim: &mut bool,
+    key: &str,
+    value: Value,
+    given: &str,
+) -> Result<(), RosArgsError> {
+    let refuse = |reason: String| {
+        RosArgsError::Param(ParamError::Type {
+            key: key.to_string(),
+            value: given.to_string(),
+            reason,
+        })
+    };
+    if key == USE_SIM_TIME {
+        *sim = value
+            .as_bool()
+            .ok_or_else(|| refuse("use_sim_time is true or false".into()))?;
+        return Ok(());
+    }
+    // YAML's .nan and .inf, and the spellings a float parser takes (nan, inf), arrive as text
+    // or as null (JSON has no form for them).
+    let non_finite = |text: &str| {
+        let t = text
+            .trim()
+            .trim_start_matches(['+', '-'])
+            .to_ascii_lowercase();
+        matches!(t.as_str(), ".nan" | ".inf" | "nan" | "inf" | "infinity")
+    };
+    let texts = match &value {
+        Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
+        Value::String(t) => vec![t.as_str()],
+        _ => vec![],
+    };
+    let null_in_array = matches!(&value, Value::Array(a) if a.iter().any(Value::is_null));
+    if value.is_null() || null_in_array || texts.into_iter().any(non_finite) {
+        return Err(refuse("values must be finite".into()));
+    }
+    let mut trial = v.clone();
+    set_key(&mut trial, key, value)?;
+    if let Err(e) = serde_json::from_value::<RawConfig>(trial.clone()) {
+        return Err(refuse(e.to_string()));
+    }
+    *v = trial;
+    Ok(())
 }
 
 /// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
@@ -78,6 +132,7 @@ fn parse_value(text: &str) -> Value {
 pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosArgsError> {
     let mut v = serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))?;
     let mut enclave = None;
+    let mut sim = false;
     if !args.is_empty() && args.first().map(String::as_str) != Some("--ros-args") {
         return Err(RosArgsError::NotRosArgs(args.to_vec()));
     }
@@ -92,7 +147,7 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
                     value: kv.clone(),
                     rule: "expected KEY:=VALUE",
                 })?;
-                set_key(&mut v, k, parse_value(val))?;
+                set_param(&mut v, &mut sim, k, parse_value(val), val)?;
             }
             "--params-file" => {
                 let path = PathBuf::from(it.next().ok_or(missing("--params-file", "a file"))?);
@@ -114,7 +169,8 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
                         .and_then(Value::as_object)
                         .ok_or_else(|| bad(format!("{node} has no ros__parameters")))?;
                     for (k, val) in flatten("", params) {
-                        set_key(&mut v, &k, val)?;
+                        let given = val.to_string();
+                        set_param(&mut v, &mut sim, &k, val, &given)?;
                     }
                 }
             }
@@ -148,7 +204,11 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
         }
     }
     let raw = serde_json::from_value(v).map_err(|e| ParamError::Shape(e.to_string()))?;
-    Ok(RosArgs { raw, enclave })
+    Ok(RosArgs {
+        raw,
+        enclave,
+        use_sim_time: sim,
+    })
 }
 
 #[cfg(test)]
@@ -205,7 +265,38 @@ mod tests {
             &args(&["--ros-args", "-p", "expert.capacity:=many"]),
         )
         .unwrap_err();
-        assert!(e.to_string().contains("do not fit"), "{e}");
+        assert!(
+            e.to_string().contains("expert.capacity = many"),
+            "the key and the value as given: {e}"
+        );
+        for nan in [".nan", ".inf", "-.inf"] {
+            let e = apply_ros_args(
+                &RawConfig::default(),
+                &args(&[
+                    "--ros-args",
+                    "-p",
+                    &format!("decision.confidence_threshold:={nan}"),
+                ]),
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains(&format!("decision.confidence_threshold = {nan}"))
+                    && e.contains("must be finite"),
+                "{e}"
+            );
+        }
+        let sim = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "use_sim_time:=true"]),
+        )
+        .unwrap();
+        assert!(sim.use_sim_time);
+        assert!(apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "use_sim_time:=3"])
+        )
+        .is_err());
         let e = apply_ros_args(
             &RawConfig::default(),
             &args(&["--ros-args", "-p", "decision.nope:=1"]),

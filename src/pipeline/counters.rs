@@ -16,6 +16,10 @@ pub enum RejectReason {
     BackwardsStamp,
     /// A tactile message stamped exactly as the previous one.
     DuplicateStamp,
+    /// A stamp that is not a time (nanoseconds of a second or more, negative seconds).
+    MalformedStamp,
+    /// A stamp further ahead of the node's clock than the tolerance.
+    FutureStamp,
     /// A fingertip name that is not configured.
     UnknownFinger,
     /// A configured fingertip is missing.
@@ -38,17 +42,25 @@ pub enum RejectReason {
     ReusedGraspId,
     /// The features or the classifier refused the observation.
     Classifier,
+    /// A joint state that could not be read (its bytes are not a message).
+    MalformedJointState,
+    /// A tactile message that could not be read.
+    MalformedTactile,
+    /// A grasp event that could not be read.
+    MalformedGraspEvent,
 }
 
 impl RejectReason {
     /// Every reason, in counter order.
-    pub const ALL: [RejectReason; 17] = [
+    pub const ALL: [RejectReason; 22] = [
         Self::MissingJoint,
         Self::JointLengths,
         Self::DuplicateJoint,
         Self::NonFinite,
         Self::BackwardsStamp,
         Self::DuplicateStamp,
+        Self::MalformedStamp,
+        Self::FutureStamp,
         Self::UnknownFinger,
         Self::MissingFinger,
         Self::DuplicateFinger,
@@ -60,6 +72,9 @@ impl RejectReason {
         Self::WrongEnd,
         Self::ReusedGraspId,
         Self::Classifier,
+        Self::MalformedJointState,
+        Self::MalformedTactile,
+        Self::MalformedGraspEvent,
     ];
 
     /// The counter's key, e.g. `missing_joint` (`/diagnostics` reports `rejected_missing_joint`).
@@ -71,6 +86,8 @@ impl RejectReason {
             Self::NonFinite => "non_finite",
             Self::BackwardsStamp => "backwards_stamp",
             Self::DuplicateStamp => "duplicate_stamp",
+            Self::MalformedStamp => "malformed_stamp",
+            Self::FutureStamp => "future_stamp",
             Self::UnknownFinger => "unknown_finger",
             Self::MissingFinger => "missing_finger",
             Self::DuplicateFinger => "duplicate_finger",
@@ -82,6 +99,9 @@ impl RejectReason {
             Self::WrongEnd => "wrong_end",
             Self::ReusedGraspId => "reused_grasp_id",
             Self::Classifier => "classifier",
+            Self::MalformedJointState => "malformed_joint_states",
+            Self::MalformedTactile => "malformed_tactile_states",
+            Self::MalformedGraspEvent => "malformed_grasp_event",
         }
     }
 }
@@ -134,6 +154,12 @@ pub struct Counters {
     pub grasps: u64,
     /// Labels learned.
     pub labels: u64,
+    /// Times the joint states' stamps jumped back and the topic moved to the new time base.
+    pub reanchored_joint_states: u64,
+    /// Times the tactile messages' stamps did.
+    pub reanchored_tactile_states: u64,
+    /// Grasps in progress ended early because a sensor topic moved to a new time base.
+    pub grasps_ended_by_jump: u64,
     /// Refused inputs, by reason.
     pub rejected: Rejections,
 }

@@ -67,6 +67,8 @@ impl PendingLabel {
 /// The grasp in progress.
 pub(super) struct Active {
     pub(super) id: u64,
+    /// Its START's stamp, seconds (0 when unset).
+    pub(super) start: f64,
     /// An early decision was made.
     pub(super) decided: bool,
     /// The novelty z-score of the early decision.
@@ -128,11 +130,12 @@ impl Grasps {
         Ok(id)
     }
 
-    /// Starts grasp `id` (from [`start_id`](Self::start_id)).
-    pub(super) fn begin(&mut self, id: u64) {
+    /// Starts grasp `id` (from [`start_id`](Self::start_id)) at stamp `start`.
+    pub(super) fn begin(&mut self, id: u64, start: f64) {
         self.used_ids = id;
         self.active = Some(Active {
             id,
+            start,
             decided: false,
             novelty: 0.0,
             automatic: false,

@@ -39,7 +39,10 @@ pub enum InputError {
         value: f64,
     },
     /// A stamp earlier than the previous one on the same topic.
-    #[error("{topic} stamp {stamp:.6} s is earlier than the previous one, {previous:.6} s")]
+    #[error(
+        "{topic} stamp {stamp:.6} s is earlier than the previous one, {previous:.6} s \
+         ({more} more in order move the topic to the new time base)"
+    )]
     Backwards {
         /// Topic.
         topic: &'static str,
@@ -47,6 +50,37 @@ pub enum InputError {
         stamp: f64,
         /// The previous stamp.
         previous: f64,
+        /// Messages in order behind the previous stamp still needed to re-anchor the topic.
+        more: u32,
+    },
+    /// A stamp that is not a time: negative seconds, or nanoseconds of a second or more.
+    #[error(
+        "{topic} stamp has sec {sec} and nanosec {nanosec}: a stamp has sec >= 0 and nanosec \
+         below 1 000 000 000"
+    )]
+    MalformedStamp {
+        /// Topic.
+        topic: &'static str,
+        /// Its seconds.
+        sec: i32,
+        /// Its nanoseconds.
+        nanosec: u32,
+    },
+    /// A stamp further ahead of the node's clock than the tolerance.
+    #[error(
+        "{topic} stamp {stamp:.6} s is {:.3} s ahead of the node's clock ({now:.6} s), more than \
+         node.future_stamp_tolerance ({tolerance} s)",
+        stamp - now
+    )]
+    FutureStamp {
+        /// Topic.
+        topic: &'static str,
+        /// The stamp.
+        stamp: f64,
+        /// The node's clock.
+        now: f64,
+        /// The tolerance.
+        tolerance: f64,
     },
     /// A tactile message stamped exactly as the previous one: a repeat, which would count one
     /// step twice (joint states with equal stamps are harmless and kept).
@@ -128,6 +162,8 @@ impl InputError {
             Self::DuplicateJoint(_) => RejectReason::DuplicateJoint,
             Self::NonFinite { .. } => RejectReason::NonFinite,
             Self::Backwards { .. } => RejectReason::BackwardsStamp,
+            Self::MalformedStamp { .. } => RejectReason::MalformedStamp,
+            Self::FutureStamp { .. } => RejectReason::FutureStamp,
             Self::DuplicateStamp { .. } => RejectReason::DuplicateStamp,
             Self::UnknownFinger(_) => RejectReason::UnknownFinger,
             Self::MissingFinger(_) => RejectReason::MissingFinger,
@@ -144,16 +180,15 @@ impl InputError {
     }
 }
 
-/// Seconds of a header stamp.
+/// Seconds of a header stamp (already checked, or not needed to be well formed).
 pub(super) fn stamp_of(h: &Header) -> f64 {
     h.stamp.as_secs_f64()
 }
 
-/// The configured names, and the last tactile stamp accepted.
+/// The configured names.
 pub(super) struct InputChecks {
     joint_names: [String; N_ENCODERS],
     finger_names: [String; N_FINGERS],
-    pub(super) last_tactile_stamp: Option<f64>,
 }
 
 impl InputChecks {
@@ -164,29 +199,15 @@ impl InputChecks {
         Self {
             joint_names,
             finger_names,
-            last_tactile_stamp: None,
         }
     }
 
-    /// The configured joints' positions of a joint state, in order; its stamp must not be
-    /// earlier than `last`, the previous joint state's.
-    pub(super) fn joint_values(
-        &self,
-        msg: &JointState,
-        last: Option<f64>,
-    ) -> Result<Encoders, InputError> {
+    /// The configured joints' positions of a joint state, in order.
+    pub(super) fn joint_values(&self, msg: &JointState) -> Result<Encoders, InputError> {
         if msg.name.len() != msg.position.len() {
             return Err(InputError::JointLengths {
                 names: msg.name.len(),
                 positions: msg.position.len(),
-            });
-        }
-        let t = stamp_of(&msg.header);
-        if let Some(previous) = last.filter(|&p| t < p) {
-            return Err(InputError::Backwards {
-                topic: "joint_states",
-                stamp: t,
-                previous,
             });
         }
         let mut values = [0.0; N_ENCODERS];
@@ -208,25 +229,6 @@ impl InputChecks {
             *v = p;
         }
         Ok(values)
-    }
-
-    /// A tactile message's stamp must be new: later than the previous one.
-    pub(super) fn tactile_stamp(&self, msg: &TactileState) -> Result<f64, InputError> {
-        let t = stamp_of(&msg.header);
-        if let Some(previous) = self.last_tactile_stamp.filter(|&p| t < p) {
-            return Err(InputError::Backwards {
-                topic: "tactile_states",
-                stamp: t,
-                previous,
-            });
-        }
-        if self.last_tactile_stamp == Some(t) {
-            return Err(InputError::DuplicateStamp {
-                topic: "tactile_states",
-                stamp: t,
-            });
-        }
-        Ok(t)
     }
 
     /// The configured fingertips' taxels of a tactile message, in order.

@@ -15,11 +15,13 @@ pub mod grasps;
 pub mod input;
 pub mod pairing;
 pub mod segmentation;
+pub mod stamps;
 
 pub use counters::{Counters, RejectReason, Rejections};
 pub use grasps::{LabelError, PendingLabel};
 pub use input::InputError;
 pub use pairing::{EARLY_KEPT, HELD_KEPT, JOINT_HISTORY};
+pub use stamps::StampRules;
 
 use crate::classifier::{ClassifyError, Decision, Expert, LearnOutcome, StorkTc};
 use crate::config::Config;
@@ -32,6 +34,12 @@ use grasps::Grasps;
 use input::{stamp_of, Encoders, InputChecks, Taxels};
 use pairing::{Pairing, Released};
 use segmentation::{Boundary, Segmenter};
+use stamps::{check_future, stamp_seconds, Order, StampTrack};
+
+/// Topic names in refusals.
+const JOINTS: &str = crate::ros::JOINT_STATES.name;
+const TACTILE: &str = crate::ros::TACTILE_STATES.name;
+const EVENTS: &str = crate::ros::GRASP_EVENT.name;
 
 /// A message to publish.
 #[derive(Debug)]
@@ -43,6 +51,17 @@ pub enum Output {
     /// A tactile message held for its joint state and then refused (counted like any refusal;
     /// the caller reports it as it reports the errors it is returned).
     Refused(InputError),
+    /// A sensor topic's stamps jumped back and the topic now follows the new time base.
+    Reanchored {
+        /// The topic.
+        topic: &'static str,
+        /// The last stamp of the old time base.
+        from: f64,
+        /// The first of the new.
+        to: f64,
+        /// The grasp that began on the old time base and ended there (its decision follows).
+        ended: Option<u64>,
+    },
 }
 
 /// The node's state.
@@ -54,6 +73,11 @@ pub struct Pipeline {
     segmenter: Segmenter,
     grasps: Grasps,
     counters: Counters,
+    rules: StampRules,
+    /// The node's clock, seconds, when it has one.
+    now: Option<f64>,
+    joint_stamps: StampTrack,
+    tactile_stamps: StampTrack,
 }
 
 impl Pipeline {
@@ -70,7 +94,22 @@ impl Pipeline {
             segmenter: Segmenter::new(config.node.auto_grasp),
             grasps: Grasps::new(config.node.finished_grasps_kept),
             counters: Counters::default(),
+            rules: config.node.stamp_rules,
+            now: None,
+            joint_stamps: StampTrack::default(),
+            tactile_stamps: StampTrack::default(),
         }
+    }
+
+    /// Sets the node's clock (seconds; `None`: no clock, as in a replay), against which stamps
+    /// too far ahead are refused.
+    pub fn set_clock(&mut self, now: Option<f64>) {
+        self.now = now;
+    }
+
+    /// Counts a message that could not be read at all (`reason` names its topic).
+    pub fn count_unreadable(&mut self, reason: RejectReason) {
+        self.counters.rejected.add(reason);
     }
 
     /// Applies the settings that may change while running: decision settings, the
@@ -81,6 +120,7 @@ impl Pipeline {
         self.tc.set_expert_template(config.expert.clone());
         self.pairing.tolerance = config.node.sync_tolerance;
         self.segmenter.auto = config.node.auto_grasp;
+        self.rules = config.node.stamp_rules;
     }
 
     /// The classifier.
@@ -108,6 +148,13 @@ impl Pipeline {
         Err(self.count(e))
     }
 
+    /// A stamp's seconds, if it is well formed and not too far ahead of the node's clock.
+    fn checked_stamp(&self, topic: &'static str, h: &Header) -> Result<f64, InputError> {
+        let t = stamp_seconds(topic, h)?;
+        check_future(topic, t, self.now, &self.rules)?;
+        Ok(t)
+    }
+
     /// A joint state: the configured joints are kept for pairing, and tactile messages held
     /// for it are classified (their posteriors, and refusals, go to `out`).
     pub fn on_joint_state(
@@ -115,17 +162,58 @@ impl Pipeline {
         msg: &JointState,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        match self
-            .input
-            .joint_values(msg, self.pairing.last_joint_stamp())
-        {
-            Ok(values) => {
-                self.pairing.push_joints(stamp_of(&msg.header), values);
-                self.counters.joint_states += 1;
-                self.release_held(false, out);
-                Ok(())
+        let checked = self
+            .checked_stamp(JOINTS, &msg.header)
+            .and_then(|t| Ok((t, self.input.joint_values(msg)?)))
+            .and_then(|(t, values)| {
+                let order = self.joint_stamps.order(JOINTS, t, false, &self.rules)?;
+                Ok((t, values, order))
+            });
+        let (t, values, order) = match checked {
+            Ok(x) => x,
+            Err(e) => return self.reject(e),
+        };
+        if let Order::Reanchor { from } = order {
+            self.pairing.clear_joints();
+            self.counters.reanchored_joint_states += 1;
+            self.reanchored(JOINTS, from, t, &msg.header, out);
+        }
+        self.joint_stamps.accept(t);
+        self.pairing.push_joints(t, values);
+        self.counters.joint_states += 1;
+        self.release_held(false, out);
+        Ok(())
+    }
+
+    /// After a topic moved to a new time base: what was kept of the old one cannot be adopted,
+    /// and a grasp that began on the old one (its START stamped after `to`) ends with what it
+    /// has (decided, and kept for a label); one that began on the new one goes on.
+    fn reanchored(
+        &mut self,
+        topic: &'static str,
+        from: f64,
+        to: f64,
+        header: &Header,
+        out: &mut Vec<Output>,
+    ) {
+        self.pairing.clear_early();
+        let old = self.grasps.active.as_ref().filter(|a| a.start > to);
+        let ended = old.map(|a| a.id);
+        out.push(Output::Reanchored {
+            topic,
+            from,
+            to,
+            ended,
+        });
+        if let Some(id) = ended {
+            let end = GraspEvent {
+                header: header.clone(),
+                event: GraspEvent::END,
+                grasp_id: id,
+            };
+            if self.on_grasp_event(&end, out).is_ok() {
+                self.counters.grasps_ended_by_jump += 1;
             }
-            Err(e) => self.reject(e),
         }
     }
 
@@ -138,14 +226,21 @@ impl Pipeline {
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
         let checked = self
-            .input
-            .tactile_stamp(msg)
-            .and_then(|t| Ok((t, self.input.taxels(msg)?)));
-        let (t, taxels) = match checked {
+            .checked_stamp(TACTILE, &msg.header)
+            .and_then(|t| Ok((t, self.input.taxels(msg)?)))
+            .and_then(|(t, taxels)| {
+                let order = self.tactile_stamps.order(TACTILE, t, true, &self.rules)?;
+                Ok((t, taxels, order))
+            });
+        let (t, taxels, order) = match checked {
             Ok(x) => x,
             Err(e) => return self.reject(e),
         };
-        self.input.last_tactile_stamp = Some(t);
+        if let Order::Reanchor { from } = order {
+            self.counters.reanchored_tactile_states += 1;
+            self.reanchored(TACTILE, from, t, &msg.header, out);
+        }
+        self.tactile_stamps.accept(t);
         self.counters.tactile += 1;
         let paired = self.pairing.pair(t);
         // An unpaired message cannot start or end a grasp (nothing is half-applied).
@@ -318,6 +413,9 @@ impl Pipeline {
         msg: &GraspEvent,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
+        if let Err(e) = self.checked_stamp(EVENTS, &msg.header) {
+            return self.reject(e);
+        }
         match msg.event {
             GraspEvent::START => {
                 let id = match self.grasps.start_id(msg.grasp_id) {
@@ -327,7 +425,7 @@ impl Pipeline {
                 if let Err(e) = self.tc.start_grasp() {
                     return self.reject(e.into());
                 }
-                self.grasps.begin(id);
+                self.grasps.begin(id, stamp_of(&msg.header));
                 self.segmenter.started();
                 self.features.start_grasp();
                 self.adopt_early(stamp_of(&msg.header), out);

@@ -77,6 +77,11 @@ impl Pairing {
         self.joints.push_back((t, values));
     }
 
+    /// Forgets the joint states (their time base was left).
+    pub(super) fn clear_joints(&mut self) {
+        self.joints.clear();
+    }
+
     /// The stamp of the most recent joint state.
     pub(super) fn last_joint_stamp(&self) -> Option<f64> {
         self.joints.back().map(|&(t, _)| t)

@@ -76,6 +76,10 @@ pub fn qos(kind: Qos, sensor: SensorQos) -> QosProfile {
             .durability(Durability::Volatile)
             .history(History::KeepLast { depth: TOPIC_QUEUE }),
         (Qos::Sensor, SensorQos::Reliable) | (Qos::Reliable, _) => qos_reliable(),
+        (Qos::Latest, _) => QosProfile::subscription_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 1 }),
     }
 }
 

@@ -16,7 +16,7 @@ pub mod dds;
 pub mod node;
 
 use msg::{
-    ClassPosterior, DiagnosticArray, ForgetClassRequest, ForgetClassResponse, GraspDecision,
+    ClassPosterior, Clock, DiagnosticArray, ForgetClassRequest, ForgetClassResponse, GraspDecision,
     GraspEvent, JointState, LabelFeedbackRequest, LabelFeedbackResponse, ListClassesRequest,
     ListClassesResponse, RosType, SaveModelsRequest, SaveModelsResponse, StringMsg, TactileState,
 };
@@ -40,6 +40,9 @@ pub enum Qos {
     Sensor,
     /// Reliable, volatile, keep last [`TOPIC_QUEUE`].
     Reliable,
+    /// Best effort, volatile, keep last 1: the latest only (`/clock`), which matches any
+    /// publisher.
+    Latest,
 }
 
 /// A topic: its name under the node's namespace, its message type `M`, its QoS.
@@ -136,6 +139,8 @@ pub const POSTERIOR: Topic<ClassPosterior> = Topic::new("stork/posterior", Qos::
 pub const DECISION: Topic<GraspDecision> = Topic::new("stork/decision", Qos::Reliable);
 /// The node's figures, out.
 pub const DIAGNOSTICS: Topic<DiagnosticArray> = Topic::new("diagnostics", Qos::Reliable);
+/// Simulated time, in, when `use_sim_time` is true (absolute: `/clock` whatever the namespace).
+pub const CLOCK: Topic<Clock> = Topic::new("/clock", Qos::Latest);
 /// The true label recorded after each grasp in a bag (the node learns labels from
 /// [`LABEL`], not from this topic).
 pub const TRUE_LABEL: Topic<StringMsg> = Topic::new("stork/true_label", Qos::Reliable);
@@ -161,8 +166,11 @@ pub fn node_namespace(ns: &str) -> &str {
     }
 }
 
-/// A name relative to the namespace `ns`, made absolute.
+/// A name relative to the namespace `ns`, made absolute (an absolute name stays as it is).
 pub fn full_name(ns: &str, rel: &str) -> String {
+    if rel.starts_with('/') {
+        return rel.to_string();
+    }
     format!("{}/{rel}", ns.trim_end_matches('/'))
 }
 
@@ -186,5 +194,7 @@ mod tests {
         assert_eq!(LABEL.type_name(), "stork_msgs/srv/LabelFeedback");
         assert_eq!(SAVE_MODELS.full_name("/h/"), "/h/stork/save_models");
         assert_eq!(node_namespace(""), "/");
+        assert_eq!(CLOCK.full_name("/right_hand"), "/clock");
+        assert_eq!(CLOCK.type_name(), "rosgraph_msgs/msg/Clock");
     }
 }

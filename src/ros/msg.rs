@@ -106,6 +106,14 @@ ros_struct!(
 );
 
 ros_struct!(
+    /// `rosgraph_msgs/Clock`: simulated time, on `/clock`.
+    Clock as "rosgraph_msgs/Clock" {
+        /// The time.
+        clock: Time,
+    }
+);
+
+ros_struct!(
     /// `std_msgs/String`.
     StringMsg as "std_msgs/String" {
         /// The text.

@@ -4,15 +4,17 @@
 
 use super::dds::{context, dds, publisher, qos, server, subscribe, RosError};
 use super::{
-    node_namespace, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
+    node_namespace, CLOCK, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
     LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
 };
 use crate::config::{Config, RawConfig};
 use crate::node::diagnostics::Diagnostics;
 use crate::node::params::{changed, declared, ParamValue};
+use crate::node::ros_args::USE_SIM_TIME;
 use crate::node::store::ModelStore;
 use crate::node::NodeCore;
 use crate::pipeline::Output;
+use crate::pipeline::RejectReason;
 use futures::StreamExt;
 use ros2_client::{Gid, Node, NodeName, NodeOptions, ParameterValue};
 use std::path::PathBuf;
@@ -70,7 +72,10 @@ fn declare(options: NodeOptions, raw: &RawConfig, changes: UnboundedSender<Confi
     }
     let current = Arc::new(Mutex::new(raw.clone()));
     let for_validator = Arc::clone(&current);
+    // Every set reaches the validator (ros2-client's own type rule would refuse a wrong type
+    // without naming the value), which refuses names that are not parameters of the node.
     options
+        .allow_undeclared_parameters(true)
         .parameter_validator(Box::new(move |name, value| {
             let cur = for_validator
                 .lock()
@@ -98,6 +103,7 @@ struct Entities {
     joints: ros2_client::Subscription<crate::ros::msg::JointState>,
     tactile: ros2_client::Subscription<crate::ros::msg::TactileState>,
     events: ros2_client::Subscription<crate::ros::msg::GraspEvent>,
+    clock: ros2_client::Subscription<crate::ros::msg::Clock>,
     posterior_pub: ros2_client::Publisher<crate::ros::msg::ClassPosterior>,
     decision_pub: ros2_client::Publisher<crate::ros::msg::GraspDecision>,
     diag_pub: ros2_client::Publisher<crate::ros::msg::DiagnosticArray>,
@@ -127,6 +133,7 @@ impl Entities {
             joints: subscribe(node, ns, &JOINT_STATES, &qos(JOINT_STATES.qos, sensor))?,
             tactile: subscribe(node, ns, &TACTILE_STATES, &qos(TACTILE_STATES.qos, sensor))?,
             events: subscribe(node, ns, &GRASP_EVENT, &qos(GRASP_EVENT.qos, sensor))?,
+            clock: subscribe(node, ns, &CLOCK, &qos(CLOCK.qos, sensor))?,
             posterior_pub: publisher(node, ns, &POSTERIOR, &qos(POSTERIOR.qos, sensor))?,
             decision_pub: publisher(node, ns, &DECISION, &qos(DECISION.qos, sensor))?,
             diag_pub: publisher(node, ns, &DIAGNOSTICS, &qos(DIAGNOSTICS.qos, sensor))?,
@@ -139,12 +146,14 @@ impl Entities {
 }
 
 /// Runs the node until SIGINT or SIGTERM: `raw` and `config` are the configuration (as
-/// written, for the parameters, and checked), `enclave` the DDS Security enclave, if any.
+/// written, for the parameters, and checked), `enclave` the DDS Security enclave, if any, and
+/// `use_sim_time` whether the node starts on simulated time (`/clock`).
 pub async fn serve(
     raw: RawConfig,
     config: Config,
     mut core: NodeCore<ModelStore>,
     enclave: Option<PathBuf>,
+    use_sim_time: bool,
 ) -> Result<(), RosError> {
     let (context, domain) = context(enclave.as_deref())?;
     let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -156,7 +165,8 @@ pub async fn serve(
     let mut node = context
         .new_node(
             node_name,
-            declare(NodeOptions::new().enable_rosout(true), &raw, changes_tx),
+            declare(NodeOptions::new().enable_rosout(true), &raw, changes_tx)
+                .declare_parameter(USE_SIM_TIME, ParameterValue::Boolean(use_sim_time)),
         )
         .map_err(dds("create the node"))?;
     let spinner = tokio::spawn(node.spinner().map_err(dds("spin the node"))?.spin());
@@ -184,10 +194,42 @@ pub async fn serve(
 }
 
 /// Seconds since the epoch by the system clock.
-fn now() -> f64 {
+fn wall_now() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// The node's clock: the system clock, or with `use_sim_time` the latest `/clock` (none until
+/// one arrives), as rclcpp and rclpy nodes keep it. `use_sim_time` is read at every `/clock`
+/// message and every diagnostics period, so a change applies within one period.
+#[derive(Default)]
+struct NodeClock {
+    /// Whether the node runs on simulated time.
+    simulated: bool,
+    /// The latest simulated time.
+    sim: Option<f64>,
+    /// Simulated time of the latest diagnostics report.
+    sim_reported: Option<f64>,
+}
+
+impl NodeClock {
+    /// Reads `use_sim_time`; returns it.
+    fn refresh(&mut self, node: &Node) -> bool {
+        self.simulated = matches!(
+            node.get_parameter(USE_SIM_TIME),
+            Some(ParameterValue::Boolean(true))
+        );
+        self.simulated
+    }
+
+    fn now(&self) -> Option<f64> {
+        if self.simulated {
+            self.sim
+        } else {
+            Some(wall_now())
+        }
+    }
 }
 
 /// The state task: one `select!` over every input until a shutdown signal.
@@ -201,6 +243,7 @@ async fn run_loop(
     let mut joint_stream = std::pin::pin!(en.joints.async_stream());
     let mut tactile_stream = std::pin::pin!(en.tactile.async_stream());
     let mut event_stream = std::pin::pin!(en.events.async_stream());
+    let mut clock_stream = std::pin::pin!(en.clock.async_stream());
     let mut label_stream = std::pin::pin!(en.label_srv.receive_request_stream());
     let mut list_stream = std::pin::pin!(en.list_srv.receive_request_stream());
     let mut forget_stream = std::pin::pin!(en.forget_srv.receive_request_stream());
@@ -212,35 +255,68 @@ async fn run_loop(
     let mut interrupt = signal(tokio::signal::unix::SignalKind::interrupt())?;
     let mut out = Vec::new();
     let mut diag = Diagnostics::<Gid>::default();
+    let mut clock = NodeClock::default();
+    clock.refresh(node);
+    let period = config.node.diagnostics_period;
 
     loop {
         out.clear();
         // Biased: joint states are drained before tactile states, and both before grasp
         // events, so a tactile message finds its joint state even when both were queued.
+        let mut report = false;
         tokio::select! {
             biased;
+            Some(r) = clock_stream.next() => match r {
+                Ok((m, _)) => {
+                    let t = m.clock.as_secs_f64();
+                    clock.sim = Some(t);
+                    // With simulated time, diagnostics follow it: one report per period of it.
+                    if clock.refresh(node) {
+                        let due = clock.sim_reported.is_none_or(|r| t >= r + period || t < r);
+                        if due {
+                            clock.sim_reported = Some(t);
+                            report = true;
+                        }
+                    }
+                }
+                Err(e) => say!(node, Warn, "clock unreadable: {e:?}"),
+            },
             Some(r) = joint_stream.next() => match r {
                 Ok((m, info)) => {
                     diag.lost.joints.observe(info.publisher_gid(), info.sequence_number());
+                    core.set_clock(clock.now());
                     if let Err(e) = core.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
                 }
-                Err(e) => say!(node, Warn, "joint state unreadable: {e:?}"),
+                Err(e) => {
+                    core.count_unreadable(RejectReason::MalformedJointState);
+                    say!(node, Warn, "joint state unreadable: {e:?}")
+                }
             },
             Some(r) = tactile_stream.next() => match r {
                 Ok((m, info)) => {
                     diag.lost.tactile.observe(info.publisher_gid(), info.sequence_number());
                     if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos()) }
                     let t0 = Instant::now();
+                    core.set_clock(clock.now());
                     match core.on_tactile(&m, &mut out) {
                         Ok(()) => if !out.is_empty() { diag.latency.add(t0.elapsed().as_secs_f64()) },
                         Err(e) => say!(node, Warn, "tactile state refused: {e}"),
                     }
                 }
-                Err(e) => say!(node, Warn, "tactile state unreadable: {e:?}"),
+                Err(e) => {
+                    core.count_unreadable(RejectReason::MalformedTactile);
+                    say!(node, Warn, "tactile state unreadable: {e:?}")
+                }
             },
             Some(r) = event_stream.next() => match r {
-                Ok((m, _)) => if let Err(e) = core.on_grasp_event(&m, &mut out) { say!(node, Warn, "grasp event refused: {e}") },
-                Err(e) => say!(node, Warn, "grasp event unreadable: {e:?}"),
+                Ok((m, _)) => {
+                    core.set_clock(clock.now());
+                    if let Err(e) = core.on_grasp_event(&m, &mut out) { say!(node, Warn, "grasp event refused: {e}") }
+                }
+                Err(e) => {
+                    core.count_unreadable(RejectReason::MalformedGraspEvent);
+                    say!(node, Warn, "grasp event unreadable: {e:?}")
+                }
             },
             Some(r) = label_stream.next() => match r {
                 Ok((id, req)) => {
@@ -265,16 +341,20 @@ async fn run_loop(
                 Ok((id, _)) => if let Err(e) = en.save_srv.async_send_response(id, core.save_response()).await { say!(node, Warn, "save response not sent: {e:?}") },
                 Err(e) => say!(node, Warn, "save request unreadable: {e:?}"),
             },
-            _ = tick.tick() => {
-                let report = diag.report(core, now());
-                if report.newly_lost > 0 {
-                    say!(node, Warn, "{} sensor messages lost in transport since the last report ({} in all): the node falls behind the publishers, or the network drops them", report.newly_lost, report.lost);
-                }
-                if let Err(e) = en.diag_pub.async_publish(report.message).await { say!(node, Warn, "diagnostics not published: {e:?}") }
-            },
+            _ = tick.tick() => report = !clock.refresh(node),
             Some(c) = changes.recv() => core.reconfigure(&c),
             _ = interrupt.recv() => break,
             _ = term.recv() => break,
+        }
+        if report {
+            // Stamped by the node's clock (simulated: the latest /clock, 0 before one).
+            let r = diag.report(core, clock.now().unwrap_or(0.0));
+            if r.newly_lost > 0 {
+                say!(node, Warn, "{} sensor messages lost in transport since the last report ({} in all): the node falls behind the publishers, or the network drops them", r.newly_lost, r.lost);
+            }
+            if let Err(e) = en.diag_pub.async_publish(r.message).await {
+                say!(node, Warn, "diagnostics not published: {e:?}")
+            }
         }
         for o in out.drain(..) {
             let sent = match o {
@@ -285,6 +365,18 @@ async fn run_loop(
                     .map_err(|e| format!("{e:?}")),
                 Output::Refused(e) => {
                     say!(node, Warn, "tactile state refused: {e}");
+                    Ok(())
+                }
+                Output::Reanchored {
+                    topic,
+                    from,
+                    to,
+                    ended,
+                } => {
+                    let ended = ended
+                        .map(|g| format!("; grasp {g}, begun before, ended there"))
+                        .unwrap_or_default();
+                    say!(node, Warn, "{topic} stamps jumped back from {from:.6} s to {to:.6} s: following the new time base{ended}");
                     Ok(())
                 }
                 Output::Decision(d) => {

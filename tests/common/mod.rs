@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod messages;
+
 use std::path::PathBuf;
 use stork::dataset::{Dataset, Grasp};
 use stork::gp::{StorkGp, StorkParams};

@@ -158,8 +158,15 @@ def test_parameters_are_listed_read_and_set(client):
 
     names = done(params.list_parameters()).result.names
     for k in ["decision.confidence_threshold", "expert.noise_variance", "features.differenced",
-              "node.joint_names"]:
+              "node.joint_names", "features.normalisation.encoder_range",
+              "features.normalisation.pressure_range", "node.sensor_qos", "node.model_dir",
+              "node.finished_grasps_kept", "node.diagnostics_period"]:
         assert k in names, names
+    got = done(params.get_parameters(["node.sensor_qos", "node.finished_grasps_kept",
+                                      "node.diagnostics_period"]))
+    assert [got.values[0].string_value, got.values[1].integer_value] == ["best_effort", 16], got
+    res = done(params.set_parameters([Parameter("node.finished_grasps_kept", Parameter.Type.INTEGER, 3)]))
+    assert not res.results[0].successful and "cannot change" in res.results[0].reason, res
     got = done(params.get_parameters(["decision.confidence_threshold", "features.differenced"]))
     assert got.values[0].double_value == 0.99 and got.values[1].bool_value is False
 

@@ -1,0 +1,280 @@
+//! The node's rules without DDS: a label is learned only once saved, a refused one changes
+//! nothing, forgetting removes the file first, and every refusal has its reason.
+
+use super::store::{ExpertStore, StoreError};
+use super::*;
+use crate::config::ICUB_RIGHT_HAND_JOINTS;
+use crate::ros::msg::{ChannelFloat32, Header, Time};
+use crate::tactile::FINGER_NAMES;
+use std::cell::{Cell, RefCell};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Experts in memory; `fail` makes every write and removal fail as a full disk would.
+#[derive(Default)]
+struct MemoryStore {
+    saved: RefCell<BTreeMap<String, usize>>,
+    fail: Cell<bool>,
+}
+
+impl MemoryStore {
+    fn error(&self, what: &'static str) -> Result<(), StoreError> {
+        if self.fail.get() {
+            return Err(StoreError::Io {
+                what,
+                path: PathBuf::from("/memory"),
+                source: std::io::Error::other("no space left"),
+            });
+        }
+        Ok(())
+    }
+}
+
+impl ExpertStore for MemoryStore {
+    fn save(&self, e: &Expert) -> Result<(), StoreError> {
+        self.error("write")?;
+        self.saved
+            .borrow_mut()
+            .insert(e.name().to_string(), e.grasps_learned() as usize);
+        Ok(())
+    }
+    fn remove(&self, label: &str) -> Result<(), StoreError> {
+        self.error("remove")?;
+        self.saved.borrow_mut().remove(label);
+        Ok(())
+    }
+    fn location(&self) -> String {
+        "memory".into()
+    }
+}
+
+fn header(t: f64) -> Header {
+    Header {
+        stamp: Time::from_secs_f64(t),
+        frame_id: String::new(),
+    }
+}
+
+/// A node of small experts, and a grasp `id` of `steps` steps whose taxels depend on `k`.
+fn node() -> NodeCore<MemoryStore> {
+    let config = Config::from_yaml("expert: {capacity: 20}").unwrap();
+    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), Vec::new());
+    assert!(left_out.is_empty());
+    core
+}
+
+fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Output> {
+    let mut out = Vec::new();
+    let event = |t, event| GraspEvent {
+        header: header(t),
+        event,
+        grasp_id: id,
+    };
+    core.on_grasp_event(&event(t0, GraspEvent::START), &mut out)
+        .unwrap();
+    for s in 0..6 {
+        let t = t0 + 0.1 * (s + 1) as f64;
+        let joints = JointState {
+            header: header(t),
+            name: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
+            position: (0..9).map(|j| k * 3.0 + (j + s) as f64).collect(),
+            ..Default::default()
+        };
+        core.on_joint_state(&joints, &mut out).unwrap();
+        let tactile = TactileState {
+            header: header(t),
+            sensors: FINGER_NAMES
+                .iter()
+                .enumerate()
+                .map(|(f, n)| ChannelFloat32 {
+                    name: n.to_string(),
+                    values: (0..12)
+                        .map(|x| (200.0 - k * 40.0 - (f * x + s) as f64) as f32)
+                        .collect(),
+                })
+                .collect(),
+        };
+        core.on_tactile(&tactile, &mut out).unwrap();
+    }
+    core.on_grasp_event(&event(t0 + 1.0, GraspEvent::END), &mut out)
+        .unwrap();
+    out
+}
+
+#[test]
+fn a_label_is_saved_before_it_is_learned() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    let learned = core.label(1, "book").unwrap();
+    assert!(learned.created && learned.num_classes == 1 && learned.grasp == 1);
+    assert_eq!(core.store().saved.borrow().get("book"), Some(&1));
+    assert_eq!(core.list().classes, ["book"]);
+    let r = core.label_response(1, "book");
+    assert!(!r.success && r.reason == "repeated_label", "{r:?}");
+    let r = core.label_response(1, "lotion");
+    assert!(!r.success && r.reason == "already_labelled", "{r:?}");
+    assert!(r.message.contains("already labelled \"book\""), "{r:?}");
+    assert_eq!(core.pipeline().counters().labels, 1);
+}
+
+#[test]
+fn a_label_that_cannot_be_saved_changes_nothing() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    core.store().fail.set(true);
+    let e = core.label(1, "book").unwrap_err();
+    assert_eq!(e.reason(), LabelReason::NotSaved);
+    assert!(e.to_string().contains("could not be saved"), "{e}");
+    assert_eq!(core.num_classes(), 0, "nothing learned");
+    assert_eq!(core.pipeline().counters().labels, 0);
+    // The grasp is still unlabelled: once the disk is back, the same label is learned.
+    core.store().fail.set(false);
+    let r = core.label_response(1, "book");
+    assert!(r.success && r.created_class && r.reason.is_empty(), "{r:?}");
+}
+
+#[test]
+fn every_label_refusal_names_its_reason() {
+    let mut core = node();
+    let r = core.label_response(0, "book");
+    assert_eq!(r.reason, "no_finished_grasp", "{r:?}");
+    grasp(&mut core, 1, 0.0, 10.0);
+    for (id, label, reason) in [
+        (9, "book", "unknown_grasp"),
+        (1, "", "invalid_label"),
+        (1, " book", "invalid_label"),
+        (1, "a/b", "invalid_label"),
+    ] {
+        let r = core.label_response(id, label);
+        assert!(!r.success && r.reason == reason, "{id} {label:?}: {r:?}");
+        assert_eq!(r.num_classes, 0);
+    }
+    let mut out = Vec::new();
+    let start = GraspEvent {
+        header: header(20.0),
+        event: GraspEvent::START,
+        grasp_id: 2,
+    };
+    core.on_grasp_event(&start, &mut out).unwrap();
+    let r = core.label_response(2, "book");
+    assert_eq!(r.reason, "grasp_in_progress", "{r:?}");
+    let r = core.label_response(1, "book");
+    assert_eq!(
+        r.reason, "grasp_in_progress",
+        "a grasp in progress blocks learning: {r:?}"
+    );
+}
+
+#[test]
+fn forgetting_removes_the_file_first() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    grasp(&mut core, 2, 1.0, 20.0);
+    core.label(2, "lotion").unwrap();
+    let e = core.forget("mug").unwrap_err();
+    assert_eq!(e.code(), "unknown_class");
+    core.store().fail.set(true);
+    let r = core.forget_response("book");
+    assert!(!r.success && r.reason == "not_removed", "{r:?}");
+    assert_eq!(
+        core.list().classes,
+        ["book", "lotion"],
+        "kept while its file is"
+    );
+    assert!(!core.save_response().success);
+    core.store().fail.set(false);
+    let r = core.forget_response("book");
+    assert!(r.success && r.reason.is_empty(), "{r:?}");
+    assert_eq!(core.list().classes, ["lotion"]);
+    assert!(!core.store().saved.borrow().contains_key("book"));
+    let r = core.save_response();
+    assert!(
+        r.success && r.message == "1 experts saved" && r.path == "memory",
+        "{r:?}"
+    );
+}
+
+#[test]
+fn nothing_is_forgotten_during_a_grasp() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    let mut out = Vec::new();
+    let start = GraspEvent {
+        header: header(20.0),
+        event: GraspEvent::START,
+        grasp_id: 0,
+    };
+    core.on_grasp_event(&start, &mut out).unwrap();
+    let e = core.forget("book").unwrap_err();
+    assert_eq!(e.code(), "grasp_in_progress");
+    assert!(core.store().saved.borrow().contains_key("book"));
+    assert_eq!(core.num_classes(), 1);
+}
+
+#[test]
+fn saved_experts_that_do_not_fit_are_left_out() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    let experts = core.pipeline().classifier().registry().experts().to_vec();
+    let twice = [experts.clone(), experts].concat();
+    let config = Config::from_yaml("expert: {capacity: 20}").unwrap();
+    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), twice);
+    assert_eq!(core.num_classes(), 1);
+    assert_eq!(left_out.len(), 1);
+    assert_eq!(left_out[0].label, "book");
+}
+
+#[test]
+fn diagnostics_report_counters_by_reason() {
+    let mut core = node();
+    grasp(&mut core, 1, 0.0, 10.0);
+    let mut out = Vec::new();
+    let end = GraspEvent {
+        header: header(30.0),
+        event: GraspEvent::END,
+        grasp_id: 7,
+    };
+    assert!(core.on_grasp_event(&end, &mut out).is_err());
+    let mut d = diagnostics::Diagnostics::<u8>::default();
+    let r = d.report(&core, 5.0);
+    let status = &r.message.status[0];
+    let get = |k: &str| {
+        status
+            .values
+            .iter()
+            .find(|v| v.key == k)
+            .map(|v| v.value.clone())
+    };
+    assert_eq!(status.level, 1, "WARN after a refusal");
+    assert_eq!(get("grasps").as_deref(), Some("1"));
+    assert_eq!(get("observations").as_deref(), Some("6"));
+    assert_eq!(get("rejected_end_without_start").as_deref(), Some("1"));
+    assert_eq!(get("rejected_unpaired"), None, "only reasons that happened");
+    assert_eq!(get("model_dir").as_deref(), Some("memory"));
+    assert_eq!(r.message.header.stamp.sec, 5);
+    assert_eq!(get("reanchored_tactile_states").as_deref(), Some("0"));
+    assert_eq!(get("grasps_ended_by_jump").as_deref(), Some("0"));
+    let again = d.report(&core, 6.0);
+    assert_eq!(again.message.status[0].level, 0, "no new refusal");
+    // Two samples missing from a publisher's numbers, one of which arrived unreadable: one lost.
+    d.lost.tactile.observe(1, 1);
+    d.lost.tactile.observe(1, 4);
+    core.count_unreadable(crate::pipeline::RejectReason::MalformedTactile);
+    let r = d.report(&core, 7.0);
+    let get = |k: &str| {
+        r.message.status[0]
+            .values
+            .iter()
+            .find(|v| v.key == k)
+            .map(|v| v.value.clone())
+    };
+    assert_eq!(get("lost_tactile").as_deref(), Some("1"));
+    assert_eq!(
+        get("rejected_malformed_tactile_states").as_deref(),
+        Some("1")
+    );
+    assert_eq!((r.newly_lost, r.lost), (1, 1));
+}
