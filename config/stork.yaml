@@ -77,7 +77,8 @@ node:
   # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
   # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
   # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it
-  # (the ones before are refused; a grasp in progress ends there, decided from what it has).
+  # (the ones before are refused; a grasp begun on the old time base ends there, decided from
+  # what it has).
   future_stamp_tolerance: 1.0
   stamp_reanchor_after: 3
   # Grasp boundaries from the sensors instead of /stork/grasp_event: a grasp starts when the

@@ -80,7 +80,7 @@ pub enum DatasetError {
 #[derive(Debug, Error)]
 pub enum ReadError {
     /// A file or the directory cannot be read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Io {
         /// The file or directory.
         path: std::path::PathBuf,

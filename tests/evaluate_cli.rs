@@ -24,6 +24,7 @@ fn tmp(name: &str) -> PathBuf {
 #[test]
 fn short_run_prints_and_writes_every_figure() {
     let json = tmp("eval.json");
+    let plots = tmp("plots");
     let out = stork()
         .args([
             "evaluate",
@@ -35,6 +36,7 @@ fn short_run_prints_and_writes_every_figure() {
             "3",
         ])
         .args(["--json", json.to_str().unwrap(), "--taxel-noise", "1"])
+        .args(["--plot-dir", plots.to_str().unwrap()])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -57,6 +59,9 @@ fn short_run_prints_and_writes_every_figure() {
         "accuracy_first50",
         "seconds_per_observation",
         "seconds_per_train_step",
+        "expected_calibration_error",
+        "brier",
+        "log_loss",
     ] {
         let m = v[key]["mean"]
             .as_f64()
@@ -64,6 +69,10 @@ fn short_run_prints_and_writes_every_figure() {
         assert!(m.is_finite() && m >= 0.0, "{key} = {m}");
         assert!(v[key]["sd"].as_f64().is_some(), "{key}");
     }
+    let ece = v["expected_calibration_error"]["mean"].as_f64().unwrap();
+    assert!(ece <= 1.0, "{ece}");
+    assert!(v["brier"]["mean"].as_f64().unwrap() <= 2.0);
+    assert!(stdout.contains("expected calibration error"), "{stdout}");
     assert_eq!(v["confusion"]["classes"].as_array().unwrap().len(), 10);
     let counts: u64 = v["confusion"]["counts"]
         .as_array()
@@ -73,6 +82,14 @@ fn short_run_prints_and_writes_every_figure() {
         .map(|c| c.as_u64().unwrap())
         .sum();
     assert_eq!(counts, 20, "10 classes x 3 trials, 2 per class in phase 2");
+    for png in [
+        "accuracy_by_block.png",
+        "reliability.png",
+        "risk_coverage.png",
+    ] {
+        let bytes = std::fs::read(plots.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+    }
 }
 
 #[test]

@@ -211,7 +211,7 @@ pub fn play_bag(args: PlayArgs) -> Result<()> {
         n.shutdown().await;
         result.map_err(anyhow::Error::from)
     });
-    if known > 0 {
+    if known > 0 && result.is_ok() {
         println!(
             "accuracy (grasps of known classes) {:.3} ({hits}/{known})",
             hits as f64 / known as f64

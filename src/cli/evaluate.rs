@@ -203,6 +203,9 @@ impl Report {
         let early_cov = stat(results, |r| r.early_coverage);
         let early_frac = stat(results, |r| r.early_fraction);
         let novel = stat(results, |r| r.novel_flag_rate);
+        let ece = stat(results, |r| r.expected_calibration_error);
+        let brier = stat(results, |r| r.brier);
+        let log_loss = stat(results, |r| r.log_loss);
         let obs = stat(results, |r| r.seconds_per_observation);
         let train = stat(results, |r| r.seconds_per_train_step);
         let mut confusion = vec![vec![0u32; classes.len()]; classes.len()];
@@ -223,6 +226,9 @@ impl Report {
             "coverage_early": ms(early_cov),
             "early_decision_fraction": ms(early_frac),
             "novel_flag_rate": ms(novel),
+            "expected_calibration_error": ms(ece),
+            "brier": ms(brier),
+            "log_loss": ms(log_loss),
             "seconds_per_observation": ms(obs),
             "seconds_per_train_step": ms(train),
             "baseline_nearest_class_mean": {
@@ -259,6 +265,9 @@ impl Report {
             ("grasps with an early decision", early_cov, None),
             ("fraction of grasp at early decision", early_frac, None),
             ("known objects flagged novel", novel, None),
+            ("expected calibration error (15 bins)", ece, None),
+            ("Brier score", brier, None),
+            ("log loss of the true class", log_loss, None),
         ];
         let mut rows = rows;
         rows.push((

@@ -1,10 +1,58 @@
 //! Plots of `stork evaluate --plot-dir`: accuracy by block of trials with sd bars (the paper's
-//! Fig. 7) and the posterior over time of a few grasps (Fig. 1).
+//! Fig. 7), the posterior over time of a few grasps (Fig. 1), and how far the confidences can be
+//! trusted: the reliability diagram and accuracy against coverage.
 
 use super::plot::{line_chart, ChartSpec, Series};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
+use stork::evaluation::calibration::{reliability, risk_coverage, Scored, CALIBRATION_BINS};
 use stork::evaluation::{mean_sd, Accuracies, RepeatResult, BLOCK_TRIALS};
+
+/// Writes `reliability.png` (accuracy against mean confidence per bin, every repeat's grasps
+/// pooled, beside the diagonal of perfect calibration) and `risk_coverage.png` (accuracy
+/// against the fraction of grasps kept as the threshold moves).
+fn calibration_plots(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<PathBuf>> {
+    let scored: Vec<Scored> = results.iter().flat_map(|r| r.scored.clone()).collect();
+    let bins: Vec<(f64, f64)> = reliability(&scored, CALIBRATION_BINS)
+        .iter()
+        .filter(|b| b.count > 0)
+        .map(|b| (b.confidence, b.accuracy))
+        .collect();
+    let reliability_path = dir.join("reliability.png");
+    let spec = ChartSpec {
+        y_range: Some((0.0, 1.0)),
+        ..ChartSpec::new(
+            &format!(
+                "Reliability, {streams} streams, {} grasps of {} shuffles, {CALIBRATION_BINS} bins",
+                scored.len(),
+                results.len()
+            ),
+            "mean final confidence in the bin",
+            "accuracy in the bin",
+        )
+    };
+    let diagonal = Series {
+        dashed: true,
+        ..Series::line("perfect calibration", vec![(0.0, 0.0), (1.0, 1.0)])
+    };
+    line_chart(
+        &reliability_path,
+        &spec,
+        &[Series::line("STORK-TC", bins), diagonal],
+    )?;
+    let coverage_path = dir.join("risk_coverage.png");
+    let points: Vec<(f64, f64)> = risk_coverage(&scored)
+        .into_iter()
+        .map(|(_, coverage, accuracy)| (coverage, accuracy))
+        .collect();
+    let spec = ChartSpec::new(
+        &format!("Accuracy against coverage as the confidence threshold moves, {streams} streams"),
+        "coverage (fraction of grasps decided)",
+        "accuracy of the decided grasps",
+    );
+    line_chart(&coverage_path, &spec, &[Series::line("STORK-TC", points)])?;
+    Ok(vec![reliability_path, coverage_path])
+}
 
 /// Mean and sd per block over the repeats, as a series with error bars.
 fn block_series(
@@ -34,8 +82,8 @@ fn block_series(
     }
 }
 
-/// Writes `accuracy_by_block.png` and `posterior_<class>_<trial>.png` into `dir`; returns the
-/// files written.
+/// Writes `accuracy_by_block.png`, `posterior_<class>_<trial>.png`, `reliability.png` and
+/// `risk_coverage.png` into `dir`; returns the files written.
 pub fn write(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
@@ -87,5 +135,6 @@ pub fn write(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<
             written.push(path);
         }
     }
+    written.extend(calibration_plots(dir, results, streams)?);
     Ok(written)
 }

@@ -7,6 +7,7 @@ use super::plot::{line_chart, ChartSpec, Series};
 use anyhow::{ensure, Context, Result};
 use std::path::PathBuf;
 use stork::bag::{read_bag, write_grasp_bag};
+use stork::evaluation::calibration::{expected_calibration_error, Scored};
 use stork::replay::{order, replay, split_grasps, GraspResult};
 
 /// Arguments of `stork dataset-to-bag`.
@@ -252,6 +253,29 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
         "{:<40} {:>8}",
         "passed (below the threshold)",
         format!("{:.3}", frac(passed, scored.len()))
+    );
+    let kept: Vec<&&GraspResult> = scored.iter().filter(|r| !r.decision.passed).collect();
+    println!(
+        "{:<40} {:>8}",
+        "coverage at the threshold",
+        format!("{:.3}", frac(kept.len(), scored.len()))
+    );
+    println!(
+        "{:<40} {:>8}",
+        "accuracy at the threshold",
+        format!(
+            "{:.3}",
+            frac(kept.iter().filter(|r| r.correct()).count(), kept.len())
+        )
+    );
+    let calibration: Vec<Scored> = scored
+        .iter()
+        .map(|r| Scored::of_decision(r.decision.confidence, r.correct()))
+        .collect();
+    println!(
+        "{:<40} {:>8}",
+        "expected calibration error (15 bins)",
+        format!("{:.3}", expected_calibration_error(&calibration))
     );
     println!("{:<40} {:>8}", "sensor messages refused (skipped)", refused);
     println!("\nconfusion (rows: true class, columns: decided)");

@@ -8,6 +8,7 @@
 //! classified, then its true label is taught.
 
 pub mod baseline;
+pub mod calibration;
 pub mod offline;
 
 use crate::classifier::{ClassifyError, DecisionConfig, StorkTc};
@@ -17,6 +18,7 @@ use crate::gp::StorkConfig;
 use crate::rng::SplitMix64;
 use crate::tactile::{FeatureError, Observation, RawSlice};
 use baseline::{average_observation, NearestClassMean};
+use calibration::Scored;
 use std::time::Instant;
 use thiserror::Error;
 
@@ -125,6 +127,14 @@ pub struct RepeatResult {
     pub early_fraction: f64,
     /// Fraction of phase-2 grasps (all of known classes) flagged novel: false alarms.
     pub novel_flag_rate: f64,
+    /// Each phase-2 grasp's final posterior, scored against its true class.
+    pub scored: Vec<Scored>,
+    /// Expected calibration error of the phase-2 grasps' final confidences.
+    pub expected_calibration_error: f64,
+    /// Their mean Brier score.
+    pub brier: f64,
+    /// Their log loss.
+    pub log_loss: f64,
     /// Confusion counts, `[true][predicted]`, classes sorted.
     pub confusion: Vec<Vec<u32>>,
     /// Mean seconds per observation (all experts: filter update and prediction).
@@ -261,6 +271,10 @@ pub fn run_repeat(
         early_coverage: 0.0,
         early_fraction: 0.0,
         novel_flag_rate: 0.0,
+        scored: Vec::with_capacity(phase2.len()),
+        expected_calibration_error: 0.0,
+        brier: 0.0,
+        log_loss: 0.0,
         confusion: vec![vec![0; classes.len()]; classes.len()],
         seconds_per_observation: 0.0,
         seconds_per_train_step: 0.0,
@@ -300,6 +314,11 @@ pub fn run_repeat(
             if let Some(d) = step.early_decision {
                 early = Some(d);
             }
+        }
+        if in_phase2 {
+            let truth = tc.classes().position(|c| c == grasp.class);
+            let scored = Scored::of_posterior(tc.filter().posterior(), truth);
+            result.scored.push(scored);
         }
         let (decision, record) = tc.end_grasp()?;
         if in_phase2 {
@@ -362,6 +381,9 @@ pub fn run_repeat(
         early_frac / early_n as f64
     };
     result.novel_flag_rate = fraction(novel, n);
+    result.expected_calibration_error = calibration::expected_calibration_error(&result.scored);
+    result.brier = calibration::brier(&result.scored);
+    result.log_loss = calibration::log_loss(&result.scored);
     result.seconds_per_observation = obs_time / obs_count.max(1) as f64;
     result.seconds_per_train_step = train_time / train_steps.max(1) as f64;
     Ok(result)

@@ -23,6 +23,18 @@ use crate::ros::msg::{
 use store::{ExpertStore, StoreError};
 use thiserror::Error;
 
+/// An error and its causes, as one line: `outer: cause: its cause`.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
+}
+
 /// Why a label was refused, as the `reason` of a `stork/label` response (clients match on
 /// [`code`](Self::code)).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,7 +86,7 @@ pub enum LabelRefused {
     #[error(transparent)]
     Label(#[from] LabelError),
     /// The trained expert could not be saved.
-    #[error("not learned: the expert could not be saved: {0}")]
+    #[error("not learned: the expert could not be saved")]
     NotSaved(#[source] StoreError),
 }
 
@@ -134,7 +146,7 @@ pub enum ForgetRefused {
     #[error("grasp {0} is in progress: forget after it ends")]
     InProgress(u64),
     /// Its file could not be removed (nothing was forgotten).
-    #[error("not forgotten: {0}")]
+    #[error("not forgotten: the class's file could not be removed")]
     NotRemoved(#[source] StoreError),
     /// The classifier refused.
     #[error(transparent)]
@@ -317,7 +329,7 @@ impl<S: ExpertStore> NodeCore<S> {
             },
             Err(e) => LabelFeedbackResponse {
                 success: false,
-                message: e.to_string(),
+                message: error_chain(&e),
                 created_class: false,
                 num_classes: self.num_classes() as u32,
                 reason: e.reason().code().to_string(),
@@ -335,7 +347,7 @@ impl<S: ExpertStore> NodeCore<S> {
             },
             Err(e) => ForgetClassResponse {
                 success: false,
-                message: e.to_string(),
+                message: error_chain(&e),
                 reason: e.code().to_string(),
             },
         }
@@ -345,7 +357,7 @@ impl<S: ExpertStore> NodeCore<S> {
     pub fn save_response(&self) -> SaveModelsResponse {
         let (success, message) = match self.save() {
             Ok(n) => (true, format!("{n} experts saved")),
-            Err(e) => (false, e.to_string()),
+            Err(e) => (false, error_chain(&e)),
         };
         SaveModelsResponse {
             success,

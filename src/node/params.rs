@@ -37,12 +37,14 @@ pub const SETTABLE: [&str; 23] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 13] = [
+pub const FIXED: [&str; 15] = [
     "features.taxel_convention",
     "features.taxel_full_scale",
     "features.differenced",
     "features.normalisation.encoder_range",
     "features.normalisation.pressure_range",
+    "expert.input_dim",
+    "expert.output_dim",
     "decision.max_grasp_steps",
     "node.namespace",
     "node.joint_names",

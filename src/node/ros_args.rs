@@ -35,7 +35,7 @@ pub enum RosArgsError {
     #[error("unsupported ROS argument {0:?} (supported: -p, --params-file, -r __ns:=, --enclave)")]
     Unsupported(String),
     /// A parameters file that cannot be read.
-    #[error("cannot read --params-file {}: {source}", path.display())]
+    #[error("cannot read --params-file {}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
@@ -70,30 +70,15 @@ pub struct RosArgs {
 /// The ROS parameter every node has, which is not part of the configuration.
 pub const USE_SIM_TIME: &str = "use_sim_time";
 
-/// Sets `key` to `value` in the configuration `v`, refusing, with the key and the value as
-/// given, a value that is not finite or does not fit; `use_sim_time` goes to `sim`.
-fn set_param(
-    v: &mut Value,
-    sim: &mut bool,
-    key: &str,
-    value: Value,
-    given: &str,
-) -> Result<(), RosArgsError> {
-    let refuse = |reason: String| {
-        RosArgsError::Param(ParamError::Type {
-            key: key.to_string(),
-            value: given.to_string(),
-            reason,
-        })
+/// Why `value` (as `given`) does not fit `key` of the configuration `base`, if it does not.
+fn misfit(base: &Value, key: &str, value: &Value, given: &str) -> Option<ParamError> {
+    let mut trial = base.clone();
+    let e = match set_key(&mut trial, key, value.clone()) {
+        Err(e) => return Some(e),
+        Ok(()) => serde_json::from_value::<RawConfig>(trial).err()?,
     };
-    if key == USE_SIM_TIME {
-        *sim = value
-            .as_bool()
-            .ok_or_else(|| refuse("use_sim_time is true or false".into()))?;
-        return Ok(());
-    }
-    // YAML's .nan and .inf, and the spellings a float parser takes (nan, inf), arrive as text
-    // or as null (JSON has no form for them).
+    // YAML's .nan and .inf, and what a float parser takes (nan, inf), arrive as text (JSON has
+    // no form for them): say so rather than that text is not a number.
     let non_finite = |text: &str| {
         let t = text
             .trim()
@@ -101,22 +86,21 @@ fn set_param(
             .to_ascii_lowercase();
         matches!(t.as_str(), ".nan" | ".inf" | "nan" | "inf" | "infinity")
     };
-    let texts = match &value {
+    let texts: Vec<&str> = match value {
         Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
         Value::String(t) => vec![t.as_str()],
         _ => vec![],
     };
-    let null_in_array = matches!(&value, Value::Array(a) if a.iter().any(Value::is_null));
-    if value.is_null() || null_in_array || texts.into_iter().any(non_finite) {
-        return Err(refuse("values must be finite".into()));
-    }
-    let mut trial = v.clone();
-    set_key(&mut trial, key, value)?;
-    if let Err(e) = serde_json::from_value::<RawConfig>(trial.clone()) {
-        return Err(refuse(e.to_string()));
-    }
-    *v = trial;
-    Ok(())
+    let reason = if texts.into_iter().any(non_finite) {
+        "values must be finite".to_string()
+    } else {
+        e.to_string()
+    };
+    Some(ParamError::Type {
+        key: key.to_string(),
+        value: given.to_string(),
+        reason,
+    })
 }
 
 /// A ROS parameter value as YAML text parses (so `0.9`, `true`, `[a, b]`, `text`).
@@ -130,9 +114,25 @@ fn parse_value(text: &str) -> Value {
 /// Applies `--ros-args` (`-p`, `--params-file`, `-r __ns:=`) to the raw configuration and
 /// checks `--enclave NAME`.
 pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosArgsError> {
-    let mut v = serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))?;
+    let base = serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))?;
+    let mut v = base.clone();
     let mut enclave = None;
-    let mut sim = false;
+    let mut sim = None;
+    // Every parameter as given, to name the one that does not fit.
+    let mut given: Vec<(String, Value, String)> = Vec::new();
+    let mut set = |v: &mut Value, key: &str, value: Value, text: String| {
+        if key == USE_SIM_TIME {
+            sim = Some(value.as_bool().ok_or_else(|| ParamError::Type {
+                key: key.to_string(),
+                value: text,
+                reason: "use_sim_time is true or false".into(),
+            })?);
+            return Ok(());
+        }
+        set_key(v, key, value.clone())?;
+        given.push((key.to_string(), value, text));
+        Ok::<(), ParamError>(())
+    };
     if !args.is_empty() && args.first().map(String::as_str) != Some("--ros-args") {
         return Err(RosArgsError::NotRosArgs(args.to_vec()));
     }
@@ -147,7 +147,7 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
                     value: kv.clone(),
                     rule: "expected KEY:=VALUE",
                 })?;
-                set_param(&mut v, &mut sim, k, parse_value(val), val)?;
+                set(&mut v, k, parse_value(val), val.to_string())?;
             }
             "--params-file" => {
                 let path = PathBuf::from(it.next().ok_or(missing("--params-file", "a file"))?);
@@ -169,8 +169,8 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
                         .and_then(Value::as_object)
                         .ok_or_else(|| bad(format!("{node} has no ros__parameters")))?;
                     for (k, val) in flatten("", params) {
-                        let given = val.to_string();
-                        set_param(&mut v, &mut sim, &k, val, &given)?;
+                        let text = val.to_string();
+                        set(&mut v, &k, val, text)?;
                     }
                 }
             }
@@ -203,11 +203,17 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
             other => return Err(RosArgsError::Unsupported(other.to_string())),
         }
     }
-    let raw = serde_json::from_value(v).map_err(|e| ParamError::Shape(e.to_string()))?;
+    let raw = serde_json::from_value(v).map_err(|e| {
+        // Name the parameter that does not fit on its own, else the whole set.
+        given
+            .iter()
+            .find_map(|(k, value, text)| misfit(&base, k, value, text))
+            .unwrap_or_else(|| ParamError::Shape(e.to_string()))
+    })?;
     Ok(RosArgs {
         raw,
         enclave,
-        use_sim_time: sim,
+        use_sim_time: sim.unwrap_or(false),
     })
 }
 
@@ -286,6 +292,31 @@ mod tests {
                 "{e}"
             );
         }
+        // A null unsets an optional section, as in the configuration file; text that spells
+        // "inf" is text where the key takes text.
+        let raw = apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "-p", "node.model_dir:=inf"]),
+        )
+        .unwrap()
+        .raw;
+        assert_eq!(raw.node.model_dir, "inf");
+        let dir = std::env::temp_dir().join(format!("stork-null-{}.yaml", std::process::id()));
+        std::fs::write(
+            &dir,
+            "stork:\n  ros__parameters:\n    features: {normalisation: null}\n",
+        )
+        .unwrap();
+        let file = dir.to_str().unwrap();
+        assert!(apply_ros_args(
+            &RawConfig::default(),
+            &args(&["--ros-args", "--params-file", file])
+        )
+        .unwrap()
+        .raw
+        .features
+        .normalisation
+        .is_none());
         let sim = apply_ros_args(
             &RawConfig::default(),
             &args(&["--ros-args", "-p", "use_sim_time:=true"]),

@@ -15,7 +15,7 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum StoreError {
     /// A file operation failed.
-    #[error("cannot {what} {}: {source}", path.display())]
+    #[error("cannot {what} {}", path.display())]
     Io {
         /// What was attempted, e.g. `write`.
         what: &'static str,
@@ -204,7 +204,7 @@ impl ModelStore {
             let _ = fs::remove_file(&tmp);
             return Err(io("write", &tmp)(e));
         }
-        fs::rename(&tmp, &target).map_err(io("rename into place", &tmp))?;
+        fs::rename(&tmp, &target).map_err(io("move into place", &target))?;
         sync_dir(&self.dir)?;
         Ok(target)
     }

@@ -125,6 +125,11 @@ fn a_label_that_cannot_be_saved_changes_nothing() {
     let e = core.label(1, "book").unwrap_err();
     assert_eq!(e.reason(), LabelReason::NotSaved);
     assert!(e.to_string().contains("could not be saved"), "{e}");
+    let text = error_chain(&e);
+    assert_eq!(
+        text, "not learned: the expert could not be saved: cannot write /memory: no space left",
+        "each cause once"
+    );
     assert_eq!(core.num_classes(), 0, "nothing learned");
     assert_eq!(core.pipeline().counters().labels, 0);
     // The grasp is still unlabelled: once the disk is back, the same label is learned.

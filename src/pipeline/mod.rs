@@ -48,8 +48,9 @@ pub enum Output {
     Posterior(ClassPosterior),
     /// `/stork/decision`.
     Decision(GraspDecision),
-    /// A tactile message held for its joint state and then refused (counted like any refusal;
-    /// the caller reports it as it reports the errors it is returned).
+    /// A tactile message held for its joint state, kept for an early START, or ended with a
+    /// grasp, then refused (counted like any refusal; the caller reports it as it reports the
+    /// errors it is returned).
     Refused(InputError),
     /// A sensor topic's stamps jumped back and the topic now follows the new time base.
     Reanchored {
@@ -59,7 +60,7 @@ pub enum Output {
         from: f64,
         /// The first of the new.
         to: f64,
-        /// The grasp that began on the old time base and ended there (its decision follows).
+        /// The grasp that began on the old time base and ended there (its decision came first).
         ended: Option<u64>,
     },
 }
@@ -174,7 +175,6 @@ impl Pipeline {
             Err(e) => return self.reject(e),
         };
         if let Order::Reanchor { from } = order {
-            self.pairing.clear_joints();
             self.counters.reanchored_joint_states += 1;
             self.reanchored(JOINTS, from, t, &msg.header, out);
         }
@@ -185,9 +185,11 @@ impl Pipeline {
         Ok(())
     }
 
-    /// After a topic moved to a new time base: what was kept of the old one cannot be adopted,
-    /// and a grasp that began on the old one (its START stamped after `to`) ends with what it
-    /// has (decided, and kept for a label); one that began on the new one goes on.
+    /// After a topic moved to a new time base: what was kept of the old one cannot be paired or
+    /// adopted (joint states and held tactile messages stamped beyond `to` and the tolerance are
+    /// dropped, the held ones refused as unpaired; the early buffer is emptied), and a grasp that
+    /// began on the old one (its START stamped after `to`) ends with what it has (decided, and
+    /// kept for a label); one that began on the new one goes on.
     fn reanchored(
         &mut self,
         topic: &'static str,
@@ -196,25 +198,35 @@ impl Pipeline {
         header: &Header,
         out: &mut Vec<Output>,
     ) {
+        let horizon = to + self.pairing.tolerance;
+        self.pairing.forget_joints_after(horizon);
+        for h in self.pairing.take_held_after(horizon) {
+            let e = self.unpaired(stamp_of(&h.header));
+            out.push(Output::Refused(e));
+        }
         self.pairing.clear_early();
         let old = self.grasps.active.as_ref().filter(|a| a.start > to);
-        let ended = old.map(|a| a.id);
+        let mut ended = None;
+        if let Some(id) = old.map(|a| a.id) {
+            let end = GraspEvent {
+                header: header.clone(),
+                event: GraspEvent::END,
+                grasp_id: id,
+            };
+            match self.on_grasp_event(&end, out) {
+                Ok(()) => {
+                    self.counters.grasps_ended_by_jump += 1;
+                    ended = Some(id);
+                }
+                Err(e) => out.push(Output::Refused(e)),
+            }
+        }
         out.push(Output::Reanchored {
             topic,
             from,
             to,
             ended,
         });
-        if let Some(id) = ended {
-            let end = GraspEvent {
-                header: header.clone(),
-                event: GraspEvent::END,
-                grasp_id: id,
-            };
-            if self.on_grasp_event(&end, out).is_ok() {
-                self.counters.grasps_ended_by_jump += 1;
-            }
-        }
     }
 
     /// A tactile message: inside a grasp, paired with the joint state closest in time and

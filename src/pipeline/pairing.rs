@@ -77,9 +77,19 @@ impl Pairing {
         self.joints.push_back((t, values));
     }
 
-    /// Forgets the joint states (their time base was left).
-    pub(super) fn clear_joints(&mut self) {
-        self.joints.clear();
+    /// Forgets the joint states stamped after `t` (of a time base that was left).
+    pub(super) fn forget_joints_after(&mut self, t: f64) {
+        self.joints.retain(|&(tj, _)| tj <= t);
+    }
+
+    /// Takes the held tactile messages stamped after `t` (of a time base that was left), oldest
+    /// first.
+    pub(super) fn take_held_after(&mut self, t: f64) -> Vec<Held> {
+        let (old, kept): (VecDeque<Held>, VecDeque<Held>) = std::mem::take(&mut self.held)
+            .into_iter()
+            .partition(|h| stamp_of(&h.header) > t);
+        self.held = kept;
+        old.into()
     }
 
     /// The stamp of the most recent joint state.

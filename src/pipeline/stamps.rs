@@ -2,8 +2,10 @@
 //! node's clock than `node.future_stamp_tolerance`; stamps go forward, and a stream whose
 //! stamps jump backwards (a clock stepped back, a driver that restarted its time base, or one
 //! accepted stamp far ahead) is re-anchored on the new time base once
-//! `node.stamp_reanchor_after` messages in a row agree on it. So whatever came before, a topic
-//! refuses at most `stamp_reanchor_after - 1` correctly stamped messages in a row.
+//! `node.stamp_reanchor_after` messages in a row agree on it. So because of the stamps that came
+//! before it, a topic refuses at most `stamp_reanchor_after - 1` correctly stamped messages in a
+//! row (repeats among them refused as repeats); a stamp beyond the tolerance is refused for what
+//! it is, however many come.
 
 use super::input::InputError;
 use crate::ros::msg::Header;
@@ -87,7 +89,8 @@ impl StampTrack {
         if t > last || (t == last && !repeats_refused) {
             return Ok(Order::Forward);
         }
-        if t == last {
+        if t == last || (repeats_refused && self.run.is_some_and(|(latest, _)| t == latest)) {
+            // A repeat, of the last accepted stamp or of the run behind it: the run goes on.
             return Err(InputError::DuplicateStamp { topic, stamp: t });
         }
         let in_run = match self.run {
@@ -168,6 +171,17 @@ mod tests {
             Err(InputError::DuplicateStamp { .. })
         ));
         assert_eq!(s.last, Some(10.1));
+    }
+
+    #[test]
+    fn repeats_do_not_hold_back_a_new_time_base() {
+        let mut s = StampTrack::default();
+        feed(&mut s, 10.0).unwrap();
+        // Every message of the new time base arrives twice (two publishers, or a relay).
+        for t in [3.0, 3.0, 3.1, 3.1] {
+            assert!(feed(&mut s, t).is_err());
+        }
+        assert_eq!(feed(&mut s, 3.2).unwrap(), Order::Reanchor { from: 10.0 });
     }
 
     #[test]

@@ -27,7 +27,7 @@ pub enum RosError {
         reason: String,
     },
     /// A DDS entity or operation failed.
-    #[error("cannot {what}: {source}")]
+    #[error("cannot {what}")]
     Dds {
         /// What was attempted.
         what: String,

@@ -261,8 +261,8 @@ async fn run_loop(
 
     loop {
         out.clear();
-        // Biased: joint states are drained before tactile states, and both before grasp
-        // events, so a tactile message finds its joint state even when both were queued.
+        // Biased: the clock first, then joint states before tactile states, and both before
+        // grasp events, so a tactile message finds its joint state even when both were queued.
         let mut report = false;
         tokio::select! {
             biased;

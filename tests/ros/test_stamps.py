@@ -111,6 +111,9 @@ def raw_cdr(*chunks):
 
 
 def test_unreadable_messages_count_as_malformed_not_lost(client):
+    # A readable pair first: the publishers' numbers are followed from it, so each unreadable
+    # message after it leaves a gap that is not a loss.
+    idle(client, 1)
     # Cut short inside the header, and a frame_id whose length is impossible.
     for payload in (raw_cdr(b"\x01\x00"), raw_cdr(b"\x05\x00\x00\x00\x00\x00\x00\x00\xf0\xff\xff\xff")):
         client.tactile.publish(payload)
