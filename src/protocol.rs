@@ -17,6 +17,19 @@ pub struct Trained {
     pub deleted: Option<usize>,
 }
 
+impl Trained {
+    /// What a sparse GP's training step left: its basis size now and `outcome`'s deletion.
+    pub fn after(outcome: TrainOutcome, n_basis: usize) -> Self {
+        Self {
+            n_basis,
+            deleted: match outcome {
+                TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
+                _ => None,
+            },
+        }
+    }
+}
+
 /// An online regressor run by the protocol: push `u_t` and predict, then train on `y_t+1`.
 pub trait OnlineModel {
     /// Input dimension D and output dimension P.
@@ -38,13 +51,7 @@ impl OnlineModel for StorkGp {
     }
     fn train(&mut self, y: &[f64]) -> Trained {
         let outcome = StorkGp::train(self, y);
-        Trained {
-            n_basis: self.n_basis(),
-            deleted: match outcome {
-                TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
-                _ => None,
-            },
-        }
+        Trained::after(outcome, self.n_basis())
     }
 }
 

@@ -3,7 +3,7 @@
 
 use super::esn::{Reservoir, ReservoirParams, RlsEsn, RlsParams};
 use super::BenchError;
-use crate::gp::{SparseOnlineGp, StorkGp, StorkParams, TrainOutcome, Window};
+use crate::gp::{SparseOnlineGp, StorkGp, StorkParams, Window};
 use crate::protocol::{check_table, run_with_progress, OnlineModel, Trained};
 use crate::table::Table;
 use serde::{Deserialize, Serialize};
@@ -76,13 +76,7 @@ impl<F: FeatureMap> OnlineModel for FeatureSogp<F> {
     }
     fn train(&mut self, y: &[f64]) -> Trained {
         let outcome = self.gp.train(self.features.features(), y);
-        Trained {
-            n_basis: self.gp.n_basis(),
-            deleted: match outcome {
-                TrainOutcome::FullWithDeletion { deleted } => Some(deleted),
-                _ => None,
-            },
-        }
+        Trained::after(outcome, self.gp.n_basis())
     }
 }
 

@@ -1,11 +1,11 @@
 //! `stork node`: loads the configuration, applies the ROS arguments, opens the model directory
 //! and runs the node ([`stork::ros::node::serve`] around a [`stork::node::NodeCore`]).
 
-use super::config::default_path;
+use super::config::load_raw_config;
 use super::ros::SecurityArgs;
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
-use stork::config::{Config, RawConfig};
+use stork::config::Config;
 use stork::node::ros_args::{apply_ros_args, RosArgs};
 use stork::node::store::{default_dir, ModelStore};
 use stork::node::NodeCore;
@@ -27,26 +27,13 @@ pub struct NodeArgs {
     ros_args: Vec<String>,
 }
 
-/// The configuration file as written: the named one, else the default file if present, else
-/// the built-in defaults.
-fn base_config(path: Option<&PathBuf>) -> Result<RawConfig> {
-    let path = match path {
-        Some(p) => p.clone(),
-        None if default_path().exists() => default_path(),
-        None => return Ok(RawConfig::default()),
-    };
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read the configuration {}", path.display()))?;
-    RawConfig::from_yaml(&text).with_context(|| format!("in {}", path.display()))
-}
-
 /// Runs `stork node`.
 pub fn run(args: NodeArgs) -> Result<()> {
-    let base = base_config(args.config.as_ref())?;
-    if args.config.is_none() && default_path().exists() {
+    let (base, from) = load_raw_config(args.config.as_deref())?;
+    if let Some(default) = from.filter(|_| args.config.is_none()) {
         // The default file alone must be valid, so its errors name it.
         base.validate()
-            .with_context(|| format!("in {}", default_path().display()))?;
+            .with_context(|| format!("in {}", default.display()))?;
     }
     let RosArgs {
         raw,

@@ -216,21 +216,28 @@ fn from_param(p: &ParamValue) -> Value {
 }
 
 /// The value of `key` in the configuration as it would be declared, if `key` is a parameter.
-fn current(raw: &RawConfig, key: &str) -> Option<ParamValue> {
-    let v = serde_json::to_value(raw).ok()?;
+fn current(v: &Value, key: &str) -> Option<ParamValue> {
     if !(SETTABLE.contains(&key) || FIXED.contains(&key)) {
         return None;
     }
     // An absent optional section declares its keys empty.
-    Some(get(&v, key).map_or(ParamValue::DoubleArray(Vec::new()), to_param))
+    Some(get(v, key).map_or(ParamValue::DoubleArray(Vec::new()), to_param))
+}
+
+/// The configuration as the parameters see it.
+fn as_value(raw: &RawConfig) -> Result<Value, ParamError> {
+    serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))
 }
 
 /// Every parameter with its value in `raw`, settable ones first.
 pub fn declared(raw: &RawConfig) -> Vec<(&'static str, ParamValue)> {
+    let Ok(v) = as_value(raw) else {
+        return Vec::new();
+    };
     SETTABLE
         .iter()
         .chain(&FIXED)
-        .filter_map(|&k| current(raw, k).map(|v| (k, v)))
+        .filter_map(|&k| current(&v, k).map(|p| (k, p)))
         .collect()
 }
 
@@ -241,7 +248,8 @@ pub fn changed(
     name: &str,
     value: &ParamValue,
 ) -> Result<(RawConfig, Config), ParamError> {
-    let Some(old) = current(raw, name) else {
+    let mut v = as_value(raw)?;
+    let Some(old) = current(&v, name) else {
         return Err(ParamError::Unknown(name.to_string()));
     };
     let finite = match value {
@@ -262,7 +270,6 @@ pub fn changed(
     if FIXED.contains(&name) {
         return Err(ParamError::Fixed(name.to_string()));
     }
-    let mut v = serde_json::to_value(raw).map_err(|e| ParamError::Shape(e.to_string()))?;
     set_key(&mut v, name, from_param(value))?;
     let changed: RawConfig = serde_json::from_value(v).map_err(|e| ParamError::Type {
         key: name.to_string(),

@@ -232,6 +232,15 @@ fn saved_experts_that_do_not_fit_are_left_out() {
     assert_eq!(left_out[0].label, "book");
 }
 
+/// A value of a diagnostics report.
+fn value(r: &diagnostics::Report, key: &str) -> Option<String> {
+    r.message.status[0]
+        .values
+        .iter()
+        .find(|v| v.key == key)
+        .map(|v| v.value.clone())
+}
+
 #[test]
 fn diagnostics_report_counters_by_reason() {
     let mut core = node();
@@ -246,13 +255,7 @@ fn diagnostics_report_counters_by_reason() {
     let mut d = diagnostics::Diagnostics::<u8>::default();
     let r = d.report(&core, 5.0);
     let status = &r.message.status[0];
-    let get = |k: &str| {
-        status
-            .values
-            .iter()
-            .find(|v| v.key == k)
-            .map(|v| v.value.clone())
-    };
+    let get = |k: &str| value(&r, k);
     assert_eq!(status.level, 1, "WARN after a refusal");
     assert_eq!(get("grasps").as_deref(), Some("1"));
     assert_eq!(get("observations").as_deref(), Some("6"));
@@ -269,13 +272,7 @@ fn diagnostics_report_counters_by_reason() {
     d.lost.tactile.observe(1, 4);
     core.count_unreadable(crate::pipeline::RejectReason::MalformedTactile);
     let r = d.report(&core, 7.0);
-    let get = |k: &str| {
-        r.message.status[0]
-            .values
-            .iter()
-            .find(|v| v.key == k)
-            .map(|v| v.value.clone())
-    };
+    let get = |k: &str| value(&r, k);
     assert_eq!(get("lost_tactile").as_deref(), Some("1"));
     assert_eq!(
         get("rejected_malformed_tactile_states").as_deref(),
