@@ -36,11 +36,13 @@ decision:
   confidence_threshold: 0.99
   # An early decision once one class has stayed at or above the threshold this many steps.
   early_decision_steps: 2
-  # Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
-  # Eq. 18 counts the 34 outputs as independent evidence, so the posterior saturates within a
-  # step or two and the threshold passes on nothing; e.g. 300-1000 makes the confidence
-  # meaningful (docs/benchmarks.md). The decision at grasp end does not depend on it.
-  likelihood_temperature: 1.0
+  # How each step's log-likelihoods weigh in the posterior (docs/algorithm.md §6.1):
+  #   fitted: scaled by an inverse temperature fitted to the log loss of the true labels of the
+  #           grasps labelled so far (eq. 18 counts 34 correlated outputs and every step as new
+  #           evidence, so at full weight the posterior is 1.000 within two steps, right or wrong);
+  #   paper:  at full weight, eq. 17-18 as the paper.
+  # The most probable class does not depend on it; its confidence, passes and early decisions do.
+  likelihood: fitted
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
   # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
@@ -51,8 +53,10 @@ decision:
   # see stork_differenced.yaml.
   calibrated_variance: false
   calibration_prior_steps: 100.0
-  # Novelty: z-score of the best class's mean per-step log-likelihood against its own past
-  # grasps (pooled over classes until a class has min_history of them).
+  # Novelty: how many robust standard deviations (1.4826 MAD, at least min_sd nats per step)
+  # the best class's mean per-step log-likelihood lies below the median of every class's own
+  # grasps scored before learning them (docs/algorithm.md §6.2), once min_history of those
+  # exist. A grasp above the threshold is flagged novel, and passed.
   novelty:
     min_history: 3
     min_sd: 1.0

@@ -431,11 +431,6 @@ mod tests {
         assert_eq!(c.decision.params().confidence_threshold, 0.99);
         let shipped = include_str!("../config/stork.yaml");
         assert_eq!(RawConfig::from_yaml(shipped).unwrap(), RawConfig::default());
-        let differenced = include_str!("../config/stork_differenced.yaml");
-        let mut expected = RawConfig::default();
-        expected.features.differenced = true;
-        expected.decision.calibrated_variance = true;
-        assert_eq!(RawConfig::from_yaml(differenced).unwrap(), expected);
     }
 
     #[test]

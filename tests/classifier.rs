@@ -186,6 +186,7 @@ fn short_evaluation_reaches_a_stated_accuracy() {
             decision: DecisionConfig::default(),
             perturbation: Perturbation::default(),
             traces: 2,
+            unknown_classes: 0,
         };
         let mut calls = 0;
         let r = run_repeat(&ds, &settings, 0, |_, _| calls += 1).unwrap();
@@ -195,7 +196,97 @@ fn short_evaluation_reaches_a_stated_accuracy() {
         assert_eq!(r.traces.len(), 2);
         let floor = if differenced { 0.7 } else { 0.9 };
         assert!(r.stork.all >= floor, "differenced {differenced}: {r:?}");
+        assert!(r.novelty_recall.is_nan() && r.unknown.is_empty());
     }
+}
+
+#[test]
+fn unknown_classes_are_presented_but_never_taught() {
+    let keep = ["book", "blue_bear", "empty_coke", "lotion", "none"];
+    let ds = dataset().filter(|g| keep.contains(&g.class.as_str()) && g.trial <= 6);
+    let cfg = Config::from_yaml("").unwrap();
+    let settings = EvalSettings {
+        repeats: 1,
+        seed: 3,
+        features: cfg.features,
+        expert: cfg.expert.clone(),
+        decision: DecisionConfig::default(),
+        perturbation: Perturbation::default(),
+        traces: 0,
+        unknown_classes: 2,
+    };
+    let mut calls = 0;
+    let r = run_repeat(&ds, &settings, 0, |_, _| calls += 1).unwrap();
+    // The unknown classes' phase-1 grasps are left out; their 10 phase-2 grasps are presented.
+    assert_eq!(calls, 28);
+    assert_eq!(r.unknown.len(), 2);
+    let known: Vec<usize> = (0..5)
+        .filter(|&i| !r.unknown.contains(&ds.classes()[i]))
+        .collect();
+    for (i, row) in r.confusion.iter().enumerate() {
+        let taught = known.contains(&i);
+        assert_eq!(row.iter().sum::<u32>(), if taught { 5 } else { 0 }, "{r:?}");
+        // Nothing is ever decided as an unknown class: it has no expert.
+        assert!(known.iter().all(|&k| r.confusion[k][i] == 0) || taught);
+    }
+    assert!((0.0..=1.0).contains(&r.novelty_recall), "{r:?}");
+    assert!((0.0..=1.0).contains(&r.novelty_auroc), "{r:?}");
+    let too_many = EvalSettings {
+        unknown_classes: 4,
+        ..settings
+    };
+    let e = run_repeat(&ds, &too_many, 0, |_, _| ()).unwrap_err();
+    assert!(e.to_string().contains("4 unknown classes of 5"), "{e}");
+}
+
+/// Every estimate behind a grasp's posterior (the experts, the fitted temperature, the novelty
+/// reference) uses only grasps labelled before it: reordering the grasps labelled after it
+/// leaves its posterior at every step unchanged.
+#[test]
+fn a_posterior_depends_only_on_grasps_labelled_before_it() {
+    let ds = dataset().filter(|g| g.trial <= 4);
+    let cfg = Config::from_yaml("").unwrap();
+    let fx = cfg.features;
+    let grasps: Vec<(&str, Vec<[f64; 34]>)> = ds
+        .grasps()
+        .iter()
+        .map(|g| {
+            let mut ex = fx.extractor();
+            ex.start_grasp();
+            let obs = g.slices.iter().map(|s| ex.observe(s).unwrap()).collect();
+            (g.class.as_str(), obs)
+        })
+        .collect();
+    let probe = 25;
+    let run = |order: &[usize]| {
+        let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+        let mut probe_posteriors = Vec::new();
+        for &i in order {
+            let (label, obs) = &grasps[i];
+            tc.start_grasp().unwrap();
+            for o in obs {
+                tc.observe(o).unwrap();
+                if i == probe {
+                    probe_posteriors.push(tc.filter().posterior().to_vec());
+                }
+            }
+            let (_, record) = tc.end_grasp().unwrap();
+            tc.learn(label, &record).unwrap();
+        }
+        probe_posteriors
+    };
+    // The probe comes 30th; the 30 grasps before it fixed, the rest in two different orders.
+    let mut first: Vec<usize> = (0..grasps.len()).filter(|&i| i != probe).collect();
+    let (before, after) = first.split_at_mut(30);
+    let mut order_a: Vec<usize> = before.to_vec();
+    order_a.push(probe);
+    let mut order_b = order_a.clone();
+    order_a.extend(after.iter());
+    after.reverse();
+    order_b.extend(after.iter());
+    assert_ne!(order_a, order_b);
+    let (a, b) = (run(&order_a), run(&order_b));
+    assert!(a.len() > 2 && a == b);
 }
 
 #[test]
@@ -215,4 +306,43 @@ fn experts_on_two_threads_give_bit_identical_posteriors() {
         let (b, pb, _) = classify(&mut parallel, &probe);
         assert_eq!((a, pa), (b, pb));
     }
+}
+
+/// Three classes taught three grasps each: a grasp of an object never taught is flagged novel and
+/// passed (its posterior still there), a grasp of a taught one is decided as usual.
+#[test]
+fn an_object_never_taught_is_flagged_novel_and_passed() {
+    let cfg = Config::from_yaml("").unwrap();
+    let ds = dataset();
+    let obs = |class: &str, trial: u32| -> Vec<[f64; 34]> {
+        let g = ds
+            .grasps()
+            .iter()
+            .find(|g| g.class == class && g.trial == trial)
+            .unwrap();
+        let mut ex = cfg.features.extractor();
+        ex.start_grasp();
+        g.slices.iter().map(|s| ex.observe(s).unwrap()).collect()
+    };
+    let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+    let decide = |tc: &mut StorkTc, class: &str, trial: u32| {
+        tc.start_grasp().unwrap();
+        for o in &obs(class, trial) {
+            tc.observe(o).unwrap();
+        }
+        tc.end_grasp().unwrap()
+    };
+    for trial in 1..=3 {
+        for class in ["book", "lotion", "blue_bear"] {
+            let (_, record) = decide(&mut tc, class, trial);
+            tc.learn(class, &record).unwrap();
+        }
+    }
+    for novel in ["monkey_toy", "med_coke"] {
+        let (d, _) = decide(&mut tc, novel, 1);
+        assert!(d.novel && d.passed && d.novelty > 4.0, "{novel}: {d:?}");
+        assert_eq!(tc.filter().posterior().len(), 3);
+    }
+    let (d, _) = decide(&mut tc, "book", 4);
+    assert!(d.label == "book" && !d.novel && !d.passed, "{d:?}");
 }

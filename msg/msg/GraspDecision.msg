@@ -3,7 +3,7 @@ std_msgs/Header header
 uint64 grasp_id
 string label
 float64 confidence
-# True when the confidence is below the threshold: the classifier passes.
+# True when the confidence is below the threshold or the grasp is novel: the classifier passes.
 bool passed
 bool early
 # True when the grasp looks like an object no expert knows.

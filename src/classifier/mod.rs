@@ -12,16 +12,18 @@ pub mod novelty;
 pub mod params;
 mod pool;
 pub mod registry;
+pub mod tempering;
 
 pub use filter::{
     gaussian_log_likelihood, gaussian_log_likelihood_per_output, log_sum_exp, BayesFilter,
 };
-pub use novelty::{novelty_score, NoveltyParams, RunningStats};
-pub use params::{DecisionConfig, DecisionError, DecisionParams, MAX_GRASP_STEPS};
+pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
+pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_GRASP_STEPS};
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
 use crate::gp::{StorkConfig, TrainOutcome};
 use crate::tactile::{Observation, OBS_DIM};
+use tempering::{checkpoint_slot, fit_inverse_temperature, Evidence, CHECKPOINTS};
 use thiserror::Error;
 
 /// A decision about one grasp.
@@ -52,6 +54,9 @@ pub struct ClassScore {
     pub mean_log_likelihood: f64,
     /// Squared one-step errors per output, summed over the scored steps.
     pub squared_errors: Observation,
+    /// Cumulative log-likelihood at each checkpoint reached (after 1, 2, 4, ... filter updates),
+    /// then at the grasp's end unless that is a checkpoint already.
+    pub checkpoints: Vec<f64>,
 }
 
 /// What a finished grasp leaves for learning: its observations and how well each class explained
@@ -134,6 +139,13 @@ fn train_copy(
     if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
         expert.record_own_score(score.mean_log_likelihood);
         expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
+        let scores = record
+            .scores
+            .iter()
+            .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
+        if let Some(evidence) = Evidence::of_grasp(scores, expert.name()) {
+            expert.record_evidence(evidence);
+        }
     }
     Ok(expert.learn_grasp_unguarded(&record.observations)?)
 }
@@ -159,6 +171,11 @@ pub struct StorkTc {
     squared_errors: Vec<Observation>,
     observations: Vec<Observation>,
     grasp: Option<GraspState>,
+    checkpoints: Vec<f64>,
+    inverse_temperature: f64,
+    temperature_stale: bool,
+    novelty_reference: NoveltyReference,
+    scratch: Vec<f64>,
     parallel_min_work: usize,
     pool: pool::Pool,
 }
@@ -193,6 +210,11 @@ impl StorkTc {
             squared_errors: Vec::new(),
             observations: Vec::with_capacity(params.params().max_grasp_steps),
             grasp: None,
+            checkpoints: Vec::new(),
+            inverse_temperature: 1.0,
+            temperature_stale: true,
+            novelty_reference: NoveltyReference::default(),
+            scratch: Vec::new(),
             parallel_min_work: PARALLEL_MIN_WORK,
             pool: pool::Pool::default(),
         }
@@ -224,6 +246,30 @@ impl StorkTc {
                 .saturating_sub(self.observations.len()),
         );
         self.params = params;
+        self.temperature_stale = true;
+    }
+
+    /// The inverse temperature the posterior applies to each step's log-likelihoods: 1 for
+    /// `likelihood: paper`; for `fitted`, the fit to the grasps labelled before the grasp in
+    /// progress (or the next one).
+    pub fn inverse_temperature(&mut self) -> f64 {
+        self.refresh_temperature();
+        self.inverse_temperature
+    }
+
+    fn refresh_temperature(&mut self) {
+        if !self.temperature_stale {
+            return;
+        }
+        self.inverse_temperature = match self.params.params().likelihood {
+            Likelihood::Paper => 1.0,
+            Likelihood::Fitted => {
+                let reg = &self.registry;
+                let evidence = reg.experts().iter().flat_map(|e| e.evidence());
+                fit_inverse_temperature(evidence, |c| reg.index_of(c).is_some(), OBS_DIM)
+            }
+        };
+        self.temperature_stale = false;
     }
 
     /// Changes the configuration of experts created from now on; existing experts keep theirs.
@@ -266,6 +312,13 @@ impl StorkTc {
         self.extra_variance.resize(n, [0.0; OBS_DIM]);
         self.squared_errors.clear();
         self.squared_errors.resize(n, [0.0; OBS_DIM]);
+        self.checkpoints.clear();
+        self.checkpoints.resize(n * CHECKPOINTS, 0.0);
+        if self.grasp.is_none() {
+            self.refresh_temperature();
+        }
+        let pooled = self.registry.experts().iter().flat_map(|e| e.own_scores());
+        self.novelty_reference = NoveltyReference::of_scores(pooled, &mut self.scratch);
         let (calibrated, prior) = (
             self.params.params().calibrated_variance,
             self.params.params().calibration_prior_steps,
@@ -309,7 +362,13 @@ impl StorkTc {
                 }
             }
             self.filter
-                .update_tempered(&self.step_ll, self.params.params().likelihood_temperature);
+                .update_tempered(&self.step_ll, 1.0 / self.inverse_temperature);
+            if let Some(slot) = checkpoint_slot(self.filter.updates()) {
+                let cumulative = self.filter.cumulative_log_likelihoods();
+                for (c, &l) in cumulative.iter().enumerate() {
+                    self.checkpoints[c * CHECKPOINTS + slot] = l;
+                }
+            }
         }
         pool::predict_all(
             &mut self.pool,
@@ -337,8 +396,10 @@ impl StorkTc {
                 }
                 _ => grasp.streak = 0,
             }
-            if !grasp.early_made && grasp.streak >= self.params.params().early_decision_steps.max(1)
-            {
+            let sure = grasp.streak >= self.params.params().early_decision_steps.max(1);
+            let (made, class) = (grasp.early_made, grasp.streak_class);
+            if !made && sure && !self.looks_novel(class) {
+                let grasp = self.grasp.as_mut().expect("in a grasp");
                 grasp.early_made = true;
                 let steps = grasp.steps;
                 early_decision = Some(self.decide(true, steps));
@@ -359,14 +420,24 @@ impl StorkTc {
         let scores = if updates == 0 {
             Vec::new()
         } else {
+            let reached = (updates.ilog2() as usize + 1).min(CHECKPOINTS - 1);
+            let at_end = !updates.is_power_of_two() || reached == CHECKPOINTS - 1;
             self.registry
                 .classes()
                 .zip(self.filter.cumulative_log_likelihoods())
                 .zip(&self.squared_errors)
-                .map(|((c, &ll), sq)| ClassScore {
-                    class: c.to_string(),
-                    mean_log_likelihood: ll / updates as f64,
-                    squared_errors: *sq,
+                .zip(self.checkpoints.chunks_exact(CHECKPOINTS))
+                .map(|(((c, &ll), sq), kept)| {
+                    let mut checkpoints = kept[..reached].to_vec();
+                    if at_end {
+                        checkpoints.push(ll);
+                    }
+                    ClassScore {
+                        class: c.to_string(),
+                        mean_log_likelihood: ll / updates as f64,
+                        squared_errors: *sq,
+                        checkpoints,
+                    }
                 })
                 .collect()
         };
@@ -391,30 +462,39 @@ impl StorkTc {
                 steps,
             };
         };
-        let experts = self.registry.experts();
-        let novelty = match self.filter.updates() {
-            0 => None,
-            n => {
-                let mean_ll = self.filter.cumulative_log_likelihoods()[best] / n as f64;
-                let mut pooled = RunningStats::default();
-                experts.iter().for_each(|e| pooled.merge(e.history()));
-                novelty_score(
-                    &self.params.params().novelty,
-                    mean_ll,
-                    experts[best].history(),
-                    &pooled,
-                )
-            }
-        };
+        let novelty = self.novelty_of(best);
+        let novel = novelty.is_some_and(|z| z > self.params.params().novelty.threshold);
         Decision {
-            label: experts[best].name().to_string(),
+            label: self.registry.experts()[best].name().to_string(),
             confidence,
-            passed: confidence < self.params.params().confidence_threshold,
+            passed: novel || confidence < self.params.params().confidence_threshold,
             early,
-            novel: novelty.is_some_and(|z| z > self.params.params().novelty.threshold),
+            novel,
             novelty: novelty.unwrap_or(0.0),
             steps,
         }
+    }
+
+    /// The novelty z-score of the grasp so far if `class` is its best class (`None` before the
+    /// first update or while the reference is too small).
+    fn novelty_of(&self, class: usize) -> Option<f64> {
+        match self.filter.updates() {
+            0 => None,
+            n => {
+                let mean_ll = self.filter.cumulative_log_likelihoods()[class] / n as f64;
+                novelty_score(
+                    &self.params.params().novelty,
+                    mean_ll,
+                    &self.novelty_reference,
+                )
+            }
+        }
+    }
+
+    /// Whether the grasp so far looks like an unknown object if `class` is its best class.
+    fn looks_novel(&self, class: usize) -> bool {
+        self.novelty_of(class)
+            .is_some_and(|z| z > self.params.params().novelty.threshold)
     }
 
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
@@ -459,6 +539,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
+        self.temperature_stale = true;
         match self.registry.index_of(expert.name()) {
             Some(i) => {
                 self.registry.experts_mut()[i] = expert;
@@ -504,6 +585,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
+        self.temperature_stale = true;
         Ok(self.registry.forget(label)?)
     }
 
@@ -512,6 +594,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
+        self.temperature_stale = true;
         Ok(self.registry.insert(expert)?)
     }
 }
@@ -535,6 +618,7 @@ mod tests {
                 class: "book".into(),
                 mean_log_likelihood: -1.0,
                 squared_errors: [1.0; OBS_DIM],
+                checkpoints: vec![-1.0, -3.0],
             }],
         };
         let e = tc.learn("book", &record).unwrap_err().to_string();

@@ -1,9 +1,12 @@
 //! Novelty of a grasp: how badly the best expert explains it, against how well experts explained
-//! their own classes' grasps before learning them (docs/algorithm.md §6).
+//! their own classes' grasps before learning them (docs/algorithm.md §6.2).
 //!
-//! The score is a z-value: `(mean_history - x) / max(sd_history, min_sd)`, with `x` the best
-//! class's mean per-step log-likelihood over the grasp. The best class's own history is used
-//! once it has `min_history` grasps, otherwise the history of every class pooled.
+//! The score is a robust z-value: `(median - x) / max(1.4826 MAD, min_sd)`, with `x` the best
+//! class's mean per-step log-likelihood over the grasp, and the median and the median absolute
+//! deviation (MAD) taken over the own-grasp scores of every class pooled. Pooled, because a
+//! class's own few grasps say little about its spread; robust, because the early grasps of each
+//! class, scored by an expert that knew one or two grasps, form a long lower tail that would
+//! inflate a standard deviation.
 
 use serde::{Deserialize, Serialize};
 
@@ -56,16 +59,62 @@ impl RunningStats {
     }
 }
 
+/// The reference the novelty score compares a grasp with: median and robust spread of the
+/// pooled own-grasp scores.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NoveltyReference {
+    /// Scores pooled.
+    pub count: usize,
+    /// Their median.
+    pub median: f64,
+    /// 1.4826 times their median absolute deviation (the standard deviation for Gaussian
+    /// scores).
+    pub spread: f64,
+}
+
+impl NoveltyReference {
+    /// The reference of `scores`, using `scratch` (cleared) to sort; the default (count 0) for
+    /// no scores.
+    pub fn of_scores<'a>(
+        scores: impl IntoIterator<Item = &'a f64>,
+        scratch: &mut Vec<f64>,
+    ) -> Self {
+        scratch.clear();
+        scratch.extend(scores.into_iter().filter(|v| v.is_finite()));
+        if scratch.is_empty() {
+            return Self::default();
+        }
+        let median = median_in_place(scratch);
+        scratch.iter_mut().for_each(|v| *v = (*v - median).abs());
+        let mad = median_in_place(scratch);
+        Self {
+            count: scratch.len(),
+            median,
+            spread: 1.4826 * mad,
+        }
+    }
+}
+
+/// The median of non-empty finite `values` (reordered).
+fn median_in_place(values: &mut [f64]) -> f64 {
+    values.sort_unstable_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
 /// Settings of the novelty test.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NoveltyParams {
-    /// Grasps of history needed before a class's own history is used (and, pooled, before any
-    /// grasp can be flagged).
+    /// Own-grasp scores, pooled over the classes, needed before any grasp can be flagged.
     pub min_history: u32,
-    /// Floor on the history's standard deviation, nats per step.
+    /// Floor on the reference's robust spread, nats per step.
     pub min_sd: f64,
-    /// A grasp whose score exceeds this is flagged as a probably unknown object.
+    /// A grasp whose score exceeds this is flagged as a probably unknown object (and passed).
     pub threshold: f64,
 }
 
@@ -80,22 +129,14 @@ impl Default for NoveltyParams {
 }
 
 /// The novelty z-score of a grasp whose best class explained it with `mean_step_ll` nats per
-/// step, against `own` (that class's history) or `pooled` (every class's). `None` when neither
-/// history has `min_history` values.
+/// step, against `reference`. `None` while the reference has fewer than `min_history` scores.
 pub fn novelty_score(
     params: &NoveltyParams,
     mean_step_ll: f64,
-    own: &RunningStats,
-    pooled: &RunningStats,
+    reference: &NoveltyReference,
 ) -> Option<f64> {
-    let reference = if own.count() >= params.min_history {
-        own
-    } else if pooled.count() >= params.min_history {
-        pooled
-    } else {
-        return None;
-    };
-    Some((reference.mean() - mean_step_ll) / reference.sd().max(params.min_sd))
+    (reference.count >= params.min_history as usize)
+        .then(|| (reference.median - mean_step_ll) / reference.spread.max(params.min_sd))
 }
 
 #[cfg(test)]
@@ -119,16 +160,20 @@ mod tests {
     }
 
     #[test]
-    fn score_uses_own_then_pooled_history() {
+    fn score_is_a_robust_z_against_the_pooled_scores() {
         let p = NoveltyParams::default();
-        let mut own = RunningStats::default();
-        let mut pooled = RunningStats::default();
-        assert_eq!(novelty_score(&p, -10.0, &own, &pooled), None);
-        [-1.0, -2.0, -3.0].iter().for_each(|&x| pooled.push(x));
-        // pooled mean -2, sd 1: a grasp at -10 is 8 sd below.
-        assert_eq!(novelty_score(&p, -10.0, &own, &pooled), Some(8.0));
-        [-20.0, -20.0, -20.0].iter().for_each(|&x| own.push(x));
-        // own history: mean -20, sd 0 floored to 1: the grasp is better than usual.
-        assert_eq!(novelty_score(&p, -10.0, &own, &pooled), Some(-10.0));
+        let mut scratch = Vec::new();
+        let none = NoveltyReference::of_scores(&[], &mut scratch);
+        assert_eq!(novelty_score(&p, -10.0, &none), None);
+        // Median -2.5, absolute deviations [1.5, 0.5, 0.5, 96.5]: MAD 1; the outlier -99 moves
+        // neither, and NaN is left out.
+        let r = NoveltyReference::of_scores(&[-1.0, -2.0, -3.0, -99.0, f64::NAN], &mut scratch);
+        assert_eq!((r.count, r.median), (4, -2.5));
+        assert!((r.spread - 1.4826).abs() < 1e-12, "{r:?}");
+        let z = novelty_score(&p, -10.0, &r).unwrap();
+        assert!((z - 7.5 / 1.4826).abs() < 1e-12, "{z}");
+        // A spread below min_sd is floored.
+        let tight = NoveltyReference::of_scores(&[-5.0; 4], &mut scratch);
+        assert_eq!(novelty_score(&p, -7.0, &tight), Some(2.0));
     }
 }

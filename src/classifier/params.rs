@@ -19,6 +19,28 @@ pub struct DecisionError {
     pub rule: String,
 }
 
+/// How the posterior weighs each step's log-likelihoods (docs/algorithm.md §6.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Likelihood {
+    /// Eq. 17-18 as the paper: every step's log-likelihoods at full weight.
+    Paper,
+    /// Scaled by an inverse temperature fitted to the log loss of the true labels of the grasps
+    /// labelled so far.
+    #[default]
+    Fitted,
+}
+
+impl Likelihood {
+    /// The name as written in the configuration.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Likelihood::Paper => "paper",
+            Likelihood::Fitted => "fitted",
+        }
+    }
+}
+
 /// Decision settings as written (the `decision:` section); [`DecisionParams::validate`] checks
 /// them into the [`DecisionConfig`] the classifier takes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,12 +58,10 @@ pub struct DecisionParams {
     /// measured mean squared error per output on its own past grasps (scored before learning
     /// them). `false`: the shared variance alone, as the reference implementation.
     pub calibrated_variance: bool,
-    /// Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
-    /// Eq. 18 treats the 34 outputs as independent, so one step counts as much evidence as 34
-    /// and the posterior saturates within a step or two; a larger value keeps the confidence
-    /// meaningful for the threshold and early decisions. The decision at grasp end does not
-    /// depend on it.
-    pub likelihood_temperature: f64,
+    /// How the posterior weighs each step's log-likelihoods: `fitted` (an inverse temperature
+    /// fitted to the grasps labelled so far) or `paper` (eq. 17-18 as they are). The most
+    /// probable class does not depend on it; its confidence does.
+    pub likelihood: Likelihood,
     /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
     /// with few grasps stays close to the shared variance.
     pub calibration_prior_steps: f64,
@@ -56,7 +76,7 @@ impl Default for DecisionParams {
             early_decision_steps: 2,
             max_grasp_steps: 600,
             calibrated_variance: false,
-            likelihood_temperature: 1.0,
+            likelihood: Likelihood::Fitted,
             calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
         }
@@ -83,15 +103,6 @@ impl DecisionParams {
                 format!(
                     "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
                     d.max_grasp_steps
-                ),
-            );
-        }
-        if !(d.likelihood_temperature.is_finite() && d.likelihood_temperature >= 1.0) {
-            return bad(
-                "likelihood_temperature",
-                format!(
-                    "must be finite and at least 1, got {}",
-                    d.likelihood_temperature
                 ),
             );
         }
@@ -173,13 +184,6 @@ mod tests {
                     ..d()
                 },
                 "max_grasp_steps",
-            ),
-            (
-                DecisionParams {
-                    likelihood_temperature: f64::NAN,
-                    ..d()
-                },
-                "likelihood_temperature",
             ),
             (
                 DecisionParams {

@@ -2,6 +2,7 @@
 //! trained on each labelled grasp, listed, forgotten, saved and loaded.
 
 use super::novelty::RunningStats;
+use super::tempering::{Evidence, EVIDENCE_KEPT};
 use crate::gp::{SnapshotError, StorkConfig, StorkGp, TrainOutcome};
 use crate::tactile::Observation;
 use serde::{Deserialize, Serialize};
@@ -9,8 +10,11 @@ use thiserror::Error;
 
 /// Longest class label accepted, in bytes.
 pub const MAX_LABEL_BYTES: usize = 128;
-/// Format version of [`Expert::to_bytes`] and [`ExpertRegistry::to_bytes`].
-pub const EXPERT_FORMAT_VERSION: u32 = 1;
+/// Format version of [`Expert::to_bytes`] and [`ExpertRegistry::to_bytes`]; version 1 (no own
+/// scores, no evidence) still loads.
+pub const EXPERT_FORMAT_VERSION: u32 = 2;
+/// Own-grasp scores each expert keeps for the novelty test (the most recent).
+pub const OWN_SCORES_KEPT: usize = 256;
 
 /// Why the registry refused a request.
 #[derive(Debug, Error)]
@@ -103,6 +107,8 @@ pub struct Expert {
     model: StorkGp,
     grasps_learned: u32,
     history: RunningStats,
+    own_scores: Vec<f64>,
+    evidence: Vec<Evidence>,
     residuals: Residuals,
 }
 
@@ -165,7 +171,43 @@ struct ExpertRecord {
     grasps_learned: u32,
     history: RunningStats,
     residuals: Residuals,
+    own_scores: Vec<f64>,
+    evidence: Vec<Evidence>,
     model: Vec<u8>,
+}
+
+/// The layout of format version 1.
+#[derive(Deserialize)]
+struct ExpertRecordV1 {
+    version: u32,
+    name: String,
+    grasps_learned: u32,
+    history: RunningStats,
+    residuals: Residuals,
+    model: Vec<u8>,
+}
+
+impl From<ExpertRecordV1> for ExpertRecord {
+    fn from(r: ExpertRecordV1) -> Self {
+        Self {
+            version: r.version,
+            name: r.name,
+            grasps_learned: r.grasps_learned,
+            history: r.history,
+            residuals: r.residuals,
+            own_scores: Vec::new(),
+            evidence: Vec::new(),
+            model: r.model,
+        }
+    }
+}
+
+/// Pushes `value` onto `list`, dropping the oldest beyond `kept`.
+fn push_bounded<T>(list: &mut Vec<T>, value: T, kept: usize) {
+    if list.len() >= kept {
+        list.drain(..=list.len() - kept);
+    }
+    list.push(value);
 }
 
 impl Expert {
@@ -178,6 +220,8 @@ impl Expert {
             model,
             grasps_learned: 0,
             history: RunningStats::default(),
+            own_scores: Vec::new(),
+            evidence: Vec::new(),
             residuals: Residuals::default(),
         })
     }
@@ -211,7 +255,29 @@ impl Expert {
     pub fn record_own_score(&mut self, mean_step_log_likelihood: f64) {
         if mean_step_log_likelihood.is_finite() {
             self.history.push(mean_step_log_likelihood);
+            push_bounded(
+                &mut self.own_scores,
+                mean_step_log_likelihood,
+                OWN_SCORES_KEPT,
+            );
         }
+    }
+
+    /// The most recent mean per-step log-likelihoods of its own grasps, scored before learning
+    /// them (at most [`OWN_SCORES_KEPT`]), oldest first.
+    pub fn own_scores(&self) -> &[f64] {
+        &self.own_scores
+    }
+
+    /// The evidence of its own most recent labelled grasps (at most [`EVIDENCE_KEPT`]): how the
+    /// other classes scored against it, for the temperature fit.
+    pub fn evidence(&self) -> &[Evidence] {
+        &self.evidence
+    }
+
+    /// Records the evidence of one of its own grasps, decided before learning it.
+    pub fn record_evidence(&mut self, evidence: Evidence) {
+        push_bounded(&mut self.evidence, evidence, EVIDENCE_KEPT);
     }
 
     /// Per-output squared one-step errors on its own grasps, scored before learning them.
@@ -276,6 +342,8 @@ impl Expert {
             grasps_learned: self.grasps_learned,
             history: self.history.clone(),
             residuals: self.residuals.clone(),
+            own_scores: self.own_scores.clone(),
+            evidence: self.evidence.clone(),
             model: self.model.to_bytes(),
         })
         .expect("serialising to memory cannot fail")
@@ -283,13 +351,29 @@ impl Expert {
 
     /// Loads an expert saved by [`to_bytes`](Self::to_bytes).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, RegistryError> {
-        let rec: ExpertRecord = postcard::from_bytes(bytes)
-            .map_err(|e| RegistryError::Snapshot(SnapshotError::Decode(e)))?;
-        if rec.version != EXPERT_FORMAT_VERSION {
-            return Err(RegistryError::Snapshot(SnapshotError::Version {
-                found: rec.version,
-                expected: EXPERT_FORMAT_VERSION,
-            }));
+        let decode = |e| RegistryError::Snapshot(SnapshotError::Decode(e));
+        let (version, _) = postcard::take_from_bytes::<u32>(bytes).map_err(decode)?;
+        let rec: ExpertRecord = match version {
+            1 => postcard::from_bytes::<ExpertRecordV1>(bytes)
+                .map_err(decode)?
+                .into(),
+            EXPERT_FORMAT_VERSION => postcard::from_bytes(bytes).map_err(decode)?,
+            found => {
+                return Err(RegistryError::Snapshot(SnapshotError::Version {
+                    found,
+                    expected: EXPERT_FORMAT_VERSION,
+                }))
+            }
+        };
+        if rec.own_scores.len() > OWN_SCORES_KEPT
+            || rec.evidence.len() > EVIDENCE_KEPT
+            || rec.own_scores.iter().any(|v| !v.is_finite())
+        {
+            return Err(RegistryError::Snapshot(SnapshotError::State(format!(
+                "{} own scores (at most {OWN_SCORES_KEPT}, all finite) and {} grasps of evidence (at most {EVIDENCE_KEPT})",
+                rec.own_scores.len(),
+                rec.evidence.len()
+            ))));
         }
         validate_label(&rec.name)?;
         Ok(Self {
@@ -297,6 +381,8 @@ impl Expert {
             name: rec.name,
             grasps_learned: rec.grasps_learned,
             history: rec.history,
+            own_scores: rec.own_scores,
+            evidence: rec.evidence,
             residuals: rec.residuals,
         })
     }
@@ -375,6 +461,8 @@ impl ExpertRegistry {
             model: StorkGp::new(self.template.clone()),
             grasps_learned: 0,
             history: RunningStats::default(),
+            own_scores: Vec::new(),
+            evidence: Vec::new(),
             residuals: Residuals::default(),
         });
         Ok((self.experts.len() - 1, true))
@@ -416,7 +504,7 @@ impl ExpertRegistry {
     pub fn from_bytes(template: StorkConfig, bytes: &[u8]) -> Result<Self, RegistryError> {
         let (version, experts): (u32, Vec<Vec<u8>>) = postcard::from_bytes(bytes)
             .map_err(|e| RegistryError::Snapshot(SnapshotError::Decode(e)))?;
-        if version != EXPERT_FORMAT_VERSION {
+        if !(1..=EXPERT_FORMAT_VERSION).contains(&version) {
             return Err(RegistryError::Snapshot(SnapshotError::Version {
                 found: version,
                 expected: EXPERT_FORMAT_VERSION,

@@ -35,6 +35,14 @@ pub struct EvaluateArgs {
     /// Trials per class used (the paper: 20; the extra files are left out).
     #[arg(long, default_value_t = 20)]
     max_trial: u32,
+    /// First trial per class used (with --max-trial: a split of the trials, e.g. 1-10 to choose
+    /// a setting and 11-20 to report it).
+    #[arg(long, default_value_t = 1)]
+    min_trial: u32,
+    /// Classes never taught in each repeat (chosen at random per repeat): their grasps are
+    /// presented among phase 2's and never labelled, to measure the novelty flag.
+    #[arg(long, default_value_t = 0)]
+    unknown_classes: usize,
     /// White noise added to every raw taxel reading, standard deviation in raw units.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     taxel_noise: f64,
@@ -92,7 +100,15 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         }
         .validate()?;
     }
-    let dataset = load_dataset(&args.dataset)?.paper_selection(args.max_trial);
+    ensure!(
+        args.min_trial <= args.max_trial,
+        "--min-trial ({}) must not exceed --max-trial ({})",
+        args.min_trial,
+        args.max_trial
+    );
+    let dataset = load_dataset(&args.dataset)?
+        .paper_selection(args.max_trial)
+        .filter(|g| g.trial >= args.min_trial);
     let classes = dataset.classes();
     let settings = EvalSettings {
         repeats: args.repeats,
@@ -105,11 +121,13 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
             taxel_drift: args.taxel_drift,
         },
         traces: 4,
+        unknown_classes: args.unknown_classes,
     };
     eprintln!(
-        "evaluating {} grasps of {} classes, {} streams, {} repeats",
+        "evaluating {} grasps of {} classes ({} never taught), {} streams, {} repeats",
         dataset.grasps().len(),
         classes.len(),
+        args.unknown_classes,
         if settings.features.differenced {
             "differenced"
         } else {
@@ -172,6 +190,8 @@ struct Report {
     rows: Vec<(&'static str, MeanSd, Option<MeanSd>)>,
     confusion: Vec<Vec<u32>>,
     classes: Vec<String>,
+    /// The 10th, 50th and 90th percentiles of the fraction of the grasp at early decisions.
+    early_quantiles: [f64; 3],
     json: Value,
 }
 
@@ -206,6 +226,17 @@ impl Report {
         let ece = stat(results, |r| r.expected_calibration_error);
         let brier = stat(results, |r| r.brier);
         let log_loss = stat(results, |r| r.log_loss);
+        let own_ll = stat(results, |r| r.own_log_likelihood);
+        let beta = stat(results, |r| r.inverse_temperature);
+        let mut fractions: Vec<f64> = results
+            .iter()
+            .flat_map(|r| r.early_fractions.iter().copied())
+            .collect();
+        fractions.sort_unstable_by(f64::total_cmp);
+        let quantile = |q: f64| match fractions.len() {
+            0 => f64::NAN,
+            n => fractions[((q * (n - 1) as f64).round() as usize).min(n - 1)],
+        };
         let obs = stat(results, |r| r.seconds_per_observation);
         let train = stat(results, |r| r.seconds_per_train_step);
         let mut confusion = vec![vec![0u32; classes.len()]; classes.len()];
@@ -225,6 +256,12 @@ impl Report {
             "accuracy_early": ms(early),
             "coverage_early": ms(early_cov),
             "early_decision_fraction": ms(early_frac),
+            "early_decision_fraction_quantiles": {
+                "p10": quantile(0.1), "p25": quantile(0.25), "p50": quantile(0.5),
+                "p75": quantile(0.75), "p90": quantile(0.9),
+            },
+            "own_log_likelihood": ms(own_ll),
+            "inverse_temperature": ms(beta),
             "novel_flag_rate": ms(novel),
             "expected_calibration_error": ms(ece),
             "brier": ms(brier),
@@ -241,6 +278,14 @@ impl Report {
             "confusion": {"classes": classes, "counts": confusion},
             "repeats": results.len(),
         });
+        let mut json = json;
+        let unknown = results.first().map_or(0, |r| r.unknown.len());
+        json["unknown_classes"] = json!(unknown);
+        if unknown > 0 {
+            json["novelty_auroc"] = ms(stat(results, |r| r.novelty_auroc));
+            json["novelty_recall"] = ms(stat(results, |r| r.novelty_recall));
+            json["novelty_false_alarm"] = ms(novel);
+        }
         let rows = vec![
             ("accuracy, all of phase 2", all, Some(b_all)),
             ("accuracy, final 20% of phase 2", final20, Some(b_final20)),
@@ -270,6 +315,20 @@ impl Report {
             ("log loss of the true class", log_loss, None),
         ];
         let mut rows = rows;
+        if unknown > 0 {
+            rows.push((
+                "unknown objects flagged novel",
+                stat(results, |r| r.novelty_recall),
+                None,
+            ));
+            rows.push((
+                "novelty AUROC, unknown vs known",
+                stat(results, |r| r.novelty_auroc),
+                None,
+            ));
+        }
+        rows.push(("own-class log-likelihood per step", own_ll, None));
+        rows.push(("inverse temperature at the end", beta, None));
         rows.push((
             "ms per observation (all experts)",
             (obs.0 * 1e3, obs.1 * 1e3),
@@ -280,6 +339,7 @@ impl Report {
             rows,
             confusion,
             classes: classes.to_vec(),
+            early_quantiles: [quantile(0.1), quantile(0.5), quantile(0.9)],
             json,
         }
     }
@@ -304,6 +364,10 @@ impl Report {
             let base = base.map_or(String::new(), |(bm, bs)| format!("{bm:.3} ({bs:.3})"));
             println!("{name:<38} {:>16} {base:>20}", format!("{m:.3} ({s:.3})"));
         }
+        let [p10, p50, p90] = self.early_quantiles;
+        println!(
+            "early decisions, fraction of the grasp seen: 10% of them by {p10:.3}, half by {p50:.3}, 90% by {p90:.3}"
+        );
         println!("\nconfusion (rows: true class, columns: decided), summed over repeats");
         let w = 6;
         print!("{:<22}", "");

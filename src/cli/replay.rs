@@ -103,7 +103,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     plot_dir: Option<PathBuf>,
     /// Write the decisions grasp by grasp as JSON (`[{"grasp", "truth", "label", "confidence",
-    /// "passed", "early_label", "early_steps", "steps"}]`).
+    /// "passed", "novel", "early_label", "early_steps", "steps"}]`).
     #[arg(long)]
     json: Option<PathBuf>,
     /// Print one line per grasp (decision, confidence, running accuracy).
@@ -143,12 +143,13 @@ pub fn run(args: ReplayArgs) -> Result<()> {
                 "WRONG".to_string()
             };
             let line = format!(
-                "grasp {:>3} {:<20} -> {:<20} {:.3}{}{} [{mark}]  accuracy {}",
+                "grasp {:>3} {:<20} -> {:<20} {:.3}{}{}{} [{mark}]  accuracy {}",
                 k + 1,
                 r.truth,
                 format!("{:?}", r.decision.label),
                 r.decision.confidence,
                 if r.decision.passed { " pass" } else { "" },
+                if r.decision.novel { " novel" } else { "" },
                 early,
                 if known == 0 {
                     "-".to_string()
@@ -178,6 +179,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
                     "label": r.decision.label,
                     "confidence": r.decision.confidence,
                     "passed": r.decision.passed,
+                    "novel": r.decision.novel,
                     "steps": r.decision.steps,
                     "early_label": r.early.as_ref().map(|e| e.label.clone()),
                     "early_steps": r.early.as_ref().map(|e| e.steps),
@@ -251,7 +253,7 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
     );
     println!(
         "{:<40} {:>8}",
-        "passed (below the threshold)",
+        "passed (below the threshold or novel)",
         format!("{:.3}", frac(passed, scored.len()))
     );
     let kept: Vec<&&GraspResult> = scored.iter().filter(|r| !r.decision.passed).collect();
@@ -276,6 +278,27 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
         "{:<40} {:>8}",
         "expected calibration error (15 bins)",
         format!("{:.3}", expected_calibration_error(&calibration))
+    );
+    // Grasps of a class not taught yet, once some class is known: what the novelty flag is for.
+    let untaught: Vec<&GraspResult> = results
+        .iter()
+        .filter(|r| r.created && !r.decision.label.is_empty())
+        .collect();
+    let flagged = |rs: &[&GraspResult]| rs.iter().filter(|r| r.decision.novel).count();
+    println!(
+        "{:<40} {:>8}",
+        "untaught classes flagged novel",
+        format!(
+            "{:.3} ({}/{})",
+            frac(flagged(&untaught), untaught.len()),
+            flagged(&untaught),
+            untaught.len()
+        )
+    );
+    println!(
+        "{:<40} {:>8}",
+        "known classes flagged novel",
+        format!("{:.3}", frac(flagged(&scored), scored.len()))
     );
     println!("{:<40} {:>8}", "sensor messages refused (skipped)", refused);
     println!("\nconfusion (rows: true class, columns: decided)");

@@ -159,6 +159,26 @@ pub fn risk_coverage(scored: &[Scored]) -> Vec<(f64, f64, f64)> {
     out
 }
 
+/// Area under the ROC curve of a score meant to be higher for `positives` than `negatives`: the
+/// probability that a random positive scores above a random negative, ties counting one half
+/// (NaN if either set is empty).
+pub fn auroc(positives: &[f64], negatives: &[f64]) -> f64 {
+    if positives.is_empty() || negatives.is_empty() {
+        return f64::NAN;
+    }
+    let mut negatives = negatives.to_vec();
+    negatives.sort_unstable_by(f64::total_cmp);
+    let wins: f64 = positives
+        .iter()
+        .map(|p| {
+            let below = negatives.partition_point(|n| n < p);
+            let not_above = negatives.partition_point(|n| n <= p);
+            below as f64 + 0.5 * (not_above - below) as f64
+        })
+        .sum();
+    wins / (positives.len() * negatives.len()) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -217,5 +237,14 @@ mod tests {
             rc,
             vec![(0.99, 0.25, 1.0), (0.9, 0.75, 2.0 / 3.0), (0.6, 1.0, 0.5)]
         );
+    }
+
+    #[test]
+    fn auroc_counts_pairs_with_ties_as_half() {
+        assert_eq!(auroc(&[3.0, 4.0], &[1.0, 2.0]), 1.0);
+        assert_eq!(auroc(&[1.0], &[2.0]), 0.0);
+        // Pairs: (2 vs 1) win, (2 vs 2) tie, (0 vs 1) loss, (0 vs 2) loss: 1.5 / 4.
+        assert_eq!(auroc(&[2.0, 0.0], &[1.0, 2.0]), 0.375);
+        assert!(auroc(&[], &[1.0]).is_nan());
     }
 }

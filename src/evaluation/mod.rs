@@ -5,7 +5,9 @@
 //! Per repeat: phase 1 presents one random grasp of each class (in random class order) and
 //! labels it; phase 2 presents the remaining grasps stratified: in rounds holding one grasp of
 //! every class that has grasps left, each round in random order. Each phase-2 grasp is
-//! classified, then its true label is taught.
+//! classified, then its true label is taught. With unknown classes, some classes chosen at random
+//! per repeat are never taught: their phase-1 grasp is left out and their phase-2 grasps are
+//! classified (and scored for novelty) but never labelled.
 
 pub mod baseline;
 pub mod calibration;
@@ -54,6 +56,8 @@ pub struct EvalSettings {
     pub perturbation: Perturbation,
     /// Number of grasps whose posterior over time is kept from the first repeat.
     pub traces: usize,
+    /// Classes never taught in each repeat (chosen at random per repeat).
+    pub unknown_classes: usize,
 }
 
 /// An evaluation that cannot run.
@@ -62,6 +66,14 @@ pub enum EvalError {
     /// Fewer than two classes.
     #[error("the dataset has {0} class(es): the protocol needs at least 2")]
     TooFewClasses(usize),
+    /// Too many unknown classes: at least two must be taught.
+    #[error("{unknown} unknown classes of {classes}: at least 2 classes must be taught")]
+    TooManyUnknown {
+        /// Unknown classes asked for.
+        unknown: usize,
+        /// Classes in the dataset.
+        classes: usize,
+    },
     /// A class has a single grasp: nothing is left for phase 2.
     #[error("class {0:?} has one grasp: the protocol needs at least 2 per class")]
     TooFewGrasps(String),
@@ -125,8 +137,22 @@ pub struct RepeatResult {
     pub early_coverage: f64,
     /// Mean fraction of the grasp seen when the early decision was made.
     pub early_fraction: f64,
-    /// Fraction of phase-2 grasps (all of known classes) flagged novel: false alarms.
+    /// Fraction of phase-2 grasps of known classes flagged novel: false alarms.
     pub novel_flag_rate: f64,
+    /// The fraction of the grasp seen at each early decision.
+    pub early_fractions: Vec<f64>,
+    /// The classes never taught in this repeat.
+    pub unknown: Vec<String>,
+    /// Fraction of the grasps of unknown classes flagged novel (NaN without unknown classes).
+    pub novelty_recall: f64,
+    /// Area under the ROC curve of the novelty score, unknown against known grasps (NaN without
+    /// unknown classes).
+    pub novelty_auroc: f64,
+    /// The true class's mean per-step log-likelihood on the known phase-2 grasps, scored before
+    /// learning them (the prequential fit of the experts: labels used, decisions not).
+    pub own_log_likelihood: f64,
+    /// The inverse temperature of the likelihood at the end of the repeat.
+    pub inverse_temperature: f64,
     /// Each phase-2 grasp's final posterior, scored against its true class.
     pub scored: Vec<Scored>,
     /// Expected calibration error of the phase-2 grasps' final confidences.
@@ -256,8 +282,22 @@ pub fn run_repeat(
             return Err(EvalError::TooFewGrasps(c.clone()));
         }
     }
+    if classes.len() < settings.unknown_classes + 2 {
+        return Err(EvalError::TooManyUnknown {
+            unknown: settings.unknown_classes,
+            classes: classes.len(),
+        });
+    }
     let mut rng = SplitMix64::new(settings.seed.wrapping_add(repeat as u64));
-    let (phase1, phase2) = presentation_order(dataset, &mut rng);
+    let (mut phase1, phase2) = presentation_order(dataset, &mut rng);
+    // A stream of its own, so that the presentation order and the noise do not depend on it.
+    let mut pick = SplitMix64::new(!settings.seed.wrapping_add(repeat as u64));
+    let mut unknown = classes.clone();
+    pick.shuffle(&mut unknown);
+    unknown.truncate(settings.unknown_classes);
+    unknown.sort();
+    let is_unknown = |gi: usize| unknown.contains(&dataset.grasps()[gi].class);
+    phase1.retain(|&gi| !is_unknown(gi));
     let total = phase1.len() + phase2.len();
     let mut tc = StorkTc::new(settings.expert.clone(), settings.decision);
     let mut ncm = NearestClassMean::new();
@@ -271,6 +311,12 @@ pub fn run_repeat(
         early_coverage: 0.0,
         early_fraction: 0.0,
         novel_flag_rate: 0.0,
+        early_fractions: Vec::new(),
+        unknown: unknown.clone(),
+        novelty_recall: f64::NAN,
+        novelty_auroc: f64::NAN,
+        own_log_likelihood: 0.0,
+        inverse_temperature: 0.0,
         scored: Vec::with_capacity(phase2.len()),
         expected_calibration_error: 0.0,
         brier: 0.0,
@@ -283,7 +329,8 @@ pub fn run_repeat(
     let (mut hits, mut first_hits) = (Vec::new(), Vec::new());
     let (mut ncm_hits, mut ncm_first) = (Vec::new(), Vec::new());
     let (mut kept, mut kept_hits, mut early_n, mut early_hits) = (0, 0, 0, 0);
-    let (mut early_frac, mut novel) = (0.0, 0);
+    let (mut novel, mut own_ll, mut own_n) = (0, 0.0, 0usize);
+    let (mut known_scores, mut unknown_scores, mut unknown_flagged) = (Vec::new(), Vec::new(), 0);
     for (k, &gi) in phase1.iter().chain(&phase2).enumerate() {
         let grasp = &dataset.grasps()[gi];
         let drift = settings.perturbation.taxel_drift * k as f64 / total as f64;
@@ -295,10 +342,12 @@ pub fn run_repeat(
             &mut rng,
         )?;
         let in_phase2 = k >= phase1.len();
+        let never_taught = is_unknown(gi);
         tc.start_grasp()?;
         let mut best_at = Vec::with_capacity(obs.len());
         let mut trace = Vec::new();
-        let keep_trace = repeat == 0 && in_phase2 && result.traces.len() < settings.traces;
+        let keep_trace =
+            repeat == 0 && in_phase2 && !never_taught && result.traces.len() < settings.traces;
         let mut early = None;
         for o in &obs {
             let t0 = Instant::now();
@@ -315,13 +364,24 @@ pub fn run_repeat(
                 early = Some(d);
             }
         }
-        if in_phase2 {
+        if in_phase2 && !never_taught {
             let truth = tc.classes().position(|c| c == grasp.class);
             let scored = Scored::of_posterior(tc.filter().posterior(), truth);
             result.scored.push(scored);
         }
         let (decision, record) = tc.end_grasp()?;
+        if never_taught {
+            unknown_scores.push(decision.novelty);
+            unknown_flagged += usize::from(decision.novel);
+            progress(k + 1, total);
+            continue;
+        }
         if in_phase2 {
+            known_scores.push(decision.novelty);
+            if let Some(s) = record.scores.iter().find(|s| s.class == grasp.class) {
+                own_ll += s.mean_log_likelihood;
+                own_n += 1;
+            }
             let name_of = |c: Option<usize>| c.and_then(|c| tc.classes().nth(c));
             let truth = grasp.class.as_str();
             hits.push(decision.label == truth);
@@ -336,7 +396,9 @@ pub fn run_repeat(
             if let Some(d) = &early {
                 early_n += 1;
                 early_hits += usize::from(d.label == truth);
-                early_frac += d.steps as f64 / obs.len() as f64;
+                result
+                    .early_fractions
+                    .push(d.steps as f64 / obs.len() as f64);
             }
             novel += usize::from(decision.novel);
             let ti = classes
@@ -368,7 +430,7 @@ pub fn run_repeat(
         ncm.learn(&grasp.class, &average_observation(&obs, obs.len()));
         progress(k + 1, total);
     }
-    let n = phase2.len();
+    let n = hits.len();
     result.stork = accuracies(&hits, &first_hits);
     result.baseline = accuracies(&ncm_hits, &ncm_first);
     result.accuracy_thresholded = fraction(kept_hits, kept);
@@ -378,9 +440,15 @@ pub fn run_repeat(
     result.early_fraction = if early_n == 0 {
         0.0
     } else {
-        early_frac / early_n as f64
+        result.early_fractions.iter().sum::<f64>() / early_n as f64
     };
     result.novel_flag_rate = fraction(novel, n);
+    if !unknown_scores.is_empty() {
+        result.novelty_recall = fraction(unknown_flagged, unknown_scores.len());
+        result.novelty_auroc = calibration::auroc(&unknown_scores, &known_scores);
+    }
+    result.own_log_likelihood = own_ll / own_n.max(1) as f64;
+    result.inverse_temperature = tc.inverse_temperature();
     result.expected_calibration_error = calibration::expected_calibration_error(&result.scored);
     result.brier = calibration::brier(&result.scored);
     result.log_loss = calibration::log_loss(&result.scored);

@@ -15,7 +15,7 @@ pub const SETTABLE: [&str; 23] = [
     "decision.early_decision_steps",
     "decision.calibrated_variance",
     "decision.calibration_prior_steps",
-    "decision.likelihood_temperature",
+    "decision.likelihood",
     "decision.novelty.min_history",
     "decision.novelty.min_sd",
     "decision.novelty.threshold",

@@ -250,3 +250,22 @@ def test_a_second_node_on_the_same_model_directory_is_refused(ros, stork_node, m
     with pytest.raises(RuntimeError, match="in use by another stork process"):
         NodeProcess(model_dir).start()
     assert stork_node.alive()
+
+
+def test_an_object_never_taught_is_flagged_novel_and_passed(client):
+    """Three classes taught three grasps each; a grasp of an untaught object is published with
+    `novel` and `passed` set and its posterior over the known classes; a known one is not."""
+    gid = 0
+    for trial in (1, 2, 3):
+        for cls in ("book", "lotion", "blue_bear"):
+            gid += 1
+            teach(client, gid, cls, trial)
+    for cls in ("monkey_toy", "med_coke"):
+        gid += 1
+        d = client.send_grasp(read_grasp(DATASET / f"{cls}_1.txt"), gid)
+        assert d.novel and d.passed, (cls, d)
+        post = [p for p in client.posteriors if p.grasp_id == gid]
+        assert post and list(post[-1].classes) == ["book", "lotion", "blue_bear"]
+    gid += 1
+    d = client.send_grasp(read_grasp(DATASET / "book_4.txt"), gid)
+    assert d.label == "book" and not d.novel and not d.passed, d

@@ -19,10 +19,10 @@ features:
   normalisation: null
 
 # The STORK-GP expert every new class gets (input and output: the 34-value observation).
-# The paper's classifier settings (SPEC §5) except the noise: rho follows the paper's convention.
-# The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's predictive variance
-# ~300x smaller than its real one-step errors, and phase-2 accuracy falls to 0.34; 0.1 gave the
-# best accuracy of 0.01 / 0.1 / 1 (README, "Tactile classification").
+# The paper's classifier settings (docs/algorithm.md §5) except the noise: rho follows the
+# paper's convention. The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's
+# predictive variance ~300x smaller than its real one-step errors, and phase-2 accuracy falls to
+# 0.34; 0.1 gives the best accuracy of 0.01 / 0.1 / 1 (docs/benchmarks.md, "Noise variance").
 expert:
   tau: 5
   capacity: 500
@@ -37,23 +37,27 @@ decision:
   confidence_threshold: 0.99
   # An early decision once one class has stayed at or above the threshold this many steps.
   early_decision_steps: 2
-  # Each step's log-likelihoods are divided by this in the posterior (1 = the paper's eq. 17).
-  # Eq. 18 counts the 34 outputs as independent evidence, so the posterior saturates within a
-  # step or two and the threshold passes on nothing; e.g. 300-1000 makes the confidence
-  # meaningful (README). The decision at grasp end does not depend on it.
-  likelihood_temperature: 1.0
+  # How each step's log-likelihoods weigh in the posterior (docs/algorithm.md §6.1):
+  #   fitted: scaled by an inverse temperature fitted to the log loss of the true labels of the
+  #           grasps labelled so far (eq. 18 counts 34 correlated outputs and every step as new
+  #           evidence, so at full weight the posterior is 1.000 within two steps, right or wrong);
+  #   paper:  at full weight, eq. 17-18 as the paper.
+  # The most probable class does not depend on it; its confidence, passes and early decisions do.
+  likelihood: fitted
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
   # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
   # squared one-step error per output on its own past grasps (scored before learning them),
   # estimated from calibration_prior_steps pseudo-steps of zero error plus the real ones.
   # false: the shared variance alone, as the paper. On normal streams false is better (0.992 vs
-  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886): see
-  # stork_differenced.yaml.
+  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886; docs/benchmarks.md):
+  # see stork_differenced.yaml.
   calibrated_variance: true
   calibration_prior_steps: 100.0
-  # Novelty: z-score of the best class's mean per-step log-likelihood against its own past
-  # grasps (pooled over classes until a class has min_history of them).
+  # Novelty: how many robust standard deviations (1.4826 MAD, at least min_sd nats per step)
+  # the best class's mean per-step log-likelihood lies below the median of every class's own
+  # grasps scored before learning them (docs/algorithm.md §6.2), once min_history of those
+  # exist. A grasp above the threshold is flagged novel, and passed.
   novelty:
     min_history: 3
     min_sd: 1.0
@@ -75,6 +79,13 @@ node:
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled
   diagnostics_period: 1.0   # s
+  # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
+  # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
+  # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it
+  # (the ones before are refused; a grasp begun on the old time base ends there, decided from
+  # what it has).
+  future_stamp_tolerance: 1.0
+  stamp_reanchor_after: 3
   # Grasp boundaries from the sensors instead of /stork/grasp_event: a grasp starts when the
   # highest taxel pressure reaches contact_threshold, and ends when it falls below
   # release_threshold or when no encoder moves more than still_tolerance (degrees) for

@@ -1,0 +1,207 @@
+//! The fitted likelihood temperature (docs/algorithm.md §6.1): eq. 18 treats the 34 outputs of an
+//! observation as independent and every step as new evidence, so the log-likelihood sums of a
+//! grasp count the same evidence many times over. The posterior uses them scaled by an inverse
+//! temperature `beta` in (0, 1], fitted to the log loss of the true labels of grasps already
+//! labelled, at several points of each grasp.
+//!
+//! What a labelled grasp leaves for the fit is its [`Evidence`]: for every other class, the
+//! cumulative log-likelihood minus the true class's, at each [checkpoint](checkpoint_slot).
+
+use serde::{Deserialize, Serialize};
+
+/// Checkpoints kept per grasp: after 1, 2, 4, ... 2^(N-2) filter updates, and at the grasp's end.
+pub const CHECKPOINTS: usize = 18;
+/// Lower bound of the fitted inverse temperature.
+pub const MIN_INVERSE_TEMPERATURE: f64 = 1e-6;
+/// Weight, in grasps, of the prior on `ln beta` (a unit-variance Gaussian around
+/// `ln(1 / outputs)`): with no labelled grasp the fit gives `1 / outputs`, one output's worth of
+/// evidence per step; a few grasps outweigh it.
+pub const PRIOR_WEIGHT: f64 = 1.0;
+/// Labelled grasps of evidence each expert keeps (the most recent).
+pub const EVIDENCE_KEPT: usize = 64;
+
+/// The checkpoint slot reached after `updates` filter updates, if it is one: update counts 1, 2,
+/// 4, ... fill slots 0, 1, 2, ...; the last slot is the grasp's end.
+pub fn checkpoint_slot(updates: u32) -> Option<usize> {
+    let slot = updates.checked_ilog2()? as usize;
+    (updates.is_power_of_two() && slot < CHECKPOINTS - 1).then_some(slot)
+}
+
+/// What one labelled grasp says about the classifier's confidence: for each other class known
+/// when it was decided, its cumulative log-likelihood minus the true class's at each checkpoint
+/// reached (the last value at the grasp's end).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Evidence {
+    /// `(class, margins)`: one margin per checkpoint reached, the same count for every class.
+    pub others: Vec<(String, Vec<f64>)>,
+}
+
+impl Evidence {
+    /// The evidence of a grasp from each class's cumulative log-likelihoods at the checkpoints
+    /// (`(class, values)`, values per checkpoint reached) and the true class's. `None` when the
+    /// true class is not among them or no other class is.
+    pub fn of_grasp<'a>(
+        scores: impl IntoIterator<Item = (&'a str, &'a [f64])> + Clone,
+        truth: &str,
+    ) -> Option<Self> {
+        let own = scores.clone().into_iter().find(|(c, _)| *c == truth)?.1;
+        let others: Vec<(String, Vec<f64>)> = scores
+            .into_iter()
+            .filter(|(c, v)| *c != truth && v.len() == own.len())
+            .map(|(c, v)| {
+                (
+                    c.to_string(),
+                    v.iter().zip(own).map(|(a, b)| a - b).collect(),
+                )
+            })
+            .filter(|(_, d): &(String, Vec<f64>)| d.iter().all(|x| x.is_finite()))
+            .collect();
+        (!others.is_empty() && !own.is_empty()).then_some(Self { others })
+    }
+}
+
+/// Log loss of one checkpoint's margins `d` (other classes minus the true one) at inverse
+/// temperature `beta`: `ln(1 + sum_c exp(beta d_c))`, stable for large margins.
+fn checkpoint_log_loss(beta: f64, d: impl Iterator<Item = f64> + Clone) -> f64 {
+    let max = d.clone().fold(0.0f64, |m, x| m.max(beta * x));
+    max + ((-max).exp() + d.map(|x| (beta * x - max).exp()).sum::<f64>()).ln()
+}
+
+/// The inverse temperature in `[MIN_INVERSE_TEMPERATURE, 1]` minimising the mean log loss of the
+/// true labels over the evidence (each grasp weighs 1, shared among its checkpoints), plus the
+/// prior `PRIOR_WEIGHT / 2 (ln beta - ln(1 / outputs))^2`. Only classes for which `known` is
+/// true count. Without evidence: `1 / outputs`.
+pub fn fit_inverse_temperature<'a>(
+    evidence: impl Iterator<Item = &'a Evidence> + Clone,
+    known: impl Fn(&str) -> bool,
+    outputs: usize,
+) -> f64 {
+    let prior = -(outputs.max(1) as f64).ln();
+    let objective = |u: f64| {
+        let beta = u.exp();
+        let mut loss = 0.5 * PRIOR_WEIGHT * (u - prior) * (u - prior);
+        for e in evidence.clone() {
+            let others: Vec<&[f64]> = e
+                .others
+                .iter()
+                .filter(|(c, _)| known(c))
+                .map(|(_, d)| d.as_slice())
+                .collect();
+            let Some(n) = others.first().map(|d| d.len()) else {
+                continue;
+            };
+            let per_grasp: f64 = (0..n)
+                .map(|k| checkpoint_log_loss(beta, others.iter().map(|d| d[k])))
+                .sum();
+            loss += per_grasp / n as f64;
+        }
+        loss
+    };
+    golden_section_min(objective, MIN_INVERSE_TEMPERATURE.ln(), 0.0).exp()
+}
+
+/// The minimiser of `f` on `[lo, hi]` by golden-section search (to 1e-6 in the argument).
+fn golden_section_min(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (hi - r * (hi - lo), lo + r * (hi - lo));
+    let (mut fa, mut fb) = (f(a), f(b));
+    while hi - lo > 1e-6 {
+        if fa <= fb {
+            hi = b;
+            (b, fb) = (a, fa);
+            a = hi - r * (hi - lo);
+            fa = f(a);
+        } else {
+            lo = a;
+            (a, fa) = (b, fb);
+            b = lo + r * (hi - lo);
+            fb = f(b);
+        }
+    }
+    let mid = 0.5 * (lo + hi);
+    // The end points are candidates too: the minimum may sit on a bound.
+    [(lo, f(lo)), (mid, f(mid)), (hi, f(hi))]
+        .into_iter()
+        .fold(
+            (mid, f64::INFINITY),
+            |best, c| if c.1 < best.1 { c } else { best },
+        )
+        .0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_are_powers_of_two() {
+        let slots: Vec<(u32, usize)> = (0..20)
+            .filter_map(|u| checkpoint_slot(u).map(|s| (u, s)))
+            .collect();
+        assert_eq!(slots, [(1, 0), (2, 1), (4, 2), (8, 3), (16, 4)]);
+        assert_eq!(checkpoint_slot(1 << 16), Some(16));
+        assert_eq!(checkpoint_slot(1 << 17), None); // the last slot is the grasp's end
+    }
+
+    #[test]
+    fn evidence_is_margins_against_the_truth() {
+        let scores = [("a", &[-1.0, -5.0][..]), ("b", &[-2.0, -3.0][..])];
+        let e = Evidence::of_grasp(scores.iter().copied(), "b").unwrap();
+        assert_eq!(e.others, [("a".to_string(), vec![1.0, -2.0])]);
+        assert!(Evidence::of_grasp(scores.iter().copied(), "c").is_none());
+        assert!(Evidence::of_grasp(scores[..1].iter().copied(), "a").is_none());
+    }
+
+    fn grasp(margin: f64) -> Evidence {
+        Evidence {
+            others: vec![("other".into(), vec![margin])],
+        }
+    }
+
+    #[test]
+    fn no_evidence_gives_the_prior() {
+        let beta = fit_inverse_temperature([].iter(), |_| true, 34);
+        assert!((beta - 1.0 / 34.0).abs() < 1e-5, "{beta}");
+    }
+
+    #[test]
+    fn confident_mistakes_lower_the_temperature_fit() {
+        // Grasps won by 200 nats, and one lost by 200: the loss is minimised by a beta that
+        // keeps that mistake from costing much, far below the prior's 1/34.
+        let mut ev: Vec<Evidence> = (0..20).map(|_| grasp(-200.0)).collect();
+        ev.push(grasp(200.0));
+        let beta = fit_inverse_temperature(ev.iter(), |_| true, 34);
+        // The fitted posterior of the true class for the winning grasps: p = 1 / (1 + e^(-200 b)).
+        let p_right = 1.0 / (1.0 + (-200.0 * beta).exp());
+        assert!(
+            beta < 1.0 / 34.0 && p_right > 0.8 && p_right < 0.99,
+            "{beta} {p_right}"
+        );
+        // Grasps that are all right push beta up to its bound of 1.
+        let right: Vec<Evidence> = (0..200).map(|_| grasp(-5.0)).collect();
+        let beta = fit_inverse_temperature(right.iter(), |_| true, 34);
+        assert!(beta > 0.5, "{beta}");
+        // Forgotten classes do not count: only the prior is left.
+        let beta = fit_inverse_temperature(ev.iter(), |c| c != "other", 34);
+        assert!((beta - 1.0 / 34.0).abs() < 1e-5, "{beta}");
+    }
+
+    #[test]
+    fn the_fit_minimises_the_penalised_log_loss() {
+        let ev: Vec<Evidence> = [-30.0, -80.0, 10.0, -50.0, -5.0, 40.0]
+            .iter()
+            .map(|&m| grasp(m))
+            .collect();
+        let loss = |beta: f64| {
+            let u = beta.ln();
+            0.5 * PRIOR_WEIGHT * (u + 34f64.ln()).powi(2)
+                + ev.iter()
+                    .map(|e| (1.0 + (beta * e.others[0].1[0]).exp()).ln())
+                    .sum::<f64>()
+        };
+        let beta = fit_inverse_temperature(ev.iter(), |_| true, 34);
+        for b in [beta * 0.9, beta * 1.1, 1e-6, 1.0] {
+            assert!(loss(beta) <= loss(b) + 1e-9, "{beta} vs {b}");
+        }
+    }
+}
