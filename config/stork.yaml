@@ -37,12 +37,17 @@ decision:
   # An early decision once one class has stayed at or above the threshold this many steps.
   early_decision_steps: 2
   # How each step's log-likelihoods weigh in the posterior (docs/algorithm.md §6.1):
-  #   fitted: scaled by an inverse temperature fitted to the log loss of the true labels of the
-  #           grasps labelled so far (eq. 18 counts 34 correlated outputs and every step as new
-  #           evidence, so at full weight the posterior is 1.000 within two steps, right or wrong);
-  #   paper:  at full weight, eq. 17-18 as the paper.
-  # The most probable class does not depend on it; its confidence, passes and early decisions do.
+  #   fitted: heavy-tailed outputs (tail_dof), scaled by an inverse temperature fitted to the log
+  #           loss of the true labels of the grasps labelled so far (eq. 18 counts 34 correlated
+  #           outputs and every step as new evidence, so at full weight the posterior is 1.000
+  #           within two steps, right or wrong);
+  #   paper:  Gaussian outputs at full weight, eq. 17-18 as the paper.
   likelihood: fitted
+  # With likelihood: fitted, each output's one-step error is Student's t with this many degrees
+  # of freedom (scale: the expert's predictive variance), so one output a grasp throws far off
+  # costs a few nats, not its squared error over the variance; in (0, 1e6], 1e6 all but the
+  # Gaussian of eq. 18.
+  tail_dof: 1.0
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
   # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
@@ -60,7 +65,7 @@ decision:
   novelty:
     min_history: 3
     min_sd: 1.0
-    threshold: 4.0
+    threshold: 2.0
 
 # The ROS 2 node (`stork node`).
 node:

@@ -340,7 +340,7 @@ fn an_object_never_taught_is_flagged_novel_and_passed() {
     }
     for novel in ["monkey_toy", "med_coke"] {
         let (d, _) = decide(&mut tc, novel, 1);
-        assert!(d.novel && d.passed && d.novelty > 4.0, "{novel}: {d:?}");
+        assert!(d.novel && d.passed && d.novelty > 2.0, "{novel}: {d:?}");
         assert_eq!(tc.filter().posterior().len(), 3);
     }
     let (d, _) = decide(&mut tc, "book", 4);

@@ -32,6 +32,95 @@ pub fn gaussian_log_likelihood_per_output(
     -0.5 * sum
 }
 
+/// The per-output density of a one-step error (docs/algorithm.md §6.1): Gaussian (eq. 18) or
+/// Student's t with `dof` degrees of freedom, whose heavy tails let one output that a grasp
+/// throws far off cost a few nats instead of its squared error over the variance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputDensity {
+    dof: f64,
+    /// `ln Gamma((dof + 1) / 2) - ln Gamma(dof / 2) - ln(dof pi) / 2`.
+    constant: f64,
+}
+
+impl OutputDensity {
+    /// The Gaussian of eq. 18.
+    pub const GAUSSIAN: Self = Self {
+        dof: f64::INFINITY,
+        constant: 0.0,
+    };
+
+    /// Student's t with `dof` degrees of freedom (`f64::INFINITY`: the Gaussian).
+    ///
+    /// # Panics
+    /// If `dof` is not positive.
+    pub fn student_t(dof: f64) -> Self {
+        assert!(dof > 0.0, "degrees of freedom must be positive, got {dof}");
+        if dof.is_infinite() {
+            return Self::GAUSSIAN;
+        }
+        let constant = ln_gamma((dof + 1.0) / 2.0)
+            - ln_gamma(dof / 2.0)
+            - 0.5 * (dof * std::f64::consts::PI).ln();
+        Self { dof, constant }
+    }
+
+    /// The degrees of freedom (infinite for the Gaussian).
+    pub fn dof(&self) -> f64 {
+        self.dof
+    }
+
+    /// `sum_k log p(o_k - y_k)` with scale `v + r_k` per output: for the Gaussian
+    /// [`gaussian_log_likelihood_per_output`]; for Student's t,
+    /// `sum_k [c - ln(s_k) / 2 - (dof + 1) / 2 ln(1 + e_k^2 / (dof s_k))]`, `s_k = v + r_k`.
+    pub fn log_likelihood(
+        &self,
+        observation: &[f64],
+        mean: &[f64],
+        variance: f64,
+        extra: &[f64],
+    ) -> f64 {
+        if self.dof.is_infinite() {
+            return gaussian_log_likelihood_per_output(observation, mean, variance, extra);
+        }
+        debug_assert!(observation.len() == mean.len() && mean.len() == extra.len());
+        let half = 0.5 * (self.dof + 1.0);
+        let mut sum = 0.0;
+        for ((o, y), r) in observation.iter().zip(mean).zip(extra) {
+            let s = variance + r;
+            let e = o - y;
+            sum += 0.5 * s.ln() + half * (e * e / (self.dof * s)).ln_1p();
+        }
+        observation.len() as f64 * self.constant - sum
+    }
+}
+
+/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms; relative error below 1e-13).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Gamma(x) Gamma(1 - x) = pi / sin(pi x).
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let t = x + 7.5;
+    let series = G[1..]
+        .iter()
+        .enumerate()
+        .fold(G[0], |acc, (i, g)| acc + g / (x + i as f64 + 1.0));
+    0.5 * std::f64::consts::TAU.ln() + (x + 0.5) * t.ln() - t + series.ln()
+}
+
 /// `ln sum_i exp(x_i)`, stable for large magnitudes; `-inf` for an empty slice or all `-inf`.
 pub fn log_sum_exp(x: &[f64]) -> f64 {
     let max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -267,5 +356,49 @@ mod tests {
         assert!(f.update(&[f64::NEG_INFINITY, -1.0]));
         assert_eq!(f.posterior(), &[0.0, 1.0]);
         assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
+    }
+
+    #[test]
+    fn ln_gamma_matches_known_values() {
+        let pi = std::f64::consts::PI;
+        for (x, want) in [
+            (1.0, 0.0),
+            (2.0, 0.0),
+            (0.5, 0.5 * pi.ln()),
+            (5.0, 24f64.ln()),
+            (0.25, 1.288_022_524_698_077_5),
+            (10.5, 13.940_625_219_403_763),
+        ] {
+            assert!((ln_gamma(x) - want).abs() < 1e-12, "ln_gamma({x})");
+        }
+    }
+
+    #[test]
+    fn student_t_density_is_normalised_and_tends_to_the_gaussian() {
+        // Cauchy (dof 1) of scale 1 at 0: 1 / pi; at 1: 1 / (2 pi).
+        let t1 = OutputDensity::student_t(1.0);
+        let pi = std::f64::consts::PI;
+        assert!((t1.log_likelihood(&[0.0], &[0.0], 1.0, &[0.0]) + pi.ln()).abs() < 1e-12);
+        assert!((t1.log_likelihood(&[1.0], &[0.0], 0.5, &[0.5]) + (2.0 * pi).ln()).abs() < 1e-12);
+        // Integrates to 1 (dof 3, scale 2), by the trapezoid rule on [-400, 400].
+        let t3 = OutputDensity::student_t(3.0);
+        let h = 0.01;
+        let mass: f64 = (-40_000..=40_000)
+            .map(|i| (t3.log_likelihood(&[i as f64 * h], &[0.0], 2.0, &[0.0])).exp() * h)
+            .sum();
+        assert!((mass - 1.0).abs() < 1e-4, "{mass}");
+        // A large dof is close to the Gaussian; an infinite one is the Gaussian.
+        let (o, y, x) = ([0.3, -1.0], [0.0, 0.5], [0.1, 0.0]);
+        let g = gaussian_log_likelihood_per_output(&o, &y, 0.4, &x);
+        let big = OutputDensity::student_t(1e7).log_likelihood(&o, &y, 0.4, &x);
+        assert!((g - big).abs() < 1e-5, "{g} {big}");
+        assert_eq!(
+            OutputDensity::student_t(f64::INFINITY),
+            OutputDensity::GAUSSIAN
+        );
+        assert_eq!(OutputDensity::GAUSSIAN.log_likelihood(&o, &y, 0.4, &x), g);
+        // Heavy tails: an error of 100 scales costs the Cauchy ~9 nats, the Gaussian 5000.
+        let far = t1.log_likelihood(&[100.0], &[0.0], 1.0, &[0.0]);
+        assert!(far > -11.0 && gaussian_log_likelihood(&[100.0], &[0.0], 1.0) < -4999.0);
     }
 }

@@ -15,7 +15,8 @@ pub mod registry;
 pub mod tempering;
 
 pub use filter::{
-    gaussian_log_likelihood, gaussian_log_likelihood_per_output, log_sum_exp, BayesFilter,
+    gaussian_log_likelihood, gaussian_log_likelihood_per_output, ln_gamma, log_sum_exp,
+    BayesFilter, OutputDensity,
 };
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
 pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_GRASP_STEPS};
@@ -171,6 +172,7 @@ pub struct StorkTc {
     squared_errors: Vec<Observation>,
     observations: Vec<Observation>,
     grasp: Option<GraspState>,
+    density: OutputDensity,
     checkpoints: Vec<f64>,
     inverse_temperature: f64,
     temperature_stale: bool,
@@ -210,6 +212,7 @@ impl StorkTc {
             squared_errors: Vec::new(),
             observations: Vec::with_capacity(params.params().max_grasp_steps),
             grasp: None,
+            density: params.output_density(),
             checkpoints: Vec::new(),
             inverse_temperature: 1.0,
             temperature_stale: true,
@@ -246,6 +249,7 @@ impl StorkTc {
                 .saturating_sub(self.observations.len()),
         );
         self.params = params;
+        self.density = params.output_density();
         self.temperature_stale = true;
     }
 
@@ -356,7 +360,7 @@ impl StorkTc {
                 .zip(&self.variances);
             let scratch = self.extra_variance.iter().zip(&mut self.squared_errors);
             for (((ll, mean), &var), (extra, sq)) in experts.zip(scratch) {
-                *ll = gaussian_log_likelihood_per_output(o, mean, var, extra);
+                *ll = self.density.log_likelihood(o, mean, var, extra);
                 for ((s, v), y) in sq.iter_mut().zip(o).zip(mean) {
                     *s += (v - y) * (v - y);
                 }

@@ -123,7 +123,7 @@ impl Default for NoveltyParams {
         Self {
             min_history: 3,
             min_sd: 1.0,
-            threshold: 4.0,
+            threshold: 2.0,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The classifier's decision settings, in two stages: [`DecisionParams`] as written in the
 //! configuration, and [`DecisionConfig`], checked, which is all the classifier accepts.
 
-use super::NoveltyParams;
+use super::{NoveltyParams, OutputDensity};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -23,10 +23,11 @@ pub struct DecisionError {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Likelihood {
-    /// Eq. 17-18 as the paper: every step's log-likelihoods at full weight.
+    /// Eq. 17-18 as the paper: Gaussian outputs, every step's log-likelihoods at full weight.
     Paper,
-    /// Scaled by an inverse temperature fitted to the log loss of the true labels of the grasps
-    /// labelled so far.
+    /// Student's t outputs (`tail_dof` degrees of freedom), the log-likelihoods scaled by an
+    /// inverse temperature fitted to the log loss of the true labels of the grasps labelled so
+    /// far.
     #[default]
     Fitted,
 }
@@ -58,10 +59,12 @@ pub struct DecisionParams {
     /// measured mean squared error per output on its own past grasps (scored before learning
     /// them). `false`: the shared variance alone, as the reference implementation.
     pub calibrated_variance: bool,
-    /// How the posterior weighs each step's log-likelihoods: `fitted` (an inverse temperature
-    /// fitted to the grasps labelled so far) or `paper` (eq. 17-18 as they are). The most
-    /// probable class does not depend on it; its confidence does.
+    /// The likelihood of each step: `fitted` (Student's t outputs, an inverse temperature fitted
+    /// to the grasps labelled so far) or `paper` (eq. 17-18 as they are).
     pub likelihood: Likelihood,
+    /// Degrees of freedom of each output's Student's t with `likelihood: fitted`, in (0, 1e6]
+    /// (the larger, the closer to the Gaussian of eq. 18).
+    pub tail_dof: f64,
     /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
     /// with few grasps stays close to the shared variance.
     pub calibration_prior_steps: f64,
@@ -77,6 +80,7 @@ impl Default for DecisionParams {
             max_grasp_steps: 600,
             calibrated_variance: false,
             likelihood: Likelihood::Fitted,
+            tail_dof: 1.0,
             calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
         }
@@ -103,6 +107,15 @@ impl DecisionParams {
                 format!(
                     "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
                     d.max_grasp_steps
+                ),
+            );
+        }
+        if !(d.tail_dof > 0.0 && d.tail_dof <= 1e6) {
+            return bad(
+                "tail_dof",
+                format!(
+                    "must be in (0, 1e6] (1e6 is all but Gaussian), got {}",
+                    d.tail_dof
                 ),
             );
         }
@@ -142,6 +155,14 @@ impl DecisionConfig {
     /// The settings this was checked from.
     pub fn params(&self) -> &DecisionParams {
         &self.0
+    }
+
+    /// The per-output density of the one-step errors these settings ask for.
+    pub fn output_density(&self) -> OutputDensity {
+        match self.0.likelihood {
+            Likelihood::Paper => OutputDensity::GAUSSIAN,
+            Likelihood::Fitted => OutputDensity::student_t(self.0.tail_dof),
+        }
     }
 }
 
@@ -184,6 +205,13 @@ mod tests {
                     ..d()
                 },
                 "max_grasp_steps",
+            ),
+            (
+                DecisionParams {
+                    tail_dof: f64::NAN,
+                    ..d()
+                },
+                "tail_dof",
             ),
             (
                 DecisionParams {

@@ -10,12 +10,13 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 23] = [
+pub const SETTABLE: [&str; 24] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
     "decision.calibration_prior_steps",
     "decision.likelihood",
+    "decision.tail_dof",
     "decision.novelty.min_history",
     "decision.novelty.min_sd",
     "decision.novelty.threshold",
