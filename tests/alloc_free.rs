@@ -146,6 +146,17 @@ fn warm_classifier_steps_do_not_allocate() {
     );
 }
 
+/// A receive on this thread that surely blocks: the sender waits 50 ms first.
+fn block_once_on_a_channel() {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+    let sender = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        tx.send(()).unwrap();
+    });
+    rx.recv().unwrap();
+    sender.join().unwrap();
+}
+
 /// The experts predicting on worker threads: once the workers run, no thread allocates. Counted
 /// over all threads, so the tests of this binary run one at a time; the test harness's own
 /// thread may still allocate when another test ends, so the best of three grasps counts.
@@ -156,9 +167,10 @@ fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     let mut tc = trained_classifier(&mut stream);
     tc.set_parallel_min_work(0);
     let probe = grasp(&mut stream);
-    // Warm: the workers start and their buffers grow, and this thread blocks on a worker's
-    // channel at least once (the first blocking receive on a thread allocates its waiting
-    // context, once; whether a grasp blocks depends on timing, so three grasps warm it).
+    // Warm: the workers start and their buffers grow. The first blocking receive on a thread
+    // allocates its waiting context, once; whether a grasp's receive blocks depends on timing
+    // (a worker that finishes first is not waited for), so this thread blocks once on purpose.
+    block_once_on_a_channel();
     for _ in 0..3 {
         grasp_allocations(&mut tc, &probe);
     }
