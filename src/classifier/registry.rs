@@ -178,6 +178,7 @@ struct ExpertRecord {
 
 /// The layout of format version 1.
 #[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
 struct ExpertRecordV1 {
     version: u32,
     name: String,
@@ -542,6 +543,62 @@ pub(crate) mod tests {
         let mut damaged = bytes.clone();
         damaged[at..at + 8].copy_from_slice(&tiny);
         Expert::from_bytes(&damaged).unwrap()
+    }
+
+    #[test]
+    fn version_1_experts_load_without_scores_or_evidence_and_save_as_version_2() {
+        let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
+        let mut e = Expert::new("cup", StorkGp::new(cfg.expert.clone())).unwrap();
+        e.record_own_score(-3.0);
+        e.record_evidence(Evidence {
+            others: vec![("book".into(), vec![-4.0])],
+        });
+        let v1 = postcard::to_stdvec(&ExpertRecordV1 {
+            version: 1,
+            name: "cup".into(),
+            grasps_learned: 2,
+            history: e.history().clone(),
+            residuals: Residuals::default(),
+            model: e.model().to_bytes(),
+        })
+        .unwrap();
+        let old = Expert::from_bytes(&v1).unwrap();
+        assert_eq!((old.name(), old.grasps_learned()), ("cup", 2));
+        assert_eq!(old.history().count(), 1);
+        assert!(old.own_scores().is_empty() && old.evidence().is_empty());
+        let again = Expert::from_bytes(&e.to_bytes()).unwrap();
+        assert_eq!(again.own_scores(), [-3.0]);
+        assert_eq!(again.evidence(), e.evidence());
+        // A registry of version-1 bytes loads too; an unknown version is refused by number.
+        let reg = postcard::to_stdvec(&(1u32, vec![v1.clone()])).unwrap();
+        assert_eq!(
+            ExpertRegistry::from_bytes(cfg.expert.clone(), &reg)
+                .unwrap()
+                .len(),
+            1
+        );
+        let mut v3 = v1;
+        v3[0] = 3;
+        let err = Expert::from_bytes(&v3).unwrap_err().to_string();
+        assert!(err.contains("version 3"), "{err}");
+    }
+
+    #[test]
+    fn own_scores_and_evidence_keep_the_most_recent() {
+        let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
+        let mut e = Expert::new("cup", StorkGp::new(cfg.expert)).unwrap();
+        for i in 0..OWN_SCORES_KEPT + 5 {
+            e.record_own_score(-(i as f64));
+            e.record_evidence(Evidence {
+                others: vec![("book".into(), vec![i as f64])],
+            });
+        }
+        e.record_own_score(f64::NAN);
+        assert_eq!(e.own_scores().len(), OWN_SCORES_KEPT);
+        assert_eq!(e.own_scores()[0], -5.0);
+        assert_eq!(e.evidence().len(), EVIDENCE_KEPT);
+        let last = (OWN_SCORES_KEPT + 4) as f64;
+        assert_eq!(e.evidence().last().unwrap().others[0].1, [last]);
     }
 
     #[test]
