@@ -169,25 +169,35 @@ fn misuse_gets_clear_errors_and_changes_nothing() {
     assert_eq!(tc.registry().len(), 0);
 }
 
+/// 5 classes x 6 grasps of the dataset.
+fn five_classes_six_grasps() -> Dataset {
+    let keep = ["book", "blue_bear", "empty_coke", "lotion", "none"];
+    dataset().filter(|g| keep.contains(&g.class.as_str()) && g.trial <= 6)
+}
+
+/// One shuffle (seed 3) of the protocol with the default configuration.
+fn one_shuffle(differenced: bool, traces: usize, unknown_classes: usize) -> EvalSettings {
+    let cfg = Config::from_yaml("").unwrap();
+    let mut features = cfg.features;
+    features.differenced = differenced;
+    EvalSettings {
+        repeats: 1,
+        seed: 3,
+        features,
+        expert: cfg.expert,
+        decision: DecisionConfig::default(),
+        perturbation: Perturbation::default(),
+        traces,
+        unknown_classes,
+    }
+}
+
 #[test]
 fn short_evaluation_reaches_a_stated_accuracy() {
     // 5 classes x 6 grasps, one shuffle: 25 phase-2 trials.
-    let keep = ["book", "blue_bear", "empty_coke", "lotion", "none"];
-    let ds = dataset().filter(|g| keep.contains(&g.class.as_str()) && g.trial <= 6);
-    let cfg = Config::from_yaml("").unwrap();
+    let ds = five_classes_six_grasps();
     for differenced in [false, true] {
-        let mut features = cfg.features;
-        features.differenced = differenced;
-        let settings = EvalSettings {
-            repeats: 1,
-            seed: 3,
-            features,
-            expert: cfg.expert.clone(),
-            decision: DecisionConfig::default(),
-            perturbation: Perturbation::default(),
-            traces: 2,
-            unknown_classes: 0,
-        };
+        let settings = one_shuffle(differenced, 2, 0);
         let mut calls = 0;
         let r = run_repeat(&ds, &settings, 0, |_, _| calls += 1).unwrap();
         assert_eq!(calls, 30);
@@ -202,19 +212,8 @@ fn short_evaluation_reaches_a_stated_accuracy() {
 
 #[test]
 fn unknown_classes_are_presented_but_never_taught() {
-    let keep = ["book", "blue_bear", "empty_coke", "lotion", "none"];
-    let ds = dataset().filter(|g| keep.contains(&g.class.as_str()) && g.trial <= 6);
-    let cfg = Config::from_yaml("").unwrap();
-    let settings = EvalSettings {
-        repeats: 1,
-        seed: 3,
-        features: cfg.features,
-        expert: cfg.expert.clone(),
-        decision: DecisionConfig::default(),
-        perturbation: Perturbation::default(),
-        traces: 0,
-        unknown_classes: 2,
-    };
+    let ds = five_classes_six_grasps();
+    let settings = one_shuffle(false, 0, 2);
     let mut calls = 0;
     let r = run_repeat(&ds, &settings, 0, |_, _| calls += 1).unwrap();
     // The unknown classes' phase-1 grasps are left out; their 10 phase-2 grasps are presented.

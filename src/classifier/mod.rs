@@ -24,7 +24,9 @@ pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residu
 
 use crate::gp::{StorkConfig, TrainOutcome};
 use crate::tactile::{Observation, OBS_DIM};
-use tempering::{checkpoint_slot, fit_inverse_temperature, Evidence, CHECKPOINTS};
+use tempering::{
+    checkpoint_slot, checkpoints_reached, fit_inverse_temperature, Evidence, CHECKPOINTS,
+};
 use thiserror::Error;
 
 /// A decision about one grasp.
@@ -424,8 +426,7 @@ impl StorkTc {
         let scores = if updates == 0 {
             Vec::new()
         } else {
-            let reached = (updates.ilog2() as usize + 1).min(CHECKPOINTS - 1);
-            let at_end = !updates.is_power_of_two() || reached == CHECKPOINTS - 1;
+            let (reached, at_end) = checkpoints_reached(updates);
             self.registry
                 .classes()
                 .zip(self.filter.cumulative_log_likelihoods())
@@ -467,7 +468,7 @@ impl StorkTc {
             };
         };
         let novelty = self.novelty_of(best);
-        let novel = novelty.is_some_and(|z| z > self.params.params().novelty.threshold);
+        let novel = self.flags_novel(novelty);
         Decision {
             label: self.registry.experts()[best].name().to_string(),
             confidence,
@@ -495,10 +496,14 @@ impl StorkTc {
         }
     }
 
+    /// Whether a novelty score flags an unknown object.
+    fn flags_novel(&self, novelty: Option<f64>) -> bool {
+        novelty.is_some_and(|z| z > self.params.params().novelty.threshold)
+    }
+
     /// Whether the grasp so far looks like an unknown object if `class` is its best class.
     fn looks_novel(&self, class: usize) -> bool {
-        self.novelty_of(class)
-            .is_some_and(|z| z > self.params.params().novelty.threshold)
+        self.flags_novel(self.novelty_of(class))
     }
 
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well

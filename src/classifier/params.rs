@@ -32,16 +32,6 @@ pub enum Likelihood {
     Fitted,
 }
 
-impl Likelihood {
-    /// The name as written in the configuration.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Likelihood::Paper => "paper",
-            Likelihood::Fitted => "fitted",
-        }
-    }
-}
-
 /// Decision settings as written (the `decision:` section); [`DecisionParams::validate`] checks
 /// them into the [`DecisionConfig`] the classifier takes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -27,6 +27,14 @@ pub fn checkpoint_slot(updates: u32) -> Option<usize> {
     (updates.is_power_of_two() && slot < CHECKPOINTS - 1).then_some(slot)
 }
 
+/// The checkpoints a grasp of `updates` filter updates (at least 1) has reached: the slots
+/// filled, and whether its end is a checkpoint of its own (it is not when the last update filled
+/// a slot).
+pub fn checkpoints_reached(updates: u32) -> (usize, bool) {
+    let filled = (updates.ilog2() as usize + 1).min(CHECKPOINTS - 1);
+    (filled, checkpoint_slot(updates).is_none())
+}
+
 /// What one labelled grasp says about the classifier's confidence: for each other class known
 /// when it was decided, its cumulative log-likelihood minus the true class's at each checkpoint
 /// reached (the last value at the grasp's end).
@@ -72,24 +80,27 @@ fn checkpoint_log_loss(beta: f64, d: impl Iterator<Item = f64> + Clone) -> f64 {
 /// prior `PRIOR_WEIGHT / 2 (ln beta - ln(1 / outputs))^2`. Only classes for which `known` is
 /// true count. Without evidence: `1 / outputs`.
 pub fn fit_inverse_temperature<'a>(
-    evidence: impl Iterator<Item = &'a Evidence> + Clone,
+    evidence: impl Iterator<Item = &'a Evidence>,
     known: impl Fn(&str) -> bool,
     outputs: usize,
 ) -> f64 {
     let prior = -(outputs.max(1) as f64).ln();
-    let objective = |u: f64| {
-        let beta = u.exp();
-        let mut loss = 0.5 * PRIOR_WEIGHT * (u - prior) * (u - prior);
-        for e in evidence.clone() {
-            let others: Vec<&[f64]> = e
-                .others
+    // Each grasp's margins against the classes still known, once for every step of the search.
+    let grasps: Vec<Vec<&[f64]>> = evidence
+        .map(|e| {
+            e.others
                 .iter()
                 .filter(|(c, _)| known(c))
                 .map(|(_, d)| d.as_slice())
-                .collect();
-            let Some(n) = others.first().map(|d| d.len()) else {
-                continue;
-            };
+                .collect::<Vec<_>>()
+        })
+        .filter(|others| !others.is_empty())
+        .collect();
+    let objective = |u: f64| {
+        let beta = u.exp();
+        let mut loss = 0.5 * PRIOR_WEIGHT * (u - prior) * (u - prior);
+        for others in &grasps {
+            let n = others[0].len();
             let per_grasp: f64 = (0..n)
                 .map(|k| checkpoint_log_loss(beta, others.iter().map(|d| d[k])))
                 .sum();
@@ -141,6 +152,11 @@ mod tests {
         assert_eq!(slots, [(1, 0), (2, 1), (4, 2), (8, 3), (16, 4)]);
         assert_eq!(checkpoint_slot(1 << 16), Some(16));
         assert_eq!(checkpoint_slot(1 << 17), None); // the last slot is the grasp's end
+                                                    // The end is a checkpoint of its own unless the last update filled a slot.
+        assert_eq!(checkpoints_reached(1), (1, false));
+        assert_eq!(checkpoints_reached(3), (2, true));
+        assert_eq!(checkpoints_reached(1 << 16), (17, false));
+        assert_eq!(checkpoints_reached((1 << 17) + 5), (17, true));
     }
 
     #[test]

@@ -245,7 +245,7 @@ impl Report {
                 row.iter_mut().zip(rrow).for_each(|(c, v)| *c += v);
             }
         }
-        let json = json!({
+        let mut json = json!({
             "accuracy_all": ms(all),
             "accuracy_final20": ms(final20),
             "accuracy_thresholded": ms(thr),
@@ -278,15 +278,16 @@ impl Report {
             "confusion": {"classes": classes, "counts": confusion},
             "repeats": results.len(),
         });
-        let mut json = json;
         let unknown = results.first().map_or(0, |r| r.unknown.len());
+        let recall = stat(results, |r| r.novelty_recall);
+        let auroc = stat(results, |r| r.novelty_auroc);
         json["unknown_classes"] = json!(unknown);
         if unknown > 0 {
-            json["novelty_auroc"] = ms(stat(results, |r| r.novelty_auroc));
-            json["novelty_recall"] = ms(stat(results, |r| r.novelty_recall));
+            json["novelty_auroc"] = ms(auroc);
+            json["novelty_recall"] = ms(recall);
             json["novelty_false_alarm"] = ms(novel);
         }
-        let rows = vec![
+        let mut rows = vec![
             ("accuracy, all of phase 2", all, Some(b_all)),
             ("accuracy, final 20% of phase 2", final20, Some(b_final20)),
             (
@@ -314,18 +315,9 @@ impl Report {
             ("Brier score", brier, None),
             ("log loss of the true class", log_loss, None),
         ];
-        let mut rows = rows;
         if unknown > 0 {
-            rows.push((
-                "unknown objects flagged novel",
-                stat(results, |r| r.novelty_recall),
-                None,
-            ));
-            rows.push((
-                "novelty AUROC, unknown vs known",
-                stat(results, |r| r.novelty_auroc),
-                None,
-            ));
+            rows.push(("unknown objects flagged novel", recall, None));
+            rows.push(("novelty AUROC, unknown vs known", auroc, None));
         }
         rows.push(("own-class log-likelihood per step", own_ll, None));
         rows.push(("inverse temperature at the end", beta, None));

@@ -42,9 +42,7 @@ impl Scored {
             brier,
         }
     }
-}
 
-impl Scored {
     /// The score of a decision alone (its confidence and whether it was right): enough for the
     /// ECE, the reliability diagram and accuracy against coverage; its Brier term and the
     /// posterior of the true class are unknown (NaN).

@@ -328,7 +328,7 @@ pub fn run_repeat(
     };
     let (mut hits, mut first_hits) = (Vec::new(), Vec::new());
     let (mut ncm_hits, mut ncm_first) = (Vec::new(), Vec::new());
-    let (mut kept, mut kept_hits, mut early_n, mut early_hits) = (0, 0, 0, 0);
+    let (mut kept, mut kept_hits, mut early_hits) = (0, 0, 0);
     let (mut novel, mut own_ll, mut own_n) = (0, 0.0, 0usize);
     let (mut known_scores, mut unknown_scores, mut unknown_flagged) = (Vec::new(), Vec::new(), 0);
     for (k, &gi) in phase1.iter().chain(&phase2).enumerate() {
@@ -394,7 +394,6 @@ pub fn run_repeat(
                 kept_hits += usize::from(decision.label == truth);
             }
             if let Some(d) = &early {
-                early_n += 1;
                 early_hits += usize::from(d.label == truth);
                 result
                     .early_fractions
@@ -435,6 +434,7 @@ pub fn run_repeat(
     result.baseline = accuracies(&ncm_hits, &ncm_first);
     result.accuracy_thresholded = fraction(kept_hits, kept);
     result.coverage_thresholded = fraction(kept, n);
+    let early_n = result.early_fractions.len();
     result.early_accuracy = fraction(early_hits, early_n);
     result.early_coverage = fraction(early_n, n);
     result.early_fraction = if early_n == 0 {
