@@ -177,7 +177,9 @@ pub struct StorkTc {
     density: OutputDensity,
     checkpoints: Vec<f64>,
     inverse_temperature: f64,
-    temperature_stale: bool,
+    /// The inverse temperature and the novelty reference are out of date: the experts or the
+    /// settings changed since they were computed.
+    learned_stale: bool,
     novelty_reference: NoveltyReference,
     scratch: Vec<f64>,
     parallel_min_work: usize,
@@ -217,7 +219,7 @@ impl StorkTc {
             density: params.output_density(),
             checkpoints: Vec::new(),
             inverse_temperature: 1.0,
-            temperature_stale: true,
+            learned_stale: true,
             novelty_reference: NoveltyReference::default(),
             scratch: Vec::new(),
             parallel_min_work: PARALLEL_MIN_WORK,
@@ -252,21 +254,25 @@ impl StorkTc {
         );
         self.params = params;
         self.density = params.output_density();
-        self.temperature_stale = true;
+        self.learned_stale = true;
     }
 
     /// The inverse temperature the posterior applies to each step's log-likelihoods: 1 for
     /// `likelihood: paper`; for `fitted`, the fit to the grasps labelled before the grasp in
     /// progress (or the next one).
     pub fn inverse_temperature(&mut self) -> f64 {
-        self.refresh_temperature();
+        self.refresh_learned();
         self.inverse_temperature
     }
 
-    fn refresh_temperature(&mut self) {
-        if !self.temperature_stale {
+    /// Recomputes what the decisions take from the grasps learned (the inverse temperature and
+    /// the novelty reference) if the experts or the settings changed.
+    fn refresh_learned(&mut self) {
+        if !self.learned_stale {
             return;
         }
+        let pooled = self.registry.experts().iter().flat_map(|e| e.own_scores());
+        self.novelty_reference = NoveltyReference::of_scores(pooled, &mut self.scratch);
         self.inverse_temperature = match self.params.params().likelihood {
             Likelihood::Paper => 1.0,
             Likelihood::Fitted => {
@@ -275,7 +281,7 @@ impl StorkTc {
                 fit_inverse_temperature(evidence, |c| reg.index_of(c).is_some(), OBS_DIM)
             }
         };
-        self.temperature_stale = false;
+        self.learned_stale = false;
     }
 
     /// Changes the configuration of experts created from now on; existing experts keep theirs.
@@ -320,11 +326,7 @@ impl StorkTc {
         self.squared_errors.resize(n, [0.0; OBS_DIM]);
         self.checkpoints.clear();
         self.checkpoints.resize(n * CHECKPOINTS, 0.0);
-        if self.grasp.is_none() {
-            self.refresh_temperature();
-        }
-        let pooled = self.registry.experts().iter().flat_map(|e| e.own_scores());
-        self.novelty_reference = NoveltyReference::of_scores(pooled, &mut self.scratch);
+        self.refresh_learned();
         let (calibrated, prior) = (
             self.params.params().calibrated_variance,
             self.params.params().calibration_prior_steps,
@@ -548,7 +550,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
-        self.temperature_stale = true;
+        self.learned_stale = true;
         match self.registry.index_of(expert.name()) {
             Some(i) => {
                 self.registry.experts_mut()[i] = expert;
@@ -594,7 +596,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
-        self.temperature_stale = true;
+        self.learned_stale = true;
         Ok(self.registry.forget(label)?)
     }
 
@@ -603,7 +605,7 @@ impl StorkTc {
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
-        self.temperature_stale = true;
+        self.learned_stale = true;
         Ok(self.registry.insert(expert)?)
     }
 }
