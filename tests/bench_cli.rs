@@ -168,3 +168,49 @@ fn short_speed_run_prints_every_figure_and_writes_json() {
     }
     assert_eq!(v["classify_us"], serde_json::json!({}));
 }
+
+#[test]
+fn refits_are_reported_and_can_be_turned_off() {
+    let json = common::tmp("refits.json");
+    let run = |every: &str| {
+        let o = stork()
+            .args([
+                "bench",
+                "regression",
+                "--steps",
+                "700",
+                "--search-evals",
+                "2",
+            ])
+            .args(["--refit-evals", "2", "--refit-every", every])
+            .args(["--fit", "search", "--problems", "henon", "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows: Vec<serde_json::Value> =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (String::from_utf8_lossy(&o.stdout).into_owned(), rows)
+    };
+    // The first fit uses 500 steps: with 300 between refits, one refit falls at step 600.
+    let (stdout, rows) = run("300");
+    assert!(stdout.contains("from 600"), "{stdout}");
+    for r in &rows {
+        let refits = r["refits"].as_array().unwrap();
+        assert_eq!(refits.len(), 1, "{r}");
+        assert_eq!(refits[0]["step"], 600);
+        assert!(refits[0]["params"].is_object(), "{r}");
+        assert!(r["refit_seconds"].as_f64().unwrap() >= 0.0);
+    }
+    let (stdout, rows) = run("0");
+    assert!(!stdout.contains("from "), "{stdout}");
+    assert!(rows
+        .iter()
+        .all(|r| r["refits"].as_array().unwrap().is_empty()));
+    let o = stork()
+        .args(["bench", "regression", "--refit-evals", "0"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--refit-evals"));
+}

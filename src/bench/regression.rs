@@ -1,6 +1,6 @@
 //! The regression benchmark of Table I: six problems, five models, each fitted on the first
-//! 500 steps, then run by the one-step-ahead protocol and scored by MNAE and RMSE
-//! (docs/algorithm.md §4).
+//! 500 steps, refitted at intervals on what it has seen, run by the one-step-ahead protocol and
+//! scored by MNAE and RMSE (docs/algorithm.md §3-§4).
 
 use super::esn::{ReservoirParams, RlsParams};
 use super::fit::{fit_marginal_likelihood, online_mnae, pattern_search, MlSettings, SearchSpace};
@@ -229,6 +229,41 @@ pub struct BenchSettings {
     pub stork_capacity: usize,
     /// Basis-vector capacity of the baseline SOGPs.
     pub sogp_capacity: usize,
+    /// Steps between refits (0: never refit); see [`Refits`].
+    pub refit_every: usize,
+    /// Evaluation budget of each refit's search.
+    pub refit_evals: usize,
+}
+
+/// The refit schedule: at each step `t = k * every` past the first fit (`t > fit_steps`,
+/// `t < steps`), the model's search coordinates are refined by a compass search started at the
+/// current point with steps of [`REFIT_STEP`] times the first search's, scored by the online
+/// MNAE over steps `t/2..t` of a run on steps `0..t` (only what the model has seen); the model
+/// then continues as rebuilt from those steps with the new parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Refits {
+    /// Steps between refits.
+    pub every: usize,
+    /// Evaluation budget of each refit.
+    pub evals: usize,
+}
+
+/// A refit's initial steps, as a fraction of the first search's (a refit moves near where the
+/// model already is).
+pub const REFIT_STEP: f64 = 0.3;
+
+impl Refits {
+    /// The refit steps of a run of `steps` steps whose first fit used `fit_steps` steps.
+    pub fn at(self, fit_steps: usize, steps: usize) -> Vec<usize> {
+        if self.every == 0 {
+            return Vec::new();
+        }
+        (1..)
+            .map(|k| k * self.every)
+            .skip_while(|&t| t <= fit_steps)
+            .take_while(|&t| t < steps)
+            .collect()
+    }
 }
 
 impl Default for BenchSettings {
@@ -245,6 +280,18 @@ impl Default for BenchSettings {
             },
             stork_capacity: 600,
             sogp_capacity: 200,
+            refit_every: 1000,
+            refit_evals: 30,
+        }
+    }
+}
+
+impl BenchSettings {
+    /// The refit schedule.
+    pub fn refits(&self) -> Refits {
+        Refits {
+            every: self.refit_every,
+            evals: self.refit_evals,
         }
     }
 }
@@ -256,6 +303,8 @@ pub enum Progress {
     Fitting(Problem, ModelKind),
     /// One evaluation of the search's objective (a 500-step run) is done.
     SearchEvaluation(Problem, ModelKind),
+    /// One evaluation of a refit's objective (a run on the steps seen) is done.
+    RefitEvaluation(Problem, ModelKind),
     /// One protocol step of the scored run of (problem, model) is done.
     Step(Problem, ModelKind),
 }
@@ -269,8 +318,10 @@ pub struct ModelRun {
     pub model: ModelKind,
     /// How its hyper-parameters were chosen.
     pub fit: FitMethod,
-    /// The fitted model.
+    /// The model of the first fit, used from step 0.
     pub spec: ModelSpec,
+    /// The refits: from each step on, the model it chose.
+    pub refits: Vec<(usize, ModelSpec)>,
     /// Predictions of the scored run, `steps x P`.
     pub predictions: Vec<f64>,
     /// Targets of the scored run, `steps x P`.
@@ -283,8 +334,17 @@ pub struct ModelRun {
     pub mnae_last_half: f64,
     /// RMSE over the last half.
     pub rmse_last_half: f64,
-    /// Wall time per step of the scored run (fitting excluded).
+    /// Wall time per step of a run with the last parameters (fitting and refits excluded).
     pub seconds_per_step: f64,
+    /// Wall time of the refits' searches.
+    pub refit_seconds: f64,
+}
+
+impl ModelRun {
+    /// The parameters in use at the end of the run.
+    pub fn last_spec(&self) -> &ModelSpec {
+        self.refits.last().map_or(&self.spec, |(_, s)| s)
+    }
 }
 
 /// The problem's statistics that the start points are scaled by.
@@ -468,24 +528,6 @@ fn tunable(
     }
 }
 
-/// Replaces the GP parameters of a GP-based spec.
-fn with_gp(spec: &ModelSpec, gp: StorkParams) -> ModelSpec {
-    match spec.clone() {
-        ModelSpec::Stork(_) => ModelSpec::Stork(gp),
-        ModelSpec::StackedSe { tau, input_dim, .. } => ModelSpec::StackedSe { tau, input_dim, gp },
-        ModelSpec::Oesgp {
-            reservoir,
-            input_dim,
-            ..
-        } => ModelSpec::Oesgp {
-            reservoir,
-            input_dim,
-            gp,
-        },
-        other => other,
-    }
-}
-
 /// Fits one model on the first `fit_steps` steps of `table`; returns the spec and the method
 /// used (RLS-ESN has no likelihood, so it is always searched).
 pub fn fit_model(
@@ -495,6 +537,19 @@ pub fn fit_model(
     s: &BenchSettings,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(ModelSpec, FitMethod), BenchError> {
+    let (tun, point, method) = fit_point(problem, model, table, s, progress)?;
+    Ok(((tun.build)(&point.start), method))
+}
+
+/// The first fit in search coordinates: the model's search space (its map from a point to a
+/// model) and that space with `start` at the fitted point.
+fn fit_point(
+    problem: Problem,
+    model: ModelKind,
+    table: &Table,
+    s: &BenchSettings,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Tunable, SearchSpace, FitMethod), BenchError> {
     let mut tun = tunable(problem, model, table, s, None);
     let start = (tun.build)(&tun.space.start);
     let gp = match (s.fit, start.gp_params()) {
@@ -517,30 +572,59 @@ pub fn fit_model(
             ..s.ml
         };
         let fitted = fit_marginal_likelihood(&states, &y, &gp, &ml)?.params;
-        if s.fit == FitMethod::MarginalLikelihood {
-            return Ok((with_gp(&start, fitted), FitMethod::MarginalLikelihood));
-        }
         // The search keeps the fitted signal variance and refines the rest.
         tun = tunable(problem, model, table, s, Some(fitted.signal_variance));
-        // The GP coordinates close every GP search space: ln l_i, (ln rho), ln(sigma^2 / sf2).
-        let mut tail: Vec<f64> = fitted.length_scales.iter().map(|l| l.ln()).collect();
-        if fitted.tau > 1 {
-            tail.push(fitted.rho.ln());
-        }
-        tail.push((fitted.noise_variance / fitted.signal_variance).ln());
+        let tail = gp_coordinates(&fitted);
         let head = space.start.len() - tail.len();
         space.start.truncate(head);
         space.start.extend(tail);
+        if s.fit == FitMethod::MarginalLikelihood {
+            return Ok((tun, space, FitMethod::MarginalLikelihood));
+        }
     }
     let r = pattern_search(&space, s.search_evals, |x| {
         let v = online_mnae(&(tun.build)(x), table, s.fit_steps, s.score_from);
         progress(Progress::SearchEvaluation(problem, model));
         v
     });
-    Ok(((tun.build)(&r.params), method))
+    space.start = r.params;
+    Ok((tun, space, method))
 }
 
-/// Fits and runs every model on one problem.
+/// The GP coordinates that close every GP search space: `ln l_i`, (`ln rho` when tau > 1),
+/// `ln(sigma^2 / sf2)`.
+fn gp_coordinates(p: &StorkParams) -> Vec<f64> {
+    let mut x: Vec<f64> = p.length_scales.iter().map(|l| l.ln()).collect();
+    if p.tau > 1 {
+        x.push(p.rho.ln());
+    }
+    x.push((p.noise_variance / p.signal_variance).ln());
+    x
+}
+
+/// One refit at step `at` (see [`Refits`]): the compass search from `point.start`, scored on
+/// the steps seen; returns the new point.
+fn refit_point(
+    tun: &Tunable,
+    point: &SearchSpace,
+    at: usize,
+    evals: usize,
+    table: &Table,
+    on_eval: &mut dyn FnMut(),
+) -> Vec<f64> {
+    let mut space = point.clone();
+    space.step.iter_mut().for_each(|v| *v *= REFIT_STEP);
+    pattern_search(&space, evals, |x| {
+        let v = online_mnae(&(tun.build)(x), table, at, at / 2);
+        on_eval();
+        v
+    })
+    .params
+}
+
+/// Fits, refits and runs every model on one problem. The scored predictions of steps
+/// `t_k..t_(k+1)` are those of a run with the parameters chosen at refit `t_k` (the first fit
+/// for `t_0 = 0`): a model rebuilt from the steps it has seen.
 pub fn run_problem(
     problem: Problem,
     table: &Table,
@@ -551,12 +635,34 @@ pub fn run_problem(
         .iter()
         .map(|&model| {
             progress(Progress::Fitting(problem, model));
-            let (spec, fit) = fit_model(problem, model, table, s, progress)?;
-            let start = Instant::now();
-            let predictions = run_online(&spec, table, s.steps, |_| {
-                progress(Progress::Step(problem, model))
-            })?;
-            let seconds_per_step = start.elapsed().as_secs_f64() / s.steps as f64;
+            let (tun, mut point, fit) = fit_point(problem, model, table, s, progress)?;
+            let spec = (tun.build)(&point.start);
+            let refit_start = Instant::now();
+            let mut refits = Vec::new();
+            for at in s.refits().at(s.fit_steps, s.steps) {
+                let mut on_eval = || progress(Progress::RefitEvaluation(problem, model));
+                point.start = refit_point(&tun, &point, at, s.refit_evals, table, &mut on_eval);
+                refits.push((at, (tun.build)(&point.start)));
+            }
+            let refit_seconds = refit_start.elapsed().as_secs_f64();
+            let mut predictions = vec![0.0; s.steps];
+            let mut segments = vec![(0, &spec)];
+            segments.extend(refits.iter().map(|(t, sp)| (*t, sp)));
+            let mut seconds_per_step = 0.0;
+            for (k, &(from, sp)) in segments.iter().enumerate() {
+                let last = k + 1 == segments.len();
+                let to = segments.get(k + 1).map_or(s.steps, |n| n.0);
+                let start = Instant::now();
+                let p = run_online(sp, table, to, |_| {
+                    if last {
+                        progress(Progress::Step(problem, model))
+                    }
+                })?;
+                if last {
+                    seconds_per_step = start.elapsed().as_secs_f64() / to as f64;
+                }
+                predictions[from..to].copy_from_slice(&p[from..to]);
+            }
             let y = targets(table, 1, s.steps);
             let h = s.steps / 2;
             Ok(ModelRun {
@@ -568,10 +674,60 @@ pub fn run_problem(
                 mnae_last_half: mnae(&predictions[h..], &y[h..], 1),
                 rmse_last_half: rmse(&predictions[h..], &y[h..], 1),
                 spec,
+                refits,
                 predictions,
                 targets: y,
                 seconds_per_step,
+                refit_seconds,
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refits_fall_after_the_first_fit_and_before_the_end() {
+        let r = Refits {
+            every: 1000,
+            evals: 30,
+        };
+        assert_eq!(r.at(500, 4000), vec![1000, 2000, 3000]);
+        assert_eq!(r.at(1000, 4000), vec![2000, 3000]);
+        assert_eq!(r.at(500, 3000), vec![1000, 2000]);
+        assert!(r.at(500, 900).is_empty());
+        assert!(Refits {
+            every: 0,
+            evals: 30
+        }
+        .at(500, 4000)
+        .is_empty());
+    }
+
+    #[test]
+    fn gp_coordinates_close_every_gp_search_space() {
+        let table = Problem::HenonIr.generate(600, 1);
+        let s = BenchSettings::default();
+        for model in [
+            ModelKind::StorkGp,
+            ModelKind::Sogp,
+            ModelKind::SogpWindow,
+            ModelKind::Oesgp,
+        ] {
+            let tun = tunable(Problem::HenonIr, model, &table, &s, Some(2.0));
+            let mut x = tun.space.start.clone();
+            let n = x.len();
+            // Move the GP coordinates, then read them back from the model they build.
+            for (i, v) in x.iter_mut().enumerate() {
+                *v += 0.1 * i as f64;
+            }
+            let spec = (tun.build)(&x);
+            let tail = gp_coordinates(spec.gp_params().unwrap());
+            for (a, b) in tail.iter().zip(&x[n - tail.len()..]) {
+                assert!((a - b).abs() < 1e-12, "{model:?}: {a} != {b}");
+            }
+        }
+    }
 }

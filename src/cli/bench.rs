@@ -71,6 +71,13 @@ pub struct RegressionArgs {
     /// Basis-vector capacity of the baseline SOGPs (SOGP, SOGP window, OESGP).
     #[arg(long, default_value_t = BenchSettings::default().sogp_capacity)]
     sogp_capacity: usize,
+    /// Refit every model's hyper-parameters every N steps on the steps it has seen (0: fit on
+    /// the first 500 steps only).
+    #[arg(long, default_value_t = BenchSettings::default().refit_every)]
+    refit_every: usize,
+    /// Evaluation budget of each refit.
+    #[arg(long, default_value_t = BenchSettings::default().refit_evals)]
+    refit_evals: usize,
     /// Only these problems (comma-separated keys, e.g. henon,lorenz_ir) [default: all six].
     #[arg(long, value_delimiter = ',')]
     problems: Vec<String>,
@@ -137,8 +144,12 @@ fn regression(args: RegressionArgs) -> Result<()> {
             args.noise_floor
         );
     }
-    if args.search_evals == 0 || args.stork_capacity == 0 || args.sogp_capacity == 0 {
-        bail!("--search-evals, --stork-capacity and --sogp-capacity must be at least 1");
+    if args.search_evals == 0
+        || args.refit_evals == 0
+        || args.stork_capacity == 0
+        || args.sogp_capacity == 0
+    {
+        bail!("--search-evals, --refit-evals, --stork-capacity and --sogp-capacity must be at least 1");
     }
     let mut settings = BenchSettings {
         steps: args.steps,
@@ -150,6 +161,8 @@ fn regression(args: RegressionArgs) -> Result<()> {
         search_evals: args.search_evals,
         stork_capacity: args.stork_capacity,
         sogp_capacity: args.sogp_capacity,
+        refit_every: args.refit_every,
+        refit_evals: args.refit_evals,
         ..defaults
     };
     settings.ml.noise_floor = args.noise_floor;
@@ -169,9 +182,14 @@ fn regression(args: RegressionArgs) -> Result<()> {
             .with_context(|| format!("cannot create --plot-dir {}", dir.display()))?;
     }
 
-    // Progress units per model: one per search evaluation, one per 100 steps of the run.
+    // Progress units per model: one per search or refit evaluation, one per 100 steps of the
+    // run.
     let run_units = (args.steps / 100).max(1) as u64;
-    let per_model = settings.search_evals as u64 + run_units;
+    let refits = settings
+        .refits()
+        .at(settings.fit_steps, settings.steps)
+        .len();
+    let per_model = (settings.search_evals + refits * settings.refit_evals) as u64 + run_units;
     let total = (problems.len() * ModelKind::ALL.len()) as u64 * per_model;
     let bar = progress::bar(total, "bench regression");
     let mut runs: Vec<ModelRun> = Vec::new();
@@ -182,6 +200,10 @@ fn regression(args: RegressionArgs) -> Result<()> {
             Progress::Fitting(pr, m) => {
                 bar.set_position(model_start);
                 bar.set_message(format!("{}: fitting {}", pr.label(), m.label()));
+            }
+            Progress::RefitEvaluation(pr, m) => {
+                bar.set_message(format!("{}: refitting {}", pr.label(), m.label()));
+                bar.set_position((bar.position() + 1).min(model_start + per_model - run_units));
             }
             Progress::SearchEvaluation(..) => {
                 bar.set_position((bar.position() + 1).min(model_start + per_model - run_units));
@@ -309,7 +331,9 @@ fn describe(spec: &ModelSpec) -> String {
 
 fn print_parameters(runs: &[ModelRun]) {
     println!();
-    println!("Fitted hyper-parameters (length scales per input: x, then noise for IR)");
+    println!(
+        "Fitted hyper-parameters, first fit then each refit (length scales per input: x, then noise for IR)"
+    );
     for r in runs {
         println!(
             "{:<16} {:<12} {}",
@@ -317,6 +341,9 @@ fn print_parameters(runs: &[ModelRun]) {
             r.model.label(),
             describe(&r.spec)
         );
+        for (at, spec) in &r.refits {
+            println!("{:<16} {:>12} {}", "", format!("from {at}"), describe(spec));
+        }
     }
 }
 
@@ -334,6 +361,11 @@ fn write_json(path: &Path, runs: &[ModelRun]) -> Result<()> {
                 "seconds_per_step": r.seconds_per_step,
                 "fit": r.fit.key(),
                 "params": r.spec,
+                "refits": r.refits.iter().map(|(at, spec)| serde_json::json!({
+                    "step": at,
+                    "params": spec,
+                })).collect::<Vec<_>>(),
+                "refit_seconds": r.refit_seconds,
             })
         })
         .collect();
