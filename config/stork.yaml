@@ -79,6 +79,9 @@ node:
   # otherwise the step is dropped and counted.
   sync_tolerance: 0.05
   sensor_qos: best_effort  # best_effort (sensor data) or reliable
+  # The type of /tactile_states: stork_msgs/msg/TactileState or, the same fields under the
+  # tactile_toolbox name, tactile_msgs/msg/TactileState.
+  tactile_type: stork_msgs/msg/TactileState
   # Where learned experts live; "" = $XDG_DATA_HOME/stork/models, else ~/.local/share/stork/models.
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled

@@ -79,6 +79,29 @@ pub enum SensorQos {
     Reliable,
 }
 
+/// The message type of `/tactile_states`: two names for one layout (`std_msgs/Header header`,
+/// `sensor_msgs/ChannelFloat32[] sensors`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TactileType {
+    /// This package's own `stork_msgs/msg/TactileState`.
+    #[default]
+    #[serde(rename = "stork_msgs/msg/TactileState")]
+    Stork,
+    /// The tactile_toolbox convention, `tactile_msgs/msg/TactileState`.
+    #[serde(rename = "tactile_msgs/msg/TactileState")]
+    TactileMsgs,
+}
+
+impl TactileType {
+    /// The interface package that names the type.
+    pub fn package(self) -> &'static str {
+        match self {
+            Self::Stork => "stork_msgs",
+            Self::TactileMsgs => "tactile_msgs",
+        }
+    }
+}
+
 /// The iCub right hand's joints 7-15, in observation order.
 pub const ICUB_RIGHT_HAND_JOINTS: [&str; 9] = [
     "r_hand_finger",
@@ -134,6 +157,8 @@ pub struct RawNode {
     pub sync_tolerance: f64,
     /// QoS of `/joint_states` and `/tactile_states`.
     pub sensor_qos: SensorQos,
+    /// Message type of `/tactile_states`.
+    pub tactile_type: TactileType,
     /// Model directory ("" = `$XDG_DATA_HOME/stork/models`, else `~/.local/share/stork/models`).
     pub model_dir: String,
     /// Finished grasps kept for a later label.
@@ -156,6 +181,7 @@ impl Default for RawNode {
             finger_names: crate::tactile::FINGER_NAMES.map(String::from).to_vec(),
             sync_tolerance: 0.05,
             sensor_qos: SensorQos::BestEffort,
+            tactile_type: TactileType::Stork,
             model_dir: String::new(),
             finished_grasps_kept: 16,
             diagnostics_period: 1.0,
@@ -212,6 +238,8 @@ pub struct NodeConfig {
     pub sync_tolerance: f64,
     /// Sensor QoS.
     pub sensor_qos: SensorQos,
+    /// Message type of `/tactile_states`.
+    pub tactile_type: TactileType,
     /// Model directory as configured ("" = the default data directory).
     pub model_dir: String,
     /// Finished grasps kept for a label.
@@ -321,6 +349,7 @@ impl RawConfig {
             finger_names: names("node.finger_names", &n.finger_names)?,
             sync_tolerance: n.sync_tolerance,
             sensor_qos: n.sensor_qos,
+            tactile_type: n.tactile_type,
             model_dir: n.model_dir.clone(),
             finished_grasps_kept: n.finished_grasps_kept,
             diagnostics_period: n.diagnostics_period,
@@ -421,6 +450,21 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_tactile_type_is_one_of_two_names() {
+        assert_eq!(
+            Config::from_yaml("").unwrap().node.tactile_type,
+            TactileType::Stork
+        );
+        let c = Config::from_yaml("node: {tactile_type: tactile_msgs/msg/TactileState}").unwrap();
+        assert_eq!(c.node.tactile_type, TactileType::TactileMsgs);
+        assert_eq!(c.node.tactile_type.package(), "tactile_msgs");
+        let e = Config::from_yaml("node: {tactile_type: tactile_msgs/TactileState}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tactile_msgs/msg/TactileState"), "{e}");
+    }
 
     #[test]
     fn empty_text_gives_the_paper_defaults() {

@@ -38,7 +38,7 @@ pub const SETTABLE: [&str; 24] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 15] = [
+pub const FIXED: [&str; 16] = [
     "features.taxel_convention",
     "features.taxel_full_scale",
     "features.differenced",
@@ -51,6 +51,7 @@ pub const FIXED: [&str; 15] = [
     "node.joint_names",
     "node.finger_names",
     "node.sensor_qos",
+    "node.tactile_type",
     "node.model_dir",
     "node.finished_grasps_kept",
     "node.diagnostics_period",
@@ -385,6 +386,10 @@ mod tests {
         assert_eq!(
             get("node.sensor_qos"),
             ParamValue::String("best_effort".into())
+        );
+        assert_eq!(
+            get("node.tactile_type"),
+            ParamValue::String("stork_msgs/msg/TactileState".into())
         );
         assert_eq!(get("node.finished_grasps_kept"), ParamValue::Integer(16));
         assert_eq!(get("node.diagnostics_period"), ParamValue::Double(1.0));

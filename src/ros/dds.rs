@@ -94,10 +94,14 @@ pub fn name(ns: &str, rel: &str) -> Result<Name, RosError> {
     })
 }
 
-/// The DDS topic of `t` under `ns`.
+/// The DDS topic of `t` under `ns` (its type in `package` when one is given).
 macro_rules! dds_topic {
-    ($node:expr, $ns:expr, $t:expr, $qos:expr) => {{
-        let (package, ty) = $t.type_parts();
+    ($node:expr, $ns:expr, $t:expr, $qos:expr) => {
+        dds_topic!($node, $ns, $t, $qos, None::<&str>)
+    };
+    ($node:expr, $ns:expr, $t:expr, $qos:expr, $package:expr) => {{
+        let (own, ty) = $t.type_parts();
+        let package = $package.map_or(own, str::to_string);
         $node
             .create_topic(
                 &name($ns, $t.name)?,
@@ -116,6 +120,20 @@ pub fn subscribe<M: 'static + DeserializeOwned + RosType>(
     qos: &QosProfile,
 ) -> Result<ros2_client::Subscription<M>, RosError> {
     let topic = dds_topic!(node, ns, t, qos);
+    node.create_subscription::<M>(&topic, None)
+        .map_err(dds(format!("subscribe to {}", t.name)))
+}
+
+/// A subscription to `t` under `ns` whose type is named in `package` instead of the mirror's
+/// own: the same layout under another interface package's name.
+pub fn subscribe_in_package<M: 'static + DeserializeOwned + RosType>(
+    node: &mut Node,
+    ns: &str,
+    t: &Topic<M>,
+    qos: &QosProfile,
+    package: &str,
+) -> Result<ros2_client::Subscription<M>, RosError> {
+    let topic = dds_topic!(node, ns, t, qos, Some(package));
     node.create_subscription::<M>(&topic, None)
         .map_err(dds(format!("subscribe to {}", t.name)))
 }

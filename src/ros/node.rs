@@ -2,7 +2,7 @@
 //! subscriptions, the service requests, a diagnostics timer, parameter changes and shutdown
 //! signals. It only translates messages and calls the core.
 
-use super::dds::{context, dds, publisher, qos, server, subscribe, RosError};
+use super::dds::{context, dds, publisher, qos, server, subscribe, subscribe_in_package, RosError};
 use super::{
     node_namespace, CLOCK, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
     LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
@@ -131,7 +131,13 @@ impl Entities {
         let sensor = config.node.sensor_qos;
         Ok(Self {
             joints: subscribe(node, ns, &JOINT_STATES, &qos(JOINT_STATES.qos, sensor))?,
-            tactile: subscribe(node, ns, &TACTILE_STATES, &qos(TACTILE_STATES.qos, sensor))?,
+            tactile: subscribe_in_package(
+                node,
+                ns,
+                &TACTILE_STATES,
+                &qos(TACTILE_STATES.qos, sensor),
+                config.node.tactile_type.package(),
+            )?,
             events: subscribe(node, ns, &GRASP_EVENT, &qos(GRASP_EVENT.qos, sensor))?,
             clock: subscribe(node, ns, &CLOCK, &qos(CLOCK.qos, sensor))?,
             posterior_pub: publisher(node, ns, &POSTERIOR, &qos(POSTERIOR.qos, sensor))?,

@@ -28,10 +28,12 @@ def read_grasp(path):
 
 
 class Client(Node):
-    def __init__(self):
+    def __init__(self, tactile_type=TactileState):
+        """`tactile_type`: the message class published on /tactile_states."""
         super().__init__("stork_test_client")
+        self.tactile_type = tactile_type
         self.joints = self.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
-        self.tactile = self.create_publisher(TactileState, "/tactile_states", qos_profile_sensor_data)
+        self.tactile = self.create_publisher(tactile_type, "/tactile_states", qos_profile_sensor_data)
         self.events = self.create_publisher(GraspEvent, "/stork/grasp_event", RELIABLE)
         self.posteriors, self.decisions, self.diagnostics = [], [], []
         self.create_subscription(ClassPosterior, "/stork/posterior", self.posteriors.append, RELIABLE)
@@ -79,7 +81,7 @@ class Client(Node):
         return m
 
     def tactile_msg(self, t, taxels):
-        m = TactileState()
+        m = self.tactile_type()
         self.stamp(m, t)
         m.sensors = [ChannelFloat32(name=n, values=[float(v) for v in vals]) for n, vals in zip(FINGERS, taxels)]
         return m

@@ -269,3 +269,25 @@ def test_an_object_never_taught_is_flagged_novel_and_passed(client):
     gid += 1
     d = client.send_grasp(read_grasp(DATASET / "book_4.txt"), gid)
     assert d.label == "book" and not d.novel and not d.passed, d
+
+
+def test_tactile_msgs_type_is_taken_when_configured(ros, model_dir):
+    """With `node.tactile_type:=tactile_msgs/msg/TactileState` the node classifies and learns
+    from tactile_msgs messages (the fixture package in tests/ros/fixtures). A publisher of one
+    type does not match a subscription of the other, so no decision would come if the setting
+    were ignored."""
+    from tactile_msgs.msg import TactileState as ToolboxTactileState
+    node = NodeProcess(model_dir, extra=[
+        "--ros-args", "-p", "node.tactile_type:=tactile_msgs/msg/TactileState"]).start()
+    c = Client(tactile_type=ToolboxTactileState)
+    try:
+        c.wait_connected()
+        teach(c, 1, "book", 1)
+        teach(c, 2, "lotion", 1)
+        slices = read_grasp(DATASET / "lotion_2.txt")
+        d = c.send_grasp(slices, 3)
+        assert d.label == "lotion" and d.steps == len(slices), d
+        assert len([p for p in c.posteriors if p.grasp_id == 3]) == len(slices)
+    finally:
+        c.destroy_node()
+        node.stop()
