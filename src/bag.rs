@@ -1,7 +1,8 @@
 //! rosbag2 MCAP files of grasps, in memory: the iCub dataset written as the messages the node
-//! receives (schemas embedded as `ros2msg` text, payloads CDR little-endian with the 4-byte
-//! encapsulation header), and such a file read back as typed messages. Reading and writing files
-//! is the caller's job.
+//! receives (schemas embedded as `ros2msg` text with every nested type, payloads CDR
+//! little-endian with the 4-byte encapsulation header), such a file read back as typed messages,
+//! and recordings of a replay (inputs, posteriors and decisions) written by [`BagWriter`].
+//! Reading and writing files is the caller's job.
 //!
 //! Per grasp: `/stork/grasp_event` START, then per 10 Hz time slice `/joint_states` (the 9
 //! encoders under the iCub right hand's joint names) and `/tactile_states` (raw taxels, as the
@@ -11,7 +12,8 @@ use crate::config::ICUB_RIGHT_HAND_JOINTS;
 use crate::dataset::Grasp;
 use crate::ros;
 use crate::ros::msg::{
-    ChannelFloat32, GraspEvent, Header, JointState, StringMsg, TactileState, Time,
+    ChannelFloat32, ClassPosterior, GraspDecision, GraspEvent, Header, JointState, StringMsg,
+    TactileState, Time,
 };
 use crate::tactile::FINGER_NAMES;
 use byteorder::LittleEndian;
@@ -20,17 +22,36 @@ use std::collections::BTreeMap;
 use std::io::Cursor;
 use thiserror::Error;
 
-/// The topics of a bag of grasps, under the root namespace, in channel order.
+/// The topics of a bag, under the root namespace, in channel order: the node's inputs, then its
+/// outputs (in recordings).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-enum BagTopic {
+pub enum BagTopic {
+    /// `/joint_states`.
     Joint,
+    /// `/tactile_states`.
     Tactile,
+    /// `/stork/grasp_event`.
     Event,
+    /// `/stork/true_label`.
     Label,
+    /// `/stork/posterior`.
+    Posterior,
+    /// `/stork/decision`.
+    Decision,
 }
 
 impl BagTopic {
-    const ALL: [BagTopic; 4] = [Self::Joint, Self::Tactile, Self::Event, Self::Label];
+    /// The inputs: what a bag of grasps holds and what [`read_bag`] reads.
+    pub const INPUTS: [BagTopic; 4] = [Self::Joint, Self::Tactile, Self::Event, Self::Label];
+    /// Inputs and outputs: what a recording holds.
+    pub const ALL: [BagTopic; 6] = [
+        Self::Joint,
+        Self::Tactile,
+        Self::Event,
+        Self::Label,
+        Self::Posterior,
+        Self::Decision,
+    ];
 
     /// The topic's name in the bag (the node's topic under the root namespace).
     fn name(self) -> String {
@@ -39,6 +60,8 @@ impl BagTopic {
             Self::Tactile => ros::TACTILE_STATES.full_name(""),
             Self::Event => ros::GRASP_EVENT.full_name(""),
             Self::Label => ros::TRUE_LABEL.full_name(""),
+            Self::Posterior => ros::POSTERIOR.full_name(""),
+            Self::Decision => ros::DECISION.full_name(""),
         }
     }
 
@@ -49,12 +72,14 @@ impl BagTopic {
             Self::Tactile => ros::TACTILE_STATES.type_name(),
             Self::Event => ros::GRASP_EVENT.type_name(),
             Self::Label => ros::TRUE_LABEL.type_name(),
+            Self::Posterior => ros::POSTERIOR.type_name(),
+            Self::Decision => ros::DECISION.type_name(),
         }
     }
 
-    /// The topic a bag's channel name is, if it is one of these.
+    /// The input topic a bag's channel name is, if it is one.
     fn of(topic: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|t| t.name() == topic)
+        Self::INPUTS.into_iter().find(|t| t.name() == topic)
     }
 }
 /// Seconds between time slices (the dataset's 10 Hz).
@@ -138,6 +163,89 @@ fn definition(topic: BagTopic) -> String {
             format!("{}{header_deps}", include_str!("../msg/msg/GraspEvent.msg"))
         }
         BagTopic::Label => "string data\n".to_string(),
+        BagTopic::Posterior => {
+            format!("{}{header_deps}", include_str!("../msg/msg/ClassPosterior.msg"))
+        }
+        BagTopic::Decision => {
+            format!("{}{header_deps}", include_str!("../msg/msg/GraspDecision.msg"))
+        }
+    }
+}
+
+/// A rosbag2 MCAP file being written in memory: one channel per topic given, each with its
+/// complete `ros2msg` schema.
+pub struct BagWriter {
+    w: mcap::Writer<Cursor<Vec<u8>>>,
+    channels: BTreeMap<BagTopic, u16>,
+    sequence: u32,
+}
+
+impl BagWriter {
+    /// A file with channels for `topics`.
+    pub fn new(topics: &[BagTopic]) -> Result<Self, BagError> {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .profile("ros2")
+            .library("stork")
+            .create(Cursor::new(Vec::new()))?;
+        let mut channels = BTreeMap::new();
+        for &topic in topics {
+            let schema =
+                w.add_schema(&topic.type_name(), "ros2msg", definition(topic).as_bytes())?;
+            let meta = BTreeMap::new();
+            channels.insert(topic, w.add_channel(schema, &topic.name(), "cdr", &meta)?);
+        }
+        Ok(Self {
+            w,
+            channels,
+            sequence: 0,
+        })
+    }
+
+    /// Writes a CDR payload on `topic` at `log_time` (nanoseconds since the epoch).
+    ///
+    /// Panics if `topic` is not one of the writer's.
+    pub fn put(&mut self, topic: BagTopic, log_time: u64, data: &[u8]) -> Result<(), BagError> {
+        self.sequence += 1;
+        self.w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: self.channels[&topic],
+                sequence: self.sequence,
+                log_time,
+                publish_time: log_time,
+            },
+            data,
+        )?;
+        Ok(())
+    }
+
+    /// Writes `message` on its topic at `log_time`.
+    pub fn put_message(&mut self, log_time: u64, message: &BagMessage) -> Result<(), BagError> {
+        let (topic, data) = match message {
+            BagMessage::Joint(m) => (BagTopic::Joint, encode_cdr("JointState", m)?),
+            BagMessage::Tactile(m) => (BagTopic::Tactile, encode_cdr("TactileState", m)?),
+            BagMessage::Event(m) => (BagTopic::Event, encode_cdr("GraspEvent", m)?),
+            BagMessage::Label(m) => (BagTopic::Label, encode_cdr("String", m)?),
+        };
+        self.put(topic, log_time, &data)
+    }
+
+    /// Writes a posterior at `log_time`.
+    pub fn put_posterior(&mut self, log_time: u64, m: &ClassPosterior) -> Result<(), BagError> {
+        let data = encode_cdr("ClassPosterior", m)?;
+        self.put(BagTopic::Posterior, log_time, &data)
+    }
+
+    /// Writes a decision at `log_time`.
+    pub fn put_decision(&mut self, log_time: u64, m: &GraspDecision) -> Result<(), BagError> {
+        let data = encode_cdr("GraspDecision", m)?;
+        self.put(BagTopic::Decision, log_time, &data)
+    }
+
+    /// Closes the file and returns its bytes.
+    pub fn finish(mut self) -> Result<Vec<u8>, BagError> {
+        self.w.finish()?;
+        Ok(self.w.into_inner().into_inner())
     }
 }
 
@@ -171,30 +279,9 @@ fn header(t: f64) -> Header {
 
 /// Writes grasps as a rosbag2 MCAP file, in the given order.
 pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
-    let mut w = mcap::WriteOptions::new()
-        .compression(None)
-        .profile("ros2")
-        .library("stork")
-        .create(Cursor::new(Vec::new()))?;
-    let mut channels = BTreeMap::new();
-    for topic in BagTopic::ALL {
-        let schema = w.add_schema(&topic.type_name(), "ros2msg", definition(topic).as_bytes())?;
-        let meta = BTreeMap::new();
-        channels.insert(topic, w.add_channel(schema, &topic.name(), "cdr", &meta)?);
-    }
-    let mut sequence = 0u32;
-    let mut put = |w: &mut mcap::Writer<_>, topic: BagTopic, t: f64, data: Vec<u8>| {
-        sequence += 1;
-        let ns = (t * 1e9).round() as u64;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channels[&topic],
-                sequence,
-                log_time: ns,
-                publish_time: ns,
-            },
-            &data,
-        )
+    let mut w = BagWriter::new(&BagTopic::INPUTS)?;
+    let put = |w: &mut BagWriter, topic: BagTopic, t: f64, data: Vec<u8>| {
+        w.put(topic, (t * 1e9).round() as u64, &data)
     };
     let mut t = START_TIME;
     for (k, g) in grasps.iter().enumerate() {
@@ -260,8 +347,7 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
         )?;
         t += GRASP_GAP;
     }
-    w.finish()?;
-    Ok(w.into_inner().into_inner())
+    w.finish()
 }
 
 /// Reads a bag's messages on the four topics, in log-time order (other topics are skipped).
@@ -292,6 +378,8 @@ pub fn read_bag(bytes: &[u8]) -> Result<Vec<Stamped>, BagError> {
             BagTopic::Label => {
                 BagMessage::Label(decode_cdr(&m.data).map_err(|e| fail("String", e))?)
             }
+            // A recording's outputs are not inputs (`of` finds inputs only).
+            BagTopic::Posterior | BagTopic::Decision => continue,
         };
         out.push(Stamped {
             log_time: m.log_time,

@@ -3,14 +3,16 @@
 //! taught after each grasp.
 //!
 //! Grasps can be replayed as recorded or shuffled; either way their messages are re-timed onto
-//! one increasing clock and their grasp ids left to the pipeline (0 = the next free id).
+//! one increasing clock and their grasp ids left to the pipeline (0 = the next free id). A replay
+//! can be recorded: the re-timed inputs, every posterior and every decision, each at the time of
+//! the input that produced it.
 
-use crate::bag::{BagMessage, Stamped};
+use crate::bag::{BagError, BagMessage, BagWriter, Stamped};
 use crate::classifier::StorkTc;
 use crate::config::Config;
 use crate::pipeline::{InputError, LabelError, Output, Pipeline};
 use crate::rng::SplitMix64;
-use crate::ros::msg::{GraspDecision, GraspEvent, Header, Time};
+use crate::ros::msg::{GraspDecision, GraspEvent, Header, StringMsg, Time};
 use thiserror::Error;
 
 /// A bag that cannot be replayed.
@@ -52,6 +54,9 @@ pub enum ReplayError {
         /// The refusal.
         source: LabelError,
     },
+    /// The recording could not be written.
+    #[error("recording: {0}")]
+    Record(#[from] BagError),
 }
 
 /// One recorded grasp: its messages from START to END and its true label.
@@ -138,15 +143,21 @@ impl GraspResult {
     }
 }
 
+/// Seconds from a grasp's END to its recorded true label.
+const LABEL_DELAY: f64 = 0.05;
+
 fn shift(h: &mut Header, delta: f64) {
     h.stamp = Time::from_secs_f64(h.stamp.as_secs_f64() + delta);
 }
 
 /// Replays grasps in order through a fresh pipeline with `config` (no experts at start);
-/// `on_grasp` sees each result as it comes. Returns every result and the final classifier.
+/// `on_grasp` sees each result as it comes, and `record`, if given, gets every re-timed input
+/// and every posterior and decision (a writer with [`BagTopic::ALL`](crate::bag::BagTopic)).
+/// Returns every result and the final classifier.
 pub fn replay(
     config: &Config,
     grasps: &[&RecordedGrasp],
+    mut record: Option<&mut BagWriter>,
     mut on_grasp: impl FnMut(usize, &GraspResult),
 ) -> Result<(Vec<GraspResult>, StorkTc), ReplayError> {
     let mut p = Pipeline::new(config, StorkTc::new(config.expert.clone(), config.decision));
@@ -161,31 +172,53 @@ pub fn replay(
         };
         let first = g.messages.first().map_or(0.0, |m| m.log_time as f64 * 1e-9);
         let delta = clock - first;
+        let delta_ns = (delta * 1e9).round() as i64;
         out.clear();
         let mut refused = 0;
         for m in &g.messages {
-            match m.message.clone() {
-                BagMessage::Joint(mut j) => {
+            let before = out.len();
+            let mut message = m.message.clone();
+            match &mut message {
+                BagMessage::Joint(j) => {
                     shift(&mut j.header, delta);
                     // Refused sensor messages are skipped and counted, as the node does.
-                    refused += usize::from(p.on_joint_state(&j, &mut out).is_err());
+                    refused += usize::from(p.on_joint_state(j, &mut out).is_err());
                 }
-                BagMessage::Tactile(mut t) => {
+                BagMessage::Tactile(t) => {
                     shift(&mut t.header, delta);
-                    refused += usize::from(p.on_tactile(&t, &mut out).is_err());
+                    refused += usize::from(p.on_tactile(t, &mut out).is_err());
                 }
-                BagMessage::Event(mut e) => {
+                BagMessage::Event(e) => {
                     shift(&mut e.header, delta);
                     e.grasp_id = 0;
-                    p.on_grasp_event(&e, &mut out).map_err(input)?;
+                    p.on_grasp_event(e, &mut out).map_err(input)?;
                 }
                 BagMessage::Label(_) => {}
+            }
+            if let Some(w) = record.as_deref_mut() {
+                let t = (m.log_time as i64 + delta_ns).max(0) as u64;
+                w.put_message(t, &message)?;
+                for o in &out[before..] {
+                    match o {
+                        Output::Posterior(post) => w.put_posterior(t, post)?,
+                        Output::Decision(d) => w.put_decision(t, d)?,
+                        Output::Refused(_) | Output::Reanchored { .. } => {}
+                    }
+                }
             }
         }
         let last = g
             .messages
             .last()
             .map_or(first, |m| m.log_time as f64 * 1e-9);
+        if let Some(w) = record.as_deref_mut() {
+            // The true label, shortly after END, as a bag of grasps carries it.
+            let t = ((last + delta + LABEL_DELAY) * 1e9).round().max(0.0) as u64;
+            let label = StringMsg {
+                data: g.label.clone(),
+            };
+            w.put_message(t, &BagMessage::Label(label))?;
+        }
         clock += last - first + crate::bag::GRASP_GAP;
         refused += out
             .iter()

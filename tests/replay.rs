@@ -158,3 +158,51 @@ with AnyReader([Path(sys.argv[1])]) as r:
         "{out}"
     );
 }
+
+#[test]
+fn a_recording_holds_the_inputs_posteriors_and_decisions_and_replays_alike() {
+    let bag = make_bag(
+        "three.mcap",
+        &["--max-trial", "3", "--classes", "book,lotion,none"],
+    );
+    let (rec, first, again) = (tmp("rec.mcap"), tmp("first.json"), tmp("again.json"));
+    let config = root().join("config/stork.yaml");
+    let replay = |input: &PathBuf, json: &PathBuf, record: Option<&PathBuf>| {
+        let mut cmd = stork();
+        cmd.args(["replay", input.to_str().unwrap(), "--verbose", "false"])
+            .args(["--config", config.to_str().unwrap()])
+            .args(["--json", json.to_str().unwrap()]);
+        if let Some(r) = record {
+            cmd.args(["--record", r.to_str().unwrap()]);
+        }
+        run_ok(&mut cmd)
+    };
+    let out = replay(&bag, &first, Some(&rec));
+    assert!(out.contains("recording"), "{out}");
+    let bytes = std::fs::read(&rec).unwrap();
+    let mut count = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "cdr");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "ros2msg");
+        *count.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    let decisions: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&first).unwrap()).unwrap();
+    assert_eq!(decisions.len(), 9);
+    assert_eq!(count["/stork/grasp_event"], 18);
+    assert_eq!(count["/stork/true_label"], 9);
+    assert_eq!(count["/stork/posterior"], count["/tactile_states"]);
+    let early = decisions
+        .iter()
+        .filter(|d| !d["early_label"].is_null())
+        .count();
+    assert_eq!(count["/stork/decision"], 9 + early);
+    // The recording's inputs are the bag's, re-timed: replayed, they decide alike.
+    replay(&rec, &again, None);
+    assert_eq!(
+        std::fs::read_to_string(&first).unwrap(),
+        std::fs::read_to_string(&again).unwrap()
+    );
+}

@@ -6,7 +6,7 @@ use super::dataset::load_dataset;
 use super::plot::{line_chart, ChartSpec, Series};
 use anyhow::{ensure, Context, Result};
 use std::path::PathBuf;
-use stork::bag::{read_bag, write_grasp_bag};
+use stork::bag::{read_bag, write_grasp_bag, BagTopic, BagWriter};
 use stork::evaluation::calibration::{expected_calibration_error, Scored};
 use stork::replay::{order, replay, split_grasps, GraspResult};
 
@@ -106,6 +106,11 @@ pub struct ReplayArgs {
     /// "passed", "novel", "early_label", "early_steps", "steps"}]`).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Record the replay as a rosbag2 MCAP file: the re-timed inputs and every posterior and
+    /// decision, with complete `ros2msg` schemas (for Foxglove, Lichtblick, PlotJuggler; a
+    /// layout is in foxglove/).
+    #[arg(long)]
+    record: Option<PathBuf>,
     /// Print one line per grasp (decision, confidence, running accuracy).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     verbose: bool,
@@ -126,48 +131,63 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     let ordered: Vec<_> = idx.iter().map(|&i| &grasps[i]).collect();
     let bar = super::progress::bar(ordered.len() as u64, "replay");
     let (mut known, mut hits) = (0usize, 0usize);
-    let (results, tc) = replay(&config, &ordered, |k, r: &GraspResult| {
-        if !r.created {
-            known += 1;
-            hits += usize::from(r.correct());
-        }
-        if args.verbose {
-            let early = r.early.as_ref().map_or(String::new(), |e| {
-                format!(", early {:?} after {} steps", e.label, e.steps)
-            });
-            let mark = if r.created {
-                "new class".to_string()
-            } else if r.correct() {
-                "right".to_string()
-            } else {
-                "WRONG".to_string()
-            };
-            let line = format!(
-                "grasp {:>3} {:<20} -> {:<20} {:.3}{}{}{} [{mark}]  accuracy {}",
-                k + 1,
-                r.truth,
-                format!("{:?}", r.decision.label),
-                r.decision.confidence,
-                if r.decision.passed { " pass" } else { "" },
-                if r.decision.novel { " novel" } else { "" },
-                early,
-                if known == 0 {
-                    "-".to_string()
-                } else {
-                    format!("{:.3} ({hits}/{known})", hits as f64 / known as f64)
-                }
-            );
-            // Above the bar on a terminal; plain lines on stdout otherwise.
-            if bar.is_hidden() {
-                println!("{line}");
-            } else {
-                bar.println(line);
+    let mut recording = match &args.record {
+        Some(_) => Some(BagWriter::new(&BagTopic::ALL)?),
+        None => None,
+    };
+    let (results, tc) = replay(
+        &config,
+        &ordered,
+        recording.as_mut(),
+        |k, r: &GraspResult| {
+            if !r.created {
+                known += 1;
+                hits += usize::from(r.correct());
             }
-        }
-        bar.inc(1);
-    })?;
+            if args.verbose {
+                let early = r.early.as_ref().map_or(String::new(), |e| {
+                    format!(", early {:?} after {} steps", e.label, e.steps)
+                });
+                let mark = if r.created {
+                    "new class".to_string()
+                } else if r.correct() {
+                    "right".to_string()
+                } else {
+                    "WRONG".to_string()
+                };
+                let line = format!(
+                    "grasp {:>3} {:<20} -> {:<20} {:.3}{}{}{} [{mark}]  accuracy {}",
+                    k + 1,
+                    r.truth,
+                    format!("{:?}", r.decision.label),
+                    r.decision.confidence,
+                    if r.decision.passed { " pass" } else { "" },
+                    if r.decision.novel { " novel" } else { "" },
+                    early,
+                    if known == 0 {
+                        "-".to_string()
+                    } else {
+                        format!("{:.3} ({hits}/{known})", hits as f64 / known as f64)
+                    }
+                );
+                // Above the bar on a terminal; plain lines on stdout otherwise.
+                if bar.is_hidden() {
+                    println!("{line}");
+                } else {
+                    bar.println(line);
+                }
+            }
+            bar.inc(1);
+        },
+    )?;
     bar.finish_and_clear();
     print_summary(&results, tc.classes().map(str::to_string).collect());
+    if let (Some(path), Some(w)) = (&args.record, recording) {
+        let bytes = w.finish()?;
+        std::fs::write(path, bytes)
+            .with_context(|| format!("cannot write --record {}", path.display()))?;
+        println!("recording        {}", path.display());
+    }
     if let Some(path) = &args.json {
         let rows: Vec<serde_json::Value> = results
             .iter()
