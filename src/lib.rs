@@ -7,7 +7,8 @@
 //! baselines and hyper-parameter fitting ([`bench`](mod@bench)), error metrics ([`metrics`]).
 //!
 //! Around it: the iCub dataset's format and loader ([`dataset`]), rosbag2 MCAP bags of grasps
-//! ([`bag`]), the checked file format of a saved expert ([`model_file`]), the node's logic on
+//! ([`bag`]), the checked file formats of a saved expert ([`model_file`]) and of a finished grasp
+//! waiting for its label ([`grasp_journal`]), the node's logic on
 //! messages ([`pipeline`]) and its replay of bags ([`replay`]), a CSV parser ([`table`]) and a
 //! seeded random generator ([`rng`]). The node's interface, topics, services, types and QoS,
 //! is [`ros`]; with the `node` feature, [`node`] is the node's core without ROS (labels,
@@ -24,6 +25,7 @@ pub mod config;
 pub mod dataset;
 pub mod evaluation;
 pub mod gp;
+pub mod grasp_journal;
 pub mod metrics;
 pub mod model_file;
 #[cfg(feature = "node")]

@@ -60,7 +60,12 @@ pub fn run(args: NodeArgs) -> Result<()> {
             (!config.node.model_dir.is_empty()).then(|| PathBuf::from(&config.node.model_dir))
         })
         .unwrap_or_else(default_dir);
-    let (store, experts, rejected) = ModelStore::open(&dir)?;
+    let stork::node::store::Opened {
+        store,
+        experts,
+        grasps,
+        rejected,
+    } = ModelStore::open(&dir)?;
     for r in &rejected {
         log::error!(
             "model file {} does not load ({}); moved to {}",
@@ -69,12 +74,13 @@ pub fn run(args: NodeArgs) -> Result<()> {
             r.moved_to.display()
         );
     }
-    let (core, left_out) = NodeCore::new(&config, store, experts);
+    let journalled = grasps.len();
+    let (core, left_out) = NodeCore::new(&config, store, experts, grasps);
     for l in &left_out {
         log::error!("model of class {:?} left out: {}", l.label, l.error);
     }
     log::info!(
-        "{} classes loaded from {}",
+        "{} classes loaded from {}, {journalled} finished grasps kept for a label",
         core.num_classes(),
         core.store().dir().display()
     );

@@ -2,7 +2,9 @@
 //! experts and serves what the node's services ask (`label`, `forget`, `save`, `list`) with
 //! typed results. Its rules: a label is trained aside, saved durably, then put in place (a
 //! crash never loses an acknowledged label, and a refused one changes nothing); forgetting
-//! removes the file first, then the expert; saving writes every expert.
+//! removes the file first, then the expert; saving writes every expert. Each finished grasp is
+//! journalled durably as it ends (the most recent `node.finished_grasps_kept`), so a label sent
+//! after a restart still trains it, and a label repeated after a restart is still recognised.
 //!
 //! The ROS event loop ([`crate::ros::node`]) only translates messages and calls it; its
 //! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
@@ -15,11 +17,13 @@ pub mod store;
 
 use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
 use crate::config::Config;
+use crate::grasp_journal::{JournalEntry, Labelling};
 use crate::pipeline::{InputError, LabelError, Output, Pipeline};
 use crate::ros::msg::{
     ForgetClassResponse, GraspEvent, JointState, LabelFeedbackResponse, ListClassesResponse,
     SaveModelsResponse, TactileState,
 };
+use std::collections::VecDeque;
 use store::{ExpertStore, StoreError};
 use thiserror::Error;
 
@@ -176,16 +180,30 @@ pub struct LeftOut {
     pub error: ClassifyError,
 }
 
-/// The node's state: the pipeline and where its experts persist.
+/// The node's state: the pipeline, where its experts persist, and the journal of the finished
+/// grasps kept for a label.
 pub struct NodeCore<S> {
     pipeline: Pipeline,
     store: S,
+    /// The finished grasps journalled, oldest first (at most `keep`).
+    journal: VecDeque<JournalEntry>,
+    keep: usize,
+    next_seq: u64,
+    /// [`Pipeline::grasps_finished`] when the journal last caught up.
+    finished_seen: u64,
 }
 
 impl<S: ExpertStore> NodeCore<S> {
-    /// A node with the configuration, its store and the experts loaded from it (those that do
-    /// not fit are left out and returned).
-    pub fn new(config: &Config, store: S, experts: Vec<Expert>) -> (Self, Vec<LeftOut>) {
+    /// A node with the configuration, its store, the experts loaded from it (those that do not
+    /// fit are left out and returned) and the journal's finished grasps (oldest first): each is
+    /// kept for a label again, labelled if its label was being learned and its expert, as
+    /// loaded, has learned it.
+    pub fn new(
+        config: &Config,
+        store: S,
+        experts: Vec<Expert>,
+        grasps: Vec<JournalEntry>,
+    ) -> (Self, Vec<LeftOut>) {
         let mut registry = ExpertRegistry::new(config.expert.clone());
         let mut left_out = Vec::new();
         for e in experts {
@@ -198,11 +216,95 @@ impl<S: ExpertStore> NodeCore<S> {
             }
         }
         let tc = StorkTc::with_registry(registry, config.decision);
-        let core = Self {
+        let mut core = Self {
             pipeline: Pipeline::new(config, tc),
             store,
+            journal: VecDeque::new(),
+            keep: config.node.finished_grasps_kept,
+            next_seq: grasps.iter().map(|g| g.seq + 1).max().unwrap_or(0),
+            finished_seen: 0,
         };
+        core.restore(grasps);
         (core, left_out)
+    }
+
+    /// Restores the journal's grasps (see [`new`](Self::new)); a label that was being learned
+    /// but not saved is dropped from its file, so that it can be sent again.
+    fn restore(&mut self, grasps: Vec<JournalEntry>) {
+        let skip = grasps.len().saturating_sub(self.keep);
+        for (k, mut g) in grasps.into_iter().enumerate() {
+            if k < skip {
+                self.forget_journalled(g.seq);
+                continue;
+            }
+            let learned = g.labelling.as_ref().map(|l| {
+                let experts = self.pipeline.classifier().registry();
+                let done = experts
+                    .index_of(&l.label)
+                    .is_some_and(|i| experts.experts()[i].grasps_learned() >= l.learned_after);
+                (l.label.clone(), done)
+            });
+            let label = match learned {
+                Some((label, true)) => Some(label),
+                Some((label, false)) => {
+                    log::warn!(
+                        "grasp {}: the label {label:?} was not saved before the node stopped; it can be sent again",
+                        g.id
+                    );
+                    g.labelling = None;
+                    self.write_journal(&g);
+                    None
+                }
+                None => None,
+            };
+            self.pipeline
+                .restore_finished(g.id, g.record.clone(), label);
+            self.journal.push_back(g);
+        }
+    }
+
+    /// Journals the grasp that just finished, if one did, and forgets the oldest beyond `keep`.
+    fn journal_finished(&mut self) {
+        let finished = self.pipeline.grasps_finished();
+        if finished == self.finished_seen {
+            return;
+        }
+        self.finished_seen = finished;
+        let Some((id, record)) = self.pipeline.last_finished() else {
+            return;
+        };
+        let entry = JournalEntry {
+            seq: self.next_seq,
+            id,
+            record: record.clone(),
+            labelling: None,
+        };
+        self.next_seq += 1;
+        self.write_journal(&entry);
+        self.journal.push_back(entry);
+        while self.journal.len() > self.keep {
+            if let Some(old) = self.journal.pop_front() {
+                self.forget_journalled(old.seq);
+            }
+        }
+    }
+
+    /// Writes a journal entry; a failure is logged (the grasp stays labellable while the node
+    /// runs, only not after a restart).
+    fn write_journal(&self, entry: &JournalEntry) {
+        if let Err(e) = self.store.journal(entry) {
+            log::warn!(
+                "grasp {} not journalled, so a label after a restart would not find it: {}",
+                entry.id,
+                error_chain(&e)
+            );
+        }
+    }
+
+    fn forget_journalled(&self, seq: u64) {
+        if let Err(e) = self.store.unjournal(seq) {
+            log::warn!("journalled grasp {seq} not removed: {}", error_chain(&e));
+        }
     }
 
     /// The pipeline.
@@ -221,7 +323,9 @@ impl<S: ExpertStore> NodeCore<S> {
         m: &JointState,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        self.pipeline.on_joint_state(m, out)
+        let r = self.pipeline.on_joint_state(m, out);
+        self.journal_finished();
+        r
     }
 
     /// A tactile message (see [`Pipeline::on_tactile`]).
@@ -230,7 +334,9 @@ impl<S: ExpertStore> NodeCore<S> {
         m: &TactileState,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        self.pipeline.on_tactile(m, out)
+        let r = self.pipeline.on_tactile(m, out);
+        self.journal_finished();
+        r
     }
 
     /// A grasp event (see [`Pipeline::on_grasp_event`]).
@@ -239,7 +345,9 @@ impl<S: ExpertStore> NodeCore<S> {
         m: &GraspEvent,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        self.pipeline.on_grasp_event(m, out)
+        let r = self.pipeline.on_grasp_event(m, out);
+        self.journal_finished();
+        r
     }
 
     /// Sets the node's clock (see [`Pipeline::set_clock`]).
@@ -261,10 +369,26 @@ impl<S: ExpertStore> NodeCore<S> {
     /// aside, saves it durably, then puts it in place. Refused, nothing changes.
     pub fn label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
         let pending = self.pipeline.prepare_label(grasp_id, label)?;
-        self.store
-            .save(pending.expert())
-            .map_err(LabelRefused::NotSaved)?;
         let grasp = pending.grasp();
+        // The label goes into the grasp's journal entry before the expert is saved: after a
+        // crash, the expert's grasp count tells whether the save happened.
+        let at = self.journal.iter().position(|g| g.id == grasp);
+        if let Some(i) = at {
+            let mut entry = self.journal[i].clone();
+            entry.labelling = Some(Labelling {
+                label: label.to_string(),
+                learned_after: pending.expert().grasps_learned(),
+            });
+            self.store.journal(&entry).map_err(LabelRefused::NotSaved)?;
+            self.journal[i] = entry;
+        }
+        if let Err(e) = self.store.save(pending.expert()) {
+            if let Some(i) = at {
+                self.journal[i].labelling = None;
+                self.write_journal(&self.journal[i]);
+            }
+            return Err(LabelRefused::NotSaved(e));
+        }
         let o = self.pipeline.commit_label(pending)?;
         Ok(Learned {
             grasp,

@@ -1,10 +1,13 @@
 //! Where the node's experts persist: [`ExpertStore`], and the model directory that implements
 //! it, one checksummed file per class ([`crate::model_file`]), written atomically (temporary
 //! file, fsync, rename, fsync of the directory) so that a crash or kill never leaves a
-//! half-written expert where a good one was. Files that do not load are reported and moved
-//! aside; the others load.
+//! half-written expert where a good one was. The finished grasps waiting for a label are
+//! journalled the same way in its `grasps/` folder, one file per grasp
+//! ([`crate::grasp_journal`]). Files that do not load are reported and moved aside; the others
+//! load.
 
 use crate::classifier::Expert;
+use crate::grasp_journal::{self, JournalEntry};
 use crate::model_file::{decode, encode, file_name, label_of, EXTENSION};
 use std::fs::{self, File};
 use std::io::Write;
@@ -51,6 +54,10 @@ pub trait ExpertStore {
     fn save(&self, expert: &Expert) -> Result<(), StoreError>;
     /// Durably removes a class's expert (absent is fine).
     fn remove(&self, label: &str) -> Result<(), StoreError>;
+    /// Durably writes a finished grasp of the journal (replacing the one of the same `seq`).
+    fn journal(&self, entry: &JournalEntry) -> Result<(), StoreError>;
+    /// Durably removes the journal's grasp `seq` (absent is fine).
+    fn unjournal(&self, seq: u64) -> Result<(), StoreError>;
     /// Where the experts are, for reports.
     fn location(&self) -> String;
 }
@@ -91,24 +98,105 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
         .map_err(io("sync the model directory", dir))
 }
 
-/// What opening a model directory gives: the store, the experts that load, and the files that
-/// did not (moved aside).
-pub type Opened = (ModelStore, Vec<Expert>, Vec<Rejected>);
+/// What opening a model directory gives.
+pub struct Opened {
+    /// The store.
+    pub store: ModelStore,
+    /// The experts that load.
+    pub experts: Vec<Expert>,
+    /// The journal's finished grasps that load, oldest first.
+    pub grasps: Vec<JournalEntry>,
+    /// The files that did not load (moved aside).
+    pub rejected: Vec<Rejected>,
+}
+
+/// The folder of the grasp journal in a model directory.
+const GRASPS_DIR: &str = "grasps";
+
+/// Moves a file that does not load aside as `<name>.corrupt-<unix seconds>`.
+fn move_aside(path: &Path, reason: String) -> Result<Rejected, StoreError> {
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
+    let moved_to = path.with_file_name(format!("{name}.corrupt-{stamp}"));
+    fs::rename(path, &moved_to).map_err(io("move aside the bad file", path))?;
+    Ok(Rejected {
+        path: path.to_path_buf(),
+        reason,
+        moved_to,
+    })
+}
+
+/// Creates `dir` if needed, durably (its entry in its parent synced).
+fn create_dir(dir: &Path) -> Result<(), StoreError> {
+    if dir.is_dir() {
+        return Ok(());
+    }
+    fs::create_dir_all(dir).map_err(io("create the directory", dir))?;
+    sync_dir(dir)?;
+    if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        sync_dir(parent)?;
+    }
+    Ok(())
+}
+
+/// The files of `dir`, sorted; leftover temporary files of an interrupted write removed.
+fn listing(dir: &Path) -> Result<Vec<PathBuf>, StoreError> {
+    let mut names: Vec<PathBuf> = fs::read_dir(dir)
+        .map_err(io("list the directory", dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let tmp = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(".tmp-"));
+            if tmp {
+                let _ = fs::remove_file(p);
+            }
+            !tmp
+        })
+        .collect();
+    names.sort();
+    Ok(names)
+}
+
+/// Durably writes `bytes` as `dir/name`: when this returns, the file is complete on disk.
+fn write_durably(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, StoreError> {
+    let target = dir.join(name);
+    let tmp = dir.join(format!(".tmp-{}-{name}", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    };
+    if let Err(e) = write() {
+        let _ = fs::remove_file(&tmp);
+        return Err(io("write", &tmp)(e));
+    }
+    fs::rename(&tmp, &target).map_err(io("move into place", &target))?;
+    sync_dir(dir)?;
+    Ok(target)
+}
+
+/// Durably removes `path` (absent is fine).
+fn remove_durably(path: &Path) -> Result<(), StoreError> {
+    match fs::remove_file(path) {
+        Ok(()) => sync_dir(path.parent().unwrap_or(Path::new("."))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(io("remove", path)(e)),
+    }
+}
 
 impl ModelStore {
     /// Opens (creating it if needed) a model directory and loads its experts. Leftover
     /// temporary files of an interrupted write are removed; files that do not load are moved
     /// aside as `<name>.corrupt-<unix seconds>` and returned.
     pub fn open(dir: &Path) -> Result<Opened, StoreError> {
-        let existed = dir.is_dir();
-        fs::create_dir_all(dir).map_err(io("create the model directory", dir))?;
-        if !existed {
-            // The new directory's own entry must be durable before a label is acknowledged.
-            sync_dir(dir)?;
-            if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-                sync_dir(parent)?;
-            }
-        }
+        create_dir(dir)?;
         let lock_path = dir.join(".lock");
         let lock = File::options()
             .create(true)
@@ -122,21 +210,12 @@ impl ModelStore {
                 lock: lock_path,
             });
         }
-        let mut names: Vec<PathBuf> = fs::read_dir(dir)
-            .map_err(io("list the model directory", dir))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
-        names.sort();
         let (mut experts, mut rejected) = (Vec::new(), Vec::new());
-        for path in names {
+        for path in listing(dir)? {
             let name = path
                 .file_name()
                 .and_then(|n| n.to_str())
                 .unwrap_or_default();
-            if name.starts_with(".tmp-") {
-                let _ = fs::remove_file(&path);
-                continue;
-            }
             if name == ".lock" || path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
                 continue;
             }
@@ -153,32 +232,54 @@ impl ModelStore {
                 });
             match loaded {
                 Ok(e) => experts.push(e),
-                Err(reason) => {
-                    let stamp = std::time::SystemTime::now()
-                        .duration_since(std::time::UNIX_EPOCH)
-                        .map_or(0, |d| d.as_secs());
-                    let moved_to = path.with_file_name(format!("{name}.corrupt-{stamp}"));
-                    fs::rename(&path, &moved_to)
-                        .map_err(io("move aside the bad model file", &path))?;
-                    rejected.push(Rejected {
-                        path,
-                        reason,
-                        moved_to,
-                    });
-                }
+                Err(reason) => rejected.push(move_aside(&path, reason)?),
             }
         }
+        let grasps_dir = dir.join(GRASPS_DIR);
+        create_dir(&grasps_dir)?;
+        let mut grasps = Vec::new();
+        for path in listing(&grasps_dir)? {
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default();
+            if path.extension().and_then(|e| e.to_str()) != Some(grasp_journal::EXTENSION) {
+                continue;
+            }
+            let loaded = fs::read(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|b| grasp_journal::decode(&b).map_err(|e| e.to_string()))
+                .and_then(|g| {
+                    if grasp_journal::file_name(g.seq) == name {
+                        Ok(g)
+                    } else {
+                        Err(format!(
+                            "holds grasp {} of sequence {}, whose file would be {}",
+                            g.id,
+                            g.seq,
+                            grasp_journal::file_name(g.seq)
+                        ))
+                    }
+                });
+            match loaded {
+                Ok(g) => grasps.push(g),
+                Err(reason) => rejected.push(move_aside(&path, reason)?),
+            }
+        }
+        grasps.sort_by_key(|g| g.seq);
         if !rejected.is_empty() {
             sync_dir(dir)?;
+            sync_dir(&grasps_dir)?;
         }
-        Ok((
-            Self {
+        Ok(Opened {
+            store: Self {
                 dir: dir.to_path_buf(),
                 _lock: lock,
             },
             experts,
+            grasps,
             rejected,
-        ))
+        })
     }
 
     /// The directory.
@@ -188,25 +289,7 @@ impl ModelStore {
 
     /// Durably writes an expert: when this returns, the file is complete on disk.
     pub fn save_file(&self, expert: &Expert) -> Result<PathBuf, StoreError> {
-        let target = self.dir.join(file_name(expert.name()));
-        let tmp = self.dir.join(format!(
-            ".tmp-{}-{}",
-            std::process::id(),
-            file_name(expert.name())
-        ));
-        let bytes = encode(expert);
-        let write = || -> std::io::Result<()> {
-            let mut f = File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()
-        };
-        if let Err(e) = write() {
-            let _ = fs::remove_file(&tmp);
-            return Err(io("write", &tmp)(e));
-        }
-        fs::rename(&tmp, &target).map_err(io("move into place", &target))?;
-        sync_dir(&self.dir)?;
-        Ok(target)
+        write_durably(&self.dir, &file_name(expert.name()), &encode(expert))
     }
 }
 
@@ -216,12 +299,22 @@ impl ExpertStore for ModelStore {
     }
 
     fn remove(&self, label: &str) -> Result<(), StoreError> {
-        let path = self.dir.join(file_name(label));
-        match fs::remove_file(&path) {
-            Ok(()) => sync_dir(&self.dir),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(io("remove", &path)(e)),
-        }
+        remove_durably(&self.dir.join(file_name(label)))
+    }
+
+    fn journal(&self, entry: &JournalEntry) -> Result<(), StoreError> {
+        let dir = self.dir.join(GRASPS_DIR);
+        let bytes = grasp_journal::encode(entry);
+        write_durably(&dir, &grasp_journal::file_name(entry.seq), &bytes).map(|_| ())
+    }
+
+    fn unjournal(&self, seq: u64) -> Result<(), StoreError> {
+        remove_durably(
+            &self
+                .dir
+                .join(GRASPS_DIR)
+                .join(grasp_journal::file_name(seq)),
+        )
     }
 
     fn location(&self) -> String {
@@ -253,7 +346,12 @@ mod tests {
     #[test]
     fn saves_load_back_and_bad_files_are_moved_aside() {
         let dir = tmpdir("roundtrip");
-        let (store, experts, rejected) = ModelStore::open(&dir).unwrap();
+        let Opened {
+            store,
+            experts,
+            rejected,
+            ..
+        } = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty() && rejected.is_empty());
         let e = ModelStore::open(&dir)
             .err()
@@ -276,7 +374,9 @@ mod tests {
         fs::write(dir.join("notes.txt"), b"kept").unwrap();
         drop(store);
 
-        let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
+        let Opened {
+            experts, rejected, ..
+        } = ModelStore::open(&dir).unwrap();
         assert_eq!(
             experts.iter().map(|e| e.name()).collect::<Vec<_>>(),
             ["blue bear"]
@@ -296,12 +396,17 @@ mod tests {
         assert!(!dir.join(".tmp-1-x.expert").exists());
         assert!(dir.join("notes.txt").exists());
 
-        let (store, experts, rejected) = ModelStore::open(&dir).unwrap();
+        let Opened {
+            store,
+            experts,
+            rejected,
+            ..
+        } = ModelStore::open(&dir).unwrap();
         assert_eq!((experts.len(), rejected.len()), (1, 0));
         store.remove("blue bear").unwrap();
         store.remove("never there").unwrap();
         drop(store);
-        let (_, experts, _) = ModelStore::open(&dir).unwrap();
+        let Opened { experts, .. } = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
@@ -309,14 +414,51 @@ mod tests {
     #[test]
     fn a_file_under_another_name_is_refused() {
         let dir = tmpdir("renamed");
-        let (store, ..) = ModelStore::open(&dir).unwrap();
+        let Opened { store, .. } = ModelStore::open(&dir).unwrap();
         let path = store.save_file(&expert("book")).unwrap();
         fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
         drop(store);
-        let (_, experts, rejected) = ModelStore::open(&dir).unwrap();
+        let Opened {
+            experts, rejected, ..
+        } = ModelStore::open(&dir).unwrap();
         assert!(experts.is_empty());
         assert!(
             rejected[0].reason.contains("holds class \"book\""),
+            "{rejected:?}"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
+        use crate::classifier::GraspRecord;
+        let dir = tmpdir("journal");
+        let Opened { store, grasps, .. } = ModelStore::open(&dir).unwrap();
+        assert!(grasps.is_empty() && dir.join(GRASPS_DIR).is_dir());
+        let entry = |seq: u64| JournalEntry {
+            seq,
+            id: 100 + seq,
+            record: GraspRecord {
+                observations: vec![[seq as f64; 34]; 3],
+                ..GraspRecord::default()
+            },
+            labelling: None,
+        };
+        for seq in [11, 2, 7] {
+            store.journal(&entry(seq)).unwrap();
+        }
+        store.unjournal(7).unwrap();
+        store.unjournal(7).unwrap();
+        let bad = dir.join(GRASPS_DIR).join(grasp_journal::file_name(30));
+        fs::write(&bad, b"STORKGRS cut").unwrap();
+        drop(store);
+        let Opened {
+            grasps, rejected, ..
+        } = ModelStore::open(&dir).unwrap();
+        assert_eq!(grasps, vec![entry(2), entry(11)]);
+        assert_eq!(rejected.len(), 1);
+        assert!(
+            rejected[0].moved_to.exists() && !bad.exists(),
             "{rejected:?}"
         );
         fs::remove_dir_all(&dir).unwrap();

@@ -10,11 +10,14 @@ use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-/// Experts in memory; `fail` makes every write and removal fail as a full disk would.
+/// Experts and journalled grasps in memory; `fail` makes every write and removal fail as a
+/// full disk would, `fail_experts` only the writes of experts.
 #[derive(Default)]
 struct MemoryStore {
     saved: RefCell<BTreeMap<String, usize>>,
+    journal: RefCell<BTreeMap<u64, JournalEntry>>,
     fail: Cell<bool>,
+    fail_experts: Cell<bool>,
 }
 
 impl MemoryStore {
@@ -33,6 +36,12 @@ impl MemoryStore {
 impl ExpertStore for MemoryStore {
     fn save(&self, e: &Expert) -> Result<(), StoreError> {
         self.error("write")?;
+        if self.fail_experts.get() {
+            self.fail.set(true);
+            let e = self.error("write");
+            self.fail.set(false);
+            e?;
+        }
         self.saved
             .borrow_mut()
             .insert(e.name().to_string(), e.grasps_learned() as usize);
@@ -41,6 +50,16 @@ impl ExpertStore for MemoryStore {
     fn remove(&self, label: &str) -> Result<(), StoreError> {
         self.error("remove")?;
         self.saved.borrow_mut().remove(label);
+        Ok(())
+    }
+    fn journal(&self, entry: &JournalEntry) -> Result<(), StoreError> {
+        self.error("write")?;
+        self.journal.borrow_mut().insert(entry.seq, entry.clone());
+        Ok(())
+    }
+    fn unjournal(&self, seq: u64) -> Result<(), StoreError> {
+        self.error("remove")?;
+        self.journal.borrow_mut().remove(&seq);
         Ok(())
     }
     fn location(&self) -> String {
@@ -58,7 +77,7 @@ fn header(t: f64) -> Header {
 /// A node of small experts, and a grasp `id` of `steps` steps whose taxels depend on `k`.
 fn node() -> NodeCore<MemoryStore> {
     let config = Config::from_yaml("expert: {capacity: 20}").unwrap();
-    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), Vec::new());
+    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), Vec::new(), Vec::new());
     assert!(left_out.is_empty());
     core
 }
@@ -226,7 +245,7 @@ fn saved_experts_that_do_not_fit_are_left_out() {
     let experts = core.pipeline().classifier().registry().experts().to_vec();
     let twice = [experts.clone(), experts].concat();
     let config = Config::from_yaml("expert: {capacity: 20}").unwrap();
-    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), twice);
+    let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), twice, Vec::new());
     assert_eq!(core.num_classes(), 1);
     assert_eq!(left_out.len(), 1);
     assert_eq!(left_out[0].label, "book");
@@ -279,4 +298,122 @@ fn diagnostics_report_counters_by_reason() {
         Some("1")
     );
     assert_eq!((r.newly_lost, r.lost), (1, 1));
+}
+
+/// A node restarted from `core`'s experts and journal, as the model directory would give them.
+fn restarted(core: &NodeCore<MemoryStore>, yaml: &str) -> NodeCore<MemoryStore> {
+    let config = Config::from_yaml(yaml).unwrap();
+    let experts = core.pipeline().classifier().registry().experts().to_vec();
+    let grasps: Vec<JournalEntry> = core.store().journal.borrow().values().cloned().collect();
+    let store = MemoryStore {
+        journal: RefCell::new(core.store().journal.borrow().clone()),
+        ..MemoryStore::default()
+    };
+    let (new, left_out) = NodeCore::new(&config, store, experts, grasps);
+    assert!(left_out.is_empty());
+    new
+}
+
+#[test]
+fn a_label_after_a_restart_trains_and_a_repeated_one_is_recognised() {
+    let yaml = "expert: {capacity: 20}";
+    let mut core = node();
+    grasp(&mut core, 0, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    grasp(&mut core, 0, 0.1, 20.0);
+    assert_eq!(core.store().journal.borrow().len(), 2);
+    let mut core = restarted(&core, yaml);
+    let r = core.label_response(1, "book");
+    assert!(!r.success && r.reason == "repeated_label", "{r:?}");
+    let learned = core.label(2, "book").unwrap();
+    assert!(!learned.created && learned.grasp == 2, "{learned:?}");
+    assert_eq!(core.list().grasps_learned, [2]);
+    // Ids continue after the journalled ones.
+    let out = grasp(&mut core, 0, 0.2, 30.0);
+    let ended = out.iter().find_map(|o| match o {
+        Output::Decision(d) if !d.early => Some(d.grasp_id),
+        _ => None,
+    });
+    assert_eq!(ended, Some(3));
+    let r = core.label_response(2, "book");
+    assert!(!r.success && r.reason == "repeated_label", "{r:?}");
+}
+
+#[test]
+fn a_label_not_saved_before_a_restart_can_be_sent_again() {
+    let yaml = "expert: {capacity: 20}";
+    let mut core = node();
+    grasp(&mut core, 0, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    grasp(&mut core, 0, 0.1, 20.0);
+    // The node stopped after journalling the label of grasp 2, before saving its expert.
+    let seq = core
+        .store()
+        .journal
+        .borrow()
+        .values()
+        .find(|g| g.id == 2)
+        .unwrap()
+        .seq;
+    core.store()
+        .journal
+        .borrow_mut()
+        .get_mut(&seq)
+        .unwrap()
+        .labelling = Some(Labelling {
+        label: "book".into(),
+        learned_after: 2,
+    });
+    let mut core = restarted(&core, yaml);
+    assert!(core.store().journal.borrow()[&seq].labelling.is_none());
+    let learned = core.label(2, "book").unwrap();
+    assert_eq!(learned.grasp, 2);
+    assert_eq!(core.list().grasps_learned, [2]);
+}
+
+#[test]
+fn the_journal_keeps_the_most_recent_grasps_and_a_failed_save_clears_the_label() {
+    let yaml = "expert: {capacity: 20}\nnode: {finished_grasps_kept: 2}";
+    let config = Config::from_yaml(yaml).unwrap();
+    let (mut core, _) = NodeCore::new(&config, MemoryStore::default(), Vec::new(), Vec::new());
+    for k in 0..3 {
+        grasp(&mut core, 0, k as f64 * 0.1, 10.0 * (k + 1) as f64);
+    }
+    let ids: Vec<u64> = core
+        .store()
+        .journal
+        .borrow()
+        .values()
+        .map(|g| g.id)
+        .collect();
+    assert_eq!(ids, [2, 3]);
+    let mut core = restarted(&core, yaml);
+    let r = core.label_response(1, "book");
+    assert!(!r.success && r.reason == "unknown_grasp", "{r:?}");
+    // A label whose grasp cannot be journalled, or whose expert cannot be saved, is refused and
+    // leaves the journalled grasp unlabelled, as it was.
+    for experts_only in [false, true] {
+        let flag = |c: &NodeCore<MemoryStore>, v| {
+            let s = c.store();
+            if experts_only {
+                &s.fail_experts
+            } else {
+                &s.fail
+            }
+            .set(v)
+        };
+        flag(&core, true);
+        assert_eq!(
+            core.label(3, "book").unwrap_err().reason(),
+            LabelReason::NotSaved
+        );
+        flag(&core, false);
+    }
+    assert!(core
+        .store()
+        .journal
+        .borrow()
+        .values()
+        .all(|g| g.labelling.is_none()));
+    assert!(core.label(3, "book").is_ok());
 }

@@ -190,6 +190,21 @@ impl Grasps {
         Ok(f)
     }
 
+    /// The most recent finished grasp.
+    pub(super) fn last_finished(&self) -> Option<&Finished> {
+        self.finished.back()
+    }
+
+    /// Keeps a finished grasp restored after a restart (ids given from now on continue after
+    /// it), labelled or not.
+    pub(super) fn restore(&mut self, id: u64, record: GraspRecord, label: Option<String>) {
+        self.finish(id, record);
+        if let Some(l) = label {
+            self.mark_labelled(id, l);
+        }
+        self.used_ids = self.used_ids.max(id);
+    }
+
     /// Marks a finished grasp labelled.
     pub(super) fn mark_labelled(&mut self, id: u64, label: String) {
         if let Some(f) = self.finished.iter_mut().find(|f| f.id == id) {

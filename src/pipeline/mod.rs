@@ -23,7 +23,7 @@ pub use input::InputError;
 pub use pairing::{EARLY_KEPT, HELD_KEPT, JOINT_HISTORY};
 pub use stamps::StampRules;
 
-use crate::classifier::{ClassifyError, Decision, Expert, LearnOutcome, StorkTc};
+use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
 use crate::config::Config;
 use crate::ros::msg::{
     ClassPosterior, GraspDecision, GraspEvent, Header, JointState, ListClassesResponse,
@@ -493,6 +493,23 @@ impl Pipeline {
             num_classes: self.tc.registry().len(),
             ..pending.outcome
         })
+    }
+
+    /// Grasps finished since the pipeline was made (a count that never goes back).
+    pub fn grasps_finished(&self) -> u64 {
+        self.counters.grasps
+    }
+
+    /// The most recent finished grasp kept: its id and record.
+    pub fn last_finished(&self) -> Option<(u64, &GraspRecord)> {
+        self.grasps.last_finished().map(|f| (f.id, &f.record))
+    }
+
+    /// Keeps a finished grasp from before a restart, for a label (`label`: it was labelled
+    /// already, so a repeated label is recognised); ids given from now on continue after it.
+    /// Grasps are restored oldest first; beyond `node.finished_grasps_kept` the oldest go.
+    pub fn restore_finished(&mut self, id: u64, record: GraspRecord, label: Option<String>) {
+        self.grasps.restore(id, record, label);
     }
 
     /// The classes, grasps learned and basis vectors.

@@ -1,6 +1,7 @@
 """Crash safety: the node is killed with SIGKILL at random points while it trains and saves
-after labels; after each restart every acknowledged label is present and every model file loads.
-STORK_CRASH_TRIALS sets the number of trials (default 5; scripts/test.sh runs 50)."""
+after labels, or between a grasp's end and its label; after each restart every acknowledged
+label is present, every model file loads, and a grasp that ended before the kill can still be
+labelled. STORK_CRASH_TRIALS sets the number of trials (default 5; scripts/test.sh runs 50)."""
 import os
 import random
 import signal
@@ -19,7 +20,8 @@ def test_kill_9_never_loses_an_acknowledged_label(ros, model_dir):
     rng = random.Random(int(os.environ.get("STORK_CRASH_SEED", "7")))
     acked = {c: 0 for c in CLASSES}      # labels the node acknowledged
     attempted = {c: 0 for c in CLASSES}  # labels sent, acknowledged or not
-    killed_before_ack = 0
+    killed_before_ack = labelled_after_restart = 0
+    unlabelled = None  # (grasp id, class) of a grasp that ended before a kill, not labelled
     for trial in range(trials):
         node = NodeProcess(model_dir).start()
         c = Client()
@@ -31,9 +33,23 @@ def test_kill_9_never_loses_an_acknowledged_label(ros, model_dir):
                 # Every acknowledged label survived; nothing appeared that was never sent.
                 assert acked[cls] <= learned.get(cls, 0) <= attempted[cls], (trial, cls, learned, acked)
             assert not list(model_dir.glob("*.corrupt-*")), "a model file did not load"
+            assert not list(model_dir.glob("grasps/*.corrupt-*")), "a journalled grasp did not load"
+            if unlabelled:
+                gid, cls = unlabelled
+                r = c.label(gid, cls)
+                assert r.success, (trial, gid, r.message)
+                attempted[cls] += 1
+                acked[cls] += 1
+                labelled_after_restart += 1
+                unlabelled = None
             cls = rng.choice(CLASSES)
             trial_no = rng.randint(1, 20)
             c.send_grasp(read_grasp(DATASET / f"{cls}_{trial_no}.txt"), trial + 1)
+            if rng.random() < 0.3:
+                # Killed after the grasp's end, before its label: labelled after the restart.
+                unlabelled = (trial + 1, cls)
+                node.stop(signal.SIGKILL)
+                continue
             attempted[cls] += 1
             fut = c.label_cli.call_async(LabelFeedback.Request(grasp_id=0, label=cls))
             # Kill somewhere between sending the request and well after the reply.
@@ -62,7 +78,47 @@ def test_kill_9_never_loses_an_acknowledged_label(ros, model_dir):
         c.destroy_node()
         node.stop()
     print(f"crash trials {trials}: {sum(acked.values())} labels acknowledged and kept, "
-          f"{killed_before_ack} killed before the acknowledgement")
+          f"{killed_before_ack} killed before the acknowledgement, "
+          f"{labelled_after_restart} grasps labelled after a kill between their end and label")
+
+
+def test_a_grasp_ended_before_a_kill_is_labelled_after_the_restart_and_once_only(ros, model_dir):
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        for gid, cls in [(1, "book"), (2, "lotion")]:
+            c.send_grasp(read_grasp(DATASET / f"{cls}_1.txt"), gid)
+            assert c.label(gid, cls).success
+        c.send_grasp(read_grasp(DATASET / "book_2.txt"), 3)
+    finally:
+        c.destroy_node()
+        node.stop(signal.SIGKILL)
+    for restart in range(2):
+        node = NodeProcess(model_dir).start()
+        c = Client()
+        try:
+            c.wait_connected()
+            r = c.label(3, "book")
+            if restart == 0:
+                assert r.success and not r.created_class, r.message
+                r = c.label(3, "book")
+            # Acknowledged before a restart or after it, the label is recognised as repeated.
+            assert not r.success and r.reason == "repeated_label", (restart, r)
+            r = c.label(2, "lotion")
+            assert not r.success and r.reason == "repeated_label", (restart, r)
+            lst = c.list_classes()
+            assert dict(zip(lst.classes, lst.grasps_learned)) == {"book": 2, "lotion": 1}
+            # A grasp may not reuse the id of a journalled one.
+            gid = 4 + restart
+            c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), gid)
+            c.event(0, 3)  # START of grasp 3 again: refused, the grasp stays labellable
+            c.spin_for(0.2)
+            r = c.label(3, "book")
+            assert not r.success and r.reason == "repeated_label", (restart, r)
+        finally:
+            c.destroy_node()
+            node.stop(signal.SIGKILL if restart == 0 else signal.SIGTERM)
 
 
 def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
