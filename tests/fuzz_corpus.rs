@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 mod config_yaml;
 #[path = "../fuzz/harness/dataset_parser.rs"]
 mod dataset_parser;
+#[path = "../fuzz/harness/grasp_journal.rs"]
+mod grasp_journal;
 #[path = "../fuzz/harness/message_to_observation.rs"]
 mod message_to_observation;
 #[path = "../fuzz/harness/model_snapshot.rs"]
@@ -55,6 +57,11 @@ fn config_yaml_corpus() {
 #[test]
 fn model_snapshot_corpus() {
     run_corpus("model_snapshot", model_snapshot::run);
+}
+
+#[test]
+fn grasp_journal_corpus() {
+    run_corpus("grasp_journal", grasp_journal::run);
 }
 
 #[test]
@@ -111,4 +118,40 @@ fn write_model_seeds() {
     write("scalar.expert", &stork::model_file::encode(&small));
     // A bare STORK-GP snapshot of the same model.
     write("scalar.snapshot", &small.model().to_bytes());
+}
+
+/// Writes the seeds of `fuzz/corpus/grasp_journal/`: a journalled grasp, labelled and not:
+/// `cargo test --test fuzz_corpus -- --ignored write_grasp_seeds`.
+#[test]
+#[ignore = "writes the committed grasp seeds"]
+fn write_grasp_seeds() {
+    use stork::classifier::{ClassScore, GraspRecord};
+    use stork::grasp_journal::{encode, JournalEntry, Labelling};
+    use stork::tactile::OBS_DIM;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/grasp_journal");
+    std::fs::create_dir_all(&dir).unwrap();
+    let observations = (0..4)
+        .map(|t| std::array::from_fn(|i| ((t * OBS_DIM + i) as f64 * 0.3).cos() * 50.0))
+        .collect();
+    let mut entry = JournalEntry {
+        seq: 3,
+        id: 17,
+        record: GraspRecord {
+            observations,
+            scored_steps: 3,
+            scores: vec![ClassScore {
+                class: "book".into(),
+                mean_log_likelihood: -12.5,
+                squared_errors: [0.25; OBS_DIM],
+                checkpoints: vec![-4.0, -9.0, -12.5],
+            }],
+        },
+        labelling: None,
+    };
+    std::fs::write(dir.join("unlabelled.grasp"), encode(&entry)).unwrap();
+    entry.labelling = Some(Labelling {
+        label: "blue bear".into(),
+        learned_after: 2,
+    });
+    std::fs::write(dir.join("labelling.grasp"), encode(&entry)).unwrap();
 }
