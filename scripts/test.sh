@@ -49,5 +49,9 @@ cargo build --locked --bin stork
 # 50 kill -9 trials of tests/ros/test_crash.py (about 50 s); STORK_CRASH_TRIALS overrides.
 STORK_SECURE_BIN=$PWD/target/debug/stork-security \
   STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
+# The repository as a colcon workspace package: built from a fresh copy, the install space
+# checked, rclpy tests against the installed node (installs colcon-ros-cargo and
+# cargo-ament-build if missing; about 4 minutes).
+bash tests/colcon/run.sh
 # Every unit, integration, golden and property test.
 cargo test --locked --lib --bins --tests

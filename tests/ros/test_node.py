@@ -77,7 +77,8 @@ def test_forget_save_and_restart_keep_the_classes(ros, model_dir):
     try:
         c.wait_connected()
         assert list(c.list_classes().classes) == ["book", "lotion"]
-        d = c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), 1)
+        # Grasps 1-3 are journalled, still labellable: a new grasp takes another id.
+        d = c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), 4)
         assert d.label == "lotion"
     finally:
         c.destroy_node()
