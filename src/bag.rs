@@ -111,6 +111,9 @@ pub enum BagError {
         /// Why.
         reason: String,
     },
+    /// A message for a topic the writer has no channel for.
+    #[error("the bag being written has no channel for {0}")]
+    NoChannel(String),
     /// Serialising a message failed.
     #[error("cannot encode a {ty} message: {reason}")]
     Encode {
@@ -202,14 +205,17 @@ impl BagWriter {
         })
     }
 
-    /// Writes a CDR payload on `topic` at `log_time` (nanoseconds since the epoch).
-    ///
-    /// Panics if `topic` is not one of the writer's.
+    /// Writes a CDR payload on `topic` at `log_time` (nanoseconds since the epoch); refused if
+    /// `topic` is not one of the writer's.
     pub fn put(&mut self, topic: BagTopic, log_time: u64, data: &[u8]) -> Result<(), BagError> {
+        let channel_id = *self
+            .channels
+            .get(&topic)
+            .ok_or_else(|| BagError::NoChannel(topic.name()))?;
         self.sequence += 1;
         self.w.write_to_known_channel(
             &mcap::records::MessageHeader {
-                channel_id: self.channels[&topic],
+                channel_id,
                 sequence: self.sequence,
                 log_time,
                 publish_time: log_time,

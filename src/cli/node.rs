@@ -68,7 +68,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
     } = ModelStore::open(&dir)?;
     for r in &rejected {
         log::error!(
-            "model file {} does not load ({}); moved to {}",
+            "file {} does not load ({}); moved to {}",
             r.path.display(),
             r.reason,
             r.moved_to.display()

@@ -132,7 +132,12 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     let bar = super::progress::bar(ordered.len() as u64, "replay");
     let (mut known, mut hits) = (0usize, 0usize);
     let mut recording = match &args.record {
-        Some(_) => Some(BagWriter::new(&BagTopic::ALL)?),
+        Some(path) => {
+            // Fails now, not after the replay, if the file cannot be written.
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot write --record {}", path.display()))?;
+            Some(BagWriter::new(&BagTopic::ALL)?)
+        }
         None => None,
     };
     let (results, tc) = replay(

@@ -3,8 +3,9 @@
 //! typed results. Its rules: a label is trained aside, saved durably, then put in place (a
 //! crash never loses an acknowledged label, and a refused one changes nothing); forgetting
 //! removes the file first, then the expert; saving writes every expert. Each finished grasp is
-//! journalled durably as it ends (the most recent `node.finished_grasps_kept`), so a label sent
-//! after a restart still trains it, and a label repeated after a restart is still recognised.
+//! journalled durably once its decision is out (the most recent `node.finished_grasps_kept`), so
+//! a label sent after a restart still trains it, and a label repeated after a restart is still
+//! recognised.
 //!
 //! The ROS event loop ([`crate::ros::node`]) only translates messages and calls it; its
 //! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
@@ -187,6 +188,9 @@ pub struct NodeCore<S> {
     store: S,
     /// The finished grasps journalled, oldest first (at most `keep`).
     journal: VecDeque<JournalEntry>,
+    /// Sequence numbers of entries whose file still holds a label this node dropped (the
+    /// rewrite failed): no label is learned until they are rewritten.
+    stale: Vec<u64>,
     keep: usize,
     next_seq: u64,
     /// [`Pipeline::grasps_finished`] when the journal last caught up.
@@ -221,6 +225,7 @@ impl<S: ExpertStore> NodeCore<S> {
             store,
             journal: VecDeque::new(),
             keep: config.node.finished_grasps_kept,
+            stale: Vec::new(),
             next_seq: grasps.iter().map(|g| g.seq + 1).max().unwrap_or(0),
             finished_seen: 0,
         };
@@ -252,7 +257,7 @@ impl<S: ExpertStore> NodeCore<S> {
                         g.id
                     );
                     g.labelling = None;
-                    self.write_journal(&g);
+                    self.clear_label(&g);
                     None
                 }
                 None => None,
@@ -263,8 +268,11 @@ impl<S: ExpertStore> NodeCore<S> {
         }
     }
 
-    /// Journals the grasp that just finished, if one did, and forgets the oldest beyond `keep`.
-    fn journal_finished(&mut self) {
+    /// Journals the grasp that finished since the last call, if one did (a grasp it replaces,
+    /// restored under the same id, goes), and forgets the oldest beyond `keep`. Run it after
+    /// every input message, once its outputs are out: the journal's disk writes then never
+    /// delay a decision.
+    pub fn journal_finished(&mut self) {
         let finished = self.pipeline.grasps_finished();
         if finished == self.finished_seen {
             return;
@@ -280,6 +288,11 @@ impl<S: ExpertStore> NodeCore<S> {
             labelling: None,
         };
         self.next_seq += 1;
+        while let Some(i) = self.journal.iter().position(|g| g.id == id) {
+            if let Some(old) = self.journal.remove(i) {
+                self.forget_journalled(old.seq);
+            }
+        }
         self.write_journal(&entry);
         self.journal.push_back(entry);
         while self.journal.len() > self.keep {
@@ -299,6 +312,30 @@ impl<S: ExpertStore> NodeCore<S> {
                 error_chain(&e)
             );
         }
+    }
+
+    /// Rewrites an entry whose label was dropped; if that fails, the entry is remembered as
+    /// stale, so that no label is learned before its file is right (a later save of the same
+    /// class could otherwise make a restart read the dropped label as learned).
+    fn clear_label(&mut self, entry: &JournalEntry) {
+        if self.store.journal(entry).is_err() {
+            log::warn!(
+                "grasp {}: its journal file still holds a label that was not learned; labels wait until it is rewritten",
+                entry.id
+            );
+            self.stale.push(entry.seq);
+        }
+    }
+
+    /// Rewrites the stale entries (see [`clear_label`](Self::clear_label)).
+    fn rewrite_stale(&mut self) -> Result<(), StoreError> {
+        while let Some(&seq) = self.stale.last() {
+            if let Some(e) = self.journal.iter().find(|g| g.seq == seq) {
+                self.store.journal(e)?;
+            }
+            self.stale.pop();
+        }
+        Ok(())
     }
 
     fn forget_journalled(&self, seq: u64) {
@@ -323,9 +360,7 @@ impl<S: ExpertStore> NodeCore<S> {
         m: &JointState,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        let r = self.pipeline.on_joint_state(m, out);
-        self.journal_finished();
-        r
+        self.pipeline.on_joint_state(m, out)
     }
 
     /// A tactile message (see [`Pipeline::on_tactile`]).
@@ -334,20 +369,18 @@ impl<S: ExpertStore> NodeCore<S> {
         m: &TactileState,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        let r = self.pipeline.on_tactile(m, out);
-        self.journal_finished();
-        r
+        self.pipeline.on_tactile(m, out)
     }
 
-    /// A grasp event (see [`Pipeline::on_grasp_event`]).
+    /// A grasp event (see [`Pipeline::on_grasp_event`]). A grasp it ends is journalled by
+    /// [`journal_finished`](Self::journal_finished), which the caller runs once the outputs are
+    /// published (a label runs it first in any case).
     pub fn on_grasp_event(
         &mut self,
         m: &GraspEvent,
         out: &mut Vec<Output>,
     ) -> Result<(), InputError> {
-        let r = self.pipeline.on_grasp_event(m, out);
-        self.journal_finished();
-        r
+        self.pipeline.on_grasp_event(m, out)
     }
 
     /// Sets the node's clock (see [`Pipeline::set_clock`]).
@@ -368,7 +401,9 @@ impl<S: ExpertStore> NodeCore<S> {
     /// Learns the true label of a finished grasp (0 = the most recent): trains the expert
     /// aside, saves it durably, then puts it in place. Refused, nothing changes.
     pub fn label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
+        self.journal_finished();
         let pending = self.pipeline.prepare_label(grasp_id, label)?;
+        self.rewrite_stale().map_err(LabelRefused::NotSaved)?;
         let grasp = pending.grasp();
         // The label goes into the grasp's journal entry before the expert is saved: after a
         // crash, the expert's grasp count tells whether the save happened.
@@ -385,7 +420,8 @@ impl<S: ExpertStore> NodeCore<S> {
         if let Err(e) = self.store.save(pending.expert()) {
             if let Some(i) = at {
                 self.journal[i].labelling = None;
-                self.write_journal(&self.journal[i]);
+                let entry = self.journal[i].clone();
+                self.clear_label(&entry);
             }
             return Err(LabelRefused::NotSaved(e));
         }

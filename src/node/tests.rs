@@ -117,6 +117,7 @@ fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Outp
     }
     core.on_grasp_event(&event(t0 + 1.0, GraspEvent::END), &mut out)
         .unwrap();
+    core.journal_finished();
     out
 }
 
@@ -302,6 +303,15 @@ fn diagnostics_report_counters_by_reason() {
 
 /// A node restarted from `core`'s experts and journal, as the model directory would give them.
 fn restarted(core: &NodeCore<MemoryStore>, yaml: &str) -> NodeCore<MemoryStore> {
+    restarted_failing(core, yaml, false)
+}
+
+/// [`restarted`], with a store whose writes fail while the node starts if `failing`.
+fn restarted_failing(
+    core: &NodeCore<MemoryStore>,
+    yaml: &str,
+    failing: bool,
+) -> NodeCore<MemoryStore> {
     let config = Config::from_yaml(yaml).unwrap();
     let experts = core.pipeline().classifier().registry().experts().to_vec();
     let grasps: Vec<JournalEntry> = core.store().journal.borrow().values().cloned().collect();
@@ -309,9 +319,38 @@ fn restarted(core: &NodeCore<MemoryStore>, yaml: &str) -> NodeCore<MemoryStore> 
         journal: RefCell::new(core.store().journal.borrow().clone()),
         ..MemoryStore::default()
     };
+    store.fail.set(failing);
     let (new, left_out) = NodeCore::new(&config, store, experts, grasps);
+    new.store().fail.set(false);
     assert!(left_out.is_empty());
     new
+}
+
+/// A node that learned grasp 1 as "book" and stopped after journalling the label "book" of
+/// grasp 2, before saving its expert; returns it and grasp 2's journal sequence number.
+fn stopped_before_a_save() -> (NodeCore<MemoryStore>, u64) {
+    let mut core = node();
+    grasp(&mut core, 0, 0.0, 10.0);
+    core.label(1, "book").unwrap();
+    grasp(&mut core, 0, 0.1, 20.0);
+    let seq = core
+        .store()
+        .journal
+        .borrow()
+        .values()
+        .find(|g| g.id == 2)
+        .unwrap()
+        .seq;
+    core.store()
+        .journal
+        .borrow_mut()
+        .get_mut(&seq)
+        .unwrap()
+        .labelling = Some(Labelling {
+        label: "book".into(),
+        learned_after: 2,
+    });
+    (core, seq)
 }
 
 #[test]
@@ -337,33 +376,35 @@ fn a_label_after_a_restart_trains_and_a_repeated_one_is_recognised() {
     assert_eq!(ended, Some(3));
     let r = core.label_response(2, "book");
     assert!(!r.success && r.reason == "repeated_label", "{r:?}");
+    // A grasp naming the id of one kept from before the restart replaces it, file included.
+    grasp(&mut core, 1, 0.3, 40.0);
+    assert_eq!(
+        core.store()
+            .journal
+            .borrow()
+            .values()
+            .filter(|g| g.id == 1)
+            .count(),
+        1
+    );
+    assert!(core.label(1, "lotion").unwrap().created);
+    // Within a run, an id still kept is refused.
+    let mut out = Vec::new();
+    let start = GraspEvent {
+        header: header(50.0),
+        event: GraspEvent::START,
+        grasp_id: 1,
+    };
+    assert!(matches!(
+        core.on_grasp_event(&start, &mut out),
+        Err(InputError::ReusedId(1))
+    ));
 }
 
 #[test]
 fn a_label_not_saved_before_a_restart_can_be_sent_again() {
     let yaml = "expert: {capacity: 20}";
-    let mut core = node();
-    grasp(&mut core, 0, 0.0, 10.0);
-    core.label(1, "book").unwrap();
-    grasp(&mut core, 0, 0.1, 20.0);
-    // The node stopped after journalling the label of grasp 2, before saving its expert.
-    let seq = core
-        .store()
-        .journal
-        .borrow()
-        .values()
-        .find(|g| g.id == 2)
-        .unwrap()
-        .seq;
-    core.store()
-        .journal
-        .borrow_mut()
-        .get_mut(&seq)
-        .unwrap()
-        .labelling = Some(Labelling {
-        label: "book".into(),
-        learned_after: 2,
-    });
+    let (core, seq) = stopped_before_a_save();
     let mut core = restarted(&core, yaml);
     assert!(core.store().journal.borrow()[&seq].labelling.is_none());
     let learned = core.label(2, "book").unwrap();
@@ -416,4 +457,19 @@ fn the_journal_keeps_the_most_recent_grasps_and_a_failed_save_clears_the_label()
         .values()
         .all(|g| g.labelling.is_none()));
     assert!(core.label(3, "book").is_ok());
+}
+
+#[test]
+fn a_dropped_label_that_cannot_be_rewritten_holds_back_labels_until_it_is() {
+    let yaml = "expert: {capacity: 20}";
+    let (core, seq) = stopped_before_a_save();
+    // The restart cannot rewrite grasp 2's file without the label it never learned.
+    let mut core = restarted_failing(&core, yaml, true);
+    assert!(core.store().journal.borrow()[&seq].labelling.is_some());
+    grasp(&mut core, 0, 0.2, 30.0);
+    // The next label rewrites it first, so saving "book" cannot make it read as learned.
+    core.label(3, "book").unwrap();
+    assert!(core.store().journal.borrow()[&seq].labelling.is_none());
+    assert_eq!(core.list().grasps_learned, [2]);
+    assert!(core.label(2, "book").is_ok());
 }

@@ -82,6 +82,8 @@ pub(super) struct Finished {
     pub(super) id: u64,
     pub(super) record: GraspRecord,
     pub(super) label: Option<String>,
+    /// Kept from before a restart: a START naming its id replaces it.
+    restored: bool,
 }
 
 /// Grasp ids and the grasps kept.
@@ -107,7 +109,9 @@ impl Grasps {
     }
 
     /// The id a START asking for `requested` gets (0 = the next free id after the last one,
-    /// skipping 0 and the ids still kept); refused during a grasp or for a kept id.
+    /// skipping 0 and the ids still kept); refused during a grasp or for the id of a grasp kept
+    /// since this run began (one kept from before a restart is replaced, see
+    /// [`begin`](Self::begin)).
     pub(super) fn start_id(&self, requested: u64) -> Result<u64, InputError> {
         if let Some(a) = &self.active {
             return Err(InputError::NestedStart {
@@ -124,14 +128,22 @@ impl Grasps {
         } else {
             requested
         };
-        if self.known(id) {
+        if self.finished.iter().any(|f| f.id == id && !f.restored) {
             return Err(InputError::ReusedId(id));
         }
         Ok(id)
     }
 
-    /// Starts grasp `id` (from [`start_id`](Self::start_id)) at stamp `start`.
+    /// Starts grasp `id` (from [`start_id`](Self::start_id)) at stamp `start`; a grasp kept from
+    /// before a restart under that id is no longer kept (its label can no longer be given).
     pub(super) fn begin(&mut self, id: u64, start: f64) {
+        let before = self.finished.len();
+        self.finished.retain(|f| f.id != id);
+        if self.finished.len() < before {
+            log::warn!(
+                "grasp id {id}, kept from before the restart, is taken by a new grasp: the earlier grasp can no longer be labelled"
+            );
+        }
         self.used_ids = id;
         self.active = Some(Active {
             id,
@@ -162,6 +174,7 @@ impl Grasps {
             id,
             record,
             label: None,
+            restored: false,
         });
         while self.finished.len() > self.keep {
             self.finished.pop_front();
@@ -199,8 +212,9 @@ impl Grasps {
     /// it), labelled or not.
     pub(super) fn restore(&mut self, id: u64, record: GraspRecord, label: Option<String>) {
         self.finish(id, record);
-        if let Some(l) = label {
-            self.mark_labelled(id, l);
+        if let Some(f) = self.finished.back_mut() {
+            f.restored = true;
+            f.label = label;
         }
         self.used_ids = self.used_ids.max(id);
     }

@@ -407,6 +407,8 @@ async fn run_loop(
                 say!(node, Warn, "not published: {e}");
             }
         }
+        // After the decision is out: a grasp that just ended is journalled for its label.
+        core.journal_finished();
     }
     say!(node, Info, "shutting down");
     Ok(())

@@ -20,10 +20,10 @@ if ! cargo ament-build --help >/dev/null 2>&1; then
   cargo install --locked cargo-ament-build --version 0.1.11
 fi
 
-# A fresh copy of the repository (tracked and new files, nothing ignored: no target/, no venvs).
+# A fresh copy of the repository: the committed tree, as a clone has it.
 rm -rf "$WS"
 mkdir -p "$WS/src/stork"
-git ls-files -z --cached --others --exclude-standard | tar --null -T - -cf - | tar -xf - -C "$WS/src/stork"
+git archive --format=tar HEAD | tar -xf - -C "$WS/src/stork"
 
 echo "colcon build in $WS (stork_msgs, then stork)"
 (

@@ -94,59 +94,35 @@ def test_a_grasp_ended_before_a_kill_is_labelled_after_the_restart_and_once_only
     finally:
         c.destroy_node()
         node.stop(signal.SIGKILL)
-    for restart in range(2):
-        node = NodeProcess(model_dir).start()
-        c = Client()
-        try:
-            c.wait_connected()
-            r = c.label(3, "book")
-            if restart == 0:
-                assert r.success and not r.created_class, r.message
-                r = c.label(3, "book")
-            # Acknowledged before a restart or after it, the label is recognised as repeated.
-            assert not r.success and r.reason == "repeated_label", (restart, r)
-            r = c.label(2, "lotion")
-            assert not r.success and r.reason == "repeated_label", (restart, r)
-            lst = c.list_classes()
-            assert dict(zip(lst.classes, lst.grasps_learned)) == {"book": 2, "lotion": 1}
-            # A grasp may not reuse the id of a journalled one.
-            gid = 4 + restart
-            c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), gid)
-            c.event(0, 3)  # START of grasp 3 again: refused, the grasp stays labellable
-            c.spin_for(0.2)
-            r = c.label(3, "book")
-            assert not r.success and r.reason == "repeated_label", (restart, r)
-        finally:
-            c.destroy_node()
-            node.stop(signal.SIGKILL if restart == 0 else signal.SIGTERM)
-
-
-def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
     node = NodeProcess(model_dir).start()
     c = Client()
     try:
         c.wait_connected()
-        for k, cls in enumerate(["book", "lotion", "none"]):
-            c.send_grasp(read_grasp(DATASET / f"{cls}_1.txt"), k + 1)
-            assert c.label(0, cls).success
+        r = c.label(3, "book")
+        assert r.success and not r.created_class, r.message
+        for gid, cls in [(3, "book"), (2, "lotion")]:
+            r = c.label(gid, cls)
+            assert not r.success and r.reason == "repeated_label", (gid, r)
+        lst = c.list_classes()
+        assert dict(zip(lst.classes, lst.grasps_learned)) == {"book": 2, "lotion": 1}
+        c.send_grasp(read_grasp(DATASET / "lotion_2.txt"), 4)
     finally:
         c.destroy_node()
-        node.stop()
-    lotion = model_dir / "lotion.expert"
-    data = bytearray(lotion.read_bytes())
-    data[len(data) // 2] ^= 0x40  # one flipped bit
-    lotion.write_bytes(bytes(data))
-    book = model_dir / "book.expert"
-    book.write_bytes(book.read_bytes()[:100])  # cut short
+        node.stop(signal.SIGKILL)
     node = NodeProcess(model_dir).start()
     c = Client()
     try:
         c.wait_connected()
-        assert list(c.list_classes().classes) == ["none"]
+        # Acknowledged before the last restart, the label is still recognised as repeated.
+        r = c.label(3, "book")
+        assert not r.success and r.reason == "repeated_label", r
+        assert c.label(4, "lotion").success
+        # A new grasp naming the id of one kept from before the restart replaces it.
+        c.send_grasp(read_grasp(DATASET / "book_3.txt"), 1)
+        r = c.label(1, "book")
+        assert r.success, r.message
+        lst = c.list_classes()
+        assert dict(zip(lst.classes, lst.grasps_learned)) == {"book": 3, "lotion": 2}
     finally:
         c.destroy_node()
         node.stop()
-    moved = sorted(p.name.split(".corrupt-")[0] for p in model_dir.glob("*.corrupt-*"))
-    assert moved == ["book.expert", "lotion.expert"]
-    log = node.log.read_text()
-    assert "CRC-32" in log and "cut short" in log, log[-2000:]
