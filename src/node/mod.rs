@@ -3,9 +3,9 @@
 //! typed results. Its rules: a label is trained aside, saved durably, then put in place (a
 //! crash never loses an acknowledged label, and a refused one changes nothing); forgetting
 //! removes the file first, then the expert; saving writes every expert. Each finished grasp is
-//! journalled durably once its decision is out (the most recent `node.finished_grasps_kept`), so
-//! a label sent after a restart still trains it, and a label repeated after a restart is still
-//! recognised.
+//! journalled durably before its decision is published (the most recent
+//! `node.finished_grasps_kept`), so a label sent after a restart still trains it, and a label
+//! repeated after a restart is still recognised.
 //!
 //! The ROS event loop ([`crate::ros::node`]) only translates messages and calls it; its
 //! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
@@ -270,8 +270,9 @@ impl<S: ExpertStore> NodeCore<S> {
 
     /// Journals the grasp that finished since the last call, if one did (a grasp it replaces,
     /// restored under the same id, goes), and forgets the oldest beyond `keep`. Run it after
-    /// every input message, once its outputs are out: the journal's disk writes then never
-    /// delay a decision.
+    /// every input message, before its outputs are published: a client that saw a grasp's
+    /// decision can then label it after a crash. Its disk writes delay only the decision at a
+    /// grasp's end (not the per-step latency the diagnostics measure).
     pub fn journal_finished(&mut self) {
         let finished = self.pipeline.grasps_finished();
         if finished == self.finished_seen {
@@ -373,8 +374,8 @@ impl<S: ExpertStore> NodeCore<S> {
     }
 
     /// A grasp event (see [`Pipeline::on_grasp_event`]). A grasp it ends is journalled by
-    /// [`journal_finished`](Self::journal_finished), which the caller runs once the outputs are
-    /// published (a label runs it first in any case).
+    /// [`journal_finished`](Self::journal_finished), which the caller runs before it publishes
+    /// the outputs (a label runs it first in any case).
     pub fn on_grasp_event(
         &mut self,
         m: &GraspEvent,

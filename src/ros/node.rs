@@ -362,6 +362,9 @@ async fn run_loop(
                 say!(node, Warn, "diagnostics not published: {e:?}")
             }
         }
+        // A grasp that just ended is journalled before its decision goes out: a client that saw
+        // the decision can label the grasp after a crash.
+        core.journal_finished();
         for o in out.drain(..) {
             let sent = match o {
                 Output::Posterior(m) => en
@@ -407,8 +410,6 @@ async fn run_loop(
                 say!(node, Warn, "not published: {e}");
             }
         }
-        // After the decision is out: a grasp that just ended is journalled for its label.
-        core.journal_finished();
     }
     say!(node, Info, "shutting down");
     Ok(())
