@@ -126,3 +126,34 @@ def test_a_grasp_ended_before_a_kill_is_labelled_after_the_restart_and_once_only
     finally:
         c.destroy_node()
         node.stop()
+
+
+def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        for k, cls in enumerate(["book", "lotion", "none"]):
+            c.send_grasp(read_grasp(DATASET / f"{cls}_1.txt"), k + 1)
+            assert c.label(0, cls).success
+    finally:
+        c.destroy_node()
+        node.stop()
+    lotion = model_dir / "lotion.expert"
+    data = bytearray(lotion.read_bytes())
+    data[len(data) // 2] ^= 0x40  # one flipped bit
+    lotion.write_bytes(bytes(data))
+    book = model_dir / "book.expert"
+    book.write_bytes(book.read_bytes()[:100])  # cut short
+    node = NodeProcess(model_dir).start()
+    c = Client()
+    try:
+        c.wait_connected()
+        assert list(c.list_classes().classes) == ["none"]
+    finally:
+        c.destroy_node()
+        node.stop()
+    moved = sorted(p.name.split(".corrupt-")[0] for p in model_dir.glob("*.corrupt-*"))
+    assert moved == ["book.expert", "lotion.expert"]
+    log = node.log.read_text()
+    assert "CRC-32" in log and "cut short" in log, log[-2000:]
