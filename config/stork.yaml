@@ -1,6 +1,26 @@
 # stork configuration: shared by `stork evaluate`, `stork replay` and the ROS 2 node.
 # Every key is optional; a missing key takes the value shown here.
 
+# The hand: which joints and tactile patches make an observation, in observation order. An
+# observation is the joint values, then 5 moments (mean, std, skewness, max, min) of each
+# patch's pressures: 9 + 5 x 5 = 34 values for the iCub right hand. Any hand fits: any number
+# of joints (zero too), any number of patches (fingertips, palm, pads), each of any number of
+# taxels from 1 (one taxel: its pressure as mean, max and min, 0 spread and skewness). Saved
+# experts record the profile (name, joints, patches and taxel counts) and do not load under
+# another. config/three_finger.yaml is a second profile.
+hand:
+  name: icub_right_hand
+  # Joints taken by name from /joint_states (iCub right hand: joints 7-15).
+  joints: [r_hand_finger, r_thumb_oppose, r_thumb_proximal, r_thumb_distal,
+           r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
+  # Patches by name in /tactile_states (TactileState.sensors[].name).
+  patches: [thumb, index, middle, ring, little]
+  # Taxels of each patch: one value for every patch, or one per patch.
+  taxels: [12]
+  # Raw-taxel convention of each patch (inverted or compensated, as features.taxel_convention):
+  # [] = features.taxel_convention for every patch, or one value for all, or one per patch.
+  conventions: []
+
 features:
   # How a raw taxel reading maps to pressure:
   #   inverted:    pressure = taxel_full_scale - raw (the iCub dataset and the shipped bags:
@@ -17,7 +37,8 @@ features:
   # normalisation: {encoder_range: [0.0, 90.0], pressure_range: [0.0, 255.0]}
   normalisation: null
 
-# The STORK-GP expert every new class gets (input and output: the 34-value observation).
+# The STORK-GP expert every new class gets (input and output: the hand's observation; input_dim
+# and output_dim follow the hand and need not be written).
 # The paper's classifier settings (docs/algorithm.md §5) except the noise: rho follows the
 # paper's convention. The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's
 # predictive variance ~300x smaller than its real one-step errors, and phase-2 accuracy falls to
@@ -25,7 +46,7 @@ features:
 expert:
   tau: 5
   capacity: 500
-  length_scales: [100.0]   # one shared value, or 34 (ARD)
+  length_scales: [100.0]   # one shared value, or one per observation value (ARD)
   rho: 0.99
   signal_variance: 1.0
   noise_variance: 0.1
@@ -70,11 +91,6 @@ decision:
 # The ROS 2 node (`stork node`).
 node:
   namespace: ""            # "" = the root; e.g. /right_hand
-  # The 9 joints taken from /joint_states, in observation order (iCub right hand, joints 7-15).
-  joint_names: [r_hand_finger, r_thumb_oppose, r_thumb_proximal, r_thumb_distal,
-                r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
-  # The 5 fingertips of /tactile_states (TactileState.sensors[].name), in observation order.
-  finger_names: [thumb, index, middle, ring, little]
   # A tactile message is paired with the joint state closest to it in time, if at most this far (s);
   # otherwise the step is dropped and counted.
   sync_tolerance: 0.05

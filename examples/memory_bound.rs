@@ -15,7 +15,7 @@ use std::time::Instant;
 use stork::classifier::{DecisionConfig, Expert, ExpertRegistry, StorkTc};
 use stork::gp::StorkGp;
 use stork::rng::SplitMix64;
-use stork::tactile::OBS_DIM;
+use stork::tactile::ICUB_OBS_DIM as OBS_DIM;
 
 fn fill(rng: &mut SplitMix64, v: &mut [f64]) {
     v.iter_mut().for_each(|x| *x = 100.0 * rng.uniform());

@@ -8,14 +8,13 @@
 //! encoders under the iCub right hand's joint names) and `/tactile_states` (raw taxels, as the
 //! dataset has them), then END, then the true label on `/stork/true_label` (std_msgs/String).
 
-use crate::config::ICUB_RIGHT_HAND_JOINTS;
 use crate::dataset::Grasp;
 use crate::ros;
 use crate::ros::msg::{
     ChannelFloat32, ClassPosterior, GraspDecision, GraspEvent, Header, JointState, StringMsg,
     TactileState, Time,
 };
-use crate::tactile::FINGER_NAMES;
+use crate::tactile::HandProfile;
 use byteorder::LittleEndian;
 use serde::{de::DeserializeOwned, Serialize};
 use std::collections::BTreeMap;
@@ -122,6 +121,9 @@ pub enum BagError {
         /// Why.
         reason: String,
     },
+    /// Slices that do not fit the hand profile they are written as.
+    #[error("{0}")]
+    Layout(String),
 }
 
 /// A message of a bag, decoded.
@@ -283,8 +285,9 @@ fn header(t: f64) -> Header {
     }
 }
 
-/// Writes grasps as a rosbag2 MCAP file, in the given order.
-pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
+/// Writes grasps as a rosbag2 MCAP file, in the given order, named as `hand` names its joints
+/// and patches (the slices in its layout: [`crate::dataset::Dataset::for_hand`]).
+pub fn write_grasp_bag(grasps: &[&Grasp], hand: &HandProfile) -> Result<Vec<u8>, BagError> {
     let mut w = BagWriter::new(&BagTopic::INPUTS)?;
     let put = |w: &mut BagWriter, topic: BagTopic, t: f64, data: Vec<u8>| {
         w.put(topic, (t * 1e9).round() as u64, &data)
@@ -305,16 +308,32 @@ pub fn write_grasp_bag(grasps: &[&Grasp]) -> Result<Vec<u8>, BagError> {
         )?;
         for s in &g.slices {
             t += SLICE_PERIOD;
+            let fits = s.encoders.len() == hand.joints().len()
+                && s.taxels.len() == hand.patches().len()
+                && s.taxels
+                    .iter()
+                    .zip(hand.patches())
+                    .all(|(v, p)| v.len() == p.taxels);
+            if !fits {
+                return Err(BagError::Layout(format!(
+                    "a slice of grasp {} {} does not fit hand profile {}",
+                    g.class,
+                    g.trial,
+                    hand.layout()
+                )));
+            }
             let joints = JointState {
                 header: header(t),
-                name: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
-                position: s.encoders.to_vec(),
+                name: hand.joints().to_vec(),
+                position: s.encoders.clone(),
                 ..Default::default()
             };
             let tactile = TactileState {
                 header: header(t),
-                sensors: FINGER_NAMES
+                sensors: hand
+                    .patches()
                     .iter()
+                    .map(|p| &p.name)
                     .zip(&s.taxels)
                     .map(|(n, v)| ChannelFloat32 {
                         name: n.to_string(),
@@ -407,8 +426,8 @@ mod tests {
             trial: 1,
             slices: (0..n)
                 .map(|k| RawSlice {
-                    encoders: [k as f64 + 0.5; 9],
-                    taxels: [[240.0 - k as f64; 12]; 5],
+                    encoders: vec![k as f64 + 0.5; 9],
+                    taxels: vec![vec![240.0 - k as f64; 12]; 5],
                 })
                 .collect(),
         }
@@ -417,7 +436,8 @@ mod tests {
     #[test]
     fn written_bags_read_back_exactly() {
         let (a, b) = (grasp("book", 3), grasp("blue bear", 2));
-        let bytes = write_grasp_bag(&[&a, &b]).unwrap();
+        let icub = crate::tactile::HandProfile::icub(crate::tactile::TaxelConvention::DATASET);
+        let bytes = write_grasp_bag(&[&a, &b], &icub).unwrap();
         let msgs = read_bag(&bytes).unwrap();
         // Per grasp: START, 2 per slice, END, label.
         assert_eq!(msgs.len(), (3 + 3 * 2) + (3 + 2 * 2));

@@ -6,7 +6,8 @@ use crate::classifier::{DecisionConfig, DecisionParams};
 use crate::gp::{StorkConfig, StorkParams};
 use crate::pipeline::StampRules;
 use crate::tactile::{
-    FeatureExtractor, Normalisation, TaxelConvention, N_ENCODERS, N_FINGERS, OBS_DIM,
+    FeatureExtractor, HandProfile, Normalisation, Patch, TaxelConvention, ICUB_FINGERS,
+    ICUB_JOINTS, ICUB_PROFILE, ICUB_TAXELS,
 };
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -42,6 +43,94 @@ pub enum RawTaxelConvention {
     Inverted,
     /// pressure = raw (a compensated skin: 0 = no pressure).
     Compensated,
+}
+
+/// `hand:` section: the hand's joints and tactile patches, in observation order. The lists are
+/// parallel (one entry per patch) so that each is one ROS parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawHand {
+    /// Profile name, recorded in every saved model.
+    pub name: String,
+    /// Joints taken by name from `/joint_states`, any number (zero allowed).
+    pub joints: Vec<String>,
+    /// Patches by name in `TactileState.sensors[].name` (fingertips, palm, pads).
+    pub patches: Vec<String>,
+    /// Taxels of each patch: one value for every patch, or one per patch.
+    pub taxels: Vec<u32>,
+    /// Raw-taxel convention of each patch: empty for `features.taxel_convention` everywhere,
+    /// one value for every patch, or one per patch.
+    pub conventions: Vec<RawTaxelConvention>,
+}
+
+impl Default for RawHand {
+    /// The iCub right hand.
+    fn default() -> Self {
+        Self {
+            name: ICUB_PROFILE.to_string(),
+            joints: ICUB_JOINTS.map(String::from).to_vec(),
+            patches: ICUB_FINGERS.map(String::from).to_vec(),
+            taxels: vec![ICUB_TAXELS as u32],
+            conventions: Vec::new(),
+        }
+    }
+}
+
+/// One value for every patch, or one per patch, as one per patch.
+fn per_patch<T: Clone>(key: &str, values: &[T], patches: usize) -> Result<Vec<T>, ConfigError> {
+    match values.len() {
+        1 => Ok(vec![values[0].clone(); patches]),
+        n if n == patches => Ok(values.to_vec()),
+        n => Err(invalid(
+            key,
+            format!("needs 1 value (every patch) or one per patch ({patches}), got {n}"),
+        )),
+    }
+}
+
+impl RawHand {
+    /// The checked profile; patches without a convention of their own take `default`, and
+    /// inverted ones `full_scale`.
+    fn validate(
+        &self,
+        default: TaxelConvention,
+        full_scale: f64,
+    ) -> Result<HandProfile, ConfigError> {
+        use crate::tactile::ProfileError;
+        let n = self.patches.len();
+        let taxels = per_patch("hand.taxels", &self.taxels, n)?;
+        let conventions = match self.conventions.as_slice() {
+            [] => vec![default; n],
+            given => per_patch("hand.conventions", given, n)?
+                .into_iter()
+                .map(|c| match c {
+                    RawTaxelConvention::Compensated => TaxelConvention::Compensated,
+                    RawTaxelConvention::Inverted => TaxelConvention::Inverted { full_scale },
+                })
+                .collect(),
+        };
+        let patches = self
+            .patches
+            .iter()
+            .zip(taxels)
+            .zip(conventions)
+            .map(|((name, taxels), convention)| Patch {
+                name: name.clone(),
+                taxels: taxels as usize,
+                convention,
+            })
+            .collect();
+        HandProfile::new(&self.name, self.joints.clone(), patches).map_err(|e| {
+            let key = match &e {
+                ProfileError::NoName => "hand.name",
+                ProfileError::Empty => "hand",
+                ProfileError::Names { list: "joint", .. } => "hand.joints",
+                ProfileError::Names { .. } => "hand.patches",
+                ProfileError::NoTaxels(_) => "hand.taxels",
+            };
+            invalid(key, e.to_string())
+        })
+    }
 }
 
 /// `features:` section.
@@ -102,19 +191,6 @@ impl TactileType {
     }
 }
 
-/// The iCub right hand's joints 7-15, in observation order.
-pub const ICUB_RIGHT_HAND_JOINTS: [&str; 9] = [
-    "r_hand_finger",
-    "r_thumb_oppose",
-    "r_thumb_proximal",
-    "r_thumb_distal",
-    "r_index_proximal",
-    "r_index_distal",
-    "r_middle_proximal",
-    "r_middle_distal",
-    "r_pinky",
-];
-
 /// `node.auto_grasp:` grasp boundaries from the sensors instead of `/stork/grasp_event`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -149,10 +225,6 @@ impl Default for AutoGrasp {
 pub struct RawNode {
     /// Node namespace ("" or "/" for the root).
     pub namespace: String,
-    /// The 9 joint names taken from `/joint_states`, in observation order.
-    pub joint_names: Vec<String>,
-    /// The 5 fingertip names of `TactileState.sensors`, in observation order.
-    pub finger_names: Vec<String>,
     /// Largest time between a tactile message and the joint state paired with it, seconds.
     pub sync_tolerance: f64,
     /// QoS of `/joint_states` and `/tactile_states`.
@@ -177,8 +249,6 @@ impl Default for RawNode {
     fn default() -> Self {
         Self {
             namespace: String::new(),
-            joint_names: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
-            finger_names: crate::tactile::FINGER_NAMES.map(String::from).to_vec(),
             sync_tolerance: 0.05,
             sensor_qos: SensorQos::BestEffort,
             tactile_type: TactileType::Stork,
@@ -193,13 +263,15 @@ impl Default for RawNode {
 }
 
 /// The whole file as written.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawConfig {
+    /// The hand: joints and tactile patches.
+    pub hand: RawHand,
     /// Observation features.
     pub features: RawFeatures,
-    /// Expert hyper-parameters: STORK-GP's own, as [`StorkParams`] checks them (the
-    /// dimensions are the observation's and need not be written).
+    /// Expert hyper-parameters: STORK-GP's own, as [`StorkParams`] checks them. The
+    /// dimensions are the observation's: left out (0), they are set from the hand.
     pub expert: StorkParams,
     /// Decisions and novelty.
     pub decision: DecisionParams,
@@ -207,11 +279,28 @@ pub struct RawConfig {
     pub node: RawNode,
 }
 
+impl Default for RawConfig {
+    /// The shipped configuration: the iCub right hand, the expert dimensions left to the hand.
+    fn default() -> Self {
+        Self {
+            hand: RawHand::default(),
+            features: RawFeatures::default(),
+            expert: StorkParams {
+                input_dim: 0,
+                output_dim: 0,
+                ..StorkParams::default()
+            },
+            decision: DecisionParams::default(),
+            node: RawNode::default(),
+        }
+    }
+}
+
 /// Checked feature settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FeatureConfig {
-    /// Raw-taxel convention.
-    pub convention: TaxelConvention,
+    /// The hand profile, each patch with its raw-taxel convention.
+    pub hand: HandProfile,
     /// Optional normalisation.
     pub normalisation: Option<Normalisation>,
     /// Differenced mode.
@@ -221,7 +310,7 @@ pub struct FeatureConfig {
 impl FeatureConfig {
     /// A feature extractor with these settings.
     pub fn extractor(&self) -> FeatureExtractor {
-        FeatureExtractor::new(self.convention, self.normalisation, self.differenced)
+        FeatureExtractor::new(self.hand.clone(), self.normalisation, self.differenced)
     }
 }
 
@@ -230,10 +319,6 @@ impl FeatureConfig {
 pub struct NodeConfig {
     /// Namespace, "" for the root.
     pub namespace: String,
-    /// The 9 joint names, in observation order.
-    pub joint_names: [String; N_ENCODERS],
-    /// The 5 finger names, in observation order.
-    pub finger_names: [String; N_FINGERS],
     /// Pairing tolerance, seconds.
     pub sync_tolerance: f64,
     /// Sensor QoS.
@@ -265,25 +350,6 @@ pub struct Config {
     pub node: NodeConfig,
 }
 
-/// A list of exactly `N` distinct, non-empty names.
-fn names<const N: usize>(key: &str, list: &[String]) -> Result<[String; N], ConfigError> {
-    let arr: [String; N] = list.to_vec().try_into().map_err(|_| {
-        invalid(
-            key,
-            format!("must list exactly {N} names, got {}", list.len()),
-        )
-    })?;
-    for (i, n) in arr.iter().enumerate() {
-        if n.trim().is_empty() {
-            return Err(invalid(key, format!("name {} is empty", i + 1)));
-        }
-        if arr[..i].contains(n) {
-            return Err(invalid(key, format!("{n:?} is listed twice")));
-        }
-    }
-    Ok(arr)
-}
-
 impl RawConfig {
     /// Parses YAML text (an empty document gives the defaults).
     pub fn from_yaml(text: &str) -> Result<Self, ConfigError> {
@@ -296,19 +362,17 @@ impl RawConfig {
     /// Checks every value, giving the configuration the rest of the code trusts.
     pub fn validate(&self) -> Result<Config, ConfigError> {
         let f = &self.features;
+        if !f.taxel_full_scale.is_finite() {
+            return Err(invalid(
+                "features.taxel_full_scale",
+                format!("must be finite, got {}", f.taxel_full_scale),
+            ));
+        }
         let convention = match f.taxel_convention {
             RawTaxelConvention::Compensated => TaxelConvention::Compensated,
-            RawTaxelConvention::Inverted => {
-                if !f.taxel_full_scale.is_finite() {
-                    return Err(invalid(
-                        "features.taxel_full_scale",
-                        format!("must be finite, got {}", f.taxel_full_scale),
-                    ));
-                }
-                TaxelConvention::Inverted {
-                    full_scale: f.taxel_full_scale,
-                }
-            }
+            RawTaxelConvention::Inverted => TaxelConvention::Inverted {
+                full_scale: f.taxel_full_scale,
+            },
         };
         if let Some(n) = &f.normalisation {
             for (key, [lo, hi]) in [
@@ -323,16 +387,26 @@ impl RawConfig {
                 }
             }
         }
-        let e = &self.expert;
+        let hand = self.hand.validate(convention, f.taxel_full_scale)?;
+        let obs_dim = hand.obs_dim();
+        let mut e = self.expert.clone();
         for (key, dim) in [
-            ("expert.input_dim", e.input_dim),
-            ("expert.output_dim", e.output_dim),
+            ("expert.input_dim", &mut e.input_dim),
+            ("expert.output_dim", &mut e.output_dim),
         ] {
-            if dim != OBS_DIM {
-                return Err(invalid(
-                    key,
-                    format!("must be {OBS_DIM}, the size of an observation, got {dim}"),
-                ));
+            match *dim {
+                0 => *dim = obs_dim,
+                d if d == obs_dim => {}
+                d => {
+                    return Err(invalid(
+                        key,
+                        format!(
+                            "must be {obs_dim}, the size of an observation of hand {} (or left \
+                             out), got {d}",
+                            hand.name()
+                        ),
+                    ))
+                }
             }
         }
         let expert = e
@@ -345,8 +419,6 @@ impl RawConfig {
         let n = &self.node;
         let node = NodeConfig {
             namespace: n.namespace.clone(),
-            joint_names: names("node.joint_names", &n.joint_names)?,
-            finger_names: names("node.finger_names", &n.finger_names)?,
             sync_tolerance: n.sync_tolerance,
             sensor_qos: n.sensor_qos,
             tactile_type: n.tactile_type,
@@ -430,7 +502,7 @@ impl RawConfig {
         Ok(Config {
             node,
             features: FeatureConfig {
-                convention,
+                hand,
                 normalisation: f.normalisation,
                 differenced: f.differenced,
             },
@@ -470,8 +542,8 @@ mod tests {
     fn empty_text_gives_the_paper_defaults() {
         let c = Config::from_yaml("").unwrap();
         assert_eq!(c.expert.capacity(), 500);
-        assert_eq!(c.expert.length_scales(), &[100.0; OBS_DIM][..]);
-        assert_eq!(c.features.convention, TaxelConvention::DATASET);
+        assert_eq!(c.expert.length_scales(), &[100.0; 34][..]);
+        assert_eq!(c.features.hand, HandProfile::icub(TaxelConvention::DATASET));
         assert_eq!(c.decision.params().confidence_threshold, 0.99);
         let shipped = include_str!("../config/stork.yaml");
         assert_eq!(RawConfig::from_yaml(shipped).unwrap(), RawConfig::default());
@@ -494,17 +566,37 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("decision.calibration_prior_steps"), "{e}");
-        let e = Config::from_yaml("node: {joint_names: [a, b]}")
+        let e = Config::from_yaml("hand: {joints: [a, b, a]}")
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("node.joint_names: must list exactly 9 names, got 2"),
+            e.contains("hand.joints: joint \"a\" is listed twice"),
             "{e}"
         );
-        let e = Config::from_yaml("node: {finger_names: [a, b, c, d, a]}")
+        let e = Config::from_yaml("hand: {patches: [a, b, c, d, a]}")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("\"a\" is listed twice"), "{e}");
+        assert!(
+            e.contains("hand.patches: patch \"a\" is listed twice"),
+            "{e}"
+        );
+        let e = Config::from_yaml("hand: {taxels: [12, 12]}")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hand.taxels: needs 1 value (every patch) or one per patch (5), got 2"),
+            "{e}"
+        );
+        let e = Config::from_yaml("expert: {input_dim: 21}")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(
+                "expert.input_dim: must be 34, the size of an observation of hand \
+                        icub_right_hand (or left out), got 21"
+            ),
+            "{e}"
+        );
         let e = Config::from_yaml("expert:\n  length_scales: [1, 2]\n")
             .unwrap_err()
             .to_string();
@@ -515,6 +607,35 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("features.normalisation.encoder_range"), "{e}");
+    }
+
+    #[test]
+    fn a_hand_profile_sets_the_observation() {
+        let c = Config::from_yaml(
+            "hand:\n  name: gripper\n  joints: []\n  patches: [left, right, palm]\n  \
+             taxels: [4, 4, 1]\n  conventions: [inverted, inverted, compensated]\n\
+             features: {taxel_full_scale: 4095}\n",
+        )
+        .unwrap();
+        let h = &c.features.hand;
+        assert_eq!((h.name(), h.obs_dim()), ("gripper", 15));
+        assert_eq!(c.expert.input_dim(), 15);
+        assert_eq!(c.expert.output_dim(), 15);
+        let conv: Vec<_> = h.patches().iter().map(|p| p.convention).collect();
+        let inv = TaxelConvention::Inverted { full_scale: 4095.0 };
+        assert_eq!(conv, [inv, inv, TaxelConvention::Compensated]);
+        assert_eq!(h.patches()[2].taxels, 1);
+        let e = Config::from_yaml("hand: {joints: [], patches: []}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at least one joint or one patch"), "{e}");
+        let e = Config::from_yaml("hand: {taxels: [0]}")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hand.taxels: patch \"thumb\" has 0 taxels"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -5,7 +5,10 @@
 //! per-finger maxima (derivable, ignored); 12 raw taxels for each of thumb, index, middle, ring,
 //! little.
 
-use crate::tactile::{RawSlice, N_ENCODERS, N_FINGERS, TAXELS_PER_FINGER};
+use crate::tactile::{
+    HandLayout, HandProfile, IcubSelection, NotIcub, RawSlice, ICUB_FINGERS, ICUB_JOINTS,
+    ICUB_TAXELS,
+};
 use thiserror::Error;
 
 /// Lines per time slice in a dataset file.
@@ -137,9 +140,9 @@ pub fn parse_grasp_text(file: &str, text: &str) -> Result<Vec<RawSlice>, Dataset
         }
     }
     let mut slices = Vec::new();
-    let mut encoders = [0.0; N_ENCODERS];
-    let mut maxima = [0.0; N_FINGERS];
-    let mut taxels = [[0.0; TAXELS_PER_FINGER]; N_FINGERS];
+    let mut encoders = vec![0.0; ICUB_JOINTS.len()];
+    let mut maxima = [0.0; ICUB_FINGERS.len()];
+    let mut taxels = vec![vec![0.0; ICUB_TAXELS]; ICUB_FINGERS.len()];
     let mut k = 0;
     let mut last = 1;
     for (line, text) in lines {
@@ -152,7 +155,10 @@ pub fn parse_grasp_text(file: &str, text: &str) -> Result<Vec<RawSlice>, Dataset
         parse_values(file, line, text, what, out)?;
         k += 1;
         if k == LINES_PER_SLICE {
-            slices.push(RawSlice { encoders, taxels });
+            slices.push(RawSlice {
+                encoders: encoders.clone(),
+                taxels: taxels.clone(),
+            });
             k = 0;
         }
     }
@@ -273,6 +279,24 @@ impl Dataset {
         Self {
             grasps: self.grasps.into_iter().filter(|g| keep(g)).collect(),
         }
+    }
+
+    /// The grasps as `hand` would have recorded them: the slices reduced to the profile's
+    /// joints and fingertips (all iCub ones), e.g. a three-finger hand from the iCub's five.
+    pub fn for_hand(self, hand: &HandProfile) -> Result<Self, NotIcub> {
+        let selection = IcubSelection::new(hand)?;
+        if hand.layout() == HandLayout::icub() {
+            return Ok(self);
+        }
+        let grasps = self
+            .grasps
+            .into_iter()
+            .map(|g| Grasp {
+                slices: g.slices.iter().map(|s| selection.select(s)).collect(),
+                ..g
+            })
+            .collect();
+        Ok(Self { grasps })
     }
 
     /// The paper's 10 classes x 20 grasps: unreliable classes dropped, trials 1-`max_trial` kept.

@@ -6,7 +6,6 @@
 
 use crate::classifier::{ClassScore, GraspRecord};
 use crate::model_file::crc32;
-use crate::tactile::{Observation, OBS_DIM};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -95,11 +94,23 @@ struct StoredScore {
     checkpoints: Vec<f64>,
 }
 
-fn observation(v: Vec<f64>) -> Result<Observation, JournalError> {
-    let n = v.len();
-    v.try_into().map_err(|_| {
-        JournalError::Payload(format!("an observation has {n} values, expected {OBS_DIM}"))
-    })
+impl JournalEntry {
+    /// Values per observation of the grasp (0 for a grasp without observations).
+    pub fn dim(&self) -> usize {
+        self.record.observations.first().map_or(0, Vec::len)
+    }
+}
+
+/// Checks that every observation and every class's squared errors have `dim` values.
+fn same_sizes(s: &Stored, dim: usize) -> Result<(), JournalError> {
+    let sizes = s.observations.iter().map(Vec::len);
+    let errors = s.scores.iter().map(|c| c.squared_errors.len());
+    match sizes.chain(errors).find(|&n| n != dim) {
+        Some(n) => Err(JournalError::Payload(format!(
+            "the grasp mixes observations of {dim} and {n} values"
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// The bytes of a grasp file.
@@ -107,7 +118,7 @@ pub fn encode(e: &JournalEntry) -> Vec<u8> {
     let stored = Stored {
         seq: e.seq,
         id: e.id,
-        observations: e.record.observations.iter().map(|o| o.to_vec()).collect(),
+        observations: e.record.observations.clone(),
         scored_steps: e.record.scored_steps,
         scores: e
             .record
@@ -116,7 +127,7 @@ pub fn encode(e: &JournalEntry) -> Vec<u8> {
             .map(|s| StoredScore {
                 class: s.class.clone(),
                 mean_log_likelihood: s.mean_log_likelihood,
-                squared_errors: s.squared_errors.to_vec(),
+                squared_errors: s.squared_errors.clone(),
                 checkpoints: s.checkpoints.clone(),
             })
             .collect(),
@@ -167,23 +178,18 @@ pub fn decode(bytes: &[u8]) -> Result<JournalEntry, JournalError> {
         });
     }
     let s: Stored = postcard::from_bytes(body).map_err(|e| JournalError::Payload(e.to_string()))?;
-    let observations = s
-        .observations
-        .into_iter()
-        .map(observation)
-        .collect::<Result<_, _>>()?;
+    same_sizes(&s, s.observations.first().map_or(0, Vec::len))?;
+    let observations = s.observations;
     let scores = s
         .scores
         .into_iter()
-        .map(|c| {
-            Ok(ClassScore {
-                class: c.class,
-                mean_log_likelihood: c.mean_log_likelihood,
-                squared_errors: observation(c.squared_errors)?,
-                checkpoints: c.checkpoints,
-            })
+        .map(|c| ClassScore {
+            class: c.class,
+            mean_log_likelihood: c.mean_log_likelihood,
+            squared_errors: c.squared_errors,
+            checkpoints: c.checkpoints,
         })
-        .collect::<Result<_, JournalError>>()?;
+        .collect();
     Ok(JournalEntry {
         seq: s.seq,
         id: s.id,
@@ -211,12 +217,12 @@ mod tests {
             seq: 7,
             id: 42,
             record: GraspRecord {
-                observations: (0..3).map(|t| [t as f64 + 0.25; OBS_DIM]).collect(),
+                observations: (0..3).map(|t| vec![t as f64 + 0.25; 34]).collect(),
                 scored_steps: 2,
                 scores: vec![ClassScore {
                     class: "book".into(),
                     mean_log_likelihood: -3.5,
-                    squared_errors: [0.5; OBS_DIM],
+                    squared_errors: vec![0.5; 34],
                     checkpoints: vec![-1.0, -7.0],
                 }],
             },
@@ -248,6 +254,14 @@ mod tests {
         version[8] = 9;
         let msg = decode(&version).unwrap_err().to_string();
         assert!(msg.contains("version 9"), "{msg}");
+        let mut mixed = entry();
+        mixed.record.scores[0].squared_errors.pop();
+        let msg = decode(&encode(&mixed)).unwrap_err().to_string();
+        assert!(
+            msg.contains("mixes observations of 34 and 33 values"),
+            "{msg}"
+        );
+        assert_eq!(e.dim(), 34);
     }
 
     #[test]

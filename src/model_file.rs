@@ -1,15 +1,19 @@
 //! The on-disk format of one class's expert, so that a file cut short or bit-flipped is detected
 //! before it is trusted: a magic tag, a format version, the payload length and a CRC-32 of the
-//! payload, then the payload ([`Expert::to_bytes`]). Writing files (atomically) is the caller's
-//! job; this module only encodes, checks and decodes bytes, and names files.
+//! payload, then the payload: the hand profile's layout the expert learned from
+//! ([`HandLayout`], postcard), then the expert ([`Expert::to_bytes`]). An expert of another
+//! hand is refused. Writing files (atomically) is the caller's job; this module only encodes,
+//! checks and decodes bytes, and names files.
 
 use crate::classifier::{Expert, RegistryError};
+use crate::tactile::HandLayout;
 use thiserror::Error;
 
 /// First bytes of every expert file.
 pub const MAGIC: &[u8; 8] = b"STORKEXP";
-/// Version of the file layout.
-pub const FILE_FORMAT_VERSION: u32 = 1;
+/// Version of the file layout. Version 1 files hold no hand layout: their experts are of the
+/// iCub right hand, and load as such.
+pub const FILE_FORMAT_VERSION: u32 = 2;
 /// File name extension of expert files.
 pub const EXTENSION: &str = "expert";
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
@@ -50,6 +54,20 @@ pub enum ModelFileError {
     /// The payload passed the checksum but does not decode.
     #[error("expert file payload does not load: {0}")]
     Payload(#[from] RegistryError),
+    /// The hand layout record does not decode.
+    #[error("expert file's hand profile record does not load: {0}")]
+    HandRecord(String),
+    /// The expert learned from another hand than the configured one.
+    #[error(
+        "expert learned with hand profile {saved}, the configuration's hand profile is \
+         {configured}"
+    )]
+    Hand {
+        /// The saved expert's hand.
+        saved: Box<HandLayout>,
+        /// The configured hand.
+        configured: Box<HandLayout>,
+    },
 }
 
 /// CRC-32 (IEEE 802.3, reflected, polynomial 0xEDB88320), bytewise with a table.
@@ -78,26 +96,40 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     })
 }
 
-/// The bytes of an expert file.
-pub fn encode(expert: &Expert) -> Vec<u8> {
-    frame(&expert.to_bytes())
+/// The bytes of an expert file of an expert learned from `hand`.
+pub fn encode(expert: &Expert, hand: &HandLayout) -> Vec<u8> {
+    let mut payload = hand_record(hand);
+    payload.extend_from_slice(&expert.to_bytes());
+    frame(&payload)
 }
 
-/// The bytes of an expert file around an already serialised payload ([`Expert::to_bytes`]):
-/// the header with the payload's length and CRC-32, then the payload. [`decode`] checks the
-/// frame, then decodes the payload, so any bytes framed here reach the payload decoder.
+/// The hand layout as the payload of an expert file starts with it.
+pub fn hand_record(hand: &HandLayout) -> Vec<u8> {
+    postcard::to_stdvec(hand).expect("serialising to memory cannot fail")
+}
+
+/// The bytes of an expert file around an already serialised payload (a [`HandLayout`], then
+/// [`Expert::to_bytes`]): the header with the payload's length and CRC-32, then the payload.
+/// [`decode`] checks the frame, then decodes the payload, so any bytes framed here reach the
+/// payload decoder.
 pub fn frame(payload: &[u8]) -> Vec<u8> {
+    frame_version(FILE_FORMAT_VERSION, payload)
+}
+
+/// [`frame`] with a given layout version.
+fn frame_version(version: u32, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&FILE_FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&crc32(payload).to_le_bytes());
     out.extend_from_slice(payload);
     out
 }
 
-/// Checks and decodes an expert file.
-pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
+/// Checks and decodes an expert file, refusing an expert learned from another hand than
+/// `hand`.
+pub fn decode(bytes: &[u8], hand: &HandLayout) -> Result<Expert, ModelFileError> {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         return Err(ModelFileError::Magic);
     }
@@ -109,7 +141,7 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     }
     let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"));
     let version = word(8);
-    if version != FILE_FORMAT_VERSION {
+    if !(1..=FILE_FORMAT_VERSION).contains(&version) {
         return Err(ModelFileError::Version {
             found: version,
             expected: FILE_FORMAT_VERSION,
@@ -132,7 +164,18 @@ pub fn decode(bytes: &[u8]) -> Result<Expert, ModelFileError> {
     if computed != stored {
         return Err(ModelFileError::Checksum { stored, computed });
     }
-    Ok(Expert::from_bytes(body)?)
+    let (saved, expert) = match version {
+        1 => (HandLayout::icub(), body),
+        _ => postcard::take_from_bytes::<HandLayout>(body)
+            .map_err(|e| ModelFileError::HandRecord(e.to_string()))?,
+    };
+    if saved != *hand {
+        return Err(ModelFileError::Hand {
+            saved: Box::new(saved),
+            configured: Box::new(hand.clone()),
+        });
+    }
+    Ok(Expert::from_bytes(expert)?)
 }
 
 /// The file name of a class's expert: the label with every byte outside `[A-Za-z0-9_.-]`
@@ -175,7 +218,7 @@ mod tests {
         let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
         let mut reg = ExpertRegistry::new(cfg.expert);
         reg.get_or_create("blue bear").unwrap();
-        let grasp: Vec<[f64; 34]> = (0..6).map(|t| [t as f64; 34]).collect();
+        let grasp: Vec<Vec<f64>> = (0..6).map(|t| vec![t as f64; 34]).collect();
         reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
         reg.forget("blue bear").unwrap()
     }
@@ -189,35 +232,63 @@ mod tests {
     #[test]
     fn round_trip_and_every_damage_is_detected() {
         let e = expert();
-        let bytes = encode(&e);
-        let back = decode(&bytes).unwrap();
+        let icub = HandLayout::icub();
+        let bytes = encode(&e, &icub);
+        let back = decode(&bytes, &icub).unwrap();
         assert_eq!(back.to_bytes(), e.to_bytes());
         for cut in [0, 5, HEADER_LEN - 1, HEADER_LEN, bytes.len() - 1] {
-            assert!(decode(&bytes[..cut]).is_err(), "cut at {cut}");
+            assert!(decode(&bytes[..cut], &icub).is_err(), "cut at {cut}");
         }
         let mut longer = bytes.clone();
         longer.push(0);
-        assert!(matches!(decode(&longer), Err(ModelFileError::Trailing(1))));
+        assert!(matches!(
+            decode(&longer, &icub),
+            Err(ModelFileError::Trailing(1))
+        ));
         for i in (0..bytes.len()).step_by(7) {
             let mut flipped = bytes.clone();
             flipped[i] ^= 0x10;
             assert!(
-                decode(&flipped).is_err(),
+                decode(&flipped, &icub).is_err(),
                 "bit flip at byte {i} went unnoticed"
             );
         }
-        let mut v2 = bytes.clone();
-        v2[8] = 2;
-        let e = decode(&v2).unwrap_err().to_string();
-        assert!(e.contains("layout version 2"), "{e}");
+        let mut v3 = bytes.clone();
+        v3[8] = 3;
+        let e = decode(&v3, &icub).unwrap_err().to_string();
+        assert!(e.contains("layout version 3"), "{e}");
+    }
+
+    #[test]
+    fn an_expert_of_another_hand_is_refused_naming_both() {
+        let e = expert();
+        let icub = HandLayout::icub();
+        let mut three = icub.clone();
+        three.name = "three_finger".into();
+        three.joints.truncate(6);
+        three.patches.truncate(3);
+        let err = decode(&encode(&e, &icub), &three).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "expert learned with hand profile icub_right_hand (9 joints, 34 values; patches \
+             thumb 12, index 12, middle 12, ring 12, little 12), the configuration's hand \
+             profile is three_finger (6 joints, 21 values; patches thumb 12, index 12, middle 12)"
+        );
+        // A file of layout version 1 holds an iCub expert.
+        let v1 = frame_version(1, &e.to_bytes());
+        assert_eq!(decode(&v1, &icub).unwrap().to_bytes(), e.to_bytes());
+        assert!(matches!(
+            decode(&v1, &three),
+            Err(ModelFileError::Hand { .. })
+        ));
     }
 
     #[test]
     fn a_header_announcing_any_length_is_an_error() {
         // A model_snapshot fuzz seed: the announced length must not overflow the sum.
-        let mut bytes = encode(&expert());
+        let mut bytes = encode(&expert(), &HandLayout::icub());
         bytes[12..20].copy_from_slice(&u64::MAX.to_le_bytes());
-        let e = decode(&bytes).unwrap_err().to_string();
+        let e = decode(&bytes, &HandLayout::icub()).unwrap_err().to_string();
         assert!(e.contains(&format!("announces {}", u64::MAX)), "{e}");
     }
 

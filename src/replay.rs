@@ -44,6 +44,17 @@ pub enum ReplayError {
         /// Its class.
         class: String,
     },
+    /// No sensor message of a grasp was taken: the bag does not fit the configuration (its
+    /// hand profile, its pairing tolerance).
+    #[error("grasp {grasp} ({class}): every sensor message was refused, the first: {first}")]
+    AllRefused {
+        /// Grasp number in replay order, 1-based.
+        grasp: usize,
+        /// Its class.
+        class: String,
+        /// The first refusal.
+        first: String,
+    },
     /// A recorded label could not be learned.
     #[error("grasp {grasp} ({class}): label not learned: {source}")]
     Label {
@@ -174,7 +185,15 @@ pub fn replay(
         let delta = clock - first;
         let delta_ns = (delta * 1e9).round() as i64;
         out.clear();
-        let mut refused = 0;
+        // Tactile messages taken: the grasp's steps.
+        let (mut refused, mut taken, mut first_refusal) = (0, 0, None);
+        let mut count = |r: Result<(), InputError>, tactile: bool| match r {
+            Ok(()) => taken += usize::from(tactile),
+            Err(e) => {
+                refused += 1;
+                first_refusal.get_or_insert_with(|| e.to_string());
+            }
+        };
         for m in &g.messages {
             let before = out.len();
             let mut message = m.message.clone();
@@ -182,11 +201,11 @@ pub fn replay(
                 BagMessage::Joint(j) => {
                     shift(&mut j.header, delta);
                     // Refused sensor messages are skipped and counted, as the node does.
-                    refused += usize::from(p.on_joint_state(j, &mut out).is_err());
+                    count(p.on_joint_state(j, &mut out), false);
                 }
                 BagMessage::Tactile(t) => {
                     shift(&mut t.header, delta);
-                    refused += usize::from(p.on_tactile(t, &mut out).is_err());
+                    count(p.on_tactile(t, &mut out), true);
                 }
                 BagMessage::Event(e) => {
                     shift(&mut e.header, delta);
@@ -220,6 +239,13 @@ pub fn replay(
             w.put_message(t, &BagMessage::Label(label))?;
         }
         clock += last - first + crate::bag::GRASP_GAP;
+        if let (0, Some(first)) = (taken, first_refusal) {
+            return Err(ReplayError::AllRefused {
+                grasp: k + 1,
+                class: g.label.clone(),
+                first,
+            });
+        }
         refused += out
             .iter()
             .filter(|o| matches!(o, Output::Refused(_)))

@@ -85,10 +85,10 @@ fn warm_predict_and_train_do_not_allocate() {
     );
 }
 
-fn grasp(s: &mut common::Stream) -> Vec<[f64; 34]> {
+fn grasp(s: &mut common::Stream) -> Vec<Vec<f64>> {
     (0..12)
         .map(|_| {
-            let mut o = [0.0; 34];
+            let mut o = vec![0.0; 34];
             s.fill(&mut o);
             o
         })
@@ -114,7 +114,7 @@ fn trained_classifier(stream: &mut common::Stream) -> stork::classifier::StorkTc
 }
 
 /// Allocations on this thread and on all threads during the observations of one grasp.
-fn grasp_allocations(tc: &mut stork::classifier::StorkTc, probe: &[[f64; 34]]) -> (usize, usize) {
+fn grasp_allocations(tc: &mut stork::classifier::StorkTc, probe: &[Vec<f64>]) -> (usize, usize) {
     tc.start_grasp().unwrap();
     let (before, before_all) = (allocations(), ALL.load(Ordering::SeqCst));
     let mut updates = 0;

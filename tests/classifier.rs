@@ -7,7 +7,7 @@ use stork::classifier::{DecisionConfig, ExpertRegistry, StorkTc};
 use stork::config::Config;
 use stork::dataset::Dataset;
 use stork::evaluation::{run_repeat, EvalSettings, Perturbation};
-use stork::tactile::{FeatureExtractor, Observation, TaxelConvention};
+use stork::tactile::{FeatureExtractor, HandProfile, Observation, TaxelConvention};
 
 use common::dataset;
 
@@ -17,7 +17,11 @@ fn observations(ds: &Dataset, class: &str, trial: u32, differenced: bool) -> Vec
         .iter()
         .find(|g| g.class == class && g.trial == trial)
         .unwrap();
-    let mut fx = FeatureExtractor::new(TaxelConvention::DATASET, None, differenced);
+    let mut fx = FeatureExtractor::new(
+        HandProfile::icub(TaxelConvention::DATASET),
+        None,
+        differenced,
+    );
     fx.start_grasp();
     g.slices.iter().map(|s| fx.observe(s).unwrap()).collect()
 }
@@ -149,7 +153,7 @@ fn misuse_gets_clear_errors_and_changes_nothing() {
         .contains("already in progress"));
     let e = tc.learn("none", &record).unwrap_err().to_string();
     assert!(e.contains("already in progress"), "{e}");
-    let mut nan = obs[0];
+    let mut nan = obs[0].clone();
     nan[3] = f64::NAN;
     assert!(tc
         .observe(&nan)
@@ -158,7 +162,7 @@ fn misuse_gets_clear_errors_and_changes_nothing() {
         .contains("value 3 is NaN"));
     tc.abort_grasp();
     let short = stork::classifier::GraspRecord {
-        observations: vec![obs[0]],
+        observations: vec![obs[0].clone()],
         ..Default::default()
     };
     assert!(tc
@@ -246,7 +250,7 @@ fn a_posterior_depends_only_on_grasps_labelled_before_it() {
     let ds = dataset().filter(|g| g.trial <= 4);
     let cfg = Config::from_yaml("").unwrap();
     let fx = cfg.features;
-    let grasps: Vec<(&str, Vec<[f64; 34]>)> = ds
+    let grasps: Vec<(&str, Vec<Vec<f64>>)> = ds
         .grasps()
         .iter()
         .map(|g| {
@@ -313,7 +317,7 @@ fn experts_on_two_threads_give_bit_identical_posteriors() {
 fn an_object_never_taught_is_flagged_novel_and_passed() {
     let cfg = Config::from_yaml("").unwrap();
     let ds = dataset();
-    let obs = |class: &str, trial: u32| -> Vec<[f64; 34]> {
+    let obs = |class: &str, trial: u32| -> Vec<Vec<f64>> {
         let g = ds
             .grasps()
             .iter()

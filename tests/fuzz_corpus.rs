@@ -76,9 +76,10 @@ fn message_to_observation_corpus() {
 fn write_model_seeds() {
     use stork::classifier::ExpertRegistry;
     use stork::gp::StorkParams;
-    use stork::tactile::{Observation, OBS_DIM};
+    use stork::tactile::{HandLayout, Observation};
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/model_snapshot");
     let write = |name: &str, bytes: &[u8]| std::fs::write(dir.join(name), bytes).unwrap();
+    let icub = HandLayout::icub();
     let observation_model = |capacity: usize| {
         let yaml = format!("expert: {{capacity: {capacity}, tau: 2}}");
         stork::config::Config::from_yaml(&yaml).unwrap().expert
@@ -87,15 +88,21 @@ fn write_model_seeds() {
     let mut reg = ExpertRegistry::new(observation_model(4));
     reg.get_or_create("book").unwrap();
     let grasp: Vec<Observation> = (0..5)
-        .map(|t| std::array::from_fn(|i| ((t * OBS_DIM + i) as f64 * 0.1).sin()))
+        .map(|t| (0..34).map(|i| ((t * 34 + i) as f64 * 0.1).sin()).collect())
         .collect();
     reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
     let taught = reg.forget("book").unwrap();
-    write("book_taught.expert", &stork::model_file::encode(&taught));
+    write(
+        "book_taught.expert",
+        &stork::model_file::encode(&taught, &icub),
+    );
     // A new expert (no basis vector yet).
     reg.get_or_create("blue bear").unwrap();
     let new = reg.forget("blue bear").unwrap();
-    write("blue_bear_new.expert", &stork::model_file::encode(&new));
+    write(
+        "blue_bear_new.expert",
+        &stork::model_file::encode(&new, &icub),
+    );
     // A one-dimensional expert (the classifier refuses its shape) trained on a few values.
     let params = StorkParams {
         input_dim: 1,
@@ -115,7 +122,7 @@ fn write_model_seeds() {
         small.model_mut().push(&[k as f64]);
         small.model_mut().train(&[(k + 1) as f64]);
     }
-    write("scalar.expert", &stork::model_file::encode(&small));
+    write("scalar.expert", &stork::model_file::encode(&small, &icub));
     // A bare STORK-GP snapshot of the same model.
     write("scalar.snapshot", &small.model().to_bytes());
 }
@@ -127,11 +134,14 @@ fn write_model_seeds() {
 fn write_grasp_seeds() {
     use stork::classifier::{ClassScore, GraspRecord};
     use stork::grasp_journal::{encode, JournalEntry, Labelling};
-    use stork::tactile::OBS_DIM;
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/grasp_journal");
     std::fs::create_dir_all(&dir).unwrap();
     let observations = (0..4)
-        .map(|t| std::array::from_fn(|i| ((t * OBS_DIM + i) as f64 * 0.3).cos() * 50.0))
+        .map(|t| {
+            (0..34)
+                .map(|i| ((t * 34 + i) as f64 * 0.3).cos() * 50.0)
+                .collect()
+        })
         .collect();
     let mut entry = JournalEntry {
         seq: 3,
@@ -142,7 +152,7 @@ fn write_grasp_seeds() {
             scores: vec![ClassScore {
                 class: "book".into(),
                 mean_log_likelihood: -12.5,
-                squared_errors: [0.25; OBS_DIM],
+                squared_errors: vec![0.25; 34],
                 checkpoints: vec![-4.0, -9.0, -12.5],
             }],
         },

@@ -108,7 +108,7 @@ fn bad_input_is_refused_named_and_counted() {
     js.position.truncate(js.name.len());
     let e = p.on_joint_state(&js, &mut Vec::new()).unwrap_err();
     assert!(
-        matches!(&e, InputError::MissingJoint(j) if j == "r_pinky"),
+        matches!(&e, InputError::MissingJoint { joint: j, .. } if j == "r_pinky"),
         "{e}"
     );
     let mut js = joint_state(1.0, &s.encoders);
@@ -162,7 +162,7 @@ fn bad_input_is_refused_named_and_counted() {
     ts.sensors[1].name = "pinkie".into();
     let e = p.on_tactile(&ts, &mut out).unwrap_err();
     assert!(
-        matches!(&e, InputError::UnknownFinger(f) if f == "pinkie"),
+        matches!(&e, InputError::UnknownFinger { patch: f, .. } if f == "pinkie"),
         "{e}"
     );
     let mut ts = tactile(2.0, &s.taxels);
@@ -171,19 +171,19 @@ fn bad_input_is_refused_named_and_counted() {
         .on_tactile(&ts, &mut out)
         .unwrap_err()
         .to_string()
-        .contains("has 11 taxels, expected 12"));
+        .contains("has 11 taxels, hand profile icub_right_hand expects 12"));
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors[4].values[0] = f32::INFINITY;
     assert!(p
         .on_tactile(&ts, &mut out)
         .unwrap_err()
         .to_string()
-        .contains("taxel 0 of fingertip \"little\""));
+        .contains("taxel 0 of patch \"little\""));
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors.pop();
     let e = p.on_tactile(&ts, &mut out).unwrap_err();
     assert!(
-        matches!(&e, InputError::MissingFinger(f) if f == "little"),
+        matches!(&e, InputError::MissingFinger { patch: f, .. } if f == "little"),
         "{e}"
     );
     let mut ts = tactile(2.0, &s.taxels);
@@ -285,17 +285,16 @@ fn automatic_boundaries_follow_contact_and_stillness() {
     .unwrap();
     let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
     let g = grasp("book", 4);
-    let untouched = [[252.0; 12]; 5]; // pressure 3: no contact
+    let untouched = vec![vec![252.0; 12]; 5]; // pressure 3: no contact
     let mut out = Vec::new();
     let mut t = 0.0;
-    let mut step =
-        |p: &mut Pipeline, enc: &[f64; 9], taxels: &[[f64; 12]; 5], out: &mut Vec<Output>| {
-            t += 0.1;
-            p.on_joint_state(&joint_state(t, enc), &mut Vec::new())
-                .unwrap();
-            p.on_tactile(&tactile(t, taxels), out).unwrap();
-        };
-    let rest = g.slices[0].encoders;
+    let mut step = |p: &mut Pipeline, enc: &[f64], taxels: &[Vec<f64>], out: &mut Vec<Output>| {
+        t += 0.1;
+        p.on_joint_state(&joint_state(t, enc), &mut Vec::new())
+            .unwrap();
+        p.on_tactile(&tactile(t, taxels), out).unwrap();
+    };
+    let rest = g.slices[0].encoders.clone();
     for _ in 0..3 {
         step(&mut p, &rest, &untouched, &mut out);
     }
@@ -501,4 +500,78 @@ fn tactile_messages_wait_for_a_joint_state_that_comes_after_them() {
     assert_eq!(rs.len(), 1);
     assert_eq!(ds.len(), 1);
     assert_eq!(rejected(&swapped, "unpaired"), 2);
+}
+
+/// A gripper with no joints and two pads, one of 4 taxels and one of a single compensated
+/// taxel: each tactile message is a step without any joint state.
+#[test]
+fn a_hand_without_joints_classifies_from_its_pads_alone() {
+    let cfg = Config::from_yaml(
+        "hand: {name: gripper, joints: [], patches: [left, right], taxels: [4, 1], \
+         conventions: [inverted, compensated]}\nexpert: {capacity: 40, length_scales: [20]}",
+    )
+    .unwrap();
+    assert_eq!(cfg.expert.input_dim(), 10);
+    let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
+    let pads = |t: f64, left: f32, right: f32| TactileState {
+        header: common::messages::header(t),
+        sensors: vec![
+            ChannelFloat32 {
+                name: "left".into(),
+                values: vec![255.0 - left, 254.0 - left, 253.0 - left, 252.0 - left],
+            },
+            ChannelFloat32 {
+                name: "right".into(),
+                values: vec![right],
+            },
+        ],
+    };
+    let mut t = 0.0;
+    let mut grasp = |p: &mut Pipeline, id: u64, left: f32, right: f32| {
+        let mut out = Vec::new();
+        p.on_grasp_event(&event(t, GraspEvent::START, id), &mut out)
+            .unwrap();
+        for s in 0..8 {
+            let k = s as f32;
+            t += 0.1;
+            p.on_tactile(&pads(t, left + 3.0 * k, right + k), &mut out)
+                .unwrap();
+        }
+        t += 0.1;
+        p.on_grasp_event(&event(t, GraspEvent::END, id), &mut out)
+            .unwrap();
+        t += 1.0;
+        out
+    };
+    grasp(&mut p, 1, 10.0, 50.0);
+    teach(&mut p, "soft");
+    grasp(&mut p, 2, 80.0, 5.0);
+    teach(&mut p, "hard");
+    let out = grasp(&mut p, 3, 78.0, 6.0);
+    let posteriors = out
+        .iter()
+        .filter(|o| matches!(o, Output::Posterior(_)))
+        .count();
+    assert_eq!(posteriors, 8);
+    let decision = out
+        .iter()
+        .rev()
+        .find_map(|o| match o {
+            Output::Decision(d) if !d.early => Some(d),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(decision.label, "hard");
+
+    // A pad with another taxel count is refused with the profile's expectation.
+    let mut out = Vec::new();
+    p.on_grasp_event(&event(t, GraspEvent::START, 4), &mut out)
+        .unwrap();
+    let mut wrong = pads(t + 0.1, 1.0, 1.0);
+    wrong.sensors[0].values.pop();
+    let e = p.on_tactile(&wrong, &mut out).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "patch \"left\" has 3 taxels, hand profile gripper expects 4"
+    );
 }

@@ -2,7 +2,7 @@
 //! slices give. The input is a file's text; its first line is also tried as a file name.
 
 use stork::dataset::{parse_file_name, parse_grasp_file, parse_grasp_text, LINES_PER_SLICE};
-use stork::tactile::{FeatureExtractor, TaxelConvention};
+use stork::tactile::{FeatureExtractor, HandProfile, TaxelConvention};
 
 /// Runs one input; panics only if the library breaks a rule it promises.
 pub fn run(data: &[u8]) {
@@ -27,7 +27,8 @@ pub fn run(data: &[u8]) {
             assert_eq!(g.slices, slices);
             for convention in [TaxelConvention::DATASET, TaxelConvention::Compensated] {
                 for differenced in [false, true] {
-                    let mut fx = FeatureExtractor::new(convention, None, differenced);
+                    let mut fx =
+                        FeatureExtractor::new(HandProfile::icub(convention), None, differenced);
                     fx.start_grasp();
                     for s in &slices {
                         // Parsed values are finite, so each slice gives an observation.

@@ -8,11 +8,14 @@
 use arbitrary::{Arbitrary, Unstructured};
 use std::sync::OnceLock;
 use stork::classifier::{ExpertRegistry, StorkTc};
-use stork::config::{Config, ICUB_RIGHT_HAND_JOINTS};
+use stork::config::Config;
 use stork::model_file::{decode, encode};
 use stork::pipeline::{Output, Pipeline};
 use stork::ros::msg::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
-use stork::tactile::{Observation, FINGER_NAMES, TAXELS_PER_FINGER};
+use stork::tactile::{
+    HandLayout, Observation, ICUB_FINGERS as FINGER_NAMES, ICUB_JOINTS as ICUB_RIGHT_HAND_JOINTS,
+    ICUB_TAXELS as TAXELS_PER_FINGER,
+};
 
 /// Operations per input at most (keeps every run short).
 const MAX_OPS: usize = 256;
@@ -307,8 +310,9 @@ fn experts() -> &'static ExpertRegistry {
         for (c, label) in LABELS[..2].iter().enumerate() {
             tc.start_grasp().expect("no grasp is in progress");
             for t in 0..6 {
-                let o: Observation =
-                    std::array::from_fn(|i| ((t * (c + 1) + i) as f64 * 0.3).sin() * 10.0);
+                let o: Observation = (0..34)
+                    .map(|i| ((t * (c + 1) + i) as f64 * 0.3).sin() * 10.0)
+                    .collect();
                 tc.observe(&o).expect("a finite observation is classified");
             }
             let (_, record) = tc.end_grasp().expect("a grasp is in progress");
@@ -381,8 +385,9 @@ pub fn run(data: &[u8]) {
             Op::Label { id, label } => {
                 if let Ok(pending) = p.prepare_label(id.get(), &label.get()) {
                     // The node saves the expert before committing: it must load back.
-                    let saved = encode(pending.expert());
-                    let loaded = decode(&saved).expect("a trained expert's file loads");
+                    let icub = HandLayout::icub();
+                    let saved = encode(pending.expert(), &icub);
+                    let loaded = decode(&saved, &icub).expect("a trained expert's file loads");
                     assert_eq!(loaded.to_bytes(), pending.expert().to_bytes());
                     p.commit_label(pending).expect("a prepared label commits");
                 }

@@ -1,22 +1,24 @@
-//! Fuzz body: the expert model file loader (`stork::model_file`: header, length, CRC-32) and
-//! the expert and STORK-GP snapshot decoders behind it. Each input is tried three ways: as a
-//! whole file; its payload (the bytes after a header, or all of them) framed with a valid CRC,
-//! so that mutations reach the payload decoder; and as a bare STORK-GP snapshot. Whatever loads
+//! Fuzz body: the expert model file loader (`stork::model_file`: header, length, CRC-32, hand
+//! layout) and the expert and STORK-GP snapshot decoders behind it. Each input is tried four
+//! ways: as a whole file; its payload (the bytes after a header, or all of them) framed with a
+//! valid CRC, as it is and after the iCub hand's layout record, so that mutations reach the
+//! layout and the expert decoders; and as a bare STORK-GP snapshot. Whatever loads
 //! is then used as the node would: re-saved, inserted into a classifier, run through a grasp
 //! and taught one.
 
 use stork::classifier::{ClassifyError, Expert, RegistryError, StorkTc};
 use stork::config::Config;
 use stork::gp::StorkGp;
-use stork::model_file::{decode, encode, frame, MAGIC};
-use stork::tactile::{Observation, OBS_DIM};
+use stork::model_file::{decode, encode, frame, hand_record, MAGIC};
+use stork::tactile::{HandLayout, Observation};
 
 /// Header bytes of an expert file: magic, version, length, CRC-32.
 const HEADER_LEN: usize = 24;
 
 /// Runs one input; panics only if the library breaks a rule it promises.
 pub fn run(data: &[u8]) {
-    if let Ok(expert) = decode(data) {
+    let icub = HandLayout::icub();
+    if let Ok(expert) = decode(data, &icub) {
         use_expert(expert);
     }
     let payload = if data.starts_with(MAGIC) && data.len() >= HEADER_LEN {
@@ -24,9 +26,19 @@ pub fn run(data: &[u8]) {
     } else {
         data
     };
-    match decode(&frame(payload)) {
-        Ok(expert) => use_expert(expert),
-        Err(e) => assert!(e.to_string().contains("payload"), "framed: {e}"),
+    let mut with_layout = hand_record(&icub);
+    with_layout.extend_from_slice(payload);
+    for framed in [frame(payload), frame(&with_layout)] {
+        match decode(&framed, &icub) {
+            Ok(expert) => use_expert(expert),
+            Err(e) => {
+                let e = e.to_string();
+                assert!(
+                    e.contains("payload") || e.contains("hand profile"),
+                    "framed: {e}"
+                )
+            }
+        }
     }
     if let Ok(model) = StorkGp::from_bytes(payload) {
         use_model(model);
@@ -41,7 +53,8 @@ fn use_expert(expert: Expert) {
         bytes,
         "saving is a fixed point of loading"
     );
-    let back = decode(&encode(&expert)).expect("an encoded expert decodes");
+    let icub = HandLayout::icub();
+    let back = decode(&encode(&expert, &icub), &icub).expect("an encoded expert decodes");
     assert_eq!(back.name(), expert.name());
     use_model(expert.model().clone());
     let template = Config::from_yaml("expert: {capacity: 8, tau: 2}")
@@ -68,8 +81,8 @@ fn use_expert(expert: Expert) {
         Err(e) => panic!("a loaded class learns its grasp: {e}"),
     }
     // Whatever learning did, the node can save the expert and load it again.
-    let saved = encode(&tc.registry().experts()[0]);
-    decode(&saved).expect("a learned expert's file loads");
+    let saved = encode(&tc.registry().experts()[0], &icub);
+    decode(&saved, &icub).expect("a learned expert's file loads");
 }
 
 fn use_model(mut model: StorkGp) {
@@ -94,7 +107,6 @@ fn use_model(mut model: StorkGp) {
 
 /// Three observations of a short grasp.
 fn observations() -> [Observation; 3] {
-    let mut ramp = [0.0; OBS_DIM];
-    ramp.iter_mut().enumerate().for_each(|(i, v)| *v = i as f64);
-    [[0.0; OBS_DIM], [1.0; OBS_DIM], ramp]
+    let ramp = (0..34).map(f64::from).collect();
+    [vec![0.0; 34], vec![1.0; 34], ramp]
 }

@@ -23,7 +23,7 @@ pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
 use crate::gp::{StorkConfig, TrainOutcome};
-use crate::tactile::{Observation, OBS_DIM};
+use crate::tactile::Observation;
 use tempering::{
     checkpoint_slot, checkpoints_reached, fit_inverse_temperature, Evidence, CHECKPOINTS,
 };
@@ -56,7 +56,7 @@ pub struct ClassScore {
     /// Mean per-step log-likelihood (eq. 18).
     pub mean_log_likelihood: f64,
     /// Squared one-step errors per output, summed over the scored steps.
-    pub squared_errors: Observation,
+    pub squared_errors: Vec<f64>,
     /// Cumulative log-likelihood at each checkpoint reached (after 1, 2, 4, ... filter updates),
     /// then at the grasp's end unless that is a checkpoint already.
     pub checkpoints: Vec<f64>,
@@ -122,6 +122,14 @@ pub enum ClassifyError {
         /// The value.
         value: f64,
     },
+    /// An observation of another size than the experts'.
+    #[error("an observation has {found} values, the experts take {expected}")]
+    Dimension {
+        /// The experts' dimension.
+        expected: usize,
+        /// Values given.
+        found: usize,
+    },
     /// The registry refused.
     #[error(transparent)]
     Registry(#[from] RegistryError),
@@ -167,12 +175,15 @@ pub struct StorkTc {
     registry: ExpertRegistry,
     params: DecisionConfig,
     filter: BayesFilter,
-    means: Vec<Observation>,
+    /// Values per observation (the experts' input and output dimension).
+    dim: usize,
+    means: Vec<Vec<f64>>,
     variances: Vec<f64>,
     step_ll: Vec<f64>,
-    extra_variance: Vec<Observation>,
-    squared_errors: Vec<Observation>,
-    observations: Vec<Observation>,
+    extra_variance: Vec<Vec<f64>>,
+    squared_errors: Vec<Vec<f64>>,
+    /// The grasp's observations so far, one after another.
+    observations: Vec<f64>,
     grasp: Option<GraspState>,
     density: OutputDensity,
     checkpoints: Vec<f64>,
@@ -190,7 +201,7 @@ impl StorkTc {
     /// A classifier with no classes; new experts take `expert` as configuration.
     ///
     /// # Panics
-    /// If `expert` is not a model of observations (input and output dimension 34).
+    /// If `expert` is not a model of observations (input and output dimensions equal).
     pub fn new(expert: StorkConfig, params: DecisionConfig) -> Self {
         Self::with_registry(ExpertRegistry::new(expert), params)
     }
@@ -201,20 +212,24 @@ impl StorkTc {
     /// If the registry's template is not a model of observations.
     pub fn with_registry(registry: ExpertRegistry, params: DecisionConfig) -> Self {
         let t = registry.template();
+        let dim = t.input_dim();
         assert!(
-            t.input_dim() == OBS_DIM && t.output_dim() == OBS_DIM,
-            "experts must map observations ({OBS_DIM} values) to observations"
+            t.output_dim() == dim,
+            "experts must map observations to observations: {} inputs, {} outputs",
+            dim,
+            t.output_dim()
         );
         Self {
             registry,
             params,
+            dim,
             filter: BayesFilter::new(),
             means: Vec::new(),
             variances: Vec::new(),
             step_ll: Vec::new(),
             extra_variance: Vec::new(),
             squared_errors: Vec::new(),
-            observations: Vec::with_capacity(params.params().max_grasp_steps),
+            observations: Vec::with_capacity(params.params().max_grasp_steps * dim),
             grasp: None,
             density: params.output_density(),
             checkpoints: Vec::new(),
@@ -247,10 +262,7 @@ impl StorkTc {
     /// Changes the decision settings (they apply from the next step on).
     pub fn set_params(&mut self, params: DecisionConfig) {
         self.observations.reserve(
-            params
-                .params()
-                .max_grasp_steps
-                .saturating_sub(self.observations.len()),
+            (params.params().max_grasp_steps * self.dim).saturating_sub(self.observations.len()),
         );
         self.params = params;
         self.density = params.output_density();
@@ -278,7 +290,7 @@ impl StorkTc {
             Likelihood::Fitted => {
                 let reg = &self.registry;
                 let evidence = reg.experts().iter().flat_map(|e| e.evidence());
-                fit_inverse_temperature(evidence, |c| reg.index_of(c).is_some(), OBS_DIM)
+                fit_inverse_temperature(evidence, |c| reg.index_of(c).is_some(), self.dim)
             }
         };
         self.learned_stale = false;
@@ -287,9 +299,9 @@ impl StorkTc {
     /// Changes the configuration of experts created from now on; existing experts keep theirs.
     ///
     /// # Panics
-    /// If `expert` is not a model of observations.
+    /// If `expert` is not a model of this classifier's observations.
     pub fn set_expert_template(&mut self, expert: StorkConfig) {
-        assert!(expert.input_dim() == OBS_DIM && expert.output_dim() == OBS_DIM);
+        assert!(expert.input_dim() == self.dim && expert.output_dim() == self.dim);
         self.registry.set_template(expert);
     }
 
@@ -318,12 +330,17 @@ impl StorkTc {
             e.model_mut().reset_window();
         }
         self.filter.reset(n);
-        self.means.resize(n, [0.0; OBS_DIM]);
+        let dim = self.dim;
+        for rows in [
+            &mut self.means,
+            &mut self.extra_variance,
+            &mut self.squared_errors,
+        ] {
+            rows.resize_with(n, || vec![0.0; dim]);
+        }
+        self.squared_errors.iter_mut().for_each(|s| s.fill(0.0));
         self.variances.resize(n, 0.0);
         self.step_ll.resize(n, 0.0);
-        self.extra_variance.resize(n, [0.0; OBS_DIM]);
-        self.squared_errors.clear();
-        self.squared_errors.resize(n, [0.0; OBS_DIM]);
         self.checkpoints.clear();
         self.checkpoints.resize(n * CHECKPOINTS, 0.0);
         self.refresh_learned();
@@ -334,7 +351,7 @@ impl StorkTc {
         for (extra, e) in self.extra_variance.iter_mut().zip(self.registry.experts()) {
             match calibrated {
                 true => e.residuals().shrunk_mean_sq_into(prior, extra),
-                false => *extra = [0.0; OBS_DIM],
+                false => extra.fill(0.0),
             }
         }
         self.observations.clear();
@@ -347,9 +364,20 @@ impl StorkTc {
         self.grasp = None;
     }
 
+    /// Values per observation.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
     /// One observation: the posterior is updated with how well each expert predicted it
     /// (from the second observation on), then each expert predicts the next one.
-    pub fn observe(&mut self, o: &Observation) -> Result<StepReport, ClassifyError> {
+    pub fn observe(&mut self, o: &[f64]) -> Result<StepReport, ClassifyError> {
+        if o.len() != self.dim {
+            return Err(ClassifyError::Dimension {
+                expected: self.dim,
+                found: o.len(),
+            });
+        }
         if let Some((index, &value)) = o.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(ClassifyError::NonFinite { index, value });
         }
@@ -386,8 +414,8 @@ impl StorkTc {
             o,
             self.parallel_min_work,
         );
-        if self.observations.len() < self.params.params().max_grasp_steps {
-            self.observations.push(*o);
+        if self.observations.len() < self.params.params().max_grasp_steps * self.dim {
+            self.observations.extend_from_slice(o);
         }
         grasp.steps += 1;
         let best = self.filter.best();
@@ -442,14 +470,18 @@ impl StorkTc {
                     ClassScore {
                         class: c.to_string(),
                         mean_log_likelihood: ll / updates as f64,
-                        squared_errors: *sq,
+                        squared_errors: sq.clone(),
                         checkpoints,
                     }
                 })
                 .collect()
         };
         let record = GraspRecord {
-            observations: self.observations.clone(),
+            observations: self
+                .observations
+                .chunks_exact(self.dim)
+                .map(<[f64]>::to_vec)
+                .collect(),
             scored_steps: updates,
             scores,
         };
@@ -623,12 +655,12 @@ mod tests {
         let before = tc.registry().to_bytes();
         // Scores of the grasp, which a successful learn would add to book's history.
         let record = GraspRecord {
-            observations: (0..4).map(|t| [t as f64; OBS_DIM]).collect(),
+            observations: (0..4).map(|t| vec![t as f64; 34]).collect(),
             scored_steps: 3,
             scores: vec![ClassScore {
                 class: "book".into(),
                 mean_log_likelihood: -1.0,
-                squared_errors: [1.0; OBS_DIM],
+                squared_errors: vec![1.0; 34],
                 checkpoints: vec![-1.0, -3.0],
             }],
         };

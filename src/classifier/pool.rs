@@ -10,27 +10,17 @@
 //! are identical whatever the split, and without threads.
 
 use super::registry::Expert;
-use crate::tactile::{Observation, OBS_DIM};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::thread::JoinHandle;
 
 /// One part of the experts and where their predictions go.
+#[derive(Default)]
 struct Job {
     experts: Vec<Expert>,
-    means: Vec<Observation>,
+    /// At least one row per expert (rows beyond are left from larger parts, unused).
+    means: Vec<Vec<f64>>,
     vars: Vec<f64>,
-    o: Observation,
-}
-
-impl Default for Job {
-    fn default() -> Self {
-        Self {
-            experts: Vec::new(),
-            means: Vec::new(),
-            vars: Vec::new(),
-            o: [0.0; OBS_DIM],
-        }
-    }
+    o: Vec<f64>,
 }
 
 impl Job {
@@ -42,9 +32,9 @@ impl Job {
 /// Each expert takes `o` into its window and predicts the next observation, in order.
 pub(crate) fn predict_serial(
     experts: &mut [Expert],
-    means: &mut [Observation],
+    means: &mut [Vec<f64>],
     vars: &mut [f64],
-    o: &Observation,
+    o: &[f64],
 ) {
     for ((e, mean), var) in experts.iter_mut().zip(means).zip(vars) {
         let m = e.model_mut();
@@ -137,9 +127,9 @@ impl Pool {
 pub(crate) fn predict_all(
     pool: &mut Pool,
     experts: &mut Vec<Expert>,
-    means: &mut [Observation],
+    means: &mut [Vec<f64>],
     vars: &mut [f64],
-    o: &Observation,
+    o: &[f64],
     min_work: usize,
 ) {
     let cost = |e: &Expert| e.model().n_basis().pow(2);
@@ -174,9 +164,12 @@ pub(crate) fn predict_all(
         let mut job = worker.idle.take().unwrap_or_default();
         let len = cut[w + 1] - cut[w];
         job.experts.extend(experts.drain(cut[w]..));
-        job.means.resize(len, [0.0; OBS_DIM]);
+        while job.means.len() < len {
+            job.means.push(vec![0.0; o.len()]);
+        }
         job.vars.resize(len, 0.0);
-        job.o = *o;
+        job.o.clear();
+        job.o.extend_from_slice(o);
         let to = worker.to.as_ref().expect("open while the worker lives");
         to.send(job).expect("the expert worker thread has stopped");
     }
@@ -188,7 +181,9 @@ pub(crate) fn predict_all(
             .recv()
             .expect("the expert worker thread panicked");
         let range = cut[w + 1]..cut[w + 2];
-        means[range.clone()].copy_from_slice(&job.means);
+        for (to, from) in means[range.clone()].iter_mut().zip(&job.means) {
+            to.copy_from_slice(from);
+        }
         vars[range].copy_from_slice(&job.vars);
         experts.append(&mut job.experts);
         worker.idle = Some(job);

@@ -605,7 +605,7 @@ pub(crate) mod tests {
     fn a_grasp_that_would_overflow_the_model_is_refused_and_changes_nothing() {
         let mut e = overflowing_expert();
         let before = e.to_bytes();
-        let grasp: Vec<Observation> = (0..4).map(|t| [t as f64; 34]).collect();
+        let grasp: Vec<Observation> = (0..4).map(|t| vec![t as f64; 34]).collect();
         let err = e.learn_grasp(&grasp).unwrap_err().to_string();
         assert!(err.contains("non-finite") && err.contains("book"), "{err}");
         assert_eq!(e.to_bytes(), before);

@@ -106,14 +106,14 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         args.min_trial,
         args.max_trial
     );
-    let dataset = load_dataset(&args.dataset)?
+    let dataset = load_dataset(&args.dataset, &config.features.hand)?
         .paper_selection(args.max_trial)
         .filter(|g| g.trial >= args.min_trial);
     let classes = dataset.classes();
     let settings = EvalSettings {
         repeats: args.repeats,
         seed: args.seed,
-        features: config.features,
+        features: config.features.clone(),
         expert: config.expert.clone(),
         decision: config.decision,
         perturbation: Perturbation {

@@ -65,7 +65,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         experts,
         grasps,
         rejected,
-    } = ModelStore::open(&dir)?;
+    } = ModelStore::open(&dir, &config.features.hand.layout())?;
     for r in &rejected {
         log::error!(
             "file {} does not load ({}); moved to {}",
@@ -80,7 +80,9 @@ pub fn run(args: NodeArgs) -> Result<()> {
         log::error!("model of class {:?} left out: {}", l.label, l.error);
     }
     log::info!(
-        "{} classes loaded from {}, {journalled} finished grasps kept for a label",
+        "hand profile {}; {} classes loaded from {}, {journalled} finished grasps kept for a \
+         label",
+        config.features.hand.layout(),
         core.num_classes(),
         core.store().dir().display()
     );

@@ -21,11 +21,12 @@ fn python(arg: &Option<PathBuf>) -> PathBuf {
 
 /// Writes the feature CSV (normal and differenced streams) of `dataset`.
 fn write_csv(path: &Path, dataset: &Dataset, features: &FeatureConfig) -> Result<()> {
-    let mut text = format!("stream,class,trial,{}\n", table_iii_names().join(","));
+    let names = table_iii_names(&features.hand);
+    let mut text = format!("stream,class,trial,{}\n", names.join(","));
     for differenced in [false, true] {
         let cfg = FeatureConfig {
             differenced,
-            ..*features
+            ..features.clone()
         };
         let stream = if differenced { "differenced" } else { "normal" };
         for row in feature_rows(dataset, &cfg)? {

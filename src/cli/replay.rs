@@ -29,6 +29,10 @@ pub struct DatasetToBagArgs {
     /// sorted by class.
     #[arg(long, default_value = "rounds")]
     layout: Layout,
+    /// Configuration YAML whose hand profile the bag is written for (its joints and patches,
+    /// all iCub ones, picked out of the recordings) [default: the iCub right hand].
+    #[arg(long)]
+    config: Option<PathBuf>,
 }
 
 /// Grasp order in a written bag.
@@ -42,7 +46,8 @@ pub enum Layout {
 
 /// Runs `stork dataset-to-bag`.
 pub fn dataset_to_bag(args: DatasetToBagArgs) -> Result<()> {
-    let ds = load_dataset(&args.dataset)?.paper_selection(args.max_trial);
+    let hand = load_config(args.config.as_deref())?.features.hand;
+    let ds = load_dataset(&args.dataset, &hand)?.paper_selection(args.max_trial);
     let ds = if args.classes.is_empty() {
         ds
     } else {
@@ -58,7 +63,7 @@ pub fn dataset_to_bag(args: DatasetToBagArgs) -> Result<()> {
     if let Layout::Rounds = args.layout {
         grasps.sort_by(|a, b| (a.trial, &a.class).cmp(&(b.trial, &b.class)));
     }
-    let bytes = write_grasp_bag(&grasps)?;
+    let bytes = write_grasp_bag(&grasps, &hand)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }

@@ -10,7 +10,7 @@ use std::time::Instant;
 use stork::classifier::{DecisionConfig, Expert, ExpertRegistry, StorkTc};
 use stork::gp::{StorkGp, StorkParams, TrainOutcome};
 use stork::rng::SplitMix64;
-use stork::tactile::OBS_DIM;
+use stork::tactile::ICUB_OBS_DIM as OBS_DIM;
 
 /// Arguments of `stork bench speed`.
 #[derive(Debug, clap::Args)]

@@ -2,12 +2,12 @@
 //! average observation, standardised by the averages seen so far, learning online like STORK-TC.
 
 use crate::classifier::RunningStats;
-use crate::tactile::{Observation, OBS_DIM};
+use crate::tactile::Observation;
 
 /// The mean of the first `k` observations (all of them when `k` exceeds the grasp).
 pub fn average_observation(grasp: &[Observation], k: usize) -> Observation {
     let k = k.clamp(1, grasp.len().max(1));
-    let mut avg = [0.0; OBS_DIM];
+    let mut avg = vec![0.0; grasp.first().map_or(0, Vec::len)];
     for o in &grasp[..k.min(grasp.len())] {
         avg.iter_mut().zip(o).for_each(|(a, v)| *a += v);
     }
@@ -26,14 +26,14 @@ impl NearestClassMean {
     /// An empty classifier.
     pub fn new() -> Self {
         Self {
-            scale: vec![RunningStats::default(); OBS_DIM],
+            scale: Vec::new(),
             classes: Vec::new(),
         }
     }
 
     /// The class whose mean is nearest to `x` after standardising every value by the mean and
     /// standard deviation of everything learned so far (`None` before any class is known).
-    pub fn predict(&self, x: &Observation) -> Option<&str> {
+    pub fn predict(&self, x: &[f64]) -> Option<&str> {
         let z = |v: f64, d: usize| {
             let sd = self.scale[d].sd();
             (v - self.scale[d].mean()) / if sd > 0.0 { sd } else { 1.0 }
@@ -41,7 +41,7 @@ impl NearestClassMean {
         self.classes
             .iter()
             .map(|(name, _, mean)| {
-                let dist: f64 = (0..OBS_DIM)
+                let dist: f64 = (0..x.len().min(mean.len()))
                     .map(|d| (z(x[d], d) - z(mean[d], d)).powi(2))
                     .sum();
                 (name, dist)
@@ -51,13 +51,17 @@ impl NearestClassMean {
     }
 
     /// Learns one labelled grasp average.
-    pub fn learn(&mut self, label: &str, x: &Observation) {
+    pub fn learn(&mut self, label: &str, x: &[f64]) {
+        self.scale.resize(x.len(), RunningStats::default());
         self.scale.iter_mut().zip(x).for_each(|(s, &v)| s.push(v));
         let i = match self.classes.iter().position(|(n, ..)| n == label) {
             Some(i) => i,
             None => {
-                self.classes
-                    .push((label.to_string(), RunningStats::default(), [0.0; OBS_DIM]));
+                self.classes.push((
+                    label.to_string(),
+                    RunningStats::default(),
+                    vec![0.0; x.len()],
+                ));
                 self.classes.len() - 1
             }
         };
@@ -75,9 +79,9 @@ mod tests {
     #[test]
     fn nearest_mean_after_standardising() {
         let mut ncm = NearestClassMean::new();
-        assert_eq!(ncm.predict(&[0.0; OBS_DIM]), None);
-        let mut a = [0.0; OBS_DIM];
-        let mut b = [0.0; OBS_DIM];
+        assert_eq!(ncm.predict(&[0.0; 34]), None);
+        let mut a = vec![0.0; 34];
+        let mut b = vec![0.0; 34];
         // Value 0 separates the classes by 1 unit, value 1 by 1000 units of noise-free offset;
         // both matter once standardised.
         a[0] = 0.0;
@@ -86,7 +90,7 @@ mod tests {
         b[1] = 1000.0;
         ncm.learn("a", &a);
         ncm.learn("b", &b);
-        let mut x = [0.0; OBS_DIM];
+        let mut x = vec![0.0; 34];
         x[0] = 0.9;
         x[1] = 100.0;
         assert_eq!(ncm.predict(&x), Some("a")); // 0.9 near b, but 100 of 1000 is nearer a

@@ -483,8 +483,8 @@ mod tests {
                     trial,
                     slices: vec![
                         RawSlice {
-                            encoders: [0.0; 9],
-                            taxels: [[240.0; 12]; 5]
+                            encoders: vec![0.0; 9],
+                            taxels: vec![vec![240.0; 12]; 5]
                         };
                         3
                     ],

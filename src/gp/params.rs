@@ -92,9 +92,13 @@ fn model_values(p: &StorkParams) -> Option<usize> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StorkParams {
-    /// Input dimension D of one time step.
+    /// Input dimension D of one time step. Left out of a configuration file it is 0, which the
+    /// configuration resolves to the size of the hand's observation.
+    #[serde(default)]
     pub input_dim: usize,
-    /// Output dimension P (number of predicted values).
+    /// Output dimension P (number of predicted values); left out of a configuration file, as
+    /// `input_dim`.
+    #[serde(default)]
     pub output_dim: usize,
     /// Window length tau (number of time steps in the state, newest first).
     pub tau: usize,
@@ -114,12 +118,12 @@ pub struct StorkParams {
 
 impl Default for StorkParams {
     /// The settings of STORK-TC's experts: the paper's classifier settings (docs/algorithm.md
-    /// §5) on the 34-value observation, except a noise variance of 0.1 (see
+    /// §5) on the iCub hand's 34-value observation, except a noise variance of 0.1 (see
     /// `config/stork.yaml`).
     fn default() -> Self {
         Self {
-            input_dim: crate::tactile::OBS_DIM,
-            output_dim: crate::tactile::OBS_DIM,
+            input_dim: crate::tactile::ICUB_OBS_DIM,
+            output_dim: crate::tactile::ICUB_OBS_DIM,
             tau: 5,
             capacity: 500,
             length_scales: vec![100.0],

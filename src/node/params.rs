@@ -38,18 +38,19 @@ pub const SETTABLE: [&str; 24] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 16] = [
+pub const FIXED: [&str; 17] = [
+    "hand.name",
+    "hand.joints",
+    "hand.patches",
+    "hand.taxels",
+    "hand.conventions",
     "features.taxel_convention",
     "features.taxel_full_scale",
     "features.differenced",
     "features.normalisation.encoder_range",
     "features.normalisation.pressure_range",
-    "expert.input_dim",
-    "expert.output_dim",
     "decision.max_grasp_steps",
     "node.namespace",
-    "node.joint_names",
-    "node.finger_names",
     "node.sensor_qos",
     "node.tactile_type",
     "node.model_dir",
@@ -188,6 +189,9 @@ fn to_param(v: &Value) -> ParamValue {
         Value::Number(n) if n.is_f64() => ParamValue::Double(n.as_f64().unwrap_or(f64::NAN)),
         Value::Number(n) => ParamValue::Integer(n.as_i64().unwrap_or(i64::MAX)),
         Value::String(s) => ParamValue::String(s.clone()),
+        Value::Array(a) if !a.is_empty() && a.iter().all(|v| v.is_i64() || v.is_u64()) => {
+            ParamValue::IntegerArray(a.iter().filter_map(Value::as_i64).collect())
+        }
         Value::Array(a) if !a.is_empty() && a.iter().all(Value::is_string) => {
             ParamValue::StringArray(
                 a.iter()

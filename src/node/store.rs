@@ -4,11 +4,13 @@
 //! half-written expert where a good one was. The finished grasps waiting for a label are
 //! journalled the same way in its `grasps/` folder, one file per grasp
 //! ([`crate::grasp_journal`]). Files that do not load are reported and moved aside; the others
-//! load.
+//! load. A directory holding experts or grasps of another hand profile than the configured one
+//! is refused whole, and nothing in it is touched.
 
 use crate::classifier::Expert;
 use crate::grasp_journal::{self, JournalEntry};
-use crate::model_file::{decode, encode, file_name, label_of, EXTENSION};
+use crate::model_file::{decode, encode, file_name, label_of, ModelFileError, EXTENSION};
+use crate::tactile::HandLayout;
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -39,6 +41,18 @@ pub enum StoreError {
         dir: PathBuf,
         /// Its lock file.
         lock: PathBuf,
+    },
+    /// A file learned or journalled under another hand profile.
+    #[error(
+        "{}: {reason}; give this hand its own model directory, or configure the hand the \
+         directory was learned with",
+        path.display()
+    )]
+    OtherHand {
+        /// The file.
+        path: PathBuf,
+        /// Both hands.
+        reason: String,
     },
 }
 
@@ -89,6 +103,7 @@ pub struct Rejected {
 /// nodes never write the same experts.
 pub struct ModelStore {
     dir: PathBuf,
+    hand: HandLayout,
     _lock: File,
 }
 
@@ -192,10 +207,11 @@ fn remove_durably(path: &Path) -> Result<(), StoreError> {
 }
 
 impl ModelStore {
-    /// Opens (creating it if needed) a model directory and loads its experts. Leftover
-    /// temporary files of an interrupted write are removed; files that do not load are moved
-    /// aside as `<name>.corrupt-<unix seconds>` and returned.
-    pub fn open(dir: &Path) -> Result<Opened, StoreError> {
+    /// Opens (creating it if needed) a model directory of experts of `hand` and loads them.
+    /// Leftover temporary files of an interrupted write are removed; files that do not load are
+    /// moved aside as `<name>.corrupt-<unix seconds>` and returned. An expert or grasp of
+    /// another hand is an error, before anything is moved.
+    pub fn open(dir: &Path, hand: &HandLayout) -> Result<Opened, StoreError> {
         create_dir(dir)?;
         let lock_path = dir.join(".lock");
         let lock = File::options()
@@ -210,57 +226,77 @@ impl ModelStore {
                 lock: lock_path,
             });
         }
-        let (mut experts, mut rejected) = (Vec::new(), Vec::new());
+        // Everything is read and checked first: a file of another hand refuses the directory
+        // before any bad file is moved aside.
+        let mut expert_files = Vec::new();
         for path in listing(dir)? {
             let name = path
                 .file_name()
                 .and_then(|n| n.to_str())
-                .unwrap_or_default();
+                .unwrap_or_default()
+                .to_string();
             if name == ".lock" || path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
                 continue;
             }
-            let loaded = fs::read(&path)
-                .map_err(|e| e.to_string())
-                .and_then(|b| decode(&b).map_err(|e| e.to_string()))
-                .and_then(|e| match label_of(name) {
+            let loaded = match fs::read(&path).map(|b| decode(&b, hand)) {
+                Err(e) => Err(e.to_string()),
+                Ok(Err(e @ ModelFileError::Hand { .. })) => {
+                    let reason = e.to_string();
+                    return Err(StoreError::OtherHand { path, reason });
+                }
+                Ok(Err(e)) => Err(e.to_string()),
+                Ok(Ok(e)) => match label_of(&name) {
                     Some(l) if l == e.name() && file_name(&l) == name => Ok(e),
                     _ => Err(format!(
                         "holds class {:?}, whose file would be {}",
                         e.name(),
                         file_name(e.name())
                     )),
-                });
+                },
+            };
+            expert_files.push((path, loaded));
+        }
+        let grasps_dir = dir.join(GRASPS_DIR);
+        create_dir(&grasps_dir)?;
+        let mut grasp_files = Vec::new();
+        for path in listing(&grasps_dir)? {
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
+            if path.extension().and_then(|e| e.to_str()) != Some(grasp_journal::EXTENSION) {
+                continue;
+            }
+            let loaded = match fs::read(&path).map(|b| grasp_journal::decode(&b)) {
+                Err(e) => Err(e.to_string()),
+                Ok(Err(e)) => Err(e.to_string()),
+                Ok(Ok(g)) if g.dim() != hand.obs_dim() && g.dim() != 0 => {
+                    let reason = format!(
+                        "the grasp's observations have {} values, those of hand profile {hand} {}",
+                        g.dim(),
+                        hand.obs_dim()
+                    );
+                    return Err(StoreError::OtherHand { path, reason });
+                }
+                Ok(Ok(g)) if grasp_journal::file_name(g.seq) == name => Ok(g),
+                Ok(Ok(g)) => Err(format!(
+                    "holds grasp {} of sequence {}, whose file would be {}",
+                    g.id,
+                    g.seq,
+                    grasp_journal::file_name(g.seq)
+                )),
+            };
+            grasp_files.push((path, loaded));
+        }
+        let (mut experts, mut grasps, mut rejected) = (Vec::new(), Vec::new(), Vec::new());
+        for (path, loaded) in expert_files {
             match loaded {
                 Ok(e) => experts.push(e),
                 Err(reason) => rejected.push(move_aside(&path, reason)?),
             }
         }
-        let grasps_dir = dir.join(GRASPS_DIR);
-        create_dir(&grasps_dir)?;
-        let mut grasps = Vec::new();
-        for path in listing(&grasps_dir)? {
-            let name = path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default();
-            if path.extension().and_then(|e| e.to_str()) != Some(grasp_journal::EXTENSION) {
-                continue;
-            }
-            let loaded = fs::read(&path)
-                .map_err(|e| e.to_string())
-                .and_then(|b| grasp_journal::decode(&b).map_err(|e| e.to_string()))
-                .and_then(|g| {
-                    if grasp_journal::file_name(g.seq) == name {
-                        Ok(g)
-                    } else {
-                        Err(format!(
-                            "holds grasp {} of sequence {}, whose file would be {}",
-                            g.id,
-                            g.seq,
-                            grasp_journal::file_name(g.seq)
-                        ))
-                    }
-                });
+        for (path, loaded) in grasp_files {
             match loaded {
                 Ok(g) => grasps.push(g),
                 Err(reason) => rejected.push(move_aside(&path, reason)?),
@@ -274,6 +310,7 @@ impl ModelStore {
         Ok(Opened {
             store: Self {
                 dir: dir.to_path_buf(),
+                hand: hand.clone(),
                 _lock: lock,
             },
             experts,
@@ -289,7 +326,11 @@ impl ModelStore {
 
     /// Durably writes an expert: when this returns, the file is complete on disk.
     pub fn save_file(&self, expert: &Expert) -> Result<PathBuf, StoreError> {
-        write_durably(&self.dir, &file_name(expert.name()), &encode(expert))
+        write_durably(
+            &self.dir,
+            &file_name(expert.name()),
+            &encode(expert, &self.hand),
+        )
     }
 }
 
@@ -332,7 +373,7 @@ mod tests {
         let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
         let mut reg = ExpertRegistry::new(cfg.expert);
         reg.get_or_create(label).unwrap();
-        let grasp: Vec<[f64; 34]> = (0..5).map(|t| [t as f64 * 0.5; 34]).collect();
+        let grasp: Vec<Vec<f64>> = (0..5).map(|t| vec![t as f64 * 0.5; 34]).collect();
         reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
         reg.forget(label).unwrap()
     }
@@ -351,9 +392,9 @@ mod tests {
             experts,
             rejected,
             ..
-        } = ModelStore::open(&dir).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert!(experts.is_empty() && rejected.is_empty());
-        let e = ModelStore::open(&dir)
+        let e = ModelStore::open(&dir, &HandLayout::icub())
             .err()
             .expect("the directory is locked")
             .to_string();
@@ -376,7 +417,7 @@ mod tests {
 
         let Opened {
             experts, rejected, ..
-        } = ModelStore::open(&dir).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert_eq!(
             experts.iter().map(|e| e.name()).collect::<Vec<_>>(),
             ["blue bear"]
@@ -401,26 +442,55 @@ mod tests {
             experts,
             rejected,
             ..
-        } = ModelStore::open(&dir).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert_eq!((experts.len(), rejected.len()), (1, 0));
         store.remove("blue bear").unwrap();
         store.remove("never there").unwrap();
         drop(store);
-        let Opened { experts, .. } = ModelStore::open(&dir).unwrap();
+        let Opened { experts, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert!(experts.is_empty());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_directory_of_another_hand_is_refused_and_left_alone() {
+        let dir = tmpdir("other-hand");
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        let path = store.save_file(&expert("book")).unwrap();
+        fs::write(dir.join("bad.expert"), b"STORKEXP").unwrap();
+        drop(store);
+        let before = fs::read(&path).unwrap();
+        let mut three = HandLayout::icub();
+        three.name = "three_finger".into();
+        three.patches.truncate(3);
+        let err = ModelStore::open(&dir, &three).err().unwrap().to_string();
+        assert!(
+            err.contains("book.expert: expert learned with hand profile icub_right_hand (9 joints"),
+            "{err}"
+        );
+        assert!(
+            err.contains("the configuration's hand profile is three_finger (9 joints, 24 values"),
+            "{err}"
+        );
+        assert_eq!(fs::read(&path).unwrap(), before);
+        assert!(dir.join("bad.expert").exists(), "nothing is moved aside");
+        let Opened {
+            experts, rejected, ..
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        assert_eq!((experts.len(), rejected.len()), (1, 1));
         fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_file_under_another_name_is_refused() {
         let dir = tmpdir("renamed");
-        let Opened { store, .. } = ModelStore::open(&dir).unwrap();
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         let path = store.save_file(&expert("book")).unwrap();
         fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
         drop(store);
         let Opened {
             experts, rejected, ..
-        } = ModelStore::open(&dir).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert!(experts.is_empty());
         assert!(
             rejected[0].reason.contains("holds class \"book\""),
@@ -433,13 +503,13 @@ mod tests {
     fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
         use crate::classifier::GraspRecord;
         let dir = tmpdir("journal");
-        let Opened { store, grasps, .. } = ModelStore::open(&dir).unwrap();
+        let Opened { store, grasps, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert!(grasps.is_empty() && dir.join(GRASPS_DIR).is_dir());
         let entry = |seq: u64| JournalEntry {
             seq,
             id: 100 + seq,
             record: GraspRecord {
-                observations: vec![[seq as f64; 34]; 3],
+                observations: vec![vec![seq as f64; 34]; 3],
                 ..GraspRecord::default()
             },
             labelling: None,
@@ -454,7 +524,7 @@ mod tests {
         drop(store);
         let Opened {
             grasps, rejected, ..
-        } = ModelStore::open(&dir).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
         assert_eq!(grasps, vec![entry(2), entry(11)]);
         assert_eq!(rejected.len(), 1);
         assert!(

@@ -3,9 +3,8 @@
 
 use super::store::{ExpertStore, StoreError};
 use super::*;
-use crate::config::ICUB_RIGHT_HAND_JOINTS;
 use crate::ros::msg::{ChannelFloat32, Header, Time};
-use crate::tactile::FINGER_NAMES;
+use crate::tactile::{ICUB_FINGERS, ICUB_JOINTS};
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -95,14 +94,14 @@ fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Outp
         let t = t0 + 0.1 * (s + 1) as f64;
         let joints = JointState {
             header: header(t),
-            name: ICUB_RIGHT_HAND_JOINTS.map(String::from).to_vec(),
+            name: ICUB_JOINTS.map(String::from).to_vec(),
             position: (0..9).map(|j| k * 3.0 + (j + s) as f64).collect(),
             ..Default::default()
         };
         core.on_joint_state(&joints, &mut out).unwrap();
         let tactile = TactileState {
             header: header(t),
-            sensors: FINGER_NAMES
+            sensors: ICUB_FINGERS
                 .iter()
                 .enumerate()
                 .map(|(f, n)| ChannelFloat32 {

@@ -1,24 +1,32 @@
-//! Checks of the sensor messages: a joint state gives the configured encoders, a tactile
-//! message the configured fingertips' taxels, or an [`InputError`] naming what was wrong.
+//! Checks of the sensor messages: a joint state gives the hand profile's joints, a tactile
+//! message its patches' taxels, or an [`InputError`] naming what was wrong and what the
+//! profile expects.
 
 use super::counters::RejectReason;
 use crate::classifier::ClassifyError;
 use crate::ros::msg::{Header, JointState, TactileState};
-use crate::tactile::{FeatureError, N_ENCODERS, N_FINGERS, TAXELS_PER_FINGER};
+use crate::tactile::{FeatureError, HandProfile};
 use thiserror::Error;
 
-/// Taxels of one tactile message, fingertip by fingertip in the configured order.
-pub type Taxels = [[f64; TAXELS_PER_FINGER]; N_FINGERS];
+/// Taxels of one tactile message, patch by patch in the profile's order.
+pub type Taxels = Vec<Vec<f64>>;
 
-/// Encoders of one joint state, in the configured order.
-pub type Encoders = [f64; N_ENCODERS];
+/// Joint values of one joint state, in the profile's order.
+pub type Encoders = Vec<f64>;
 
 /// A message the pipeline refuses.
 #[derive(Debug, Error)]
 pub enum InputError {
     /// A configured joint is missing from a joint state.
-    #[error("joint state has no joint {0:?} (configured in node.joint_names)")]
-    MissingJoint(String),
+    #[error("joint state has no joint {joint:?}: hand profile {profile} takes {expected:?}")]
+    MissingJoint {
+        /// The joint.
+        joint: String,
+        /// The profile's name.
+        profile: String,
+        /// The profile's joints.
+        expected: Vec<String>,
+    },
     /// Names and positions of a joint state differ in length.
     #[error("joint state has {names} names but {positions} positions")]
     JointLengths {
@@ -93,22 +101,42 @@ pub enum InputError {
         /// The stamp.
         stamp: f64,
     },
-    /// A fingertip name that is not configured.
-    #[error("tactile state has an unknown fingertip {0:?} (configured: node.finger_names)")]
-    UnknownFinger(String),
-    /// A configured fingertip is missing.
-    #[error("tactile state has no fingertip {0:?}")]
-    MissingFinger(String),
-    /// A fingertip appears twice.
-    #[error("tactile state lists fingertip {0:?} twice")]
+    /// A patch name the profile does not have.
+    #[error(
+        "tactile state has an unknown patch {patch:?}: hand profile {profile} has {expected:?}"
+    )]
+    UnknownFinger {
+        /// The patch named.
+        patch: String,
+        /// The profile's name.
+        profile: String,
+        /// The profile's patches.
+        expected: Vec<String>,
+    },
+    /// A patch of the profile is missing.
+    #[error("tactile state has no patch {patch:?}: hand profile {profile} has {expected:?}")]
+    MissingFinger {
+        /// The patch missing.
+        patch: String,
+        /// The profile's name.
+        profile: String,
+        /// The profile's patches.
+        expected: Vec<String>,
+    },
+    /// A patch appears twice.
+    #[error("tactile state lists patch {0:?} twice")]
     DuplicateFinger(String),
-    /// A fingertip with the wrong number of taxels.
-    #[error("fingertip {finger:?} has {found} taxels, expected {TAXELS_PER_FINGER}")]
+    /// A patch with the wrong number of taxels.
+    #[error("patch {finger:?} has {found} taxels, hand profile {profile} expects {expected}")]
     TaxelCount {
-        /// Finger.
+        /// Patch.
         finger: String,
         /// Taxels found.
         found: usize,
+        /// The profile's name.
+        profile: String,
+        /// Taxels the profile expects.
+        expected: usize,
     },
     /// No joint state close enough in time.
     #[error("no joint state within {tolerance} s of the tactile stamp {stamp:.6} s")]
@@ -157,7 +185,7 @@ impl InputError {
     /// The reason it is counted under.
     pub fn reason(&self) -> RejectReason {
         match self {
-            Self::MissingJoint(_) => RejectReason::MissingJoint,
+            Self::MissingJoint { .. } => RejectReason::MissingJoint,
             Self::JointLengths { .. } => RejectReason::JointLengths,
             Self::DuplicateJoint(_) => RejectReason::DuplicateJoint,
             Self::NonFinite { .. } => RejectReason::NonFinite,
@@ -165,8 +193,8 @@ impl InputError {
             Self::MalformedStamp { .. } => RejectReason::MalformedStamp,
             Self::FutureStamp { .. } => RejectReason::FutureStamp,
             Self::DuplicateStamp { .. } => RejectReason::DuplicateStamp,
-            Self::UnknownFinger(_) => RejectReason::UnknownFinger,
-            Self::MissingFinger(_) => RejectReason::MissingFinger,
+            Self::UnknownFinger { .. } => RejectReason::UnknownFinger,
+            Self::MissingFinger { .. } => RejectReason::MissingFinger,
             Self::DuplicateFinger(_) => RejectReason::DuplicateFinger,
             Self::TaxelCount { .. } => RejectReason::TaxelCount,
             Self::Unpaired { .. } => RejectReason::Unpaired,
@@ -185,20 +213,23 @@ pub(super) fn stamp_of(h: &Header) -> f64 {
     h.stamp.as_secs_f64()
 }
 
-/// The configured names.
+/// The profile's names and taxel counts.
 pub(super) struct InputChecks {
-    joint_names: [String; N_ENCODERS],
-    finger_names: [String; N_FINGERS],
+    profile: String,
+    joint_names: Vec<String>,
+    patch_names: Vec<String>,
+    taxels: Vec<usize>,
+    seen: Vec<bool>,
 }
 
 impl InputChecks {
-    pub(super) fn new(
-        joint_names: [String; N_ENCODERS],
-        finger_names: [String; N_FINGERS],
-    ) -> Self {
+    pub(super) fn new(hand: &HandProfile) -> Self {
         Self {
-            joint_names,
-            finger_names,
+            profile: hand.name().to_string(),
+            joint_names: hand.joints().to_vec(),
+            patch_names: hand.patches().iter().map(|p| p.name.clone()).collect(),
+            taxels: hand.patches().iter().map(|p| p.taxels).collect(),
+            seen: vec![false; hand.patches().len()],
         }
     }
 
@@ -210,12 +241,14 @@ impl InputChecks {
                 positions: msg.position.len(),
             });
         }
-        let mut values = [0.0; N_ENCODERS];
+        let mut values = vec![0.0; self.joint_names.len()];
         for (v, name) in values.iter_mut().zip(&self.joint_names) {
             let mut found = msg.name.iter().enumerate().filter(|(_, n)| *n == name);
-            let (i, _) = found
-                .next()
-                .ok_or_else(|| InputError::MissingJoint(name.clone()))?;
+            let (i, _) = found.next().ok_or_else(|| InputError::MissingJoint {
+                joint: name.clone(),
+                profile: self.profile.clone(),
+                expected: self.joint_names.clone(),
+            })?;
             if found.next().is_some() {
                 return Err(InputError::DuplicateJoint(name.clone()));
             }
@@ -231,37 +264,47 @@ impl InputChecks {
         Ok(values)
     }
 
-    /// The configured fingertips' taxels of a tactile message, in order.
-    pub(super) fn taxels(&self, msg: &TactileState) -> Result<Taxels, InputError> {
-        let mut taxels = [[0.0; TAXELS_PER_FINGER]; N_FINGERS];
-        let mut seen = [false; N_FINGERS];
+    /// The profile's patches' taxels of a tactile message, in order.
+    pub(super) fn taxels(&mut self, msg: &TactileState) -> Result<Taxels, InputError> {
+        let mut taxels: Taxels = self.taxels.iter().map(|&n| vec![0.0; n]).collect();
+        self.seen.fill(false);
         for s in &msg.sensors {
             let f = self
-                .finger_names
+                .patch_names
                 .iter()
                 .position(|n| *n == s.name)
-                .ok_or_else(|| InputError::UnknownFinger(s.name.clone()))?;
-            if std::mem::replace(&mut seen[f], true) {
+                .ok_or_else(|| InputError::UnknownFinger {
+                    patch: s.name.clone(),
+                    profile: self.profile.clone(),
+                    expected: self.patch_names.clone(),
+                })?;
+            if std::mem::replace(&mut self.seen[f], true) {
                 return Err(InputError::DuplicateFinger(s.name.clone()));
             }
-            if s.values.len() != TAXELS_PER_FINGER {
+            if s.values.len() != self.taxels[f] {
                 return Err(InputError::TaxelCount {
                     finger: s.name.clone(),
                     found: s.values.len(),
+                    profile: self.profile.clone(),
+                    expected: self.taxels[f],
                 });
             }
             for (k, (out, &v)) in taxels[f].iter_mut().zip(&s.values).enumerate() {
                 if !v.is_finite() {
                     return Err(InputError::NonFinite {
-                        what: format!("taxel {k} of fingertip {:?}", s.name),
+                        what: format!("taxel {k} of patch {:?}", s.name),
                         value: v as f64,
                     });
                 }
                 *out = v as f64;
             }
         }
-        if let Some(f) = seen.iter().position(|s| !s) {
-            return Err(InputError::MissingFinger(self.finger_names[f].clone()));
+        if let Some(f) = self.seen.iter().position(|s| !s) {
+            return Err(InputError::MissingFinger {
+                patch: self.patch_names[f].clone(),
+                profile: self.profile.clone(),
+                expected: self.patch_names.clone(),
+            });
         }
         Ok(taxels)
     }

@@ -87,11 +87,11 @@ impl Pipeline {
         Self {
             tc,
             features: config.features.extractor(),
-            input: InputChecks::new(
-                config.node.joint_names.clone(),
-                config.node.finger_names.clone(),
+            input: InputChecks::new(&config.features.hand),
+            pairing: Pairing::new(
+                config.node.sync_tolerance,
+                !config.features.hand.joints().is_empty(),
             ),
-            pairing: Pairing::new(config.node.sync_tolerance),
             segmenter: Segmenter::new(config.node.auto_grasp),
             grasps: Grasps::new(config.node.finished_grasps_kept),
             counters: Counters::default(),
@@ -311,7 +311,7 @@ impl Pipeline {
                 // No longer outside a grasp: classified, or refused (and reported) as held
                 // messages are.
                 self.counters.outside_grasp -= 1;
-                match self.classify(&e.header, e.encoders, e.taxels, out) {
+                match self.classify(&e.header, e.encoders.clone(), e.taxels.clone(), out) {
                     Ok(()) => self.counters.adopted += 1,
                     Err(err) => out.push(Output::Refused(err)),
                 }
@@ -377,12 +377,7 @@ impl Pipeline {
         taxels: &Taxels,
         out: &mut Vec<Output>,
     ) -> bool {
-        let conv = self.features.convention();
-        let peak = taxels
-            .iter()
-            .flatten()
-            .map(|&r| conv.pressure(r))
-            .fold(f64::NEG_INFINITY, f64::max);
+        let peak = self.features.peak_pressure(taxels);
         let active = self.grasps.active.as_ref().map(|a| (a.id, a.automatic));
         let header = &msg.header;
         match self

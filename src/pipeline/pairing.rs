@@ -53,6 +53,9 @@ pub(super) enum Released {
 /// The pairing state.
 pub(super) struct Pairing {
     pub(super) tolerance: f64,
+    /// Whether the hand has joints: without any, every tactile message is its own step and
+    /// no joint state is waited for.
+    needs_joints: bool,
     /// The most recent joint states (stamp, values), oldest first.
     joints: VecDeque<(f64, Encoders)>,
     early: VecDeque<Early>,
@@ -60,9 +63,10 @@ pub(super) struct Pairing {
 }
 
 impl Pairing {
-    pub(super) fn new(tolerance: f64) -> Self {
+    pub(super) fn new(tolerance: f64, needs_joints: bool) -> Self {
         Self {
             tolerance,
+            needs_joints,
             joints: VecDeque::with_capacity(JOINT_HISTORY),
             early: VecDeque::with_capacity(EARLY_KEPT),
             held: VecDeque::with_capacity(HELD_KEPT),
@@ -98,17 +102,20 @@ impl Pairing {
     }
 
     /// The most recent joint state's encoders.
-    pub(super) fn latest_joints(&self) -> Option<Encoders> {
-        self.joints.back().map(|&(_, e)| e)
+    pub(super) fn latest_joints(&self) -> Option<&[f64]> {
+        self.joints.back().map(|(_, e)| e.as_slice())
     }
 
     /// The encoders of the joint state closest in time to `t`, if within the tolerance.
     pub(super) fn pair(&self, t: f64) -> Option<Encoders> {
+        if !self.needs_joints {
+            return Some(Vec::new());
+        }
         self.joints
             .iter()
             .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
             .filter(|(tj, _)| (t - tj).abs() <= self.tolerance)
-            .map(|&(_, e)| e)
+            .map(|(_, e)| e.clone())
     }
 
     /// Whether a joint state within the tolerance of `t` may still come (joint states come in
@@ -157,20 +164,17 @@ impl Pairing {
 
     /// Keeps a paired message seen outside a grasp (reusing the oldest slot when full).
     pub(super) fn keep_early(&mut self, header: &Header, encoders: Encoders, taxels: Taxels) {
-        let mut slot = if self.early.len() == EARLY_KEPT {
-            self.early.pop_front().expect("the buffer is full")
-        } else {
-            Early {
-                header: Header::default(),
-                encoders,
-                taxels,
-            }
+        let mut header_slot = match self.early.len() {
+            EARLY_KEPT => self.early.pop_front().expect("the buffer is full").header,
+            _ => Header::default(),
         };
-        slot.header.stamp = header.stamp.clone();
-        slot.header.frame_id.clone_from(&header.frame_id);
-        slot.encoders = encoders;
-        slot.taxels = taxels;
-        self.early.push_back(slot);
+        header_slot.stamp = header.stamp.clone();
+        header_slot.frame_id.clone_from(&header.frame_id);
+        self.early.push_back(Early {
+            header: header_slot,
+            encoders,
+            taxels,
+        });
     }
 
     /// Forgets the messages kept outside a grasp.

@@ -45,7 +45,7 @@ impl Segmenter {
         &mut self,
         t: f64,
         peak: f64,
-        encoders: Option<Encoders>,
+        encoders: Option<&[f64]>,
         active: Option<(u64, bool)>,
     ) -> Boundary {
         if peak < self.auto.release_threshold {
@@ -54,21 +54,21 @@ impl Segmenter {
         match active {
             None if self.armed && peak >= self.auto.contact_threshold => Boundary::Start,
             Some((id, true)) => {
-                let still = match (encoders, self.last_motion) {
+                let still = match (encoders, &self.last_motion) {
                     (Some(now), Some((since, then))) => {
                         let moved = now
                             .iter()
-                            .zip(&then)
+                            .zip(then)
                             .any(|(x, y)| (x - y).abs() > self.auto.still_tolerance);
                         if moved {
-                            self.last_motion = Some((t, now));
+                            self.last_motion = Some((t, now.to_vec()));
                             false
                         } else {
                             t - since >= self.auto.still_time
                         }
                     }
                     (Some(now), None) => {
-                        self.last_motion = Some((t, now));
+                        self.last_motion = Some((t, now.to_vec()));
                         false
                     }
                     _ => false,

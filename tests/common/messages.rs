@@ -1,8 +1,7 @@
 //! Messages of the node's topics, as a robot's drivers send them.
 
-use stork::config::ICUB_RIGHT_HAND_JOINTS;
 use stork::ros::msg::*;
-use stork::tactile::FINGER_NAMES;
+use stork::tactile::{ICUB_FINGERS as FINGER_NAMES, ICUB_JOINTS as ICUB_RIGHT_HAND_JOINTS};
 
 /// A header stamped `t` seconds.
 pub fn header(t: f64) -> Header {
@@ -13,7 +12,7 @@ pub fn header(t: f64) -> Header {
 }
 
 /// A joint state with the hand's joints in reverse order plus one the node must ignore.
-pub fn joint_state(t: f64, encoders: &[f64; 9]) -> JointState {
+pub fn joint_state(t: f64, encoders: &[f64]) -> JointState {
     let mut name: Vec<String> = ICUB_RIGHT_HAND_JOINTS
         .iter()
         .rev()
@@ -31,7 +30,7 @@ pub fn joint_state(t: f64, encoders: &[f64; 9]) -> JointState {
 }
 
 /// A tactile message of the configured fingertips.
-pub fn tactile(t: f64, taxels: &[[f64; 12]; 5]) -> TactileState {
+pub fn tactile(t: f64, taxels: &[Vec<f64>]) -> TactileState {
     TactileState {
         header: header(t),
         sensors: FINGER_NAMES

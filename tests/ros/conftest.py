@@ -32,8 +32,9 @@ def stork_binary():
 
 
 class NodeProcess:
-    def __init__(self, model_dir, extra=(), env=None, binary=None):
+    def __init__(self, model_dir, extra=(), env=None, binary=None, config="config/stork.yaml"):
         self.binary = binary or stork_binary()
+        self.config = ROOT / config
         self.model_dir = model_dir
         self.extra = list(extra)
         self.env = dict(env or {})
@@ -46,7 +47,7 @@ class NodeProcess:
         self.logf = open(self.log, "ab")
         offset = self.log.stat().st_size  # this run's lines only
         self.proc = subprocess.Popen(
-            [self.binary, "node", "--config", str(ROOT / "config/stork.yaml"),
+            [self.binary, "node", "--config", str(self.config),
              "--model-dir", str(self.model_dir), *self.extra],
             stdout=self.logf, stderr=subprocess.STDOUT, env=env)
         deadline = time.time() + 30

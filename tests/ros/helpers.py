@@ -28,10 +28,13 @@ def read_grasp(path):
 
 
 class Client(Node):
-    def __init__(self, tactile_type=TactileState):
-        """`tactile_type`: the message class published on /tactile_states."""
+    def __init__(self, tactile_type=TactileState, joints=JOINTS, fingers=FINGERS):
+        """`tactile_type`: the message class published on /tactile_states; `joints` and
+        `fingers`: the iCub joints and fingertips the client's hand has (the others of the
+        dataset's slices are left out of its messages)."""
         super().__init__("stork_test_client")
         self.tactile_type = tactile_type
+        self.hand_joints, self.hand_fingers = list(joints), list(fingers)
         self.joints = self.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
         self.tactile = self.create_publisher(tactile_type, "/tactile_states", qos_profile_sensor_data)
         self.events = self.create_publisher(GraspEvent, "/stork/grasp_event", RELIABLE)
@@ -74,16 +77,19 @@ class Client(Node):
         msg.header.frame_id = "r_hand"
 
     def joint_msg(self, t, enc):
+        """A joint state of the client's joints, from the 9 iCub encoder values."""
         m = JointState()
         self.stamp(m, t)
-        m.name = list(JOINTS)
-        m.position = list(enc)
+        m.name = list(self.hand_joints)
+        m.position = [float(enc[JOINTS.index(j)]) for j in self.hand_joints]
         return m
 
     def tactile_msg(self, t, taxels):
+        """A tactile state of the client's fingertips, from the 5 iCub fingertips' taxels."""
         m = self.tactile_type()
         self.stamp(m, t)
-        m.sensors = [ChannelFloat32(name=n, values=[float(v) for v in vals]) for n, vals in zip(FINGERS, taxels)]
+        m.sensors = [ChannelFloat32(name=n, values=[float(v) for v in taxels[FINGERS.index(n)]])
+                     for n in self.hand_fingers]
         return m
 
     def event(self, kind, grasp_id):

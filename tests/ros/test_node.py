@@ -4,7 +4,8 @@ import math
 import pytest
 
 from conftest import DATASET, NodeProcess
-from helpers import Client, read_grasp
+from helpers import FINGERS, Client, read_grasp
+from sensor_msgs.msg import ChannelFloat32
 from stork_msgs.srv import ForgetClass, LabelFeedback, SaveModels
 
 
@@ -146,6 +147,18 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     assert stork_node.alive()
 
 
+def teach_two_and_classify(c):
+    """Teaches book and lotion (grasps 1 and 2), then classifies lotion_2 as grasp 3: a posterior
+    for every slice and the right decision. Returns lotion_2's slices."""
+    teach(c, 1, "book", 1)
+    teach(c, 2, "lotion", 1)
+    slices = read_grasp(DATASET / "lotion_2.txt")
+    d = c.send_grasp(slices, 3)
+    assert d.label == "lotion" and d.steps == len(slices), d
+    assert len([p for p in c.posteriors if p.grasp_id == 3]) == len(slices)
+    return slices
+
+
 def test_parameters_are_listed_read_and_set(client):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -159,7 +172,7 @@ def test_parameters_are_listed_read_and_set(client):
 
     names = done(params.list_parameters()).result.names
     for k in ["decision.confidence_threshold", "expert.noise_variance", "features.differenced",
-              "node.joint_names", "features.normalisation.encoder_range",
+              "hand.joints", "hand.patches", "hand.taxels", "features.normalisation.encoder_range",
               "features.normalisation.pressure_range", "node.sensor_qos", "node.model_dir",
               "node.finished_grasps_kept", "node.diagnostics_period"]:
         assert k in names, names
@@ -283,12 +296,54 @@ def test_tactile_msgs_type_is_taken_when_configured(ros, model_dir):
     c = Client(tactile_type=ToolboxTactileState)
     try:
         c.wait_connected()
-        teach(c, 1, "book", 1)
-        teach(c, 2, "lotion", 1)
-        slices = read_grasp(DATASET / "lotion_2.txt")
-        d = c.send_grasp(slices, 3)
-        assert d.label == "lotion" and d.steps == len(slices), d
-        assert len([p for p in c.posteriors if p.grasp_id == 3]) == len(slices)
+        teach_two_and_classify(c)
     finally:
         c.destroy_node()
         node.stop()
+
+
+THREE_JOINTS = ["r_thumb_proximal", "r_thumb_distal", "r_index_proximal", "r_index_distal",
+                "r_middle_proximal", "r_middle_distal"]
+
+
+def test_a_three_finger_hand_is_classified_and_other_hands_are_refused(ros, model_dir):
+    """The node started with config/three_finger.yaml takes 6 joints and 3 fingertips, learns
+    and classifies grasps of that hand (derived from the iCub recordings), refuses a message of
+    the iCub's five fingertips naming its profile, and refuses at start a model directory of
+    another hand, naming both."""
+    node = NodeProcess(model_dir, config="config/three_finger.yaml").start()
+    c = Client(joints=THREE_JOINTS, fingers=["thumb", "index", "middle"])
+    try:
+        c.wait_connected()
+        slices = teach_two_and_classify(c)
+        assert list(c.list_classes().classes) == ["book", "lotion"]
+
+        enc, taxels = slices[0]
+        c.event(0, 4)  # START
+        c.spin_for(0.1)
+        c.clock_t += 0.1
+        c.joints.publish(c.joint_msg(c.clock_t, enc))
+        five = c.tactile_msg(c.clock_t, taxels)
+        five.sensors = [ChannelFloat32(name=n, values=[float(v) for v in vals])
+                        for n, vals in zip(FINGERS, taxels)]
+        c.tactile.publish(five)
+        c.spin_for(0.3)
+        c.event(1, 4)  # END
+        keys = {}
+        assert c.spin_until(lambda: keys.update(c.diagnostics_values())
+                            or int(keys.get("rejected_unknown_finger", 0)) >= 1, 5.0), keys
+        assert c.spin_until(lambda: any(
+            'unknown patch "ring": hand profile three_finger' in m.msg for m in c.rosout), 5.0), \
+            [m.msg for m in c.rosout][-5:]
+    finally:
+        c.destroy_node()
+        assert node.stop() == 0
+    assert len(list(model_dir.glob("*.expert"))) == 2
+
+    # The same directory under the iCub profile: refused at start, both profiles named.
+    with pytest.raises(RuntimeError) as refused:
+        NodeProcess(model_dir).start()
+    msg = str(refused.value)
+    assert "expert learned with hand profile three_finger" in msg, msg
+    assert "the configuration's hand profile is icub_right_hand" in msg, msg
+    assert len(list(model_dir.glob("*.expert"))) == 2

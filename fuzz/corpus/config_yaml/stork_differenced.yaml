@@ -66,11 +66,6 @@ decision:
 # The ROS 2 node (`stork node`).
 node:
   namespace: ""            # "" = the root; e.g. /right_hand
-  # The 9 joints taken from /joint_states, in observation order (iCub right hand, joints 7-15).
-  joint_names: [r_hand_finger, r_thumb_oppose, r_thumb_proximal, r_thumb_distal,
-                r_index_proximal, r_index_distal, r_middle_proximal, r_middle_distal, r_pinky]
-  # The 5 fingertips of /tactile_states (TactileState.sensors[].name), in observation order.
-  finger_names: [thumb, index, middle, ring, little]
   # A tactile message is paired with the joint state closest to it in time, if at most this far (s);
   # otherwise the step is dropped and counted.
   sync_tolerance: 0.05
