@@ -238,6 +238,12 @@ impl NodeClock {
     }
 }
 
+/// Sensor messages the loop takes in a row before every other input that is ready gets its
+/// turn: both topic queues' worth, so a grasp event or a service request waits for the sensor
+/// messages queued before it, but not for a stream that never pauses (a node that falls behind
+/// its publishers would otherwise never see a grasp's END).
+pub const SENSOR_BURST: usize = 2 * super::TOPIC_QUEUE;
+
 /// The state task: one `select!` over every input until a shutdown signal.
 async fn run_loop(
     config: &Config,
@@ -264,12 +270,18 @@ async fn run_loop(
     let mut clock = NodeClock::default();
     clock.refresh(node);
     let period = config.node.diagnostics_period;
+    // Sensor messages taken in a row, and whether the other inputs have their turn.
+    let (mut sensor_run, mut others_turn) = (0usize, false);
 
     loop {
         out.clear();
         // Biased: the clock first, then joint states before tactile states, and both before
         // grasp events, so a tactile message finds its joint state even when both were queued.
-        let mut report = false;
+        // After SENSOR_BURST sensor messages in a row, every other ready input goes first.
+        if sensor_run >= SENSOR_BURST {
+            (sensor_run, others_turn) = (0, true);
+        }
+        let (mut report, mut took_sensor) = (false, false);
         tokio::select! {
             biased;
             Some(r) = clock_stream.next() => match r {
@@ -287,8 +299,9 @@ async fn run_loop(
                 }
                 Err(e) => say!(node, Warn, "clock unreadable: {e:?}"),
             },
-            Some(r) = joint_stream.next() => match r {
+            Some(r) = joint_stream.next(), if !others_turn => match r {
                 Ok((m, info)) => {
+                    took_sensor = true;
                     diag.lost.joints.observe(info.publisher_gid(), info.sequence_number());
                     core.set_clock(clock.now());
                     if let Err(e) = core.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
@@ -298,8 +311,9 @@ async fn run_loop(
                     say!(node, Warn, "joint state unreadable: {e:?}")
                 }
             },
-            Some(r) = tactile_stream.next() => match r {
+            Some(r) = tactile_stream.next(), if !others_turn => match r {
                 Ok((m, info)) => {
+                    took_sensor = true;
                     diag.lost.tactile.observe(info.publisher_gid(), info.sequence_number());
                     if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos()) }
                     let t0 = Instant::now();
@@ -351,7 +365,10 @@ async fn run_loop(
             Some(c) = changes.recv() => core.reconfigure(&c),
             _ = interrupt.recv() => break,
             _ = term.recv() => break,
+            // Last: nothing else is ready, so the sensors' turn again.
+            _ = std::future::ready(()), if others_turn => others_turn = false,
         }
+        sensor_run = if took_sensor { sensor_run + 1 } else { 0 };
         if report {
             // Stamped by the node's clock (simulated: the latest /clock, 0 before one).
             let r = diag.report(core, clock.now().unwrap_or(0.0));
