@@ -136,6 +136,8 @@ fn short_speed_run_prints_every_figure_and_writes_json() {
             "--basis",
             "12,20",
             "--experts",
+            "--ten-experts-basis",
+            "16",
         ])
         .arg("--json")
         .arg(&json)
@@ -167,6 +169,12 @@ fn short_speed_run_prints_every_figure_and_writes_json() {
         }
     }
     assert_eq!(v["classify_us"], serde_json::json!({}));
+    assert!(
+        stdout.contains("classify one observation, 10 experts of 16 BVs"),
+        "{stdout}"
+    );
+    let us = v["classify_10_experts_us"]["16"].as_f64().unwrap();
+    assert!(us.is_finite() && us > 0.0, "{v}");
 }
 
 #[test]

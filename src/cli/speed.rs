@@ -1,7 +1,7 @@
-//! `stork bench speed`: the cost of one model's predict and train steps at 100, 250 and 500
-//! basis vectors (the shipped expert settings: D = P = 34, tau = 5), and of classifying one
-//! observation with 10, 50 and 100 experts of 500 basis vectors; min / median / max over
-//! repeats, on random observation-like inputs.
+//! `stork bench speed`: the cost of one model's predict and train steps at 100 to 2000 basis
+//! vectors (the shipped expert settings: D = P = 34, tau = 5), of classifying one observation
+//! with 10, 50 and 100 experts of 500 basis vectors, and with 10 experts of 1000 and 2000; min /
+//! median / max over repeats, on random observation-like inputs.
 
 use anyhow::{Context, Result};
 use serde_json::{json, Map, Value};
@@ -19,7 +19,8 @@ pub struct SpeedArgs {
     #[arg(long, default_value_t = 15)]
     repeats: usize,
     /// Write the medians as JSON (`predict_us`, `predict_after_train_us`, `train_full_us`,
-    /// `train_sparse_us`, `classify_us`; with --e2e also `e2e_p50_ms`, `e2e_p99_ms`).
+    /// `train_sparse_us`, `classify_us`, `classify_10_experts_us`; with --e2e also
+    /// `e2e_p50_ms`, `e2e_p99_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
     /// Also measure the node end to end: rclpy publishes tactile messages, rclpy receives the
@@ -34,11 +35,50 @@ pub struct SpeedArgs {
     #[arg(long, num_args = 1.., default_values_t = [10.0, 50.0])]
     e2e_rates: Vec<f64>,
     /// Basis-vector counts of the predict and train figures (comma-separated; none: skipped).
-    #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "100,250,500")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        num_args = 0..,
+        default_value = "100,250,500,1000,2000"
+    )]
     basis: Vec<usize>,
-    /// Expert counts of the classification figures (comma-separated; none: skipped).
+    /// Expert counts of the classification figures at 500 basis vectors (comma-separated;
+    /// none: skipped).
     #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "10,50,100")]
     experts: Vec<usize>,
+    /// Basis-vector counts of the classification figures with 10 experts (comma-separated;
+    /// none: skipped).
+    #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "1000,2000")]
+    ten_experts_basis: Vec<usize>,
+}
+
+/// Microseconds per observation classified by `experts` copies of `model` (min, median, max
+/// over at most 5 grasps of 12 observations).
+fn classify_us(
+    model: &StorkGp,
+    experts: usize,
+    repeats: usize,
+    rng: &mut SplitMix64,
+) -> Result<(f64, f64, f64)> {
+    let mut reg = ExpertRegistry::new(model.config().clone());
+    for c in 0..experts {
+        reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
+    }
+    let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
+    let steps = 12;
+    let mut times = Vec::new();
+    let mut o = [0.0; OBS_DIM];
+    for _ in 0..repeats.min(5) {
+        tc.start_grasp()?;
+        let t = Instant::now();
+        for _ in 0..steps {
+            fill(rng, &mut o);
+            tc.observe(&o)?;
+        }
+        times.push(t.elapsed().as_secs_f64() * 1e6 / steps as f64);
+        tc.abort_grasp();
+    }
+    Ok(stats(times))
 }
 
 /// The shipped configuration's expert settings (D = P = 34) at a capacity.
@@ -160,25 +200,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     if !args.experts.is_empty() {
         let model = full_model(500, &mut rng)?;
         for &experts in &args.experts {
-            let mut reg = ExpertRegistry::new(params(500)?.validate()?);
-            for c in 0..experts {
-                reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
-            }
-            let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
-            let steps = 12;
-            let mut times = Vec::new();
-            for _ in 0..args.repeats.min(5) {
-                tc.start_grasp()?;
-                let t = Instant::now();
-                for _ in 0..steps {
-                    let mut o = [0.0; OBS_DIM];
-                    fill(&mut rng, &mut o);
-                    tc.observe(&o)?;
-                }
-                times.push(t.elapsed().as_secs_f64() * 1e6 / steps as f64);
-                tc.abort_grasp();
-            }
-            let s = stats(times);
+            let s = classify_us(&model, experts, args.repeats, &mut rng)?;
             row(
                 &format!("classify one observation, {experts} experts of 500 BVs"),
                 "us",
@@ -187,11 +209,23 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             classify.insert(experts.to_string(), json!(s.1));
         }
     }
+    let mut classify_10 = Map::new();
+    for &n in &args.ten_experts_basis {
+        anyhow::ensure!(n >= 1, "--ten-experts-basis counts must be at least 1");
+        let s = classify_us(&full_model(n, &mut rng)?, 10, args.repeats, &mut rng)?;
+        row(
+            &format!("classify one observation, 10 experts of {n} BVs"),
+            "us",
+            s,
+        );
+        classify_10.insert(n.to_string(), json!(s.1));
+    }
     out.insert("predict_us".into(), Value::Object(predict));
     out.insert("predict_after_train_us".into(), Value::Object(after_train));
     out.insert("train_full_us".into(), Value::Object(full));
     out.insert("train_sparse_us".into(), Value::Object(sparse));
     out.insert("classify_us".into(), Value::Object(classify));
+    out.insert("classify_10_experts_us".into(), Value::Object(classify_10));
     if args.e2e {
         out.extend(super::e2e::run(args.e2e_seconds, &args.e2e_rates)?);
     }

@@ -69,6 +69,16 @@ class Client(Node):
             c.service_is_ready() for c in (self.label_cli, self.list_cli, self.forget_cli, self.save_cli)),
             timeout)
         assert ok, "the stork node's topics and services were not discovered"
+        # A node killed by an earlier test is still discovered until its lease ends, so the
+        # counts above can be its endpoints: an answer comes only from a running node, and its
+        # endpoints are matched with this client's by then. A request sent before the running
+        # node's server was matched never reaches it, so the question is asked again.
+        end = time.time() + timeout
+        while True:
+            fut = self.list_cli.call_async(ListClasses.Request())
+            if self.spin_until(fut.done, 1.0):
+                break
+            assert time.time() < end, "no running stork node answers"
         self.spin_for(0.3)
 
     def stamp(self, msg, t):
