@@ -308,20 +308,9 @@ pub fn write_grasp_bag(grasps: &[&Grasp], hand: &HandProfile) -> Result<Vec<u8>,
         )?;
         for s in &g.slices {
             t += SLICE_PERIOD;
-            let fits = s.encoders.len() == hand.joints().len()
-                && s.taxels.len() == hand.patches().len()
-                && s.taxels
-                    .iter()
-                    .zip(hand.patches())
-                    .all(|(v, p)| v.len() == p.taxels);
-            if !fits {
-                return Err(BagError::Layout(format!(
-                    "a slice of grasp {} {} does not fit hand profile {}",
-                    g.class,
-                    g.trial,
-                    hand.layout()
-                )));
-            }
+            hand.check_slice(s).map_err(|e| {
+                BagError::Layout(format!("a slice of grasp {} {}: {e}", g.class, g.trial))
+            })?;
             let joints = JointState {
                 header: header(t),
                 name: hand.joints().to_vec(),

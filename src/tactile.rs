@@ -253,6 +253,30 @@ impl HandProfile {
         }
     }
 
+    /// Checks that a slice has this profile's joints, patches and taxel counts.
+    pub fn check_slice(&self, slice: &RawSlice) -> Result<(), FeatureError> {
+        let p = self;
+        let shape = |what: String, expected, found| FeatureError::Shape {
+            what,
+            profile: p.name.clone(),
+            expected,
+            found,
+        };
+        if slice.encoders.len() != p.joints.len() {
+            return Err(shape("joints".into(), p.joints.len(), slice.encoders.len()));
+        }
+        if slice.taxels.len() != p.patches.len() {
+            return Err(shape("patches".into(), p.patches.len(), slice.taxels.len()));
+        }
+        for (raw, patch) in slice.taxels.iter().zip(&p.patches) {
+            if raw.len() != patch.taxels {
+                let what = format!("taxels of patch {}", patch.name);
+                return Err(shape(what, patch.taxels, raw.len()));
+            }
+        }
+        Ok(())
+    }
+
     /// The names of the observation's values: the joint names, then `<patch>_<moment>`, e.g.
     /// `index_skewness`.
     pub fn feature_names(&self) -> Vec<String> {
@@ -400,33 +424,9 @@ impl FeatureExtractor {
         Ok(o)
     }
 
-    /// The slice's shape checked against the profile.
-    fn check_shape(&self, slice: &RawSlice) -> Result<(), FeatureError> {
-        let p = &self.profile;
-        let shape = |what: String, expected, found| FeatureError::Shape {
-            what,
-            profile: p.name.clone(),
-            expected,
-            found,
-        };
-        if slice.encoders.len() != p.joints.len() {
-            return Err(shape("joints".into(), p.joints.len(), slice.encoders.len()));
-        }
-        if slice.taxels.len() != p.patches.len() {
-            return Err(shape("patches".into(), p.patches.len(), slice.taxels.len()));
-        }
-        for (raw, patch) in slice.taxels.iter().zip(&p.patches) {
-            if raw.len() != patch.taxels {
-                let what = format!("taxels of patch {}", patch.name);
-                return Err(shape(what, patch.taxels, raw.len()));
-            }
-        }
-        Ok(())
-    }
-
     /// The observation before differencing.
     fn absolute(&mut self, slice: &RawSlice) -> Result<Observation, FeatureError> {
-        self.check_shape(slice)?;
+        self.profile.check_slice(slice)?;
         let mut o = Vec::with_capacity(self.profile.obs_dim());
         for (index, &value) in slice.encoders.iter().enumerate() {
             if !value.is_finite() {

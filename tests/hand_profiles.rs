@@ -24,6 +24,16 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// The stderr of a command that must fail.
+fn fails(o: Output) -> String {
+    assert!(
+        !o.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
 fn ok(o: Output) -> String {
     let out = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(
@@ -99,12 +109,12 @@ fn a_three_finger_bag_has_its_joints_and_patches_and_replays() {
 #[test]
 fn a_bag_of_another_hand_is_refused_with_the_profiles_expectation() {
     let icub = bag("icub.mcap", "config/stork.yaml");
-    let o = stork()
-        .args(["replay", icub.to_str().unwrap(), "--config", &path(THREE)])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    let err = fails(
+        stork()
+            .args(["replay", icub.to_str().unwrap(), "--config", &path(THREE)])
+            .output()
+            .unwrap(),
+    );
     assert!(
         err.contains(
             "every sensor message was refused, the first: tactile state has an unknown patch \
@@ -113,12 +123,12 @@ fn a_bag_of_another_hand_is_refused_with_the_profiles_expectation() {
         "{err}"
     );
     let three = bag("three_for_icub.mcap", THREE);
-    let o = stork()
-        .args(["replay", three.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    let err = fails(
+        stork()
+            .args(["replay", three.to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
     assert!(
         err.contains("joint state has no joint \"r_hand_finger\": hand profile icub_right_hand"),
         "{err}"
@@ -154,13 +164,13 @@ fn a_profile_that_is_not_made_of_icub_parts_cannot_use_the_icub_data() {
         "hand: {name: allegro, joints: [joint_0, joint_1], patches: [tip_0], taxels: [16]}\n",
     )
     .unwrap();
-    let o = stork()
-        .args(["evaluate", "--dataset", &path(DATASET)])
-        .args(["--config", cfg.to_str().unwrap(), "--repeats", "1"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    let err = fails(
+        stork()
+            .args(["evaluate", "--dataset", &path(DATASET)])
+            .args(["--config", cfg.to_str().unwrap(), "--repeats", "1"])
+            .output()
+            .unwrap(),
+    );
     assert!(
         err.contains(
             "hand profile allegro cannot be derived from the iCub recordings: joint \"joint_0\""
