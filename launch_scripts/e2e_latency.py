@@ -9,10 +9,13 @@ network namespace (it refuses otherwise):
     bash launch_scripts/in_loopback_ns.sh python launch_scripts/e2e_latency.py --json e2e.json
 
 `stork bench speed --e2e` runs it so. Prints p50, p99, min and max per rate; the JSON has
-`e2e_p50_ms` and `e2e_p99_ms` (maps from rate) and the details.
+`e2e_p50_ms` and `e2e_p99_ms` (maps from rate) and the details. With `--dashboard-pages N` the
+node serves its dashboard (`--dashboard 127.0.0.1:0`) and N headless Chromium pages stay open
+on it while measuring (selenium and the system browser: scripts/setup_browser.sh).
 """
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
@@ -110,6 +113,21 @@ def parts(sent, looped, sent_wall, infos):
     }
 
 
+def open_page(url):
+    """A headless Chromium page (the system browser) showing `url`, its stream connected."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.support.ui import WebDriverWait
+    o = webdriver.ChromeOptions()
+    o.binary_location = "/usr/bin/chromium"
+    for a in ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,900"]:
+        o.add_argument(a)
+    d = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=o)
+    d.get(url)
+    WebDriverWait(d, 60).until(lambda d: "connected" in d.find_element("id", "status").text)
+    return d
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rates", type=float, nargs="+", default=[10.0, 50.0])
@@ -119,13 +137,20 @@ def main():
     ap.add_argument("--breakdown", action="store_true",
                     help="also report where the time goes (from DDS timestamps, and a loopback "
                          "subscription that perturbs the end-to-end figures a little)")
+    ap.add_argument("--dashboard-pages", type=int, default=None, metavar="N",
+                    help="serve the dashboard and keep N browser pages open on it")
     args = ap.parse_args()
     rclpy.init()
     with tempfile.TemporaryDirectory() as tmp:
         models = Path(tmp) / "models"
         models.mkdir()
-        node = NodeProcess(models).start()
+        dashboard = args.dashboard_pages is not None
+        node = NodeProcess(models, extra=["--dashboard", "127.0.0.1:0"] if dashboard else []).start()
+        pages = []
         try:
+            if dashboard:
+                url = re.search(r"dashboard: (http://\S+)", node.log.read_text()).group(1)
+                pages = [open_page(url) for _ in range(args.dashboard_pages)]
             client = Client()
             client.wait_connected()
             grasp_id = 1
@@ -138,8 +163,10 @@ def main():
                     grasp_id += 1
             experts = len(client.list_classes().classes)
             slices = [s for c in CLASSES for s in read_grasp(DATASET / f"{c}_{args.teach + 1}.txt")]
-            out = {"e2e_p50_ms": {}, "e2e_p99_ms": {}, "e2e": {}}
-            print(f"end-to-end latency, tactile published -> posterior received, {experts} experts")
+            out = {"e2e_p50_ms": {}, "e2e_p99_ms": {}, "e2e": {},
+                   "dashboard_pages": args.dashboard_pages}
+            print(f"end-to-end latency, tactile published -> posterior received, {experts} experts"
+                  + (f", dashboard with {len(pages)} pages open" if dashboard else ""))
             for rate in args.rates:
                 lat, lost, grasp_id, pieces = measure(client, rate, args.seconds, slices, grasp_id,
                                                       args.breakdown)
@@ -170,6 +197,8 @@ def main():
             print("  node's tactile handler: " + ", ".join(f"{k} {v:g}" for k, v in node_figs.items()))
             client.destroy_node()
         finally:
+            for p in pages:
+                p.quit()
             node.stop()
     rclpy.shutdown()
     if args.json:

@@ -26,6 +26,9 @@ bash scripts/setup_python.sh
 export STORK_PYTHON="$PWD/.venv/bin/python"
 # The ROS 2 Kilted venv with stork_msgs built by colcon (checked against the Rust mirrors).
 bash launch_scripts/setup_ros_env.sh
+# Debian's chromium and chromium-driver, and selenium in the ROS venv, for the dashboard's
+# real-browser tests (tests/ros/test_dashboard.py).
+bash scripts/setup_browser.sh
 # Each benchmark once, as a smoke test.
 cargo test --locked --benches
 # The DDS Security build (`--features security`) links OpenSSL; the keystore script needs the
@@ -44,10 +47,10 @@ fi
 cargo build --locked --features security --bin stork
 cp target/debug/stork target/debug/stork-security
 # rclpy end-to-end tests of `stork node`, in a loopback-only network namespace (the security
-# tests against the security build).
+# tests against the security build; the dashboard's in a real browser).
 cargo build --locked --bin stork
 # 50 kill -9 trials of tests/ros/test_crash.py (about 50 s); STORK_CRASH_TRIALS overrides.
-STORK_SECURE_BIN=$PWD/target/debug/stork-security \
+STORK_SECURE_BIN=$PWD/target/debug/stork-security STORK_BROWSER_TESTS=1 \
   STORK_CRASH_TRIALS=${STORK_CRASH_TRIALS:-50} bash tests/ros/run.sh
 # The repository as a colcon workspace package: built from a fresh copy, the install space
 # checked, rclpy tests against the installed node (installs colcon-ros-cargo and

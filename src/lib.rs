@@ -13,8 +13,9 @@
 //! seeded random generator ([`rng`]). The node's interface, topics, services, types and QoS,
 //! is [`ros`]; with the `node` feature, [`node`] is the node's core without ROS (labels,
 //! forgetting, saving, the model directory, parameters, diagnostics); with `ros`, [`ros`] also
-//! holds the DDS event loop and the Rust clients. The `stork` binary (features `ros` and `cli`)
-//! is a thin shell around it.
+//! holds the DDS event loop and the Rust clients, and [`dashboard`] what a labelling station in
+//! the browser shows and teaches (its HTTP server with the `dashboard` feature). The `stork`
+//! binary (features `ros` and `cli`) is a thin shell around it.
 
 #![warn(missing_docs)]
 
@@ -22,6 +23,8 @@ pub mod bag;
 pub mod bench;
 pub mod classifier;
 pub mod config;
+#[cfg(feature = "ros")]
+pub mod dashboard;
 pub mod dataset;
 pub mod evaluation;
 pub mod gp;

@@ -181,9 +181,7 @@ pub fn replay(
             class: g.label.clone(),
             source,
         };
-        let first = g.messages.first().map_or(0.0, |m| m.log_time as f64 * 1e-9);
-        let delta = clock - first;
-        let delta_ns = (delta * 1e9).round() as i64;
+        let retimed = retime(g, clock);
         out.clear();
         // Tactile messages taken: the grasp's steps.
         let (mut refused, mut taken, mut first_refusal) = (0, 0, None);
@@ -194,51 +192,34 @@ pub fn replay(
                 first_refusal.get_or_insert_with(|| e.to_string());
             }
         };
-        for m in &g.messages {
+        for (t, message) in &retimed.messages {
             let before = out.len();
-            let mut message = m.message.clone();
-            match &mut message {
-                BagMessage::Joint(j) => {
-                    shift(&mut j.header, delta);
-                    // Refused sensor messages are skipped and counted, as the node does.
-                    count(p.on_joint_state(j, &mut out), false);
-                }
-                BagMessage::Tactile(t) => {
-                    shift(&mut t.header, delta);
-                    count(p.on_tactile(t, &mut out), true);
-                }
-                BagMessage::Event(e) => {
-                    shift(&mut e.header, delta);
-                    e.grasp_id = 0;
-                    p.on_grasp_event(e, &mut out).map_err(input)?;
-                }
+            match message {
+                // Refused sensor messages are skipped and counted, as the node does.
+                BagMessage::Joint(j) => count(p.on_joint_state(j, &mut out), false),
+                BagMessage::Tactile(m) => count(p.on_tactile(m, &mut out), true),
+                BagMessage::Event(e) => p.on_grasp_event(e, &mut out).map_err(input)?,
                 BagMessage::Label(_) => {}
             }
             if let Some(w) = record.as_deref_mut() {
-                let t = (m.log_time as i64 + delta_ns).max(0) as u64;
-                w.put_message(t, &message)?;
+                w.put_message(*t, message)?;
                 for o in &out[before..] {
                     match o {
-                        Output::Posterior(post) => w.put_posterior(t, post)?,
-                        Output::Decision(d) => w.put_decision(t, d)?,
+                        Output::Posterior(post) => w.put_posterior(*t, post)?,
+                        Output::Decision(d) => w.put_decision(*t, d)?,
                         Output::Refused(_) | Output::Reanchored { .. } => {}
                     }
                 }
             }
         }
-        let last = g
-            .messages
-            .last()
-            .map_or(first, |m| m.log_time as f64 * 1e-9);
         if let Some(w) = record.as_deref_mut() {
             // The true label, shortly after END, as a bag of grasps carries it.
-            let t = ((last + delta + LABEL_DELAY) * 1e9).round().max(0.0) as u64;
             let label = StringMsg {
                 data: g.label.clone(),
             };
-            w.put_message(t, &BagMessage::Label(label))?;
+            w.put_message(retimed.label_time, &BagMessage::Label(label))?;
         }
-        clock += last - first + crate::bag::GRASP_GAP;
+        clock = retimed.next_clock;
         if let (0, Some(first)) = (taken, first_refusal) {
             return Err(ReplayError::AllRefused {
                 grasp: k + 1,
@@ -285,6 +266,50 @@ pub fn replay(
         results.push(r);
     }
     Ok((results, p.classifier().clone()))
+}
+
+/// A grasp's messages moved onto the replay's clock.
+#[derive(Clone, Debug)]
+pub struct Retimed {
+    /// Log time (ns) and message, headers shifted and grasp ids left to the pipeline (0).
+    pub messages: Vec<(u64, BagMessage)>,
+    /// Log time (ns) of the true label, shortly after END.
+    pub label_time: u64,
+    /// The clock (s) at which the next grasp starts.
+    pub next_clock: f64,
+}
+
+/// Moves a grasp's messages so that it starts at `clock` (seconds).
+pub fn retime(g: &RecordedGrasp, clock: f64) -> Retimed {
+    let first = g.messages.first().map_or(0.0, |m| m.log_time as f64 * 1e-9);
+    let last = g
+        .messages
+        .last()
+        .map_or(first, |m| m.log_time as f64 * 1e-9);
+    let delta = clock - first;
+    let delta_ns = (delta * 1e9).round() as i64;
+    let messages = g
+        .messages
+        .iter()
+        .map(|m| {
+            let mut message = m.message.clone();
+            match &mut message {
+                BagMessage::Joint(j) => shift(&mut j.header, delta),
+                BagMessage::Tactile(t) => shift(&mut t.header, delta),
+                BagMessage::Event(e) => {
+                    shift(&mut e.header, delta);
+                    e.grasp_id = 0;
+                }
+                BagMessage::Label(_) => {}
+            }
+            ((m.log_time as i64 + delta_ns).max(0) as u64, message)
+        })
+        .collect();
+    Retimed {
+        messages,
+        label_time: ((last + delta + LABEL_DELAY) * 1e9).round().max(0.0) as u64,
+        next_clock: clock + last - first + crate::bag::GRASP_GAP,
+    }
 }
 
 /// The order of replay: as recorded, or shuffled with a seed.

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod client;
 pub mod config;
+pub mod dashboard;
 pub mod dataset;
 pub mod e2e;
 pub mod evaluate;

@@ -473,7 +473,13 @@ impl<S: ExpertStore> NodeCore<S> {
 
     /// [`label`](Self::label) as the `stork/label` service answers it.
     pub fn label_response(&mut self, grasp_id: u64, label: &str) -> LabelFeedbackResponse {
-        match self.label(grasp_id, label) {
+        let result = self.label(grasp_id, label);
+        self.label_answer(&result)
+    }
+
+    /// The `stork/label` response for the result of a [`label`](Self::label).
+    pub fn label_answer(&self, result: &Result<Learned, LabelRefused>) -> LabelFeedbackResponse {
+        match result {
             Ok(l) => LabelFeedbackResponse {
                 success: true,
                 message: format!(
@@ -490,7 +496,7 @@ impl<S: ExpertStore> NodeCore<S> {
             },
             Err(e) => LabelFeedbackResponse {
                 success: false,
-                message: error_chain(&e),
+                message: error_chain(e),
                 created_class: false,
                 num_classes: self.num_classes() as u32,
                 reason: e.reason().code().to_string(),

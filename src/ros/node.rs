@@ -8,6 +8,7 @@ use super::{
     LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
 };
 use crate::config::{Config, RawConfig};
+use crate::dashboard::{next_command, serve_command, Feed, Station};
 use crate::node::diagnostics::Diagnostics;
 use crate::node::params::{changed, declared, ParamValue};
 use crate::node::ros_args::USE_SIM_TIME;
@@ -152,14 +153,16 @@ impl Entities {
 }
 
 /// Runs the node until SIGINT or SIGTERM: `raw` and `config` are the configuration (as
-/// written, for the parameters, and checked), `enclave` the DDS Security enclave, if any, and
-/// `use_sim_time` whether the node starts on simulated time (`/clock`).
+/// written, for the parameters, and checked), `enclave` the DDS Security enclave, if any,
+/// `use_sim_time` whether the node starts on simulated time (`/clock`), and `station` the
+/// dashboard's feed and commands, if one is open.
 pub async fn serve(
     raw: RawConfig,
     config: Config,
     mut core: NodeCore<ModelStore>,
     enclave: Option<PathBuf>,
     use_sim_time: bool,
+    station: Option<Station>,
 ) -> Result<(), RosError> {
     let (context, domain) = context(enclave.as_deref())?;
     let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -189,7 +192,19 @@ pub async fn serve(
         "stork node ready: {} (domain {domain}{secured})",
         node.fully_qualified_name()
     );
-    let result = run_loop(&config, &mut core, &entities, changes_rx, &node).await;
+    let (feed, commands) = match station {
+        Some(s) => (Some(s.feed), Some(s.commands)),
+        None => (None, None),
+    };
+    let result = run_loop(
+        &config,
+        &mut core,
+        &entities,
+        changes_rx,
+        &node,
+        (feed.as_ref(), commands),
+    )
+    .await;
     // Clean shutdown: entities, then the node, then the spinner, the context last.
     drop(entities);
     drop(node);
@@ -251,6 +266,10 @@ async fn run_loop(
     en: &Entities,
     mut changes: tokio::sync::mpsc::UnboundedReceiver<Config>,
     node: &Node,
+    (feed, mut commands): (
+        Option<&Feed>,
+        Option<tokio::sync::mpsc::Receiver<crate::dashboard::Command>>,
+    ),
 ) -> Result<(), RosError> {
     let mut joint_stream = std::pin::pin!(en.joints.async_stream());
     let mut tactile_stream = std::pin::pin!(en.tactile.async_stream());
@@ -281,7 +300,7 @@ async fn run_loop(
         if sensor_run >= SENSOR_BURST {
             (sensor_run, others_turn) = (0, true);
         }
-        let (mut report, mut took_sensor) = (false, false);
+        let (mut report, mut took_sensor, mut fed) = (false, false, false);
         tokio::select! {
             biased;
             Some(r) = clock_stream.next() => match r {
@@ -304,6 +323,7 @@ async fn run_loop(
                     took_sensor = true;
                     diag.lost.joints.observe(info.publisher_gid(), info.sequence_number());
                     core.set_clock(clock.now());
+                    if let Some(f) = feed { f.joints(&m) }
                     if let Err(e) = core.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
                 }
                 Err(e) => {
@@ -318,8 +338,14 @@ async fn run_loop(
                     if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos()) }
                     let t0 = Instant::now();
                     core.set_clock(clock.now());
+                    if let Some(f) = feed { f.tactile(&m) }
                     match core.on_tactile(&m, &mut out) {
-                        Ok(()) => if !out.is_empty() { diag.latency.add(t0.elapsed().as_secs_f64()) },
+                        Ok(()) => if !out.is_empty() {
+                            // The dashboard's share of a step is timed with it.
+                            if let Some(f) = feed { f.outputs(&out) }
+                            fed = true;
+                            diag.latency.add(t0.elapsed().as_secs_f64())
+                        },
                         Err(e) => say!(node, Warn, "tactile state refused: {e}"),
                     }
                 }
@@ -340,7 +366,9 @@ async fn run_loop(
             },
             Some(r) = label_stream.next() => match r {
                 Ok((id, req)) => {
-                    let resp = core.label_response(req.grasp_id, &req.label);
+                    let result = core.label(req.grasp_id, &req.label);
+                    let resp = core.label_answer(&result);
+                    if let Some(f) = feed { f.labelled(&result, &core.list()) }
                     if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
                     if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
                 }
@@ -353,6 +381,7 @@ async fn run_loop(
             Some(r) = forget_stream.next() => match r {
                 Ok((id, req)) => {
                     let resp = core.forget_response(&req.label);
+                    if let (Some(f), true) = (feed, resp.success) { f.classes(&core.list()) }
                     if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
                 }
                 Err(e) => say!(node, Warn, "forget request unreadable: {e:?}"),
@@ -362,7 +391,11 @@ async fn run_loop(
                 Err(e) => say!(node, Warn, "save request unreadable: {e:?}"),
             },
             _ = tick.tick() => report = !clock.refresh(node),
-            Some(c) = changes.recv() => core.reconfigure(&c),
+            Some(c) = changes.recv() => {
+                core.reconfigure(&c);
+                if let Some(f) = feed { f.threshold(c.decision.params().confidence_threshold) }
+            }
+            Some(c) = next_command(&mut commands) => if let Some(f) = feed { serve_command(core, f, c); },
             _ = interrupt.recv() => break,
             _ = term.recv() => break,
             // Last: nothing else is ready, so the sensors' turn again.
@@ -382,6 +415,9 @@ async fn run_loop(
         // A grasp that just ended is journalled before its decision goes out: a client that saw
         // the decision can label the grasp after a crash.
         core.journal_finished();
+        if let (Some(f), false) = (feed, fed) {
+            f.outputs(&out);
+        }
         for o in out.drain(..) {
             let sent = match o {
                 Output::Posterior(m) => en

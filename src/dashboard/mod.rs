@@ -1,0 +1,520 @@
+//! The labelling station in the browser: what a person by the robot sees (the grasp in progress,
+//! the decisions, the classes) and the teaching they send back.
+//!
+//! The task that owns the [`NodeCore`] (the node's event loop, or a live replay) keeps a
+//! [`Feed`]: it writes the latest state into two `watch` channels ([`Live`]: the grasp in
+//! progress, rewritten in place at every message; [`Board`]: the decision log and the classes,
+//! at every decision and label) and never waits for a page. The HTTP server (`server`, with the `dashboard` feature) runs on
+//! its own thread, reads the channels at most 100 ms apart per page, and sends
+//! teaching to the owner as [`Command`]s, which [`serve_command`] carries out exactly as the
+//! node's services do.
+
+pub mod replay;
+#[cfg(feature = "dashboard")]
+pub mod server;
+
+use crate::node::store::ExpertStore;
+use crate::node::{LabelRefused, Learned, NodeCore};
+use crate::pipeline::Output;
+use crate::ros::msg::{
+    ForgetClassResponse, JointState, LabelFeedbackResponse, ListClassesResponse, TactileState,
+};
+use crate::tactile::{HandProfile, TaxelConvention};
+use serde::Serialize;
+use std::collections::VecDeque;
+use tokio::sync::{mpsc, oneshot, watch};
+
+/// Decisions the board keeps, newest first.
+pub const LOG_KEPT: usize = 100;
+/// Labelled grasps of known classes in the accuracy chart.
+pub const ACCURACY_KEPT: usize = 50;
+/// Commands that may wait for the owner.
+pub const COMMAND_QUEUE: usize = 16;
+
+/// An early decision, as the page shows it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Early {
+    /// The class.
+    pub label: String,
+    /// Its posterior probability.
+    pub confidence: f64,
+    /// Observations seen when it was made.
+    pub steps: u32,
+}
+
+/// One fingertip's taxels in the latest tactile message.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PatchView {
+    /// Patch name.
+    pub name: String,
+    /// Pressures by the patch's convention (0 = untouched; a patch the profile does not name:
+    /// the raw readings).
+    pub values: Vec<f32>,
+}
+
+/// One joint's latest position.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct JointView {
+    /// Joint name.
+    pub name: String,
+    /// Position.
+    pub position: f64,
+}
+
+/// The grasp in progress (or the last one), rewritten at every message.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Live {
+    /// The grasp the posterior belongs to.
+    pub grasp_id: Option<u64>,
+    /// Whether it is in progress.
+    pub active: bool,
+    /// Its observations so far.
+    pub step: u32,
+    /// Classes, in posterior order.
+    pub classes: Vec<String>,
+    /// Posterior probabilities.
+    pub probabilities: Vec<f64>,
+    /// Most probable class.
+    pub best_class: String,
+    /// Its probability.
+    pub confidence: f64,
+    /// Novelty score.
+    pub novelty: f64,
+    /// The confidence a decision needs.
+    pub threshold: f64,
+    /// The early decision of the grasp, once made.
+    pub early: Option<Early>,
+    /// The latest taxels, one entry per patch.
+    pub patches: Vec<PatchView>,
+    /// The latest joint positions.
+    pub joints: Vec<JointView>,
+    /// Sensor messages seen.
+    pub sensor_messages: u64,
+}
+
+/// One grasp's decision in the log.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Entry {
+    /// The grasp.
+    pub grasp_id: u64,
+    /// The class decided at its end ("" when no class is known).
+    pub label: String,
+    /// Its posterior probability.
+    pub confidence: f64,
+    /// Below the threshold, or novel: the classifier passes.
+    pub passed: bool,
+    /// Looks like an object never taught.
+    pub novel: bool,
+    /// Observations of the grasp.
+    pub steps: u32,
+    /// The early decision, if one was made.
+    pub early: Option<Early>,
+    /// The label taught.
+    pub truth: Option<String>,
+    /// Whether the decision was right (`None`: not labelled, or the label created the class).
+    pub correct: Option<bool>,
+    /// Whether its label created a class.
+    pub created: bool,
+    /// In a replay, the label the bag recorded.
+    pub recorded: Option<String>,
+    /// Passed or novel, and not labelled yet.
+    pub needs_label: bool,
+}
+
+/// One class as the page lists it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ClassView {
+    /// Class name.
+    pub name: String,
+    /// Grasps learned.
+    pub grasps_learned: u32,
+    /// Basis vectors of its expert.
+    pub basis_vectors: u32,
+    /// When it last learned a grasp while this process ran (Unix seconds).
+    pub updated: Option<f64>,
+}
+
+/// A labelled grasp of a known class, for the accuracy chart.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Scored {
+    /// The grasp.
+    pub grasp_id: u64,
+    /// Whether its decision was right.
+    pub correct: bool,
+}
+
+/// What changes at decisions and labels.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Board {
+    /// `node` or `replay`.
+    pub source: &'static str,
+    /// The hand profile.
+    pub hand: String,
+    /// The confidence a decision needs.
+    pub threshold: f64,
+    /// Where the experts are saved.
+    pub model_dir: String,
+    /// Decisions, newest first (at most [`LOG_KEPT`]).
+    pub log: VecDeque<Entry>,
+    /// The classes.
+    pub classes: Vec<ClassView>,
+    /// The last labelled grasps of known classes, oldest first (at most [`ACCURACY_KEPT`]).
+    pub accuracy: VecDeque<Scored>,
+    /// A replay paused until this grasp is labelled.
+    pub waiting_for_label: Option<u64>,
+}
+
+/// Teaching sent by a page, carried out by the task that owns the node's state.
+#[derive(Debug)]
+pub enum Command {
+    /// Learn a finished grasp's label, as `stork/label` does.
+    Label {
+        /// The grasp (0 = the most recent).
+        grasp_id: u64,
+        /// Its true label.
+        label: String,
+        /// Where the answer goes.
+        reply: oneshot::Sender<LabelFeedbackResponse>,
+    },
+    /// Forget a class, as `stork/forget_class` does.
+    Forget {
+        /// The class.
+        label: String,
+        /// Where the answer goes.
+        reply: oneshot::Sender<ForgetClassResponse>,
+    },
+}
+
+/// The reading ends of a [`Feed`], for the server.
+#[derive(Clone, Debug)]
+pub struct Watchers {
+    /// The grasp in progress.
+    pub live: watch::Receiver<Live>,
+    /// The log and the classes.
+    pub board: watch::Receiver<Board>,
+}
+
+/// Where a run's state is written for the pages, and the commands they send.
+#[derive(Debug)]
+pub struct Station {
+    /// The state written for the pages.
+    pub feed: Feed,
+    /// Teaching from the pages.
+    pub commands: mpsc::Receiver<Command>,
+}
+
+/// The owner's writing end: every method is cheap and never waits for a page.
+#[derive(Debug)]
+pub struct Feed {
+    live: watch::Sender<Live>,
+    board: watch::Sender<Board>,
+    /// Each patch's raw convention, by name.
+    conventions: Vec<(String, TaxelConvention)>,
+}
+
+/// Seconds since the epoch by the system clock.
+pub fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+impl Feed {
+    /// A feed for a run of `source` (`node` or `replay`) on `hand`, with the decision
+    /// threshold, the model directory and the classes known at start.
+    pub fn new(
+        source: &'static str,
+        hand: &HandProfile,
+        threshold: f64,
+        model_dir: String,
+        classes: &ListClassesResponse,
+    ) -> (Self, Watchers) {
+        let live = Live {
+            threshold,
+            ..Live::default()
+        };
+        let mut board = Board {
+            source,
+            hand: hand.layout().to_string(),
+            threshold,
+            model_dir,
+            ..Board::default()
+        };
+        board.classes = class_views(classes, &[]);
+        let (live_tx, live_rx) = watch::channel(live);
+        let (board_tx, board_rx) = watch::channel(board);
+        (
+            Self {
+                live: live_tx,
+                board: board_tx,
+                conventions: hand
+                    .patches()
+                    .iter()
+                    .map(|p| (p.name.clone(), p.convention))
+                    .collect(),
+            },
+            Watchers {
+                live: live_rx,
+                board: board_rx,
+            },
+        )
+    }
+
+    /// The latest state, as a page would read it now.
+    pub fn snapshot(&self) -> (Live, Board) {
+        (self.live.borrow().clone(), self.board.borrow().clone())
+    }
+
+    /// A tactile message: its pressures become the latest (in place, no allocation once
+    /// sized).
+    pub fn tactile(&self, m: &TactileState) {
+        self.live.send_modify(|l| {
+            l.sensor_messages += 1;
+            l.patches.resize_with(m.sensors.len(), PatchView::default);
+            for (p, s) in l.patches.iter_mut().zip(&m.sensors) {
+                if p.name != s.name {
+                    p.name.clone_from(&s.name);
+                }
+                let convention = self
+                    .conventions
+                    .iter()
+                    .find(|(n, _)| *n == s.name)
+                    .map_or(TaxelConvention::Compensated, |&(_, c)| c);
+                p.values.clear();
+                p.values.extend(
+                    s.values
+                        .iter()
+                        .map(|&raw| convention.pressure(f64::from(raw)) as f32),
+                );
+            }
+        });
+    }
+
+    /// A joint state: its positions become the latest.
+    pub fn joints(&self, m: &JointState) {
+        self.live.send_modify(|l| {
+            l.sensor_messages += 1;
+            l.joints.resize_with(m.name.len(), JointView::default);
+            for (j, (name, &position)) in l.joints.iter_mut().zip(m.name.iter().zip(&m.position)) {
+                if &j.name != name {
+                    j.name.clone_from(name);
+                }
+                j.position = position;
+            }
+            l.joints.truncate(m.position.len().min(m.name.len()));
+        });
+    }
+
+    /// The outputs of one input: posteriors update the grasp in progress, decisions the log.
+    pub fn outputs(&self, out: &[Output]) {
+        for o in out {
+            match o {
+                Output::Posterior(p) => self.live.send_modify(|l| {
+                    if l.grasp_id != Some(p.grasp_id) {
+                        l.early = None;
+                    }
+                    l.grasp_id = Some(p.grasp_id);
+                    l.active = true;
+                    l.step = p.step;
+                    l.classes.clone_from(&p.classes);
+                    l.probabilities.clone_from(&p.probabilities);
+                    l.best_class.clone_from(&p.best_class);
+                    l.confidence = p.confidence;
+                    l.novelty = p.novelty;
+                }),
+                Output::Decision(d) if d.early => {
+                    let early = Early {
+                        label: d.label.clone(),
+                        confidence: d.confidence,
+                        steps: d.steps,
+                    };
+                    self.live.send_modify(|l| {
+                        if l.grasp_id == Some(d.grasp_id) {
+                            l.early = Some(early.clone());
+                        }
+                    });
+                    self.board.send_modify(|b| {
+                        if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == d.grasp_id) {
+                            e.early = Some(early);
+                        }
+                    });
+                }
+                Output::Decision(d) => {
+                    let early = {
+                        let l = self.live.borrow();
+                        l.early.clone().filter(|_| l.grasp_id == Some(d.grasp_id))
+                    };
+                    self.live.send_modify(|l| {
+                        if l.grasp_id == Some(d.grasp_id) {
+                            l.active = false;
+                            l.step = d.steps;
+                        }
+                    });
+                    self.board.send_modify(|b| {
+                        b.log.retain(|e| e.grasp_id != d.grasp_id);
+                        b.log.push_front(Entry {
+                            grasp_id: d.grasp_id,
+                            label: d.label.clone(),
+                            confidence: d.confidence,
+                            passed: d.passed,
+                            novel: d.novel,
+                            steps: d.steps,
+                            early,
+                            needs_label: d.passed || d.novel,
+                            ..Entry::default()
+                        });
+                        b.log.truncate(LOG_KEPT);
+                    });
+                }
+                Output::Refused(_) | Output::Reanchored { .. } => {}
+            }
+        }
+    }
+
+    /// A label learned (or refused, which changes nothing on the board); `classes` is the
+    /// classifier's list afterwards.
+    pub fn labelled(&self, result: &Result<Learned, LabelRefused>, classes: &ListClassesResponse) {
+        let Ok(l) = result else { return };
+        let now = unix_now();
+        self.board.send_modify(|b| {
+            if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == l.grasp) {
+                e.truth = Some(l.label.clone());
+                e.created = l.created;
+                e.needs_label = false;
+                if !l.created {
+                    let correct = e.label == l.label;
+                    e.correct = Some(correct);
+                    b.accuracy.push_back(Scored {
+                        grasp_id: l.grasp,
+                        correct,
+                    });
+                    while b.accuracy.len() > ACCURACY_KEPT {
+                        b.accuracy.pop_front();
+                    }
+                }
+            }
+            if b.waiting_for_label == Some(l.grasp) {
+                b.waiting_for_label = None;
+            }
+            let mut updated: Vec<(String, f64)> = b
+                .classes
+                .iter()
+                .filter_map(|c| c.updated.map(|t| (c.name.clone(), t)))
+                .collect();
+            updated.push((l.label.clone(), now));
+            b.classes = class_views(classes, &updated);
+        });
+    }
+
+    /// The classes changed another way (a class forgotten).
+    pub fn classes(&self, classes: &ListClassesResponse) {
+        self.board.send_modify(|b| {
+            let updated: Vec<(String, f64)> = b
+                .classes
+                .iter()
+                .filter_map(|c| c.updated.map(|t| (c.name.clone(), t)))
+                .collect();
+            b.classes = class_views(classes, &updated);
+        });
+    }
+
+    /// In a replay, the label the bag recorded for a grasp.
+    pub fn recorded(&self, grasp_id: u64, label: &str) {
+        self.board.send_modify(|b| {
+            if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == grasp_id) {
+                e.recorded = Some(label.to_string());
+            }
+        });
+    }
+
+    /// A replay waits for this grasp's label (or no longer waits).
+    pub fn waiting_for_label(&self, grasp_id: Option<u64>) {
+        self.board.send_modify(|b| b.waiting_for_label = grasp_id);
+    }
+
+    /// The decision threshold changed.
+    pub fn threshold(&self, threshold: f64) {
+        self.live.send_if_modified(|l| {
+            let changed = l.threshold != threshold;
+            l.threshold = threshold;
+            changed
+        });
+        self.board.send_if_modified(|b| {
+            let changed = b.threshold != threshold;
+            b.threshold = threshold;
+            changed
+        });
+    }
+}
+
+fn class_views(list: &ListClassesResponse, updated: &[(String, f64)]) -> Vec<ClassView> {
+    list.classes
+        .iter()
+        .enumerate()
+        .map(|(i, name)| ClassView {
+            name: name.clone(),
+            grasps_learned: list.grasps_learned.get(i).copied().unwrap_or(0),
+            basis_vectors: list.basis_vectors.get(i).copied().unwrap_or(0),
+            updated: updated
+                .iter()
+                .rev()
+                .find(|(n, _)| n == name)
+                .map(|&(_, t)| t),
+        })
+        .collect()
+}
+
+/// Carries out a page's command on the node's state, as the node's services do, and writes
+/// the outcome to the feed; returns the grasp a label was learned for.
+pub fn serve_command<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    feed: &Feed,
+    command: Command,
+) -> Option<u64> {
+    match command {
+        Command::Label {
+            grasp_id,
+            label,
+            reply,
+        } => {
+            let result = core.label(grasp_id, &label);
+            let answer = core.label_answer(&result);
+            log_label(&answer);
+            feed.labelled(&result, &core.list());
+            // A page that went away needs no answer.
+            let _ = reply.send(answer);
+            result.ok().map(|l| l.grasp)
+        }
+        Command::Forget { label, reply } => {
+            let answer = core.forget_response(&label);
+            if answer.success {
+                log::info!("{}", answer.message);
+                feed.classes(&core.list());
+            } else {
+                log::warn!("forget refused: {}", answer.message);
+            }
+            let _ = reply.send(answer);
+            None
+        }
+    }
+}
+
+/// Logs a label's answer as the node's service does.
+pub fn log_label(answer: &LabelFeedbackResponse) {
+    if answer.success {
+        log::info!("{}", answer.message);
+    } else {
+        log::warn!("label refused: {}", answer.message);
+    }
+}
+
+/// The next command, or (without a station) a future that never completes.
+pub async fn next_command(commands: &mut Option<mpsc::Receiver<Command>>) -> Option<Command> {
+    match commands {
+        Some(c) => c.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+#[cfg(test)]
+mod tests;

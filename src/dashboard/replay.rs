@@ -1,0 +1,189 @@
+//! A bag replayed in real time (or `rate` times faster) through a [`NodeCore`], for the
+//! dashboard: the same message handling, journalling and durable labels as `stork node`, with
+//! the recorded labels taught, or each grasp's label awaited from a page.
+
+use super::{serve_command, Station};
+use crate::bag::BagMessage;
+use crate::node::store::ExpertStore;
+use crate::node::NodeCore;
+use crate::replay::{retime, RecordedGrasp};
+use std::time::Duration;
+use tokio::time::Instant;
+
+/// Who teaches the grasps of a live replay.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Teacher {
+    /// The label recorded in the bag, right after each grasp.
+    Recorded,
+    /// A person on the page: the replay waits after each grasp until it is labelled.
+    Page,
+}
+
+/// How a live replay ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// Every grasp was replayed.
+    Done,
+    /// A shutdown signal came first.
+    Stopped,
+}
+
+/// What the replay waits for.
+#[derive(Clone, Copy)]
+enum Wait {
+    /// The time of the next message.
+    Until(Instant),
+    /// A page's label for this grasp.
+    Label(u64),
+}
+
+/// SIGINT and SIGTERM.
+struct Signals {
+    term: tokio::signal::unix::Signal,
+    interrupt: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn new() -> std::io::Result<Self> {
+        use tokio::signal::unix::{signal, SignalKind};
+        Ok(Self {
+            term: signal(SignalKind::terminate())?,
+            interrupt: signal(SignalKind::interrupt())?,
+        })
+    }
+
+    async fn recv(&mut self) {
+        tokio::select! {
+            _ = self.term.recv() => {}
+            _ = self.interrupt.recv() => {}
+        }
+    }
+}
+
+/// Serves the station's commands until `wait` is over; `false` if a signal came first.
+async fn serve_while<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    station: &mut Station,
+    signals: &mut Signals,
+    wait: Wait,
+) -> bool {
+    if let Wait::Label(id) = wait {
+        station.feed.waiting_for_label(Some(id));
+    }
+    loop {
+        let due = match wait {
+            Wait::Until(at) => at,
+            // Far enough never to come.
+            Wait::Label(_) => Instant::now() + Duration::from_secs(86_400),
+        };
+        tokio::select! {
+            biased;
+            _ = signals.recv() => return false,
+            Some(c) = station.commands.recv() => {
+                let learned = serve_command(core, &station.feed, c);
+                if let (Wait::Label(id), Some(l)) = (&wait, learned) {
+                    if l == *id {
+                        station.feed.waiting_for_label(None);
+                        return true;
+                    }
+                }
+            }
+            _ = tokio::time::sleep_until(due) => if let Wait::Until(_) = wait { return true },
+        }
+    }
+}
+
+/// Replays `grasps` at `rate` times their recorded speed, serving the station's commands all
+/// along; returns when every grasp is replayed, or at SIGINT/SIGTERM.
+pub async fn run_live<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    station: &mut Station,
+    grasps: &[&RecordedGrasp],
+    rate: f64,
+    teacher: Teacher,
+) -> std::io::Result<Ended> {
+    let mut signals = Signals::new()?;
+    let mut clock = crate::bag::START_TIME;
+    let mut out = Vec::new();
+    let scaled = |seconds: f64| Duration::from_secs_f64((seconds / rate).max(0.0));
+    for (k, g) in grasps.iter().enumerate() {
+        let retimed = retime(g, clock);
+        clock = retimed.next_clock;
+        let finished = core.pipeline().grasps_finished();
+        let gap = if k == 0 { 0.0 } else { crate::bag::GRASP_GAP };
+        let start = Instant::now() + scaled(gap);
+        let t0 = retimed.messages.first().map_or(0, |(t, _)| *t);
+        for (t, m) in &retimed.messages {
+            let at = start + scaled(t.saturating_sub(t0) as f64 * 1e-9);
+            if !serve_while(core, station, &mut signals, Wait::Until(at)).await {
+                return Ok(Ended::Stopped);
+            }
+            out.clear();
+            let r = match m {
+                BagMessage::Joint(j) => {
+                    station.feed.joints(j);
+                    core.on_joint_state(j, &mut out)
+                }
+                BagMessage::Tactile(t) => {
+                    station.feed.tactile(t);
+                    core.on_tactile(t, &mut out)
+                }
+                BagMessage::Event(e) => core.on_grasp_event(e, &mut out),
+                BagMessage::Label(_) => Ok(()),
+            };
+            if let Err(e) = r {
+                log::warn!("grasp {} ({}): message refused: {e}", k + 1, g.label);
+            }
+            core.journal_finished();
+            station.feed.outputs(&out);
+        }
+        // A grasp whose every message was refused gives no decision and waits for no label.
+        if core.pipeline().grasps_finished() == finished {
+            log::warn!("grasp {} ({}) gave no decision", k + 1, g.label);
+            continue;
+        }
+        if let Some(id) = after_grasp(core, station, g, teacher) {
+            if !serve_while(core, station, &mut signals, Wait::Label(id)).await {
+                return Ok(Ended::Stopped);
+            }
+        }
+    }
+    Ok(Ended::Done)
+}
+
+/// After a grasp's END: its recorded label, as a hint on the page and, with
+/// [`Teacher::Recorded`], taught. Returns the grasp whose label the replay now waits for.
+fn after_grasp<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    station: &Station,
+    g: &RecordedGrasp,
+    teacher: Teacher,
+) -> Option<u64> {
+    let (id, _) = core.pipeline().last_finished()?;
+    station.feed.recorded(id, &g.label);
+    match teacher {
+        Teacher::Page => Some(id),
+        Teacher::Recorded => {
+            let result = core.label(id, &g.label);
+            super::log_label(&core.label_answer(&result));
+            station.feed.labelled(&result, &core.list());
+            None
+        }
+    }
+}
+
+/// Serves the station's commands until SIGINT or SIGTERM (after a replay, so that its grasps
+/// can still be taught).
+pub async fn serve_until_signal<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    station: &mut Station,
+) -> std::io::Result<()> {
+    let mut signals = Signals::new()?;
+    while let Some(c) = tokio::select! {
+        _ = signals.recv() => None,
+        c = station.commands.recv() => c,
+    } {
+        serve_command(core, &station.feed, c);
+    }
+    Ok(())
+}

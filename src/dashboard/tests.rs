@@ -1,0 +1,196 @@
+//! The feed's bookkeeping: what a page sees after posteriors, decisions and labels.
+
+use super::*;
+use crate::ros::msg::{ChannelFloat32, ClassPosterior, GraspDecision};
+use crate::tactile::{HandProfile, TaxelConvention};
+
+fn feed() -> (Feed, Watchers) {
+    let classes = ListClassesResponse {
+        success: true,
+        classes: vec!["cup".into(), "book".into()],
+        grasps_learned: vec![2, 3],
+        basis_vectors: vec![40, 50],
+        ..Default::default()
+    };
+    Feed::new(
+        "replay",
+        &HandProfile::icub(TaxelConvention::DATASET),
+        0.99,
+        "/models".into(),
+        &classes,
+    )
+}
+
+fn posterior(grasp_id: u64, step: u32, p_cup: f64) -> Output {
+    Output::Posterior(ClassPosterior {
+        grasp_id,
+        step,
+        classes: vec!["cup".into(), "book".into()],
+        probabilities: vec![p_cup, 1.0 - p_cup],
+        best_class: if p_cup >= 0.5 { "cup" } else { "book" }.into(),
+        confidence: p_cup.max(1.0 - p_cup),
+        ..Default::default()
+    })
+}
+
+fn decision(grasp_id: u64, label: &str, confidence: f64, early: bool, passed: bool) -> Output {
+    Output::Decision(GraspDecision {
+        grasp_id,
+        label: label.into(),
+        confidence,
+        passed,
+        early,
+        steps: 7,
+        ..Default::default()
+    })
+}
+
+fn learned(grasp: u64, label: &str, created: bool) -> Result<Learned, LabelRefused> {
+    Ok(Learned {
+        grasp,
+        label: label.into(),
+        steps: 7,
+        basis_vectors: 10,
+        created,
+        num_classes: 2,
+    })
+}
+
+#[test]
+fn posteriors_and_decisions_reach_the_page_and_labels_score_them() {
+    let (f, w) = feed();
+    assert_eq!(w.board.borrow().classes.len(), 2);
+    f.outputs(&[posterior(4, 1, 0.6), posterior(4, 2, 0.995)]);
+    f.outputs(&[decision(4, "cup", 0.995, true, false)]);
+    let live = w.live.borrow().clone();
+    assert_eq!((live.grasp_id, live.step, live.active), (Some(4), 2, true));
+    assert_eq!(live.probabilities, vec![0.995, 1.0 - 0.995]);
+    assert_eq!(live.early.as_ref().map(|e| e.label.as_str()), Some("cup"));
+    f.outputs(&[decision(4, "cup", 0.999, false, false)]);
+    let (live, board) = f.snapshot();
+    assert!(!live.active);
+    let e = &board.log[0];
+    assert_eq!(
+        (e.grasp_id, e.label.as_str(), e.needs_label),
+        (4, "cup", false)
+    );
+    assert_eq!(e.early.as_ref().map(|e| e.steps), Some(7));
+    // A passed grasp needs a label; a wrong label is scored wrong.
+    f.outputs(&[posterior(5, 1, 0.4), decision(5, "book", 0.6, false, true)]);
+    let board = w.board.borrow().clone();
+    assert_eq!(
+        board.log.iter().map(|e| e.grasp_id).collect::<Vec<_>>(),
+        [5, 4]
+    );
+    assert!(board.log[0].needs_label && board.log[0].early.is_none());
+    let after = ListClassesResponse {
+        classes: vec!["cup".into(), "book".into()],
+        grasps_learned: vec![3, 3],
+        basis_vectors: vec![45, 50],
+        ..Default::default()
+    };
+    f.labelled(&learned(5, "cup", false), &after);
+    f.labelled(&learned(4, "cup", false), &after);
+    let board = w.board.borrow().clone();
+    assert_eq!(board.log[0].correct, Some(false));
+    assert!(!board.log[0].needs_label);
+    assert_eq!(board.log[1].correct, Some(true));
+    let scored: Vec<(u64, bool)> = board
+        .accuracy
+        .iter()
+        .map(|s| (s.grasp_id, s.correct))
+        .collect();
+    assert_eq!(scored, [(5, false), (4, true)]);
+    assert_eq!(board.classes[0].grasps_learned, 3);
+    assert!(board.classes[0].updated.is_some() && board.classes[1].updated.is_none());
+}
+
+#[test]
+fn a_label_that_creates_a_class_is_not_scored_and_a_refused_one_changes_nothing() {
+    let (f, w) = feed();
+    f.outputs(&[posterior(1, 1, 0.5), decision(1, "cup", 0.5, false, true)]);
+    let before = w.board.borrow().clone();
+    let refused: Result<Learned, LabelRefused> = Err(LabelRefused::Label(
+        crate::pipeline::LabelError::NoFinishedGrasp,
+    ));
+    f.labelled(&refused, &ListClassesResponse::default());
+    assert_eq!(*w.board.borrow(), before);
+    let after = ListClassesResponse {
+        classes: vec!["cup".into(), "book".into(), "mug".into()],
+        grasps_learned: vec![2, 3, 1],
+        basis_vectors: vec![40, 50, 6],
+        ..Default::default()
+    };
+    f.labelled(&learned(1, "mug", true), &after);
+    let board = w.board.borrow().clone();
+    assert_eq!(board.log[0].truth.as_deref(), Some("mug"));
+    assert!(board.log[0].created && board.log[0].correct.is_none());
+    assert!(board.accuracy.is_empty());
+    assert_eq!(board.classes.len(), 3);
+}
+
+#[test]
+fn the_log_keeps_the_newest_decisions_and_a_replay_waits_for_its_label() {
+    let (f, w) = feed();
+    for g in 1..=(LOG_KEPT as u64 + 5) {
+        f.outputs(&[decision(g, "cup", 0.999, false, false)]);
+    }
+    let board = w.board.borrow().clone();
+    assert_eq!(board.log.len(), LOG_KEPT);
+    assert_eq!(
+        board.log.front().map(|e| e.grasp_id),
+        Some(LOG_KEPT as u64 + 5)
+    );
+    f.recorded(LOG_KEPT as u64 + 5, "book");
+    f.waiting_for_label(Some(LOG_KEPT as u64 + 5));
+    let board = w.board.borrow().clone();
+    assert_eq!(board.log[0].recorded.as_deref(), Some("book"));
+    assert_eq!(board.waiting_for_label, Some(LOG_KEPT as u64 + 5));
+    f.labelled(
+        &learned(LOG_KEPT as u64 + 5, "book", false),
+        &ListClassesResponse::default(),
+    );
+    assert_eq!(w.board.borrow().waiting_for_label, None);
+}
+
+#[test]
+fn sensor_messages_are_mirrored_in_place() {
+    let (f, w) = feed();
+    let tactile = |v: f32| TactileState {
+        sensors: ["thumb", "palm"]
+            .iter()
+            .map(|n| ChannelFloat32 {
+                name: n.to_string(),
+                values: vec![v; 12],
+            })
+            .collect(),
+        ..Default::default()
+    };
+    f.tactile(&tactile(3.0));
+    f.tactile(&tactile(4.0));
+    let joints = JointState {
+        name: vec!["a".into(), "b".into()],
+        position: vec![1.5, -2.0],
+        ..Default::default()
+    };
+    f.joints(&joints);
+    let live = w.live.borrow().clone();
+    assert_eq!(live.sensor_messages, 3);
+    assert_eq!(live.patches.len(), 2);
+    // A patch of the profile shows pressure (255 - raw here); one it does not name, the raw.
+    assert_eq!(live.patches[0].values, vec![251.0; 12]);
+    assert_eq!(live.patches[1].name, "palm");
+    assert_eq!(live.patches[1].values, vec![4.0; 12]);
+    assert_eq!(
+        live.joints
+            .iter()
+            .map(|j| (j.name.as_str(), j.position))
+            .collect::<Vec<_>>(),
+        [("a", 1.5), ("b", -2.0)]
+    );
+    f.threshold(0.9);
+    assert_eq!(
+        (w.live.borrow().threshold, w.board.borrow().threshold),
+        (0.9, 0.9)
+    );
+}
