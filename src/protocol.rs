@@ -50,7 +50,8 @@ impl OnlineModel for StorkGp {
         self.predict(mean)
     }
     fn train(&mut self, y: &[f64]) -> Trained {
-        let outcome = StorkGp::train(self, y);
+        // The next step predicts first: keep its copy of the model current.
+        let outcome = StorkGp::train_keeping_predictor(self, y);
         Trained::after(outcome, self.n_basis())
     }
 }

@@ -90,6 +90,27 @@ proptest! {
         }
     }
 
+    /// Training that keeps the prediction's copy of `C` current writes the values a refresh
+    /// computes: every prediction of the one-step protocol is bit-identical, and so is the
+    /// learned state.
+    #[test]
+    fn training_that_keeps_the_predictor_predicts_bit_identically(p in params(), values in stream()) {
+        let mut a = StorkGp::new(p.clone().validate().unwrap());
+        let mut b = StorkGp::new(p.validate().unwrap());
+        let (d, out) = (a.config().input_dim(), a.config().output_dim());
+        let rows: Vec<&[f64]> = values.chunks_exact(d).collect();
+        for t in 0..rows.len() - 1 {
+            a.push(rows[t]);
+            b.push(rows[t]);
+            let (mut ma, mut mb) = (vec![0.0; out], vec![0.0; out]);
+            prop_assert_eq!(a.predict(&mut ma).to_bits(), b.predict(&mut mb).to_bits(), "step {}", t);
+            prop_assert_eq!(ma, mb, "step {}", t);
+            let target: Vec<f64> = (0..out).map(|i| rows[t + 1][i % d]).collect();
+            prop_assert_eq!(a.train(&target), b.train_keeping_predictor(&target));
+            prop_assert_eq!(a.to_bytes(), b.to_bytes());
+        }
+    }
+
     #[test]
     fn save_load_round_trip_is_bit_identical(p in params(), first in stream(), second in stream()) {
         let mut model = StorkGp::new(p.validate().unwrap());

@@ -33,6 +33,7 @@ impl DashboardArgs {
         &self,
         source: &'static str,
         hand: &HandProfile,
+        kept: usize,
         threshold: f64,
         model_dir: String,
         classes: &ListClassesResponse,
@@ -44,7 +45,7 @@ impl DashboardArgs {
             .dashboard_token
             .clone()
             .or_else(|| std::env::var(TOKEN_ENV).ok().filter(|t| !t.is_empty()));
-        let (feed, watchers) = Feed::new(source, hand, threshold, model_dir, classes);
+        let (feed, watchers) = Feed::new(source, hand, kept, threshold, model_dir, classes);
         let (station, dashboard) = open(feed, watchers, addr, token).context("--dashboard")?;
         if !dashboard.local_addr().ip().is_loopback() {
             log::warn!(
@@ -53,6 +54,12 @@ impl DashboardArgs {
             );
         }
         eprintln!("dashboard: {}", dashboard.url());
+        if dashboard.local_addr().ip().is_unspecified() {
+            eprintln!(
+                "  (listening on every interface: from another machine use this machine's address with port {})",
+                dashboard.local_addr().port()
+            );
+        }
         Ok(Some((station, dashboard)))
     }
 }

@@ -98,6 +98,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let dashboard = args.dashboard.start(
         "node",
         &config.features.hand,
+        config.node.finished_grasps_kept,
         config.decision.params().confidence_threshold,
         core.store().dir().display().to_string(),
         &core.list(),

@@ -289,6 +289,7 @@ fn live(args: &ReplayArgs, config: &Config, grasps: &[&RecordedGrasp]) -> Result
     let Some((mut station, server)) = args.dashboard.start(
         "replay",
         &config.features.hand,
+        config.node.finished_grasps_kept,
         config.decision.params().confidence_threshold,
         dir.display().to_string(),
         &core.list(),

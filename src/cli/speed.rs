@@ -19,7 +19,9 @@ pub struct SpeedArgs {
     #[arg(long, default_value_t = 15)]
     repeats: usize,
     /// Write the medians as JSON (`predict_us`, `predict_after_train_us`, `train_full_us`,
-    /// `train_sparse_us`, `classify_us`, `classify_10_experts_us`; with --e2e also
+    /// `train_sparse_us`, the same three in the one-step protocol, where training keeps the
+    /// prediction's copy current: `one_step_predict_after_train_us`, `one_step_train_full_us`,
+    /// `one_step_train_sparse_us`; `classify_us`, `classify_10_experts_us`; with --e2e also
     /// `e2e_p50_ms`, `e2e_p99_ms`).
     #[arg(long)]
     json: Option<PathBuf>,
@@ -123,6 +125,52 @@ fn row(name: &str, unit: &str, s: (f64, f64, f64)) {
     );
 }
 
+/// One batch of `batch` steps of the one-step pattern on `m` at capacity: push a novel input,
+/// predict (timed: right after the previous step's training), train (a full update with
+/// deletion, timed), train on the same state again (a sparse update, timed); `keep`: training
+/// keeps the prediction's copy current, as the one-step protocol does. Returns the mean
+/// microseconds of the prediction, the full update and the sparse update.
+fn train_batch(m: &mut StorkGp, rng: &mut SplitMix64, batch: usize, keep: bool) -> (f64, f64, f64) {
+    let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
+    let (mut tf, mut nf, mut ts, mut ns, mut tp) = (0.0, 0, 0.0, 0, 0.0);
+    let train = |m: &mut StorkGp, y: &[f64]| {
+        if keep {
+            m.train_keeping_predictor(y)
+        } else {
+            m.train(y)
+        }
+    };
+    for _ in 0..batch {
+        fill(rng, &mut u);
+        fill(rng, &mut y);
+        m.push(&u);
+        let t = Instant::now();
+        std::hint::black_box(m.predict(&mut mean));
+        tp += t.elapsed().as_secs_f64();
+        // Novel random inputs at capacity: full updates with deletion.
+        let t = Instant::now();
+        let o = train(m, &y);
+        let dt = t.elapsed().as_secs_f64();
+        if matches!(o, TrainOutcome::FullWithDeletion { .. }) {
+            tf += dt;
+            nf += 1;
+        }
+        // The same state again is no longer novel: a sparse update.
+        let t = Instant::now();
+        let o = train(m, &y);
+        let dt = t.elapsed().as_secs_f64();
+        if matches!(o, TrainOutcome::Sparse) {
+            ts += dt;
+            ns += 1;
+        }
+    }
+    (
+        tp * 1e6 / batch as f64,
+        tf * 1e6 / nf.max(1) as f64,
+        ts * 1e6 / ns.max(1) as f64,
+    )
+}
+
 /// Runs `stork bench speed`.
 pub fn run(args: SpeedArgs) -> Result<()> {
     anyhow::ensure!(args.repeats >= 1, "--repeats must be at least 1");
@@ -130,6 +178,8 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     let mut out = Map::new();
     let (mut predict, mut full, mut sparse) = (Map::new(), Map::new(), Map::new());
     let mut after_train = Map::new();
+    let (mut one_step_predict, mut one_step_full, mut one_step_sparse) =
+        (Map::new(), Map::new(), Map::new());
     println!(
         "{:<44} {:>10} {:>10} {:>10}",
         "figure (D = P = 34, tau = 5)", "min", "median", "max"
@@ -137,10 +187,11 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     for &n in &args.basis {
         anyhow::ensure!(n >= 1, "--basis counts must be at least 1");
         let base = full_model(n, &mut rng)?;
-        let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
+        let (mut u, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
         let batch = 50;
         let (mut p_us, mut f_us, mut s_us) = (Vec::new(), Vec::new(), Vec::new());
         let mut pt_us = Vec::new();
+        let (mut kpt_us, mut kf_us, mut ks_us) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..args.repeats {
             let mut m = base.clone();
             let t = Instant::now();
@@ -150,39 +201,19 @@ pub fn run(args: SpeedArgs) -> Result<()> {
                 std::hint::black_box(m.predict(&mut mean));
             }
             p_us.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
-            // Full updates with deletion: novel random inputs at capacity.
-            let (mut tf, mut nf, mut ts, mut ns, mut tp) = (0.0, 0, 0.0, 0, 0.0);
-            for _ in 0..batch {
-                fill(&mut rng, &mut u);
-                fill(&mut rng, &mut y);
-                m.push(&u);
-                // Right after training (the one-step protocol): this prediction first
-                // recomputes `C` from `S` and `Q`.
-                let t = Instant::now();
-                std::hint::black_box(m.predict(&mut mean));
-                tp += t.elapsed().as_secs_f64();
-                let t = Instant::now();
-                let o = m.train(&y);
-                let dt = t.elapsed().as_secs_f64();
-                if matches!(o, TrainOutcome::FullWithDeletion { .. }) {
-                    tf += dt;
-                    nf += 1;
-                }
-                // The same state again is no longer novel: a sparse update.
-                let t = Instant::now();
-                let o = m.train(&y);
-                let dt = t.elapsed().as_secs_f64();
-                if matches!(o, TrainOutcome::Sparse) {
-                    ts += dt;
-                    ns += 1;
-                }
+            for (keep, (pt, f, s)) in [
+                (false, (&mut pt_us, &mut f_us, &mut s_us)),
+                (true, (&mut kpt_us, &mut kf_us, &mut ks_us)),
+            ] {
+                let t = train_batch(&mut m, &mut rng, batch, keep);
+                pt.push(t.0);
+                f.push(t.1);
+                s.push(t.2);
             }
-            pt_us.push(tp * 1e6 / batch as f64);
-            f_us.push(tf * 1e6 / nf.max(1) as f64);
-            s_us.push(ts * 1e6 / ns.max(1) as f64);
         }
         let (p, f, s) = (stats(p_us), stats(f_us), stats(s_us));
         let pt = stats(pt_us);
+        let (kpt, kf, ks) = (stats(kpt_us), stats(kf_us), stats(ks_us));
         row(&format!("predict (push + predict), {n} BVs"), "us", p);
         row(&format!("predict right after training, {n} BVs"), "us", pt);
         row(
@@ -191,10 +222,25 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             f,
         );
         row(&format!("train, sparse update, {n} BVs"), "us", s);
-        predict.insert(n.to_string(), json!(p.1));
-        after_train.insert(n.to_string(), json!(pt.1));
-        full.insert(n.to_string(), json!(f.1));
-        sparse.insert(n.to_string(), json!(s.1));
+        row(
+            &format!("one-step: predict after training, {n} BVs"),
+            "us",
+            kpt,
+        );
+        row(
+            &format!("one-step: train, full with deletion, {n} BVs"),
+            "us",
+            kf,
+        );
+        row(&format!("one-step: train, sparse, {n} BVs"), "us", ks);
+        let key = n.to_string();
+        predict.insert(key.clone(), json!(p.1));
+        after_train.insert(key.clone(), json!(pt.1));
+        full.insert(key.clone(), json!(f.1));
+        sparse.insert(key.clone(), json!(s.1));
+        one_step_predict.insert(key.clone(), json!(kpt.1));
+        one_step_full.insert(key.clone(), json!(kf.1));
+        one_step_sparse.insert(key, json!(ks.1));
     }
     let mut classify = Map::new();
     if !args.experts.is_empty() {
@@ -224,6 +270,18 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     out.insert("predict_after_train_us".into(), Value::Object(after_train));
     out.insert("train_full_us".into(), Value::Object(full));
     out.insert("train_sparse_us".into(), Value::Object(sparse));
+    out.insert(
+        "one_step_predict_after_train_us".into(),
+        Value::Object(one_step_predict),
+    );
+    out.insert(
+        "one_step_train_full_us".into(),
+        Value::Object(one_step_full),
+    );
+    out.insert(
+        "one_step_train_sparse_us".into(),
+        Value::Object(one_step_sparse),
+    );
     out.insert("classify_us".into(), Value::Object(classify));
     out.insert("classify_10_experts_us".into(), Value::Object(classify_10));
     if args.e2e {

@@ -117,8 +117,10 @@ pub struct Entry {
     pub created: bool,
     /// In a replay, the label the bag recorded.
     pub recorded: Option<String>,
-    /// Passed or novel, and not labelled yet.
+    /// Passed or novel, and not labelled yet (and still kept for a label).
     pub needs_label: bool,
+    /// Still among the finished grasps the node keeps for a label.
+    pub labellable: bool,
 }
 
 /// One class as the page lists it.
@@ -208,6 +210,8 @@ pub struct Station {
 pub struct Feed {
     live: watch::Sender<Live>,
     board: watch::Sender<Board>,
+    /// Finished grasps the node keeps for a label (`node.finished_grasps_kept`).
+    kept: usize,
     /// Each patch's raw convention, by name.
     conventions: Vec<(String, TaxelConvention)>,
 }
@@ -220,11 +224,13 @@ pub fn unix_now() -> f64 {
 }
 
 impl Feed {
-    /// A feed for a run of `source` (`node` or `replay`) on `hand`, with the decision
-    /// threshold, the model directory and the classes known at start.
+    /// A feed for a run of `source` (`node` or `replay`) on `hand`, keeping `kept` finished
+    /// grasps for a label, with the decision threshold, the model directory and the classes
+    /// known at start.
     pub fn new(
         source: &'static str,
         hand: &HandProfile,
+        kept: usize,
         threshold: f64,
         model_dir: String,
         classes: &ListClassesResponse,
@@ -247,6 +253,7 @@ impl Feed {
             Self {
                 live: live_tx,
                 board: board_tx,
+                kept,
                 conventions: hand
                     .patches()
                     .iter()
@@ -333,10 +340,12 @@ impl Feed {
                             l.early = Some(early.clone());
                         }
                     });
-                    self.board.send_modify(|b| {
-                        if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == d.grasp_id) {
-                            e.early = Some(early);
-                        }
+                    self.board.send_if_modified(|b| {
+                        b.log
+                            .iter_mut()
+                            .find(|e| e.grasp_id == d.grasp_id)
+                            .map(|e| e.early = Some(early))
+                            .is_some()
                     });
                 }
                 Output::Decision(d) => {
@@ -361,9 +370,15 @@ impl Feed {
                             steps: d.steps,
                             early,
                             needs_label: d.passed || d.novel,
+                            labellable: true,
                             ..Entry::default()
                         });
                         b.log.truncate(LOG_KEPT);
+                        // Beyond the grasps the node keeps, a label would be refused.
+                        for e in b.log.iter_mut().skip(self.kept) {
+                            e.labellable = false;
+                            e.needs_label = false;
+                        }
                     });
                 }
                 Output::Refused(_) | Output::Reanchored { .. } => {}
@@ -420,10 +435,12 @@ impl Feed {
 
     /// In a replay, the label the bag recorded for a grasp.
     pub fn recorded(&self, grasp_id: u64, label: &str) {
-        self.board.send_modify(|b| {
-            if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == grasp_id) {
-                e.recorded = Some(label.to_string());
-            }
+        self.board.send_if_modified(|b| {
+            b.log
+                .iter_mut()
+                .find(|e| e.grasp_id == grasp_id)
+                .map(|e| e.recorded = Some(label.to_string()))
+                .is_some()
         });
     }
 

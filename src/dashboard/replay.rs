@@ -79,15 +79,27 @@ async fn serve_while<S: ExpertStore>(
         tokio::select! {
             biased;
             _ = signals.recv() => return false,
-            Some(c) = station.commands.recv() => {
-                let learned = serve_command(core, &station.feed, c);
-                if let (Wait::Label(id), Some(l)) = (&wait, learned) {
-                    if l == *id {
-                        station.feed.waiting_for_label(None);
-                        return true;
+            c = station.commands.recv() => match c {
+                Some(c) => {
+                    let learned = serve_command(core, &station.feed, c);
+                    if let (Wait::Label(id), Some(l)) = (&wait, learned) {
+                        if l == *id {
+                            station.feed.waiting_for_label(None);
+                            return true;
+                        }
                     }
                 }
-            }
+                // The server is gone: no label can come, so the replay stops.
+                None if matches!(wait, Wait::Label(_)) => {
+                    log::error!("the dashboard's server stopped: no label can come");
+                    return false;
+                }
+                // No pages can teach any more; the replay goes on by the clock.
+                None => {
+                    tokio::time::sleep_until(due).await;
+                    return true;
+                }
+            },
             _ = tokio::time::sleep_until(due) => if let Wait::Until(_) = wait { return true },
         }
     }

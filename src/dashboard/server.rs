@@ -254,8 +254,14 @@ fn refuse(status: StatusCode, reason: &str, message: impl Into<String>) -> Respo
     (status, no_store(), Json(body)).into_response()
 }
 
-fn no_store() -> [(header::HeaderName, HeaderValue); 1] {
-    [(header::CACHE_CONTROL, HeaderValue::from_static("no-store"))]
+fn no_store() -> [(header::HeaderName, HeaderValue); 2] {
+    [
+        (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
+        (
+            header::X_CONTENT_TYPE_OPTIONS,
+            HeaderValue::from_static("nosniff"),
+        ),
+    ]
 }
 
 #[derive(Deserialize)]
@@ -332,10 +338,13 @@ impl App {
                 "the node is shutting down",
             )
         };
-        self.commands.send(make(tx)).await.map_err(|_| gone())?;
-        match tokio::time::timeout(ANSWER_TIMEOUT, rx).await {
-            Ok(Ok(answer)) => Ok(answer),
-            Ok(Err(_)) => Err(gone()),
+        let exchange = async {
+            self.commands.send(make(tx)).await.ok()?;
+            rx.await.ok()
+        };
+        match tokio::time::timeout(ANSWER_TIMEOUT, exchange).await {
+            Ok(Some(answer)) => Ok(answer),
+            Ok(None) => Err(gone()),
             Err(_) => Err(refuse(
                 StatusCode::SERVICE_UNAVAILABLE,
                 "unavailable",
@@ -588,4 +597,45 @@ async fn forget(
         },
     )
     .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_and_tokens_are_checked() {
+        assert_eq!(
+            parse_addr("8080"),
+            Ok(SocketAddr::from(([127, 0, 0, 1], 8080)))
+        );
+        assert_eq!(
+            parse_addr("0.0.0.0:9000"),
+            Ok(SocketAddr::from(([0, 0, 0, 0], 9000)))
+        );
+        assert!(parse_addr("localhost:80")
+            .unwrap_err()
+            .contains("HOST:PORT"));
+        assert!(check_token("abcdefghijklmnop").is_ok());
+        assert!(check_token("a-b_c.d~e0123456789").is_ok());
+        for bad in [
+            "short",
+            "sixteen chars ok",
+            "ünïcödé-tökens-here",
+            &"x".repeat(257),
+        ] {
+            let e = check_token(bad).unwrap_err().to_string();
+            assert!(e.contains("16 to 256 characters"), "{e}");
+            assert!(!e.contains(bad), "the token is echoed: {e}");
+        }
+        let t = generate_token().unwrap();
+        assert!(check_token(&t).is_ok() && t.len() == 32);
+        assert_ne!(t, generate_token().unwrap());
+    }
+
+    #[test]
+    fn tokens_compare_whole() {
+        assert!(same("abc", "abc"));
+        assert!(!same("abc", "abd") && !same("abc", "ab") && !same("", "a"));
+    }
 }

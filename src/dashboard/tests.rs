@@ -15,6 +15,7 @@ fn feed() -> (Feed, Watchers) {
     Feed::new(
         "replay",
         &HandProfile::icub(TaxelConvention::DATASET),
+        16,
         0.99,
         "/models".into(),
         &classes,

@@ -95,12 +95,23 @@ impl SymPacked {
         diag + 2.0 * off
     }
 
-    /// `M_ij += (u_i * u_j) / div` over the active `n x n` block (as a product by `1 / div`).
-    pub fn rank_one(&mut self, n: usize, div: f64, u: &[f64]) {
+    /// `M_ij += (u_i * u_j) / div` over the active `n x n` block (as a product by `1 / div`),
+    /// and with `diff = (b, d)` also `d = self - b` over the block, each column as soon as it
+    /// is updated (while it is in cache).
+    pub fn rank_one_with(
+        &mut self,
+        n: usize,
+        div: f64,
+        u: &[f64],
+        mut diff: Option<(&SymPacked, &mut SymPacked)>,
+    ) {
         let coef = 1.0 / div;
         for (j, uj) in u[..n].iter().enumerate() {
             for (mij, ui) in self.col_mut(j).iter_mut().zip(u) {
                 *mij += coef * (ui * uj);
+            }
+            if let Some((b, d)) = diff.as_mut() {
+                difference_col(d, self, b, j);
             }
         }
     }
@@ -118,7 +129,8 @@ impl SymPacked {
         self.set(to, to, diag);
     }
 
-    /// `self = a - b` over the active `n x n` block.
+    /// `self = a - b` over the active `n x n` block (entry by entry: the same values as
+    /// [`difference_col`] gives column by column).
     pub fn set_difference(&mut self, a: &SymPacked, b: &SymPacked, n: usize) {
         let len = start(n);
         for (c, (x, y)) in self.data[..len]
@@ -196,11 +208,21 @@ pub(crate) struct UpdateCoefs {
     pub cq: f64,
 }
 
+/// Column `j` of `d = a - b`.
+#[inline(always)]
+pub(crate) fn difference_col(d: &mut SymPacked, a: &SymPacked, b: &SymPacked, j: usize) {
+    for (dv, (av, bv)) in d.col_mut(j).iter_mut().zip(a.col(j).iter().zip(b.col(j))) {
+        *dv = av - bv;
+    }
+}
+
 dispatch! {
     /// The full update and deletion terms of [`UpdateCoefs`] over columns `0..n` of `S` and `Q`,
-    /// each entry read and written once.
+    /// each entry read and written once; with `c`, also `C = S - Q` over those columns, each
+    /// column as soon as it is updated.
     pub(crate) fn full_update_pass(
         sq: (&mut SymPacked, &mut SymPacked),
+        c: Option<&mut SymPacked>,
         n: usize,
         ve: (&[f64], &[f64]),
         cols: (&[f64], &[f64]),
@@ -211,6 +233,7 @@ dispatch! {
 #[inline(always)]
 fn full_update_pass_body(
     (s, q): (&mut SymPacked, &mut SymPacked),
+    mut cm: Option<&mut SymPacked>,
     n: usize,
     (v, e): (&[f64], &[f64]),
     (col, qcol): (&[f64], &[f64]),
@@ -226,6 +249,9 @@ fn full_update_pass_body(
         }
         for (qa, (ea, qca)) in q.col_mut(j).iter_mut().zip(e.iter().zip(qcol)) {
             *qa = (*qa + g * (ea * ej)) + cq * (qca * qj);
+        }
+        if let Some(cm) = cm.as_deref_mut() {
+            difference_col(cm, s, q, j);
         }
     }
 }
@@ -308,7 +334,7 @@ mod tests {
             let f = quad_form(&m, n, &v);
             assert!((f - q).abs() < 1e-11);
             let mut m2 = m.clone();
-            m2.rank_one(n, 3.0, &v);
+            m2.rank_one_with(n, 3.0, &v, None);
             let mut d = SymPacked::new(n + 2);
             d.set_difference(&m2, &m, n);
             let r1 = (&dv * dv.transpose()) / 3.0;
@@ -322,7 +348,7 @@ mod tests {
     fn rank_one_and_move() {
         let n = 10;
         let (mut m, dense, v) = sample(n);
-        m.rank_one(n, 2.0, &v);
+        m.rank_one_with(n, 2.0, &v, None);
         let dv = nalgebra::DVector::from_vec(v);
         let want = dense + &dv * dv.transpose() * 0.5;
         assert!((m.to_dense(n) - &want).abs().max() < 1e-15);

@@ -127,6 +127,19 @@ impl StorkGp {
         outcome
     }
 
+    /// [`train`](Self::train), keeping the prediction's copy of the model current, for a
+    /// caller that predicts after every training step (the one-step protocol); see
+    /// [`SparseOnlineGp::train_keeping_predictor`]. Predictions are bit-identical either way.
+    ///
+    /// # Panics
+    /// If `y` does not have P values.
+    pub fn train_keeping_predictor(&mut self, y: &[f64]) -> TrainOutcome {
+        self.ensure_prepared();
+        let outcome = self.gp.train_prepared_with(self.window.state(), y, true);
+        self.prepared = false;
+        outcome
+    }
+
     /// Number of basis vectors.
     pub fn n_basis(&self) -> usize {
         self.gp.n_basis()

@@ -16,7 +16,9 @@
 //!
 //! Prediction reads a third matrix, `C = S - Q`, recomputed from `S` and `Q` (never updated
 //! itself, so no rounding accumulates in it) at the first prediction after training, or by
-//! [`SparseOnlineGp::refresh_predictor`]. One matrix is read instead of two (1 MB instead of 2 at
+//! [`SparseOnlineGp::refresh_predictor`]; or, for a caller that predicts after every training
+//! step, by that step itself ([`SparseOnlineGp::train_keeping_predictor`]), column by column as
+//! its pass over `S` and `Q` leaves them, to the same values. One matrix is read instead of two (1 MB instead of 2 at
 //! 500 basis vectors), and `k* + k^T C k` is about as accurate as `gamma + k^T S k`: to first
 //! order it errs by at most `(n + 1) u |k|^T (|S| + |Q|) |k|` (the `+ 1` for forming `C`), and
 //! `gamma = k* - k^T Q k` alone by `n u |k|^T |Q| |k|`, which dominates since `S` is small
@@ -240,6 +242,14 @@ impl SparseOnlineGp {
         self.train_prepared(x, y)
     }
 
+    /// [`train`](Self::train), keeping the predict-only `C` current: the step writes it as it
+    /// goes (a little more work than a plain step), so the next prediction does not recompute
+    /// it. Predictions are bit-identical either way.
+    pub fn train_keeping_predictor(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
+        self.prepare(x);
+        self.train_prepared_with(x, y, true)
+    }
+
     /// Computes the kernel vector `k` of state `x` into the scratch buffers.
     pub(crate) fn prepare(&mut self, x: &[f64]) {
         self.kernel
@@ -349,6 +359,12 @@ impl SparseOnlineGp {
 
     /// Training from the prepared kernel vector of `x`; see [`SparseOnlineGp::train`].
     pub(crate) fn train_prepared(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
+        self.train_prepared_with(x, y, false)
+    }
+
+    /// Training from the prepared kernel vector of `x`, with `keep`: keeping `C` current (see
+    /// [`SparseOnlineGp::train_keeping_predictor`]).
+    pub(crate) fn train_prepared_with(&mut self, x: &[f64], y: &[f64], keep: bool) -> TrainOutcome {
         assert_eq!(y.len(), self.outputs, "target has the wrong dimension");
         if x.iter().chain(y).any(|v| !v.is_finite()) {
             report(
@@ -360,7 +376,7 @@ impl SparseOnlineGp {
         let kstar = self.kernel.self_value();
         self.c_fresh = false; // S and Q change below, unless the update is refused
         if self.n == 0 {
-            self.first_point(x, y, kstar);
+            self.first_point(x, y, kstar, keep);
             return TrainOutcome::First;
         }
         let n = self.n;
@@ -384,7 +400,7 @@ impl SparseOnlineGp {
             return TrainOutcome::Refused(Refusal::NonFiniteUpdate);
         }
         if lat.gamma >= self.eps * kstar && lat.gamma > 0.0 {
-            return match self.full_update(x, lat, denom) {
+            return match self.full_update(x, lat, denom, keep) {
                 Some(deleted) => TrainOutcome::FullWithDeletion { deleted },
                 None => TrainOutcome::Full,
             };
@@ -398,12 +414,12 @@ impl SparseOnlineGp {
             );
             return TrainOutcome::Refused(Refusal::Indefinite);
         }
-        self.sparse_update(lat, denom);
+        self.sparse_update(lat, denom, keep);
         TrainOutcome::Sparse
     }
 
     /// The first point: `alpha = y / (k* + s^2)`, `C = -1 / (k* + s^2)`, `Q = 1 / k*`.
-    fn first_point(&mut self, x: &[f64], y: &[f64], kstar: f64) {
+    fn first_point(&mut self, x: &[f64], y: &[f64], kstar: f64, keep: bool) {
         let denom = kstar + self.noise;
         for (p, yv) in y.iter().enumerate() {
             self.alpha[(0, p)] = yv / denom;
@@ -413,6 +429,10 @@ impl SparseOnlineGp {
         self.q.set(0, 0, 1.0 / kstar);
         self.set_basis_row(0, x);
         self.n = 1;
+        if keep {
+            self.c.set(0, 0, self.s.get(0, 0) - self.q.get(0, 0));
+            self.c_fresh = true;
+        }
     }
 
     fn set_basis_row(&mut self, i: usize, x: &[f64]) {
@@ -432,7 +452,7 @@ impl SparseOnlineGp {
     /// of the updated `S` and `Q`, which are computed first (entry by entry as the update computes
     /// them), so the update and the deletion's rank-one terms go through `S` and `Q` in one
     /// pass, each entry written once.
-    fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64) -> Option<usize> {
+    fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64, keep: bool) -> Option<usize> {
         let n = self.n;
         let r = -1.0 / denom;
         let c = (lat.ks + self.noise) / (lat.gamma * denom);
@@ -520,12 +540,23 @@ impl SparseOnlineGp {
         }
         let (col, qcol) = (&self.scratch.col[..], &self.scratch.qcol[..]);
         let coefs = UpdateCoefs { r, c, g, cs, cq };
-        full_update_pass((&mut self.s, &mut self.q), n, (v, e), (col, qcol), coefs);
+        let kept = keep.then_some(&mut self.c);
+        full_update_pass(
+            (&mut self.s, &mut self.q),
+            kept,
+            n,
+            (v, e),
+            (col, qcol),
+            coefs,
+        );
         for a in 0..=n {
             let sv = s_new(0.0, a, n) + cs * (col[a] * col[n]);
             let qv = q_new(0.0, a, n) + cq * (qcol[a] * qcol[n]);
             self.s.set(a, n, sv);
             self.q.set(a, n, qv);
+            if keep {
+                self.c.set(a, n, sv - qv);
+            }
         }
         self.set_basis_row(n, x);
         match deleted {
@@ -538,17 +569,21 @@ impl SparseOnlineGp {
                     }
                     self.s.move_index(n + 1, n, i);
                     self.q.move_index(n + 1, n, i);
+                    if keep {
+                        self.c.move_index(n + 1, n, i);
+                    }
                 }
             }
             None => self.n = n + 1,
         }
+        self.c_fresh = keep;
         deleted
     }
 
     /// Sparse (projected) update (docs/algorithm.md §2) with `s = C k + Q k = S k = v` and
     /// `eta = 1 / (1 + gamma r) = (s2 + noise) / (k^T S k + noise)`:
     /// `alpha <- alpha + eta v q^T`, `S <- S + eta r v v^T = S - v v^T / (k^T S k + noise)`.
-    fn sparse_update(&mut self, lat: Latent, denom: f64) {
+    fn sparse_update(&mut self, lat: Latent, denom: f64, keep: bool) {
         let n = self.n;
         let d = lat.ks + self.noise;
         let eta = denom / d;
@@ -562,7 +597,10 @@ impl SparseOnlineGp {
                 *ai += f * vi;
             }
         }
-        self.s.rank_one(n, -d, v);
+        // Q is unchanged: C = S - Q follows S column by column.
+        let kept = keep.then_some((&self.q, &mut self.c));
+        self.s.rank_one_with(n, -d, v, kept);
+        self.c_fresh = keep;
     }
 
     /// Cauchy-Schwarz check of the sparse downdate `S - v v^T / (k^T S k + noise)`: for a
