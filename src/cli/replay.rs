@@ -317,6 +317,7 @@ fn live(args: &ReplayArgs, config: &Config, grasps: &[&RecordedGrasp]) -> Result
     runtime.block_on(async {
         let ended = run_live(&mut core, &mut station, grasps, args.rate, teacher).await?;
         if ended == Ended::Done {
+            station.feed.finished();
             eprintln!(
                 "replay done: {} classes; the dashboard serves until Ctrl-C",
                 core.num_classes()

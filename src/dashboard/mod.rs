@@ -164,6 +164,8 @@ pub struct Board {
     pub accuracy: VecDeque<Scored>,
     /// A replay paused until this grasp is labelled.
     pub waiting_for_label: Option<u64>,
+    /// A replay has played every grasp (the page keeps serving).
+    pub finished: bool,
 }
 
 /// Teaching sent by a page, carried out by the task that owns the node's state.
@@ -447,6 +449,11 @@ impl Feed {
     /// A replay waits for this grasp's label (or no longer waits).
     pub fn waiting_for_label(&self, grasp_id: Option<u64>) {
         self.board.send_modify(|b| b.waiting_for_label = grasp_id);
+    }
+
+    /// A replay has played every grasp.
+    pub fn finished(&self) {
+        self.board.send_modify(|b| b.finished = true);
     }
 
     /// The decision threshold changed.

@@ -151,7 +151,16 @@ impl Dashboard {
         listener
             .set_nonblocking(true)
             .map_err(|source| DashboardError::Bind { addr, source })?;
+        let port = bound.port();
+        let loopback_hosts = bound.ip().is_loopback().then(|| {
+            let ip = match bound.ip() {
+                std::net::IpAddr::V6(ip) => format!("[{ip}]"),
+                ip => ip.to_string(),
+            };
+            Arc::from(vec![format!("{ip}:{port}"), format!("localhost:{port}")])
+        });
         let app = App {
+            loopback_hosts,
             token: Arc::from(token.as_str()),
             watchers,
             commands,
@@ -225,6 +234,9 @@ pub fn open(
 
 #[derive(Clone)]
 struct App {
+    /// Bound to loopback: the `Host` names a request may carry (a page under another name
+    /// is a DNS-rebinding attempt).
+    loopback_hosts: Option<Arc<[String]>>,
     token: Arc<str>,
     watchers: Watchers,
     commands: mpsc::Sender<Command>,
@@ -270,8 +282,23 @@ struct TokenQuery {
 }
 
 impl App {
-    /// Whether the request carries the token (header, or `query` where a page cannot set one).
+    /// Whether the request names this server as it listens (on loopback, by its address or
+    /// `localhost`; elsewhere any name).
+    fn host_ok(&self, headers: &HeaderMap) -> bool {
+        let host = headers.get(header::HOST).and_then(|v| v.to_str().ok());
+        match (&self.loopback_hosts, host) {
+            (None, _) => true,
+            (Some(names), Some(h)) => names.iter().any(|n| n.eq_ignore_ascii_case(h)),
+            (Some(_), None) => false,
+        }
+    }
+
+    /// Whether the request carries the token (header, or `query` where a page cannot set one),
+    /// under a host name this server answers to.
     fn authorised(&self, headers: &HeaderMap, query: Option<&str>) -> bool {
+        if !self.host_ok(headers) {
+            return false;
+        }
         let bearer = headers
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
@@ -377,7 +404,14 @@ fn unauthorised() -> Response {
     )
 }
 
-async fn page() -> Response {
+async fn page(State(app): State<App>, headers: HeaderMap) -> Response {
+    if !app.host_ok(&headers) {
+        return refuse(
+            StatusCode::MISDIRECTED_REQUEST,
+            "wrong_host",
+            "this server listens on loopback: open it by its address or localhost",
+        );
+    }
     let headers = [
         (header::CONTENT_TYPE, "text/html; charset=utf-8"),
         (header::CACHE_CONTROL, "no-store"),

@@ -152,6 +152,9 @@ fn the_log_keeps_the_newest_decisions_and_a_replay_waits_for_its_label() {
         &ListClassesResponse::default(),
     );
     assert_eq!(w.board.borrow().waiting_for_label, None);
+    assert!(!w.board.borrow().finished);
+    f.finished();
+    assert!(w.board.borrow().finished);
 }
 
 #[test]

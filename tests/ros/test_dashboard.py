@@ -378,6 +378,9 @@ def test_api_refuses_requests_without_token_from_other_origins_and_malformed(tmp
              json.dumps({"grasp_id": grasp, "label": "x" * 200}).encode(), dict(auth, Origin=same), 400, "invalid_label"),
             ("label with a slash", "/api/label",
              json.dumps({"grasp_id": grasp, "label": "a/b"}).encode(), dict(auth, Origin=same), 400, "invalid_label"),
+            # DNS rebinding: another name resolving to loopback, its own origin, the right token.
+            ("another host name", "/api/label", good,
+             dict(auth, Host=f"evil.example:{port}", Origin=f"http://evil.example:{port}"), 401, None),
             ("body over 64 KiB", "/api/label",
              json.dumps({"grasp_id": grasp, "label": "y" * (100 << 10)}).encode(), dict(auth, Origin=same), 413, None),
         ]
@@ -390,6 +393,10 @@ def test_api_refuses_requests_without_token_from_other_origins_and_malformed(tmp
         for what, path in [("events without token", "/events"), ("events with a wrong token", "/events?token=x")]:
             status, _ = request(port, "GET", path)
             assert status == 401, (what, status)
+        rebound = {"Host": f"evil.example:{port}"}
+        assert request(port, "GET", f"/api/state?token={token}", headers=rebound)[0] == 401
+        assert request(port, "GET", "/", headers=rebound)[0] == 421
+        assert request(port, "GET", f"/api/state?token={token}", headers={"Host": f"localhost:{port}"})[0] == 200
         assert not list(model_dir.glob("*.expert")), sorted(os.listdir(model_dir))
         status, answer = request(port, "POST", "/api/label", good, dict(auth, Origin=same))
         assert status == 200 and answer["success"] and answer["created_class"], answer
