@@ -218,13 +218,6 @@ pub struct Feed {
     conventions: Vec<(String, TaxelConvention)>,
 }
 
-/// Seconds since the epoch by the system clock.
-pub fn unix_now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 impl Feed {
     /// A feed for a run of `source` (`node` or `replay`) on `hand`, keeping `kept` finished
     /// grasps for a label, with the decision threshold, the model directory and the classes
@@ -248,7 +241,7 @@ impl Feed {
             model_dir,
             ..Board::default()
         };
-        board.classes = class_views(classes, &[]);
+        board.classes = class_views(classes, &[], None);
         let (live_tx, live_rx) = watch::channel(live);
         let (board_tx, board_rx) = watch::channel(board);
         (
@@ -392,7 +385,7 @@ impl Feed {
     /// classifier's list afterwards.
     pub fn labelled(&self, result: &Result<Learned, LabelRefused>, classes: &ListClassesResponse) {
         let Ok(l) = result else { return };
-        let now = unix_now();
+        let now = crate::ros::node::wall_now();
         self.board.send_modify(|b| {
             if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == l.grasp) {
                 e.truth = Some(l.label.clone());
@@ -413,26 +406,14 @@ impl Feed {
             if b.waiting_for_label == Some(l.grasp) {
                 b.waiting_for_label = None;
             }
-            let mut updated: Vec<(String, f64)> = b
-                .classes
-                .iter()
-                .filter_map(|c| c.updated.map(|t| (c.name.clone(), t)))
-                .collect();
-            updated.push((l.label.clone(), now));
-            b.classes = class_views(classes, &updated);
+            b.classes = class_views(classes, &b.classes, Some((&l.label, now)));
         });
     }
 
     /// The classes changed another way (a class forgotten).
     pub fn classes(&self, classes: &ListClassesResponse) {
-        self.board.send_modify(|b| {
-            let updated: Vec<(String, f64)> = b
-                .classes
-                .iter()
-                .filter_map(|c| c.updated.map(|t| (c.name.clone(), t)))
-                .collect();
-            b.classes = class_views(classes, &updated);
-        });
+        self.board
+            .send_modify(|b| b.classes = class_views(classes, &b.classes, None));
     }
 
     /// In a replay, the label the bag recorded for a grasp.
@@ -471,7 +452,13 @@ impl Feed {
     }
 }
 
-fn class_views(list: &ListClassesResponse, updated: &[(String, f64)]) -> Vec<ClassView> {
+/// The classes of `list`, each with the update time it had in `previous`, or `learned`'s
+/// (class, time) for the class that has just learned.
+fn class_views(
+    list: &ListClassesResponse,
+    previous: &[ClassView],
+    learned: Option<(&str, f64)>,
+) -> Vec<ClassView> {
     list.classes
         .iter()
         .enumerate()
@@ -479,11 +466,13 @@ fn class_views(list: &ListClassesResponse, updated: &[(String, f64)]) -> Vec<Cla
             name: name.clone(),
             grasps_learned: list.grasps_learned.get(i).copied().unwrap_or(0),
             basis_vectors: list.basis_vectors.get(i).copied().unwrap_or(0),
-            updated: updated
-                .iter()
-                .rev()
-                .find(|(n, _)| n == name)
-                .map(|&(_, t)| t),
+            updated: match learned {
+                Some((n, t)) if n == name => Some(t),
+                _ => previous
+                    .iter()
+                    .find(|c| &c.name == name)
+                    .and_then(|c| c.updated),
+            },
         })
         .collect()
 }

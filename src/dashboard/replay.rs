@@ -71,10 +71,12 @@ async fn serve_while<S: ExpertStore>(
         station.feed.waiting_for_label(Some(id));
     }
     loop {
-        let due = match wait {
-            Wait::Until(at) => at,
-            // Far enough never to come.
-            Wait::Label(_) => Instant::now() + Duration::from_secs(86_400),
+        // The time of the next message; a label has none.
+        let due = async {
+            match wait {
+                Wait::Until(at) => tokio::time::sleep_until(at).await,
+                Wait::Label(_) => std::future::pending().await,
+            }
         };
         tokio::select! {
             biased;
@@ -96,11 +98,13 @@ async fn serve_while<S: ExpertStore>(
                 }
                 // No pages can teach any more; the replay goes on by the clock.
                 None => {
-                    tokio::time::sleep_until(due).await;
+                    if let Wait::Until(at) = wait {
+                        tokio::time::sleep_until(at).await;
+                    }
                     return true;
                 }
             },
-            _ = tokio::time::sleep_until(due) => if let Wait::Until(_) = wait { return true },
+            _ = due => return true,
         }
     }
 }

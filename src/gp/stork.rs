@@ -121,10 +121,7 @@ impl StorkGp {
     /// # Panics
     /// If `y` does not have P values.
     pub fn train(&mut self, y: &[f64]) -> TrainOutcome {
-        self.ensure_prepared();
-        let outcome = self.gp.train_prepared(self.window.state(), y);
-        self.prepared = false;
-        outcome
+        self.train_with(y, false)
     }
 
     /// [`train`](Self::train), keeping the prediction's copy of the model current, for a
@@ -134,8 +131,13 @@ impl StorkGp {
     /// # Panics
     /// If `y` does not have P values.
     pub fn train_keeping_predictor(&mut self, y: &[f64]) -> TrainOutcome {
+        self.train_with(y, true)
+    }
+
+    /// Training; `keep`: keeping the prediction's copy current.
+    fn train_with(&mut self, y: &[f64], keep: bool) -> TrainOutcome {
         self.ensure_prepared();
-        let outcome = self.gp.train_prepared_with(self.window.state(), y, true);
+        let outcome = self.gp.train_prepared_with(self.window.state(), y, keep);
         self.prepared = false;
         outcome
     }

@@ -215,7 +215,7 @@ pub async fn serve(
 }
 
 /// Seconds since the epoch by the system clock.
-fn wall_now() -> f64 {
+pub(crate) fn wall_now() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())

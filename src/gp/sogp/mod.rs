@@ -29,7 +29,9 @@
 
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
-use super::packed::{dot, full_update_pass, mul_vec_pair, quad_form, SymPacked, UpdateCoefs};
+use super::packed::{
+    difference_col, dot, full_update_pass, mul_vec_pair, quad_form, SymPacked, UpdateCoefs,
+};
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -239,7 +241,7 @@ impl SparseOnlineGp {
     /// Trains on input state `x` with target `y` (P values).
     pub fn train(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
         self.prepare(x);
-        self.train_prepared(x, y)
+        self.train_prepared_with(x, y, false)
     }
 
     /// [`train`](Self::train), keeping the predict-only `C` current: the step writes it as it
@@ -357,13 +359,8 @@ impl SparseOnlineGp {
         var
     }
 
-    /// Training from the prepared kernel vector of `x`; see [`SparseOnlineGp::train`].
-    pub(crate) fn train_prepared(&mut self, x: &[f64], y: &[f64]) -> TrainOutcome {
-        self.train_prepared_with(x, y, false)
-    }
-
-    /// Training from the prepared kernel vector of `x`, with `keep`: keeping `C` current (see
-    /// [`SparseOnlineGp::train_keeping_predictor`]).
+    /// Training from the prepared kernel vector of `x` (see [`SparseOnlineGp::train`]); `keep`:
+    /// keeping `C` current (see [`SparseOnlineGp::train_keeping_predictor`]).
     pub(crate) fn train_prepared_with(&mut self, x: &[f64], y: &[f64], keep: bool) -> TrainOutcome {
         assert_eq!(y.len(), self.outputs, "target has the wrong dimension");
         if x.iter().chain(y).any(|v| !v.is_finite()) {
@@ -430,7 +427,7 @@ impl SparseOnlineGp {
         self.set_basis_row(0, x);
         self.n = 1;
         if keep {
-            self.c.set(0, 0, self.s.get(0, 0) - self.q.get(0, 0));
+            difference_col(&mut self.c, &self.s, &self.q, 0);
             self.c_fresh = true;
         }
     }
@@ -554,9 +551,9 @@ impl SparseOnlineGp {
             let qv = q_new(0.0, a, n) + cq * (qcol[a] * qcol[n]);
             self.s.set(a, n, sv);
             self.q.set(a, n, qv);
-            if keep {
-                self.c.set(a, n, sv - qv);
-            }
+        }
+        if keep {
+            difference_col(&mut self.c, &self.s, &self.q, n);
         }
         self.set_basis_row(n, x);
         match deleted {
