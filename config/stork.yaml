@@ -51,6 +51,10 @@ expert:
   signal_variance: 1.0
   noise_variance: 0.1
   novelty_eps: 1.0e-4
+  # The copy of each expert's model that predictions read: f32 (C and alpha rounded to single
+  # precision, every sum in double: half the bytes, no decision changed on the shipped data,
+  # docs/benchmarks.md) or f64 (the reference's arithmetic). Training is in f64 either way.
+  prediction_precision: f32
 
 decision:
   # A grasp whose top posterior ends below this is a "pass" (paper: 0.99).

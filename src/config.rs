@@ -3,7 +3,7 @@
 //! the code trusts. Errors name the key and the rule, or the YAML line and column.
 
 use crate::classifier::{DecisionConfig, DecisionParams};
-use crate::gp::{StorkConfig, StorkParams};
+use crate::gp::{Precision, StorkConfig, StorkParams};
 use crate::pipeline::StampRules;
 use crate::tactile::{
     FeatureExtractor, HandProfile, Normalisation, Patch, TaxelConvention, ICUB_FINGERS,
@@ -270,9 +270,8 @@ pub struct RawConfig {
     pub hand: RawHand,
     /// Observation features.
     pub features: RawFeatures,
-    /// Expert hyper-parameters: STORK-GP's own, as [`StorkParams`] checks them. The
-    /// dimensions are the observation's: left out (0), they are set from the hand.
-    pub expert: StorkParams,
+    /// Expert settings: STORK-GP's hyper-parameters and the precision its predictions read.
+    pub expert: RawExpert,
     /// Decisions and novelty.
     pub decision: DecisionParams,
     /// The ROS 2 node.
@@ -285,15 +284,38 @@ impl Default for RawConfig {
         Self {
             hand: RawHand::default(),
             features: RawFeatures::default(),
-            expert: StorkParams {
-                input_dim: 0,
-                output_dim: 0,
-                ..StorkParams::default()
+            expert: RawExpert {
+                params: StorkParams {
+                    input_dim: 0,
+                    output_dim: 0,
+                    ..StorkParams::default()
+                },
+                prediction_precision: default_prediction_precision(),
             },
             decision: DecisionParams::default(),
             node: RawNode::default(),
         }
     }
+}
+
+/// The `expert` section as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExpert {
+    /// STORK-GP's own hyper-parameters, as [`StorkParams`] checks them. The dimensions are the
+    /// observation's: left out (0), they are set from the hand.
+    #[serde(flatten)]
+    pub params: StorkParams,
+    /// The precision of the copy of each expert's model that its predictions read (`f64` or
+    /// `f32`, the default); training and the saved models are in double precision either way.
+    #[serde(default = "default_prediction_precision")]
+    pub prediction_precision: Precision,
+}
+
+/// Single precision: on every shuffle and replay of the shipped data it changes no decision
+/// (docs/benchmarks.md), and it reads half the bytes.
+fn default_prediction_precision() -> Precision {
+    Precision::F32
 }
 
 /// Checked feature settings.
@@ -344,6 +366,8 @@ pub struct Config {
     pub features: FeatureConfig,
     /// New experts' configuration.
     pub expert: StorkConfig,
+    /// The precision of the copy of each expert's model that its predictions read.
+    pub prediction_precision: Precision,
     /// Decisions and novelty.
     pub decision: DecisionConfig,
     /// The ROS 2 node.
@@ -389,7 +413,7 @@ impl RawConfig {
         }
         let hand = self.hand.validate(convention, f.taxel_full_scale)?;
         let obs_dim = hand.obs_dim();
-        let mut e = self.expert.clone();
+        let mut e = self.expert.params.clone();
         for (key, dim) in [
             ("expert.input_dim", &mut e.input_dim),
             ("expert.output_dim", &mut e.output_dim),
@@ -507,6 +531,7 @@ impl RawConfig {
                 differenced: f.differenced,
             },
             expert,
+            prediction_precision: self.expert.prediction_precision,
             decision,
         })
     }
@@ -670,6 +695,24 @@ mod tests {
         }
         assert!(Config::from_yaml("decision: {max_grasp_steps: 100000}").is_ok());
         assert!(Config::from_yaml("expert: {capacity: 8000}").is_ok());
+    }
+
+    #[test]
+    fn prediction_precision_is_an_expert_key() {
+        for yaml in ["", "expert: {capacity: 50}"] {
+            let c = Config::from_yaml(yaml).unwrap();
+            assert_eq!(c.prediction_precision, Precision::F32, "{yaml:?}");
+        }
+        let c = Config::from_yaml("expert: {prediction_precision: f64, capacity: 50}").unwrap();
+        assert_eq!(c.prediction_precision, Precision::F64);
+        assert_eq!(c.expert.capacity(), 50);
+        let e = Config::from_yaml("expert: {prediction_precision: f16}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("f16") && e.contains("f32"), "{e}");
+        for typo in ["expert: {prediction_precison: f32}", "expert: {capacty: 5}"] {
+            assert!(Config::from_yaml(typo).is_err(), "{typo}");
+        }
     }
 
     #[test]

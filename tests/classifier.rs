@@ -189,6 +189,7 @@ fn one_shuffle(differenced: bool, traces: usize, unknown_classes: usize) -> Eval
         seed: 3,
         features,
         expert: cfg.expert,
+        prediction_precision: cfg.prediction_precision,
         decision: DecisionConfig::default(),
         perturbation: Perturbation::default(),
         traces,

@@ -1,7 +1,7 @@
 //! Property tests of STORK-GP invariants on random configurations and streams.
 
 use proptest::prelude::*;
-use stork::gp::{StorkGp, StorkParams};
+use stork::gp::{Precision, StorkGp, StorkParams};
 
 fn params() -> impl Strategy<Value = StorkParams> {
     (1usize..=3, 1usize..=3, 1usize..=4, 1usize..=8)
@@ -109,6 +109,45 @@ proptest! {
             prop_assert_eq!(a.train(&target), b.train_keeping_predictor(&target));
             prop_assert_eq!(a.to_bytes(), b.to_bytes());
         }
+    }
+
+    /// Predicting from the single-precision copy changes no training step and no learned
+    /// value, and each prediction stays within a small multiple of the rounding of single
+    /// precision (2^-24) of the scales `prediction_scales` gives.
+    #[test]
+    fn single_precision_predictions_stay_close_and_leave_training_alone(p in params(), values in stream()) {
+        let mut a = StorkGp::new(p.clone().validate().unwrap());
+        let mut b = StorkGp::new(p.validate().unwrap());
+        b.set_prediction_precision(Precision::F32);
+        prop_assert_eq!(b.prediction_precision(), Precision::F32);
+        let (d, out) = (a.config().input_dim(), a.config().output_dim());
+        let rows: Vec<&[f64]> = values.chunks_exact(d).collect();
+        let u = f64::from(f32::EPSILON) / 2.0;
+        for t in 0..rows.len() - 1 {
+            a.push(rows[t]);
+            b.push(rows[t]);
+            let (mut ma, mut mb) = (vec![0.0; out], vec![0.0; out]);
+            let (va, vb) = (a.predict(&mut ma), b.predict(&mut mb));
+            let (mean_scale, var_scale) = a.prediction_scales();
+            prop_assert!((va - vb).abs() <= 64.0 * u * var_scale, "step {}: {} vs {} (scale {})", t, va, vb, var_scale);
+            for (x, y) in ma.iter().zip(&mb) {
+                prop_assert!((x - y).abs() <= 64.0 * u * mean_scale, "step {}: mean {} vs {} (scale {})", t, x, y, mean_scale);
+            }
+            let target: Vec<f64> = (0..out).map(|i| rows[t + 1][i % d]).collect();
+            prop_assert_eq!(a.train(&target), b.train(&target));
+            // The learned state alike (the health counters also count predictions' repairs).
+            let (ga, gb) = (a.gp(), b.gp());
+            prop_assert_eq!(ga.s_matrix(), gb.s_matrix());
+            prop_assert_eq!(ga.q_matrix(), gb.q_matrix());
+            prop_assert_eq!(ga.alpha_matrix(), gb.alpha_matrix());
+            prop_assert_eq!(ga.health().updates_refused, gb.health().updates_refused);
+        }
+        b.set_prediction_precision(Precision::F64);
+        a.push(rows[0]);
+        b.push(rows[0]);
+        let (mut ma, mut mb) = (vec![0.0; out], vec![0.0; out]);
+        prop_assert_eq!(a.predict(&mut ma).to_bits(), b.predict(&mut mb).to_bits());
+        prop_assert_eq!(ma, mb);
     }
 
     #[test]

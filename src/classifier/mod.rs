@@ -22,7 +22,7 @@ pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
 pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_GRASP_STEPS};
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
-use crate::gp::{StorkConfig, TrainOutcome};
+use crate::gp::{Precision, StorkConfig, TrainOutcome};
 use crate::tactile::Observation;
 use tempering::{
     checkpoint_slot, checkpoints_reached, fit_inverse_temperature, Evidence, CHECKPOINTS,
@@ -305,6 +305,17 @@ impl StorkTc {
         self.registry.set_template(expert);
     }
 
+    /// The precision of the copy of each expert's model that predictions read.
+    pub fn prediction_precision(&self) -> Precision {
+        self.registry.prediction_precision()
+    }
+
+    /// Sets the precision of the copy of each expert's model that predictions read, for every
+    /// expert now and later; training and the learned models stay in double precision.
+    pub fn set_prediction_precision(&mut self, precision: Precision) {
+        self.registry.set_prediction_precision(precision);
+    }
+
     /// The class labels, in the order of the posterior.
     pub fn classes(&self) -> impl Iterator<Item = &str> {
         self.registry.classes()
@@ -566,6 +577,7 @@ impl StorkTc {
             Some(i) => (self.registry.experts()[i].clone(), i, false),
             None => {
                 let mut scratch = ExpertRegistry::new(self.registry.template().clone());
+                scratch.set_prediction_precision(self.registry.prediction_precision());
                 scratch.get_or_create(label)?;
                 let e = scratch.forget(label)?;
                 (e, self.registry.len(), true)
@@ -585,7 +597,7 @@ impl StorkTc {
         self.learned_stale = true;
         match self.registry.index_of(expert.name()) {
             Some(i) => {
-                self.registry.experts_mut()[i] = expert;
+                self.registry.replace(i, expert);
                 Ok(i)
             }
             None => Ok(self.registry.insert(expert)?),

@@ -3,7 +3,7 @@
 
 use super::novelty::RunningStats;
 use super::tempering::{Evidence, EVIDENCE_KEPT};
-use crate::gp::{SnapshotError, StorkConfig, StorkGp, TrainOutcome};
+use crate::gp::{Precision, SnapshotError, StorkConfig, StorkGp, TrainOutcome};
 use crate::tactile::Observation;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -394,6 +394,7 @@ impl Expert {
 pub struct ExpertRegistry {
     template: StorkConfig,
     experts: Vec<Expert>,
+    precision: Precision,
 }
 
 impl ExpertRegistry {
@@ -402,6 +403,7 @@ impl ExpertRegistry {
         Self {
             template,
             experts: Vec::new(),
+            precision: Precision::default(),
         }
     }
 
@@ -413,6 +415,20 @@ impl ExpertRegistry {
     /// Changes the configuration new experts get.
     pub fn set_template(&mut self, template: StorkConfig) {
         self.template = template;
+    }
+
+    /// The precision of the copy of each expert's model that its predictions read.
+    pub fn prediction_precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Sets the precision of the copy each expert's predictions read, for every expert now and
+    /// every one added later (see [`StorkGp::set_prediction_precision`]).
+    pub fn set_prediction_precision(&mut self, precision: Precision) {
+        self.precision = precision;
+        for e in &mut self.experts {
+            e.model.set_prediction_precision(precision);
+        }
     }
 
     /// Number of classes.
@@ -457,9 +473,11 @@ impl ExpertRegistry {
         if let Some(i) = self.index_of(label) {
             return Ok((i, false));
         }
+        let mut model = StorkGp::new(self.template.clone());
+        model.set_prediction_precision(self.precision);
         self.experts.push(Expert {
             name: label.to_string(),
-            model: StorkGp::new(self.template.clone()),
+            model,
             grasps_learned: 0,
             history: RunningStats::default(),
             own_scores: Vec::new(),
@@ -490,8 +508,17 @@ impl ExpertRegistry {
         if self.index_of(&expert.name).is_some() {
             return Err(RegistryError::DuplicateLabel(expert.name));
         }
+        let mut expert = expert;
+        expert.model.set_prediction_precision(self.precision);
         self.experts.push(expert);
         Ok(self.experts.len() - 1)
+    }
+
+    /// Replaces the expert at index `i` (of the same label), at the registry's precision.
+    pub(crate) fn replace(&mut self, i: usize, mut expert: Expert) {
+        debug_assert_eq!(self.experts[i].name, expert.name);
+        expert.model.set_prediction_precision(self.precision);
+        self.experts[i] = expert;
     }
 
     /// Serialises every expert: a format version, then each expert's bytes.
@@ -610,6 +637,39 @@ pub(crate) mod tests {
         assert!(err.contains("non-finite") && err.contains("book"), "{err}");
         assert_eq!(e.to_bytes(), before);
         assert_eq!(e.grasps_learned(), 0);
+    }
+
+    #[test]
+    fn every_expert_predicts_at_the_registry_precision() {
+        let cfg = crate::config::Config::from_yaml("expert: {capacity: 8, tau: 2}").unwrap();
+        let mut reg = ExpertRegistry::new(cfg.expert.clone());
+        let precisions = |r: &ExpertRegistry| -> Vec<Precision> {
+            r.experts()
+                .iter()
+                .map(|e| e.model().prediction_precision())
+                .collect()
+        };
+        reg.get_or_create("cup").unwrap();
+        reg.set_prediction_precision(Precision::F32);
+        reg.get_or_create("book").unwrap();
+        let saved = reg.experts()[0].to_bytes();
+        reg.forget("cup").unwrap();
+        reg.insert(Expert::from_bytes(&saved).unwrap()).unwrap();
+        assert_eq!(precisions(&reg), [Precision::F32; 2]);
+        let mut copy = reg.experts()[0].clone();
+        copy.model_mut().set_prediction_precision(Precision::F64);
+        reg.replace(0, copy);
+        assert_eq!(precisions(&reg), [Precision::F32; 2]);
+        reg.set_prediction_precision(Precision::F64);
+        assert_eq!(precisions(&reg), [Precision::F64; 2]);
+        // Saved models do not carry the setting: they load in double precision.
+        assert_eq!(
+            Expert::from_bytes(&saved)
+                .unwrap()
+                .model()
+                .prediction_precision(),
+            Precision::F64
+        );
     }
 
     #[test]

@@ -19,8 +19,9 @@ pub enum BenchCommand {
     /// Grasps replayed at full speed through the classifier with labels; memory (RSS) reported
     /// at intervals (it must stay flat once every expert is at capacity).
     Soak(super::soak::SoakArgs),
-    /// Predict and train per model at 100, 250 and 500 basis vectors, classification per
-    /// observation with 10, 50 and 100 experts; min, median and max.
+    /// Predict and train per model at 100 to 2000 basis vectors, classification per
+    /// observation with 10, 50 and 100 experts of 500 and 10 of 1000 and 2000; min, median and
+    /// max.
     Speed(super::speed::SpeedArgs),
 }
 

@@ -10,6 +10,7 @@ use stork::classifier::DecisionParams;
 use stork::evaluation::{
     mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult,
 };
+use stork::gp::Precision;
 
 /// Arguments of `stork evaluate`.
 #[derive(Debug, clap::Args)]
@@ -52,6 +53,16 @@ pub struct EvaluateArgs {
     /// Write the figures as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write every grasp's decision as JSON lines, one per grasp of each repeat in presentation
+    /// order (`repeat`, `class`, `trial`, `phase2`, `unknown`, `label`, `confidence`, `passed`,
+    /// `novel`, `novelty`, `early`, `posterior`, `classes`), for comparing runs decision by
+    /// decision (`scripts/compare_decisions.py`).
+    #[arg(long)]
+    decisions: Option<PathBuf>,
+    /// Precision of the copy of each expert's model that predictions read (`f64` or `f32`),
+    /// overriding the configuration's `expert.prediction_precision`.
+    #[arg(long, value_parser = super::speed::parse_precision)]
+    prediction_precision: Option<Precision>,
     /// Write PNG plots (accuracy by block, posterior over time) into this directory.
     #[arg(long)]
     plot_dir: Option<PathBuf>,
@@ -86,6 +97,9 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         args.taxel_drift
     );
     let mut config = load_config(args.config.as_deref())?;
+    if let Some(p) = args.prediction_precision {
+        config.prediction_precision = p;
+    }
     if args.differenced {
         config.features.differenced = true;
     }
@@ -115,6 +129,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         seed: args.seed,
         features: config.features.clone(),
         expert: config.expert.clone(),
+        prediction_precision: config.prediction_precision,
         decision: config.decision,
         perturbation: Perturbation {
             taxel_noise_sd: args.taxel_noise,
@@ -124,7 +139,8 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         unknown_classes: args.unknown_classes,
     };
     eprintln!(
-        "evaluating {} grasps of {} classes ({} never taught), {} streams, {} repeats",
+        "evaluating {} grasps of {} classes ({} never taught), {} streams, {} repeats, \
+         predictions in {}",
         dataset.grasps().len(),
         classes.len(),
         args.unknown_classes,
@@ -133,7 +149,11 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         } else {
             "normal"
         },
-        args.repeats
+        args.repeats,
+        match settings.prediction_precision {
+            Precision::F64 => "f64",
+            Precision::F32 => "f32",
+        }
     );
     let mut results = Vec::with_capacity(args.repeats);
     let per_repeat = dataset.grasps().len() as u64;
@@ -172,6 +192,18 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         for path in super::evaluate_plots::write(dir, &results, streams)? {
             eprintln!("wrote {}", path.display());
         }
+    }
+    if let Some(path) = &args.decisions {
+        let mut text = String::new();
+        for (r, res) in results.iter().enumerate() {
+            for g in &res.grasps {
+                let mut line = serde_json::to_value(g)?;
+                line["repeat"] = json!(r);
+                text += &(serde_json::to_string(&line)? + "\n");
+            }
+        }
+        std::fs::write(path, text)
+            .with_context(|| format!("cannot write --decisions {}", path.display()))?;
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.json)?;

@@ -8,7 +8,7 @@ use serde_json::{json, Map, Value};
 use std::path::PathBuf;
 use std::time::Instant;
 use stork::classifier::{DecisionConfig, Expert, ExpertRegistry, StorkTc};
-use stork::gp::{StorkGp, StorkParams, TrainOutcome};
+use stork::gp::{Precision, StorkGp, StorkParams, TrainOutcome};
 use stork::rng::SplitMix64;
 use stork::tactile::ICUB_OBS_DIM as OBS_DIM;
 
@@ -52,6 +52,21 @@ pub struct SpeedArgs {
     /// none: skipped).
     #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "1000,2000")]
     ten_experts_basis: Vec<usize>,
+    /// Precision of the copy of each model that predictions read (`expert.prediction_precision`),
+    /// for the predict and classify figures. Training is the same code in either precision, and
+    /// its figures, the prediction right after training and the one-step protocol's are taken
+    /// in double precision.
+    #[arg(long, value_parser = parse_precision, default_value = "f32")]
+    precision: Precision,
+}
+
+/// `f64` or `f32`.
+pub(crate) fn parse_precision(s: &str) -> Result<Precision, String> {
+    match s {
+        "f64" => Ok(Precision::F64),
+        "f32" => Ok(Precision::F32),
+        _ => Err(format!("must be f64 or f32, got {s:?}")),
+    }
 }
 
 /// Microseconds per observation classified by `experts` copies of `model` (min, median, max
@@ -60,12 +75,14 @@ fn classify_us(
     model: &StorkGp,
     experts: usize,
     repeats: usize,
+    precision: Precision,
     rng: &mut SplitMix64,
 ) -> Result<(f64, f64, f64)> {
     let mut reg = ExpertRegistry::new(model.config().clone());
     for c in 0..experts {
         reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
     }
+    reg.set_prediction_precision(precision);
     let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
     let steps = 12;
     let mut times = Vec::new();
@@ -194,6 +211,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         let (mut kpt_us, mut kf_us, mut ks_us) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..args.repeats {
             let mut m = base.clone();
+            m.set_prediction_precision(args.precision);
             let t = Instant::now();
             for _ in 0..batch {
                 fill(&mut rng, &mut u);
@@ -201,6 +219,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
                 std::hint::black_box(m.predict(&mut mean));
             }
             p_us.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
+            m.set_prediction_precision(Precision::F64);
             for (keep, (pt, f, s)) in [
                 (false, (&mut pt_us, &mut f_us, &mut s_us)),
                 (true, (&mut kpt_us, &mut kf_us, &mut ks_us)),
@@ -246,7 +265,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     if !args.experts.is_empty() {
         let model = full_model(500, &mut rng)?;
         for &experts in &args.experts {
-            let s = classify_us(&model, experts, args.repeats, &mut rng)?;
+            let s = classify_us(&model, experts, args.repeats, args.precision, &mut rng)?;
             row(
                 &format!("classify one observation, {experts} experts of 500 BVs"),
                 "us",
@@ -258,7 +277,8 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     let mut classify_10 = Map::new();
     for &n in &args.ten_experts_basis {
         anyhow::ensure!(n >= 1, "--ten-experts-basis counts must be at least 1");
-        let s = classify_us(&full_model(n, &mut rng)?, 10, args.repeats, &mut rng)?;
+        let model = full_model(n, &mut rng)?;
+        let s = classify_us(&model, 10, args.repeats, args.precision, &mut rng)?;
         row(
             &format!("classify one observation, 10 experts of {n} BVs"),
             "us",
@@ -266,6 +286,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         );
         classify_10.insert(n.to_string(), json!(s.1));
     }
+    out.insert("prediction_precision".into(), json!(args.precision));
     out.insert("predict_us".into(), Value::Object(predict));
     out.insert("predict_after_train_us".into(), Value::Object(after_train));
     out.insert("train_full_us".into(), Value::Object(full));

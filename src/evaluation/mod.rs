@@ -16,7 +16,7 @@ pub mod offline;
 use crate::classifier::{ClassifyError, DecisionConfig, StorkTc};
 use crate::config::FeatureConfig;
 use crate::dataset::{Dataset, Grasp};
-use crate::gp::StorkConfig;
+use crate::gp::{Precision, StorkConfig};
 use crate::rng::SplitMix64;
 use crate::tactile::{FeatureError, Observation, RawSlice};
 use baseline::{average_observation, NearestClassMean};
@@ -50,6 +50,8 @@ pub struct EvalSettings {
     pub features: FeatureConfig,
     /// Configuration of every expert.
     pub expert: StorkConfig,
+    /// The precision of the copy of each expert's model that its predictions read.
+    pub prediction_precision: Precision,
     /// Decision settings.
     pub decision: DecisionConfig,
     /// Sensor perturbations.
@@ -120,6 +122,35 @@ pub struct PosteriorTrace {
     pub posteriors: Vec<Vec<f64>>,
 }
 
+/// What the classifier decided on one grasp of a repeat (every grasp, both phases).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct GraspOutcome {
+    /// The grasp's true class.
+    pub class: String,
+    /// Its trial number.
+    pub trial: u32,
+    /// Presented in phase 2.
+    pub phase2: bool,
+    /// Its class is never taught in this repeat.
+    pub unknown: bool,
+    /// The decision at the end of the grasp.
+    pub label: String,
+    /// The posterior of `label`.
+    pub confidence: f64,
+    /// Passed on (confidence below the threshold).
+    pub passed: bool,
+    /// Flagged as an unknown object.
+    pub novel: bool,
+    /// The novelty score.
+    pub novelty: f64,
+    /// The early decision, if one was made: its label and the observations seen.
+    pub early: Option<(String, u32)>,
+    /// The final posterior, in the order of `classes`.
+    pub posterior: Vec<f64>,
+    /// The classes known during the grasp.
+    pub classes: Vec<String>,
+}
+
 /// The results of one repeat.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RepeatResult {
@@ -155,6 +186,8 @@ pub struct RepeatResult {
     pub inverse_temperature: f64,
     /// Each phase-2 grasp's final posterior, scored against its true class.
     pub scored: Vec<Scored>,
+    /// Every grasp's decision, in presentation order.
+    pub grasps: Vec<GraspOutcome>,
     /// Expected calibration error of the phase-2 grasps' final confidences.
     pub expected_calibration_error: f64,
     /// Their mean Brier score.
@@ -300,6 +333,7 @@ pub fn run_repeat(
     phase1.retain(|&gi| !is_unknown(gi));
     let total = phase1.len() + phase2.len();
     let mut tc = StorkTc::new(settings.expert.clone(), settings.decision);
+    tc.set_prediction_precision(settings.prediction_precision);
     let mut ncm = NearestClassMean::new();
     let (mut obs_time, mut obs_count, mut train_time, mut train_steps) = (0.0, 0usize, 0.0, 0usize);
     let mut result = RepeatResult {
@@ -318,6 +352,7 @@ pub fn run_repeat(
         own_log_likelihood: 0.0,
         inverse_temperature: 0.0,
         scored: Vec::with_capacity(phase2.len()),
+        grasps: Vec::with_capacity(total),
         expected_calibration_error: 0.0,
         brier: 0.0,
         log_loss: 0.0,
@@ -369,7 +404,22 @@ pub fn run_repeat(
             let scored = Scored::of_posterior(tc.filter().posterior(), truth);
             result.scored.push(scored);
         }
+        let posterior = tc.filter().posterior().to_vec();
         let (decision, record) = tc.end_grasp()?;
+        result.grasps.push(GraspOutcome {
+            class: grasp.class.clone(),
+            trial: grasp.trial,
+            phase2: in_phase2,
+            unknown: never_taught,
+            label: decision.label.clone(),
+            confidence: decision.confidence,
+            passed: decision.passed,
+            novel: decision.novel,
+            novelty: decision.novelty,
+            early: early.as_ref().map(|d| (d.label.clone(), d.steps)),
+            posterior,
+            classes: tc.classes().map(str::to_string).collect(),
+        });
         if never_taught {
             unknown_scores.push(decision.novelty);
             unknown_flagged += usize::from(decision.novel);

@@ -5,7 +5,7 @@
 
 use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
-use super::simd::{dispatch, prefetch};
+use super::simd::{dispatch, exp_lanes, prefetch};
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +119,19 @@ impl RecursiveArdKernel {
     pub fn vector_into(&self, x: &[f64], basis: &BasisSet, n: usize, out: &mut [f64]) {
         vector_into(self, x, basis, n, out);
     }
+
+    /// [`vector_into`](Self::vector_into) with the recursion's exponentials computed
+    /// vectorised ([`exp_lanes`], within a few units in the last place of `f64::exp`), for the
+    /// single-precision prediction, whose own rounding is far larger.
+    pub(crate) fn vector_into_fast_exp(
+        &self,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        out: &mut [f64],
+    ) {
+        vector_into_fast_exp(self, x, basis, n, out);
+    }
 }
 
 dispatch! {
@@ -128,11 +141,23 @@ dispatch! {
         basis: &BasisSet,
         n: usize,
         out: &mut [f64],
-    ) = vector_into_body;
+    ) = vector_into_body::<false>;
 }
 
+dispatch! {
+    fn vector_into_fast_exp(
+        kernel: &RecursiveArdKernel,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        out: &mut [f64],
+    ) = vector_into_body::<true>;
+}
+
+/// The kernel vector; `FAST_EXP`: the recursion's exponentials by [`exp_lanes`] (for the
+/// single-precision prediction) instead of `f64::exp`.
 #[inline(always)]
-fn vector_into_body(
+fn vector_into_body<const FAST_EXP: bool>(
     kernel: &RecursiveArdKernel,
     x: &[f64],
     basis: &BasisSet,
@@ -175,8 +200,17 @@ fn vector_into_body(
                     *acc += w * t * t;
                 }
             }
-            for (kl, dl) in k.iter_mut().zip(dist) {
-                *kl = this.recursion_step(dl, *kl);
+            if FAST_EXP {
+                let mut arg = [0.0; LANES];
+                for ((a, kl), dl) in arg.iter_mut().zip(&k).zip(dist) {
+                    *a = -dl + (kl - 1.0) * this.inv_rho2;
+                }
+                exp_lanes(&mut arg);
+                k = arg;
+            } else {
+                for (kl, dl) in k.iter_mut().zip(dist) {
+                    *kl = this.recursion_step(dl, *kl);
+                }
             }
         }
         for (o, kl) in dst.iter_mut().zip(k) {

@@ -16,6 +16,6 @@ pub mod window;
 pub use basis::BasisSet;
 pub use kernel::RecursiveArdKernel;
 pub use params::{ParamError, StorkConfig, StorkParams, MAX_MODEL_VALUES};
-pub use sogp::{Health, Refusal, SparseOnlineGp, TrainOutcome};
+pub use sogp::{Health, Precision, Refusal, SparseOnlineGp, TrainOutcome};
 pub use stork::{SnapshotError, StorkGp, SNAPSHOT_FORMAT_VERSION};
 pub use window::Window;

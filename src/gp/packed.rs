@@ -14,18 +14,22 @@ use nalgebra::DMatrix;
 /// Width of the unrolled inner loops (independent accumulators of a sum); one cache line.
 const CHUNK: usize = 8;
 
-/// How far (in values) [`quad_form`] prefetches ahead of its reads. A model out of L2 (a
+/// How far (in bytes) [`quad_form`] prefetches ahead of its reads. A model out of L2 (a
 /// classifier's experts are: 10 of them read 18 MB per observation at 500 basis vectors) is
 /// streamed from L3 or memory, where the hardware prefetchers alone fall short; the training
 /// passes (which also write) measure slower with the hint, so they go without. Figures:
 /// docs/benchmarks.md, "Reference points".
-const PREFETCH_AHEAD: usize = 512;
+const PREFETCH_AHEAD_BYTES: usize = 4096;
 
-/// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns.
+/// Bytes of a cache line.
+const LINE_BYTES: usize = 64;
+
+/// A symmetric matrix of up to `dim x dim`, upper triangle packed by columns; entries in double
+/// precision, or in single precision for the prediction's copy (`SymPacked<f32>`).
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct SymPacked {
+pub(crate) struct SymPacked<T = f64> {
     dim: usize,
-    data: Vec<f64>,
+    data: Vec<T>,
 }
 
 /// Offset of column `j`.
@@ -34,40 +38,56 @@ fn start(j: usize) -> usize {
     j * (j + 1) / 2
 }
 
-impl SymPacked {
+impl<T: Copy + Default> SymPacked<T> {
     /// A zero matrix of up to `dim x dim`; the only allocation.
     pub fn new(dim: usize) -> Self {
         Self {
             dim,
-            data: vec![0.0; start(dim)],
+            data: vec![T::default(); start(dim)],
         }
     }
 
     /// Column `j` of the upper triangle: `M_ij` for `i` in `0..=j`.
     #[inline(always)]
-    pub fn col(&self, j: usize) -> &[f64] {
+    pub fn col(&self, j: usize) -> &[T] {
         &self.data[start(j)..start(j + 1)]
     }
 
-    /// Prefetches (see [`prefetch`]) the lines [`PREFETCH_AHEAD`] values past column `j`, one
+    /// Prefetches (see [`prefetch`]) the lines [`PREFETCH_AHEAD_BYTES`] past column `j`, one
     /// per line of the column: called before reading each column of a pass in order, it keeps
     /// the stream that far ahead of the reads.
     #[inline(always)]
     fn prefetch_ahead(&self, j: usize) {
-        let ahead = self
-            .data
-            .get(start(j) + PREFETCH_AHEAD..start(j + 1) + PREFETCH_AHEAD);
-        for v in ahead.unwrap_or_default().iter().step_by(CHUNK) {
+        let size = std::mem::size_of::<T>();
+        let (ahead, per_line) = (PREFETCH_AHEAD_BYTES / size, LINE_BYTES / size);
+        let lines = self.data.get(start(j) + ahead..start(j + 1) + ahead);
+        for v in lines.unwrap_or_default().iter().step_by(per_line) {
             prefetch(v);
         }
     }
 
     /// Column `j` of the upper triangle, writable.
     #[inline(always)]
-    pub fn col_mut(&mut self, j: usize) -> &mut [f64] {
+    pub fn col_mut(&mut self, j: usize) -> &mut [T] {
         &mut self.data[start(j)..start(j + 1)]
     }
+}
 
+impl SymPacked<f32> {
+    /// `self = a - b` over the active `n x n` block, each entry computed in double precision
+    /// (as [`SymPacked::set_difference`] does) and then rounded to single.
+    pub fn set_rounded_difference(&mut self, a: &SymPacked, b: &SymPacked, n: usize) {
+        let len = start(n);
+        for (c, (x, y)) in self.data[..len]
+            .iter_mut()
+            .zip(a.data[..len].iter().zip(&b.data[..len]))
+        {
+            *c = (x - y) as f32;
+        }
+    }
+}
+
+impl SymPacked {
     /// `M_ij` (either order).
     #[inline(always)]
     pub fn get(&self, i: usize, j: usize) -> f64 {
@@ -147,22 +167,118 @@ impl SymPacked {
     }
 }
 
-dispatch! {
-    /// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle, in
-    /// one pass over the triangle.
-    pub(crate) fn quad_form(m: &SymPacked, n: usize, v: &[f64]) -> f64 = quad_form_body;
+/// `v^T M v` over the active `n x n` block: the diagonal plus twice the strict triangle, in
+/// one pass over the triangle; for a single-precision matrix, each entry widened to double and
+/// every product and sum in double precision, in the same order.
+///
+/// With AVX2, the column dot products run on four-wide registers (see [`avx2`]); the compiler
+/// keeps them two-wide otherwise. Each lane does the same operations in the same order, so the
+/// result is bit-identical either way.
+pub(crate) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `avx2::quad_form` only requires the CPU to support AVX2, checked just above.
+        return unsafe { avx2::quad_form(m, n, v) };
+    }
+    quad_form_body(m, n, v, dot)
 }
 
 #[inline(always)]
-fn quad_form_body(m: &SymPacked, n: usize, v: &[f64]) -> f64 {
+fn quad_form_body<T: Widen>(
+    m: &SymPacked<T>,
+    n: usize,
+    v: &[f64],
+    dot: impl Fn(&[T], &[f64]) -> f64,
+) -> f64 {
     let (mut diag, mut off) = (0.0, 0.0);
     for (j, vj) in v[..n].iter().enumerate() {
         m.prefetch_ahead(j);
         let c = m.col(j);
-        diag += c[j] * vj * vj;
+        diag += c[j].into() * vj * vj;
         off += vj * dot(&c[..j], &v[..j]);
     }
     diag + 2.0 * off
+}
+
+/// A matrix entry type the prediction reads: double, or single widened to double.
+pub(crate) trait Widen: Copy + Default + Into<f64> {
+    /// Four consecutive values from `p`, as doubles.
+    ///
+    /// # Safety
+    /// `p` must be valid for reading four values, and the CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn load4(p: *const Self) -> std::arch::x86_64::__m256d;
+}
+
+impl Widen for f64 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load4(p: *const f64) -> std::arch::x86_64::__m256d {
+        // SAFETY: the caller's contract.
+        unsafe { std::arch::x86_64::_mm256_loadu_pd(p) }
+    }
+}
+
+impl Widen for f32 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn load4(p: *const f32) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::{_mm256_cvtps_pd, _mm_loadu_ps};
+        // SAFETY: the caller's contract.
+        unsafe { _mm256_cvtps_pd(_mm_loadu_ps(p)) }
+    }
+}
+
+/// The AVX2 build of [`quad_form`], with the column dot products written on four-wide
+/// registers: lanes `0..4` of [`reduce`]'s accumulators in one register, `4..8` in another,
+/// each lane multiplied and added exactly as there, then summed as [`sum_lanes`] does.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{quad_form_body, SymPacked, Widen, CHUNK};
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
+        quad_form_body(m, n, v, |a, b| {
+            // SAFETY: this closure runs inside a function compiled for AVX2, reached only when
+            // the CPU supports it.
+            unsafe { dot(a, b) }
+        })
+    }
+
+    /// `a . b` as [`super::dot`] computes it.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn dot<T: Widen>(a: &[T], b: &[f64]) -> f64 {
+        let len = a.len().min(b.len());
+        let whole = len / CHUNK * CHUNK;
+        let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut i = 0;
+        while i < whole {
+            // SAFETY: `i + CHUNK <= len` values remain in both slices.
+            unsafe {
+                let (pa, pb) = (a.as_ptr().add(i), b.as_ptr().add(i));
+                let (a0, a1) = (T::load4(pa), T::load4(pa.add(4)));
+                let (b0, b1) = (_mm256_loadu_pd(pb), _mm256_loadu_pd(pb.add(4)));
+                lo = _mm256_add_pd(lo, _mm256_mul_pd(a0, b0));
+                hi = _mm256_add_pd(hi, _mm256_mul_pd(a1, b1));
+            }
+            i += CHUNK;
+        }
+        let tail: f64 = a[whole..len]
+            .iter()
+            .zip(&b[whole..len])
+            .map(|(x, y)| (*x).into() * y)
+            .sum();
+        // (acc_l + acc_l+4) for l in 0..4, then (t0 + t2) + (t1 + t3): sum_lanes' order.
+        let t = _mm256_add_pd(lo, hi);
+        let u = _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd::<1>(t));
+        let s = _mm_cvtsd_f64(_mm_add_sd(u, _mm_unpackhi_pd(u, u)));
+        s + tail
+    }
 }
 
 dispatch! {
@@ -283,23 +399,24 @@ fn sum_lanes(acc: &[f64; CHUNK]) -> f64 {
     ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
 }
 
-/// `sum_i f(a_i * b_i)` with [`CHUNK`] independent accumulators (so it vectorises).
+/// `sum_i f(a_i * b_i)` with [`CHUNK`] independent accumulators (so it vectorises), in double
+/// precision (`a` is widened first if it is single).
 #[inline(always)]
-pub(crate) fn reduce(a: &[f64], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+pub(crate) fn reduce<T: Copy + Into<f64>>(a: &[T], b: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let mut acc = [0.0; CHUNK];
     let ((ca, ta), (cb, tb)) = (a.as_chunks::<CHUNK>(), b.as_chunks::<CHUNK>());
-    let tail: f64 = ta.iter().zip(tb).map(|(x, y)| f(x * y)).sum();
+    let tail: f64 = ta.iter().zip(tb).map(|(x, y)| f((*x).into() * y)).sum();
     for (x, y) in ca.iter().zip(cb) {
         for l in 0..CHUNK {
-            acc[l] += f(x[l] * y[l]);
+            acc[l] += f(x[l].into() * y[l]);
         }
     }
     sum_lanes(&acc) + tail
 }
 
-/// Dot product.
+/// Dot product in double precision (`a` is widened first if it is single).
 #[inline(always)]
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot<T: Copy + Into<f64>>(a: &[T], b: &[f64]) -> f64 {
     reduce(a, b, |p| p)
 }
 

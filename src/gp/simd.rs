@@ -33,13 +33,111 @@ pub(crate) use dispatch;
 /// Asks the CPU to bring the cache line holding `v` into L1 ahead of its use: a hint only, it
 /// changes no result (nothing on other architectures).
 #[inline(always)]
-pub(crate) fn prefetch(v: &f64) {
+pub(crate) fn prefetch<T>(v: &T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch never faults and writes nothing; the pointer comes from a reference.
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>());
+        _mm_prefetch::<_MM_HINT_T0>((v as *const T).cast::<i8>());
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = v;
+}
+
+/// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
+/// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
+/// and `exp(r)` by its Taylor polynomial of degree 13 on `|r| <= ln 2 / 2`. Relative error
+/// within a few units in the last place (a test checks 4e-16 against `f64::exp`); NaN stays
+/// NaN; below -708 (where `exp` leaves the normal range) it gives 0, above 709 infinity. For
+/// the single-precision prediction only, whose own rounding is eight orders larger: the
+/// double-precision paths use `f64::exp`.
+#[inline(always)]
+pub(crate) fn exp_lanes<const LANES: usize>(x: &mut [f64; LANES]) {
+    // 1.5 * 2^52: adding it rounds a value below 2^51 to an integer, held in the low bits.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // 1 / n! for n = 13 down to 2.
+    const C: [f64; 12] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ];
+    for v in x.iter_mut() {
+        let xv = v.clamp(-708.0, 709.0);
+        let t = xv * std::f64::consts::LOG2_E + ROUND;
+        let kf = t - ROUND;
+        let r = (xv - kf * LN2_HI) - kf * LN2_LO;
+        let mut p = C[0];
+        for c in &C[1..] {
+            p = p * r + c;
+        }
+        let e = (p * r + 1.0) * r + 1.0;
+        let k = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
+        let scale = f64::from_bits(((k + 1023) as u64) << 52);
+        let out = e * scale;
+        *v = if *v < -708.0 {
+            0.0
+        } else if *v > 709.0 {
+            f64::INFINITY
+        } else if v.is_nan() {
+            f64::NAN
+        } else {
+            out
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exp_lanes;
+
+    #[test]
+    fn exp_lanes_matches_libm_to_a_few_ulps() {
+        let mut worst = 0.0f64;
+        let mut x = -707.9;
+        while x < 708.0 {
+            let mut lanes = [
+                x,
+                x * 0.5,
+                x * 1e-3,
+                -x * 1e-7,
+                0.0,
+                1e-300,
+                -0.3465,
+                0.3466,
+            ];
+            let want = lanes.map(f64::exp);
+            exp_lanes(&mut lanes);
+            for (g, w) in lanes.iter().zip(want) {
+                worst = worst.max(((g - w) / w).abs());
+            }
+            x += 0.0137;
+        }
+        assert!(worst < 4e-16, "relative error {worst}");
+        let mut edge = [
+            -709.0,
+            -1e300,
+            710.0,
+            f64::NAN,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1.0,
+        ];
+        exp_lanes(&mut edge);
+        assert_eq!(&edge[..3], &[0.0, 0.0, f64::INFINITY]);
+        assert!(edge[3].is_nan());
+        assert_eq!(&edge[4..7], &[0.0, 1.0, 1.0]);
+        assert!((edge[7] - std::f64::consts::E).abs() <= 2.0 * f64::EPSILON * edge[7]);
+    }
 }

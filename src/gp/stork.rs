@@ -1,7 +1,7 @@
 //! STORK-GP: a window of past inputs feeding a sparse online GP with the recursive kernel.
 
 use super::params::{ParamError, StorkConfig, StorkParams};
-use super::sogp::{GpState, Health, SparseOnlineGp, TrainOutcome};
+use super::sogp::{GpState, Health, Precision, SparseOnlineGp, TrainOutcome};
 use super::window::Window;
 use serde::{Deserialize, Serialize};
 
@@ -48,8 +48,19 @@ pub struct StorkGp {
     cfg: StorkConfig,
     window: Window,
     gp: SparseOnlineGp,
-    /// The GP's scratch holds the kernel vector of the current window state.
-    prepared: bool,
+    /// What the GP's scratch holds of the current window state.
+    prepared: Prepared,
+}
+
+/// The kernel vector of the current window state in the GP's scratch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Prepared {
+    /// None (the window or the model changed since).
+    Stale,
+    /// From the learned basis: what training and double-precision predictions use.
+    Exact,
+    /// With the vectorised exponentials of single-precision predictions: for those only.
+    Rounded,
 }
 
 impl StorkGp {
@@ -59,7 +70,7 @@ impl StorkGp {
             window: Window::new(cfg.tau(), cfg.input_dim()),
             gp: SparseOnlineGp::new(&cfg),
             cfg,
-            prepared: false,
+            prepared: Prepared::Stale,
         }
     }
 
@@ -74,13 +85,13 @@ impl StorkGp {
     /// If `u` does not have D values.
     pub fn push(&mut self, u: &[f64]) {
         self.window.push(u);
-        self.prepared = false;
+        self.prepared = Prepared::Stale;
     }
 
     /// Resets the window to zeros (start of a new sequence); the learned model is kept.
     pub fn reset_window(&mut self) {
         self.window.reset();
-        self.prepared = false;
+        self.prepared = Prepared::Stale;
     }
 
     /// Forgets everything learned and resets the window.
@@ -95,10 +106,22 @@ impl StorkGp {
     }
 
     fn ensure_prepared(&mut self) {
-        if !self.prepared {
+        if self.prepared != Prepared::Exact {
             self.gp.prepare(self.window.state());
-            self.prepared = true;
+            self.prepared = Prepared::Exact;
         }
+    }
+
+    /// The precision of the copy of the model predictions read.
+    pub fn prediction_precision(&self) -> Precision {
+        self.gp.prediction_precision()
+    }
+
+    /// Sets the precision of the copy of the model predictions read; see
+    /// [`SparseOnlineGp::set_prediction_precision`].
+    pub fn set_prediction_precision(&mut self, precision: Precision) {
+        self.gp.set_prediction_precision(precision);
+        self.prepared = Prepared::Stale;
     }
 
     /// Predicts the target from the current window: mean into `mean` (P values), returns the
@@ -112,8 +135,26 @@ impl StorkGp {
             self.cfg.output_dim(),
             "mean buffer has the wrong length"
         );
-        self.ensure_prepared();
+        let wanted = match self.gp.prediction_precision() {
+            Precision::F64 => Prepared::Exact,
+            Precision::F32 => Prepared::Rounded,
+        };
+        if self.prepared != wanted {
+            let exact = self.gp.prepare_prediction(self.window.state());
+            self.prepared = if exact {
+                Prepared::Exact
+            } else {
+                Prepared::Rounded
+            };
+        }
         self.gp.predict_prepared(mean)
+    }
+
+    /// The scales the rounding of a prediction from the current window is relative to; see
+    /// [`SparseOnlineGp::prediction_scales`].
+    pub fn prediction_scales(&mut self) -> (f64, f64) {
+        self.prepared = Prepared::Exact;
+        self.gp.prediction_scales(self.window.state())
     }
 
     /// Trains on target `y` (P values) for the current window.
@@ -138,7 +179,7 @@ impl StorkGp {
     fn train_with(&mut self, y: &[f64], keep: bool) -> TrainOutcome {
         self.ensure_prepared();
         let outcome = self.gp.train_prepared_with(self.window.state(), y, keep);
-        self.prepared = false;
+        self.prepared = Prepared::Stale;
         outcome
     }
 

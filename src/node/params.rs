@@ -10,7 +10,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 24] = [
+pub const SETTABLE: [&str; 25] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -27,6 +27,7 @@ pub const SETTABLE: [&str; 24] = [
     "expert.signal_variance",
     "expert.noise_variance",
     "expert.novelty_eps",
+    "expert.prediction_precision",
     "node.sync_tolerance",
     "node.future_stamp_tolerance",
     "node.stamp_reanchor_after",

@@ -249,9 +249,9 @@ mod tests {
         .raw;
         assert_eq!(raw.decision.confidence_threshold, 0.9);
         assert_eq!(raw.decision.early_decision_steps, 4);
-        assert_eq!(raw.expert.capacity, 77);
+        assert_eq!(raw.expert.params.capacity, 77);
         assert_eq!(
-            raw.expert.tau, 5,
+            raw.expert.params.tau, 5,
             "a nested section changes only the keys it names"
         );
         assert_eq!(raw.node.namespace, "/right_hand");

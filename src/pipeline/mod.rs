@@ -83,7 +83,8 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A pipeline with the configuration and the experts of `tc`.
-    pub fn new(config: &Config, tc: StorkTc) -> Self {
+    pub fn new(config: &Config, mut tc: StorkTc) -> Self {
+        tc.set_prediction_precision(config.prediction_precision);
         Self {
             tc,
             features: config.features.extractor(),
@@ -114,11 +115,14 @@ impl Pipeline {
     }
 
     /// Applies the settings that may change while running: decision settings, the
-    /// configuration of experts created from now on, the pairing tolerance, automatic grasp
+    /// configuration of experts created from now on, the precision every expert's predictions
+    /// read, the pairing tolerance, automatic grasp
     /// boundaries. Features, names and the experts already learned are left as they are.
     pub fn reconfigure(&mut self, config: &Config) {
         self.tc.set_params(config.decision);
         self.tc.set_expert_template(config.expert.clone());
+        self.tc
+            .set_prediction_precision(config.prediction_precision);
         self.pairing.tolerance = config.node.sync_tolerance;
         self.segmenter.auto = config.node.auto_grasp;
         self.rules = config.node.stamp_rules;

@@ -39,6 +39,39 @@ use serde::{Deserialize, Serialize};
 mod state;
 pub(crate) use state::GpState;
 
+/// The precision of the copy of the model a prediction reads (see
+/// [`SparseOnlineGp::set_prediction_precision`]); training always works in double precision.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// `C` and `alpha` as training leaves them: the reference's arithmetic.
+    #[default]
+    F64,
+    /// `C` and `alpha` rounded to single precision, every product and sum in double, and the
+    /// kernel vector's exponentials vectorised: docs/numerics.md gives the error bound.
+    F32,
+}
+
+/// The copy of the model that predictions read, rebuilt from the learned state after training.
+#[derive(Debug, Clone)]
+enum Predictor {
+    /// `C = S - Q`; `alpha` is read where training keeps it.
+    F64(SymPacked),
+    /// `C` and `alpha` (same layout as the learned one) in single precision.
+    F32 { c: SymPacked<f32>, alpha: Vec<f32> },
+}
+
+impl Predictor {
+    /// The double-precision `C` when training is asked to keep it current (`keep`); the single
+    /// copy is only ever rebuilt by a refresh.
+    fn kept(&mut self, keep: bool) -> Option<&mut SymPacked> {
+        match self {
+            Self::F64(c) if keep => Some(c),
+            _ => None,
+        }
+    }
+}
+
 /// What a training step did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrainOutcome {
@@ -134,8 +167,9 @@ pub struct SparseOnlineGp {
     /// `S = C + Q`, positive semi-definite; see the module docs.
     s: SymPacked,
     q: SymPacked,
-    /// `C = S - Q` for predictions, valid while `c_fresh`; see the module docs.
-    c: SymPacked,
+    /// `C = S - Q` (and in single precision a copy of `alpha`) for predictions, valid while
+    /// `c_fresh`; see the module docs.
+    predictor: Predictor,
     c_fresh: bool,
     scratch: Scratch,
     health: Health,
@@ -171,7 +205,7 @@ impl SparseOnlineGp {
             alpha: DMatrix::zeros(m, p),
             s: SymPacked::new(m),
             q: SymPacked::new(m),
-            c: SymPacked::new(m),
+            predictor: Predictor::F64(SymPacked::new(m)),
             c_fresh: false,
             scratch: Scratch {
                 k: vec![0.0; m],
@@ -226,16 +260,103 @@ impl SparseOnlineGp {
     /// first prediction after training does it otherwise. Call it after a series of training
     /// steps to keep that pass (about a third of a training step) off the next prediction.
     pub fn refresh_predictor(&mut self) {
-        if !self.c_fresh {
-            self.c.set_difference(&self.s, &self.q, self.n);
-            self.c_fresh = true;
+        if self.c_fresh {
+            return;
         }
+        let n = self.n;
+        match &mut self.predictor {
+            Predictor::F64(c) => c.set_difference(&self.s, &self.q, n),
+            Predictor::F32 { c, alpha } => {
+                c.set_rounded_difference(&self.s, &self.q, n);
+                let stride = self.alpha.nrows();
+                for (to, from) in alpha
+                    .chunks_mut(stride)
+                    .zip(self.alpha.as_slice().chunks(stride))
+                {
+                    for (t, f) in to[..n].iter_mut().zip(&from[..n]) {
+                        *t = *f as f32;
+                    }
+                }
+            }
+        }
+        self.c_fresh = true;
+    }
+
+    /// The precision of the copy predictions read.
+    pub fn prediction_precision(&self) -> Precision {
+        match self.predictor {
+            Predictor::F64(_) => Precision::F64,
+            Predictor::F32 { .. } => Precision::F32,
+        }
+    }
+
+    /// Sets the precision of the copy predictions read, allocating and building the copy now
+    /// (once per change, so the next prediction pays nothing for it):
+    /// [`Precision::F32`] halves the bytes a prediction reads, at a rounding error bounded in
+    /// docs/numerics.md. Training, the learned state and snapshots stay in double precision;
+    /// with `F32`, [`train_keeping_predictor`](Self::train_keeping_predictor) trains as
+    /// [`train`](Self::train) does and the next prediction rebuilds the copy.
+    pub fn set_prediction_precision(&mut self, precision: Precision) {
+        if precision == self.prediction_precision() {
+            return;
+        }
+        let m = self.capacity + 1;
+        self.predictor = match precision {
+            Precision::F64 => Predictor::F64(SymPacked::new(m)),
+            Precision::F32 => Predictor::F32 {
+                c: SymPacked::new(m),
+                alpha: vec![0.0; m * self.outputs],
+            },
+        };
+        self.c_fresh = false;
+        self.refresh_predictor();
+    }
+
+    /// The scales that the rounding of a prediction at state `x` is relative to (for error
+    /// bounds, docs/numerics.md): `max_p sum_i |alpha_ip| k_i` for the mean and
+    /// `k* + |k|^T (|S| + |Q|) |k|` (which bounds `k* + |k|^T |C| |k|`) for the variance, with
+    /// the kernel vector `k` in double precision.
+    pub fn prediction_scales(&mut self, x: &[f64]) -> (f64, f64) {
+        self.prepare(x);
+        let (n, stride) = (self.n, self.alpha.nrows());
+        let (k, a) = (&self.scratch.k[..n], self.alpha.as_slice());
+        let mean = (0..self.outputs)
+            .map(|p| {
+                let col = &a[p * stride..p * stride + n];
+                col.iter()
+                    .zip(k)
+                    .map(|(ai, ki)| (ai * ki).abs())
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max);
+        let var = self.kernel.self_value()
+            + self.s.abs_quad_form(n, &self.scratch.k)
+            + self.q.abs_quad_form(n, &self.scratch.k);
+        (mean, var)
     }
 
     /// Predictive mean (into `mean`, P values) and variance (returned, includes the noise).
     pub fn predict(&mut self, x: &[f64], mean: &mut [f64]) -> f64 {
-        self.prepare(x);
+        self.prepare_prediction(x);
         self.predict_prepared(mean)
+    }
+
+    /// Refreshes the prediction's copy and computes the kernel vector of state `x` as the
+    /// precision asks, into the scratch buffers. Returns whether that is the kernel vector
+    /// training computes too (with `F32`, its exponentials are the vectorised ones).
+    pub(crate) fn prepare_prediction(&mut self, x: &[f64]) -> bool {
+        self.refresh_predictor();
+        match &self.predictor {
+            Predictor::F64(_) => {
+                self.prepare(x);
+                true
+            }
+            Predictor::F32 { .. } => {
+                self.kernel
+                    .vector_into_fast_exp(x, &self.basis, self.n, &mut self.scratch.k);
+                false
+            }
+        }
     }
 
     /// Trains on input state `x` with target `y` (P values).
@@ -258,16 +379,10 @@ impl SparseOnlineGp {
             .vector_into(x, &self.basis, self.n, &mut self.scratch.k);
     }
 
-    /// Latent mean of the prepared input, into `scratch.mean`.
+    /// Latent mean of the prepared input from the learned `alpha`, into `scratch.mean`.
     fn latent_mean(&mut self) {
-        let n = self.n;
         let stride = self.alpha.nrows();
-        let a = self.alpha.as_slice();
-        let sc = &mut self.scratch;
-        let k = &sc.k[..n];
-        for (p, m) in sc.mean.iter_mut().enumerate() {
-            *m = dot(&a[p * stride..p * stride + n], k);
-        }
+        latent_mean_into(self.alpha.as_slice(), stride, self.n, &mut self.scratch);
     }
 
     /// Latent mean (into `scratch.mean`) and variance `k* + k^T C k` of the prepared input, from
@@ -281,8 +396,18 @@ impl SparseOnlineGp {
     /// below the novelty `gamma`.
     fn predictive_latent(&mut self) -> f64 {
         self.refresh_predictor();
-        self.latent_mean();
-        let s2 = self.kernel.self_value() + quad_form(&self.c, self.n, &self.scratch.k);
+        let (n, stride) = (self.n, self.alpha.nrows());
+        let form = match &self.predictor {
+            Predictor::F64(c) => {
+                latent_mean_into(self.alpha.as_slice(), stride, n, &mut self.scratch);
+                quad_form(c, n, &self.scratch.k)
+            }
+            Predictor::F32 { c, alpha, .. } => {
+                latent_mean_into(alpha, stride, n, &mut self.scratch);
+                quad_form(c, n, &self.scratch.k)
+            }
+        };
+        let s2 = self.kernel.self_value() + form;
         if s2 < -0.25 * self.noise {
             report(
                 &mut self.health.variance_clamped,
@@ -371,6 +496,7 @@ impl SparseOnlineGp {
             return TrainOutcome::Refused(Refusal::NonFiniteInput);
         }
         let kstar = self.kernel.self_value();
+        let keep = keep && self.predictor.kept(true).is_some();
         self.c_fresh = false; // S and Q change below, unless the update is refused
         if self.n == 0 {
             self.first_point(x, y, kstar, keep);
@@ -426,8 +552,8 @@ impl SparseOnlineGp {
         self.q.set(0, 0, 1.0 / kstar);
         self.set_basis_row(0, x);
         self.n = 1;
-        if keep {
-            difference_col(&mut self.c, &self.s, &self.q, 0);
+        if let Some(c) = self.predictor.kept(keep) {
+            difference_col(c, &self.s, &self.q, 0);
             self.c_fresh = true;
         }
     }
@@ -537,7 +663,7 @@ impl SparseOnlineGp {
         }
         let (col, qcol) = (&self.scratch.col[..], &self.scratch.qcol[..]);
         let coefs = UpdateCoefs { r, c, g, cs, cq };
-        let kept = keep.then_some(&mut self.c);
+        let kept = self.predictor.kept(keep);
         full_update_pass(
             (&mut self.s, &mut self.q),
             kept,
@@ -552,8 +678,8 @@ impl SparseOnlineGp {
             self.s.set(a, n, sv);
             self.q.set(a, n, qv);
         }
-        if keep {
-            difference_col(&mut self.c, &self.s, &self.q, n);
+        if let Some(c) = self.predictor.kept(keep) {
+            difference_col(c, &self.s, &self.q, n);
         }
         self.set_basis_row(n, x);
         match deleted {
@@ -566,8 +692,8 @@ impl SparseOnlineGp {
                     }
                     self.s.move_index(n + 1, n, i);
                     self.q.move_index(n + 1, n, i);
-                    if keep {
-                        self.c.move_index(n + 1, n, i);
+                    if let Some(c) = self.predictor.kept(keep) {
+                        c.move_index(n + 1, n, i);
                     }
                 }
             }
@@ -595,7 +721,7 @@ impl SparseOnlineGp {
             }
         }
         // Q is unchanged: C = S - Q follows S column by column.
-        let kept = keep.then_some((&self.q, &mut self.c));
+        let kept = self.predictor.kept(keep).map(|c| (&self.q, c));
         self.s.rank_one_with(n, -d, v, kept);
         self.c_fresh = keep;
     }
@@ -612,5 +738,14 @@ impl SparseOnlineGp {
             let sii = self.s.get(i, i);
             vi * vi / d <= sii * (1.0 + 1e-6) + tol
         })
+    }
+}
+
+/// `sc.mean[p] = sum_i alpha_ip k_i` over the first `n` basis vectors, `alpha` stored by columns
+/// of `stride` values (in double or single precision; the sums in double).
+fn latent_mean_into<T: Copy + Into<f64>>(alpha: &[T], stride: usize, n: usize, sc: &mut Scratch) {
+    let k = &sc.k[..n];
+    for (p, m) in sc.mean.iter_mut().enumerate() {
+        *m = dot(&alpha[p * stride..p * stride + n], k);
     }
 }
