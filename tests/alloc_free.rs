@@ -146,20 +146,10 @@ fn warm_classifier_steps_do_not_allocate() {
     );
 }
 
-/// A receive on this thread that surely blocks: the sender waits 50 ms first.
-fn block_once_on_a_channel() {
-    let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
-    let sender = std::thread::spawn(move || {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        tx.send(()).unwrap();
-    });
-    rx.recv().unwrap();
-    sender.join().unwrap();
-}
-
 /// The experts predicting on worker threads: once the workers run, no thread allocates. Counted
 /// over all threads, so the tests of this binary run one at a time; the test harness's own
-/// thread may still allocate when another test ends, so the best of three grasps counts.
+/// thread may still allocate when another test ends, so it suffices that one grasp of twenty
+/// allocates on no thread; this thread must allocate in none.
 #[test]
 fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -167,14 +157,13 @@ fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     let mut tc = trained_classifier(&mut stream);
     tc.set_parallel_min_work(0);
     let probe = grasp(&mut stream);
-    // Warm: the workers start and their buffers grow. The first blocking receive on a thread
-    // allocates its waiting context, once; whether a grasp's receive blocks depends on timing
-    // (a worker that finishes first is not waited for), so this thread blocks once on purpose.
-    block_once_on_a_channel();
+    // Warm: the workers start and their buffers grow.
     for _ in 0..3 {
         grasp_allocations(&mut tc, &probe);
     }
-    let counts: Vec<(usize, usize)> = (0..3).map(|_| grasp_allocations(&mut tc, &probe)).collect();
+    let counts: Vec<(usize, usize)> = (0..20)
+        .map(|_| grasp_allocations(&mut tc, &probe))
+        .collect();
     assert!(
         counts.iter().all(|c| c.0 == 0),
         "this thread allocated: {counts:?}"

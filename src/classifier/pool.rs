@@ -1,7 +1,7 @@
 //! The experts' predictions of one observation, spread over persistent worker threads.
 //!
 //! A [`Pool`] keeps `cores - 1` worker threads (started the first time the work pays), each fed
-//! through a pair of one-slot channels. For an observation the experts are cut into `cores`
+//! through a pair of one-slot mailboxes ([`Slot`]). For an observation the experts are cut into `cores`
 //! consecutive parts of about equal cost (basis vectors squared); the calling thread predicts the
 //! first part while each worker gets one of the others, moved to it by value in a [`Job`] whose
 //! buffers are reused from one observation to the next. Moving experts and buffers moves a few
@@ -10,8 +10,71 @@
 //! are identical whatever the split, and without threads.
 
 use super::registry::Expert;
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
+
+/// A one-slot mailbox: it holds a job, or says that its sender is gone. Waiting on it never
+/// allocates (a channel's receive allocates the first time it blocks on that channel, and
+/// whether an observation's receive blocks depends on timing).
+#[derive(Default)]
+struct Slot {
+    /// The job, and whether the slot is closed.
+    state: Mutex<(Option<Job>, bool)>,
+    ready: Condvar,
+}
+
+impl Slot {
+    fn lock(&self) -> MutexGuard<'_, (Option<Job>, bool)> {
+        // A panic while the lock is held leaves the slot's state valid.
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Puts a job in the (empty) slot.
+    fn put(&self, job: Job) {
+        self.lock().0 = Some(job);
+        self.ready.notify_one();
+    }
+
+    /// Closes the slot: once it is empty, [`take`](Self::take) returns `None`.
+    fn close(&self) {
+        self.lock().1 = true;
+        self.ready.notify_all();
+    }
+
+    /// Waits for a job; `None` once the slot is closed and empty.
+    fn take(&self) -> Option<Job> {
+        let mut state = self.lock();
+        loop {
+            if let Some(job) = state.0.take() {
+                return Some(job);
+            }
+            if state.1 {
+                return None;
+            }
+            state = self
+                .ready
+                .wait(state)
+                .unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+}
+
+/// A worker's two mailboxes: jobs to it, finished jobs from it.
+#[derive(Default)]
+struct Mailboxes {
+    jobs: Slot,
+    done: Slot,
+}
+
+/// Closes the finished-jobs slot when the worker's thread ends, by return or by panic, so that
+/// a wait for its job ends too.
+struct CloseOnExit(Arc<Mailboxes>);
+
+impl Drop for CloseOnExit {
+    fn drop(&mut self) {
+        self.0.done.close();
+    }
+}
 
 /// One part of the experts and where their predictions go.
 #[derive(Default)]
@@ -43,32 +106,28 @@ pub(crate) fn predict_serial(
     }
 }
 
-/// A worker thread, its channels and, while it is idle, its job's buffers.
+/// A worker thread, its mailboxes and, while it is idle, its job's buffers.
 struct Worker {
-    to: Option<SyncSender<Job>>,
-    from: Receiver<Job>,
+    mail: Arc<Mailboxes>,
     idle: Option<Job>,
     handle: Option<JoinHandle<()>>,
 }
 
 impl Worker {
     fn start() -> Option<Self> {
-        let (to, jobs) = sync_channel::<Job>(1);
-        let (done, from) = sync_channel::<Job>(1);
+        let mail = Arc::new(Mailboxes::default());
+        let guard = CloseOnExit(Arc::clone(&mail));
         let handle = std::thread::Builder::new()
             .name("stork-experts".into())
             .spawn(move || {
-                for mut job in jobs {
+                while let Some(mut job) = guard.0.jobs.take() {
                     job.run();
-                    if done.send(job).is_err() {
-                        break;
-                    }
+                    guard.0.done.put(job);
                 }
             })
             .ok()?;
         Some(Self {
-            to: Some(to),
-            from,
+            mail,
             idle: Some(Job::default()),
             handle: Some(handle),
         })
@@ -77,8 +136,8 @@ impl Worker {
 
 impl Drop for Worker {
     fn drop(&mut self) {
-        // Closing the job channel ends the worker's loop.
-        self.to = None;
+        // Closing the job slot ends the worker's loop.
+        self.mail.jobs.close();
         if let Some(h) = self.handle.take() {
             let _ = h.join();
         }
@@ -170,15 +229,15 @@ pub(crate) fn predict_all(
         job.vars.resize(len, 0.0);
         job.o.clear();
         job.o.extend_from_slice(o);
-        let to = worker.to.as_ref().expect("open while the worker lives");
-        to.send(job).expect("the expert worker thread has stopped");
+        worker.mail.jobs.put(job);
     }
     let first = cut[1];
     predict_serial(experts, &mut means[..first], &mut vars[..first], o);
     for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {
         let mut job = worker
-            .from
-            .recv()
+            .mail
+            .done
+            .take()
             .expect("the expert worker thread panicked");
         let range = cut[w + 1]..cut[w + 2];
         for (to, from) in means[range.clone()].iter_mut().zip(&job.means) {
