@@ -1,10 +1,10 @@
 //! The experts' predictions of one observation, spread over persistent worker threads.
 //!
 //! A [`Pool`] keeps `cores - 1` worker threads (started the first time the work pays), each fed
-//! through a pair of one-slot mailboxes ([`Slot`]). For an observation the experts are cut into `cores`
-//! consecutive parts of about equal cost (basis vectors squared); the calling thread predicts the
-//! first part while each worker gets one of the others, moved to it by value in a [`Job`] whose
-//! buffers are reused from one observation to the next. Moving experts and buffers moves a few
+//! through a pair of one-slot mailboxes ([`Slot`]). For an observation the experts are cut into
+//! `cores` consecutive parts of about equal cost (basis vectors squared); the calling thread
+//! predicts the first part while each worker gets one of the others, moved to it by value in a
+//! [`Job`] whose buffers are reused from one observation to the next. Moving experts and buffers moves a few
 //! words each: once the workers are started and the buffers have grown, an observation allocates
 //! nothing, on any thread. Every expert's arithmetic is the same on any thread, so the results
 //! are identical whatever the split, and without threads.

@@ -61,7 +61,7 @@ pub struct EvaluateArgs {
     decisions: Option<PathBuf>,
     /// Precision of the copy of each expert's model that predictions read (`f64` or `f32`),
     /// overriding the configuration's `expert.prediction_precision`.
-    #[arg(long, value_parser = super::speed::parse_precision)]
+    #[arg(long)]
     prediction_precision: Option<Precision>,
     /// Write PNG plots (accuracy by block, posterior over time) into this directory.
     #[arg(long)]
@@ -150,10 +150,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
             "normal"
         },
         args.repeats,
-        match settings.prediction_precision {
-            Precision::F64 => "f64",
-            Precision::F32 => "f32",
-        }
+        settings.prediction_precision.name()
     );
     let mut results = Vec::with_capacity(args.repeats);
     let per_repeat = dataset.grasps().len() as u64;

@@ -56,17 +56,8 @@ pub struct SpeedArgs {
     /// for the predict and classify figures. Training is the same code in either precision, and
     /// its figures, the prediction right after training and the one-step protocol's are taken
     /// in double precision.
-    #[arg(long, value_parser = parse_precision, default_value = "f32")]
+    #[arg(long, default_value = "f32")]
     precision: Precision,
-}
-
-/// `f64` or `f32`.
-pub(crate) fn parse_precision(s: &str) -> Result<Precision, String> {
-    match s {
-        "f64" => Ok(Precision::F64),
-        "f32" => Ok(Precision::F32),
-        _ => Err(format!("must be f64 or f32, got {s:?}")),
-    }
 }
 
 /// Microseconds per observation classified by `experts` copies of `model` (min, median, max

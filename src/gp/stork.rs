@@ -140,12 +140,8 @@ impl StorkGp {
             Precision::F32 => Prepared::Rounded,
         };
         if self.prepared != wanted {
-            let exact = self.gp.prepare_prediction(self.window.state());
-            self.prepared = if exact {
-                Prepared::Exact
-            } else {
-                Prepared::Rounded
-            };
+            self.gp.prepare_prediction(self.window.state());
+            self.prepared = wanted;
         }
         self.gp.predict_prepared(mean)
     }

@@ -116,8 +116,8 @@ impl Pipeline {
 
     /// Applies the settings that may change while running: decision settings, the
     /// configuration of experts created from now on, the precision every expert's predictions
-    /// read, the pairing tolerance, automatic grasp
-    /// boundaries. Features, names and the experts already learned are left as they are.
+    /// read, the pairing tolerance, automatic grasp boundaries. Features, names and the experts
+    /// already learned are left as they are.
     pub fn reconfigure(&mut self, config: &Config) {
         self.tc.set_params(config.decision);
         self.tc.set_expert_template(config.expert.clone());

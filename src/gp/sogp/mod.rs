@@ -52,6 +52,28 @@ pub enum Precision {
     F32,
 }
 
+impl Precision {
+    /// The setting's value as written: `f64` or `f32`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F64 => "f64",
+            Self::F32 => "f32",
+        }
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+
+    /// `f64` or `f32`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Self::F64, Self::F32]
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("must be f64 or f32, got {s:?}"))
+    }
+}
+
 /// The copy of the model that predictions read, rebuilt from the learned state after training.
 #[derive(Debug, Clone)]
 enum Predictor {
@@ -342,19 +364,15 @@ impl SparseOnlineGp {
     }
 
     /// Refreshes the prediction's copy and computes the kernel vector of state `x` as the
-    /// precision asks, into the scratch buffers. Returns whether that is the kernel vector
-    /// training computes too (with `F32`, its exponentials are the vectorised ones).
-    pub(crate) fn prepare_prediction(&mut self, x: &[f64]) -> bool {
+    /// precision asks, into the scratch buffers: with `F64` the one training computes too, with
+    /// `F32` one whose exponentials are the vectorised ones.
+    pub(crate) fn prepare_prediction(&mut self, x: &[f64]) {
         self.refresh_predictor();
         match &self.predictor {
-            Predictor::F64(_) => {
-                self.prepare(x);
-                true
-            }
+            Predictor::F64(_) => self.prepare(x),
             Predictor::F32 { .. } => {
                 self.kernel
                     .vector_into_fast_exp(x, &self.basis, self.n, &mut self.scratch.k);
-                false
             }
         }
     }
