@@ -47,8 +47,10 @@ pub(crate) fn prefetch<T>(v: &T) {
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
 /// and `exp(r)` by its Taylor polynomial of degree 13 on `|r| <= ln 2 / 2`. Relative error
-/// within a few units in the last place (a test checks 4e-16 against `f64::exp`); NaN stays
-/// NaN; below -708 (where `exp` leaves the normal range) it gives 0, above 709 infinity. For
+/// within a few units in the last place (a test checks 4e-16 against `f64::exp`), and down to
+/// -745 the subnormal results of `f64::exp` within a unit of the smallest subnormal (`2^k` is
+/// applied in two halves, each a normal number); NaN stays NaN; below -745.2 it gives 0, above
+/// 709 infinity. For
 /// the single-precision prediction only, whose own rounding is eight orders larger: the
 /// double-precision paths use `f64::exp`.
 #[inline(always)]
@@ -73,7 +75,7 @@ pub(crate) fn exp_lanes<const LANES: usize>(x: &mut [f64; LANES]) {
         0.5,
     ];
     for v in x.iter_mut() {
-        let xv = v.clamp(-708.0, 709.0);
+        let xv = v.clamp(-745.2, 709.0);
         let t = xv * std::f64::consts::LOG2_E + ROUND;
         let kf = t - ROUND;
         let r = (xv - kf * LN2_HI) - kf * LN2_LO;
@@ -83,9 +85,12 @@ pub(crate) fn exp_lanes<const LANES: usize>(x: &mut [f64; LANES]) {
         }
         let e = (p * r + 1.0) * r + 1.0;
         let k = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
-        let scale = f64::from_bits(((k + 1023) as u64) << 52);
-        let out = e * scale;
-        *v = if *v < -708.0 {
+        // 2^k as 2^(k / 2) 2^(k - k / 2): both normal for k down to -1075 (subnormal results),
+        // and the product exact wherever the result is normal.
+        let half = k >> 1;
+        let pow2 = |j: i64| f64::from_bits(((j + 1023) as u64) << 52);
+        let out = e * pow2(half) * pow2(k - half);
+        *v = if *v < -745.2 {
             0.0
         } else if *v > 709.0 {
             f64::INFINITY
@@ -125,7 +130,7 @@ mod tests {
         }
         assert!(worst < 4e-16, "relative error {worst}");
         let mut edge = [
-            -709.0,
+            -746.0,
             -1e300,
             710.0,
             f64::NAN,
@@ -139,5 +144,14 @@ mod tests {
         assert!(edge[3].is_nan());
         assert_eq!(&edge[4..7], &[0.0, 1.0, 1.0]);
         assert!((edge[7] - std::f64::consts::E).abs() <= 2.0 * f64::EPSILON * edge[7]);
+        // Subnormal results, as libm's to within a unit of the smallest subnormal.
+        let mut low = [
+            -708.5, -709.0, -720.0, -730.3, -740.0, -744.0, -745.0, -745.1,
+        ];
+        let want = low.map(f64::exp);
+        exp_lanes(&mut low);
+        for (g, w) in low.iter().zip(want) {
+            assert!((g - w).abs() <= 5e-324, "{g:e} vs {w:e}");
+        }
     }
 }
