@@ -4,7 +4,12 @@ use proptest::prelude::*;
 use stork::gp::{Precision, StorkGp, StorkParams};
 
 fn params() -> impl Strategy<Value = StorkParams> {
-    (1usize..=3, 1usize..=3, 1usize..=4, 1usize..=8)
+    params_up_to(8)
+}
+
+/// Random parameters with a capacity of at most `capacity` basis vectors.
+fn params_up_to(capacity: usize) -> impl Strategy<Value = StorkParams> {
+    (1usize..=3, 1usize..=3, 1usize..=4, 1usize..=capacity)
         .prop_flat_map(|(d, p, tau, cap)| {
             (
                 Just((d, p, tau, cap)),
@@ -113,9 +118,10 @@ proptest! {
 
     /// Predicting from the single-precision copy changes no training step and no learned
     /// value, and each prediction stays within a small multiple of the rounding of single
-    /// precision (2^-24) of the scales `prediction_scales` gives.
+    /// precision (2^-24) of the scales `prediction_scales` gives. Capacities up to 64, so that
+    /// the blocked loops of the single-precision quadratic form run.
     #[test]
-    fn single_precision_predictions_stay_close_and_leave_training_alone(p in params(), values in stream()) {
+    fn single_precision_predictions_stay_close_and_leave_training_alone(p in params_up_to(64), values in stream()) {
         let mut a = StorkGp::new(p.clone().validate().unwrap());
         let mut b = StorkGp::new(p.validate().unwrap());
         b.set_prediction_precision(Precision::F32);

@@ -84,25 +84,40 @@ struct Job {
     means: Vec<Vec<f64>>,
     vars: Vec<f64>,
     o: Vec<f64>,
+    backwards: bool,
 }
 
 impl Job {
     fn run(&mut self) {
-        predict_serial(&mut self.experts, &mut self.means, &mut self.vars, &self.o);
+        let (means, vars) = (&mut self.means, &mut self.vars);
+        predict_serial(&mut self.experts, means, vars, &self.o, self.backwards);
     }
 }
 
-/// Each expert takes `o` into its window and predicts the next observation, in order.
+/// Each expert takes `o` into its window and predicts the next observation: from the first
+/// expert to the last, or `backwards`.
+///
+/// Experts that together exceed the last-level cache evict each other when they are read in
+/// the same order every observation (the least recently read is always the next one needed);
+/// in alternating order, the experts read last are read first again, while still cached.
 pub(crate) fn predict_serial(
     experts: &mut [Expert],
     means: &mut [Vec<f64>],
     vars: &mut [f64],
     o: &[f64],
+    backwards: bool,
 ) {
-    for ((e, mean), var) in experts.iter_mut().zip(means).zip(vars) {
+    let predict = |((e, mean), var): ((&mut Expert, &mut Vec<f64>), &mut f64)| {
         let m = e.model_mut();
         m.push(o);
         *var = m.predict(mean);
+    };
+    let n = experts.len();
+    let all = experts.iter_mut().zip(&mut means[..n]).zip(&mut vars[..n]);
+    if backwards {
+        all.rev().for_each(predict);
+    } else {
+        all.for_each(predict);
     }
 }
 
@@ -150,6 +165,8 @@ pub(crate) struct Pool {
     workers: Vec<Worker>,
     /// Whether starting the workers has been tried.
     started: bool,
+    /// The order of the next observation's predictions (see [`predict_serial`]).
+    backwards: bool,
 }
 
 impl std::fmt::Debug for Pool {
@@ -191,15 +208,17 @@ pub(crate) fn predict_all(
     o: &[f64],
     min_work: usize,
 ) {
+    let backwards = pool.backwards;
+    pool.backwards = !backwards;
     let cost = |e: &Expert| e.model().n_basis().pow(2);
     let total: usize = experts.iter().map(cost).sum();
     if experts.len() < 2 || total < min_work {
-        return predict_serial(experts, means, vars, o);
+        return predict_serial(experts, means, vars, o, backwards);
     }
     let workers = pool.workers();
     let parts = (workers.len() + 1).min(experts.len());
     if parts < 2 {
-        return predict_serial(experts, means, vars, o);
+        return predict_serial(experts, means, vars, o, backwards);
     }
     // cut[w] is where part w starts: the first expert past w / parts of the total cost.
     let mut cut = [0usize; 65];
@@ -229,10 +248,17 @@ pub(crate) fn predict_all(
         job.vars.resize(len, 0.0);
         job.o.clear();
         job.o.extend_from_slice(o);
+        job.backwards = backwards;
         worker.mail.jobs.put(job);
     }
     let first = cut[1];
-    predict_serial(experts, &mut means[..first], &mut vars[..first], o);
+    predict_serial(
+        experts,
+        &mut means[..first],
+        &mut vars[..first],
+        o,
+        backwards,
+    );
     for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {
         let mut job = worker
             .mail

@@ -5,7 +5,7 @@
 
 use super::basis::{BasisSet, LANES};
 use super::params::StorkConfig;
-use super::simd::{dispatch, exp_lanes, prefetch};
+use super::simd::{dispatch, exp_lanes, mul_add, prefetch};
 
 /// The recursive automatic-relevance-determination kernel over window states.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,17 +120,146 @@ impl RecursiveArdKernel {
         vector_into(self, x, basis, n, out);
     }
 
-    /// [`vector_into`](Self::vector_into) with the recursion's exponentials computed
-    /// vectorised ([`exp_lanes`], within a few units in the last place of `f64::exp`), for the
-    /// single-precision prediction, whose own rounding is far larger.
-    pub(crate) fn vector_into_fast_exp(
+    /// Length of the scratch [`vector_into_single`](Self::vector_into_single) needs for up to
+    /// `slots` basis vectors: one distance per slot of the window and one kernel value per
+    /// basis vector, rounded up to whole blocks.
+    pub(crate) fn single_scratch_len(&self, slots: usize) -> usize {
+        slots.div_ceil(LANES) * LANES * (self.tau + 1)
+    }
+
+    /// The kernel vector for the single-precision prediction, whose own rounding is far larger
+    /// than this one's: within a few units in the last place of double precision of
+    /// [`vector_into`](Self::vector_into), but not bit-identical to it.
+    ///
+    /// Two passes. The first reads the basis once, in order, and writes every slot's distance
+    /// into `scratch` (coordinates summed on four interleaved partial sums, with fused
+    /// multiply-adds where the CPU has them; a shared length scale applied once per sum). The
+    /// second runs the recursion slot by slot over all basis vectors at once, so that the
+    /// exponentials ([`exp_lanes`]) of different blocks are independent and overlap instead of
+    /// waiting on each other. `scratch` needs [`single_scratch_len`](Self::single_scratch_len)
+    /// values for `n`; `out` at least `n`. Allocates nothing.
+    pub(crate) fn vector_into_single(
         &self,
         x: &[f64],
         basis: &BasisSet,
         n: usize,
         out: &mut [f64],
+        scratch: &mut [f64],
     ) {
-        vector_into_fast_exp(self, x, basis, n, out);
+        vector_into_single(self, x, basis, n, (out, scratch));
+    }
+
+    /// The one ARD weight `1 / (2 l^2)` when every input dimension shares it.
+    fn shared_weight(&self) -> Option<f64> {
+        let w = *self.half_inv_l2.first()?;
+        self.half_inv_l2.iter().all(|v| *v == w).then_some(w)
+    }
+}
+
+dispatch! {
+    fn vector_into_single(
+        kernel: &RecursiveArdKernel,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        work: (&mut [f64], &mut [f64]),
+    ) = vector_single_body::<false>;
+    fma = vector_single_body::<true>;
+}
+
+/// Partial sums of a slot's distance in [`vector_single_body`]: coordinate `c` adds to sum
+/// `c % PARTIALS`, so consecutive additions do not wait on each other.
+const PARTIALS: usize = 4;
+
+/// Blocks whose exponentials [`vector_single_body`] computes in one call of [`exp_lanes`]:
+/// their chains of dependent operations are independent, so the CPU overlaps them.
+const EXP_BLOCKS: usize = 4;
+
+/// The first pass of [`RecursiveArdKernel::vector_into_single`]: `dist[(b tau + j) LANES + l]`
+/// is the half distance of slot `j` between `x` and basis vector `b LANES + l`, for every block
+/// `b` that `dist` has room for. `SHARED`: every dimension has the weight `w`, applied to each
+/// slot's sum instead of to each coordinate.
+#[inline(always)]
+fn slot_distances<const FMA: bool, const SHARED: bool>(
+    kernel: &RecursiveArdKernel,
+    x: &[f64],
+    basis: &BasisSet,
+    dist: &mut [f64],
+    w: f64,
+) {
+    let (d, tau) = (kernel.dim, kernel.tau);
+    let add = |acc: &mut [f64; LANES], col: &[f64; LANES], xv: f64, wv: f64| {
+        for (al, bv) in acc.iter_mut().zip(col) {
+            let t = xv - bv;
+            *al = mul_add::<FMA>(if SHARED { t } else { wv * t }, t, *al);
+        }
+    };
+    for (b, block_dist) in dist.chunks_exact_mut(tau * LANES).enumerate() {
+        let block = basis.block(b);
+        for (j, slot_dist) in block_dist.chunks_exact_mut(LANES).enumerate() {
+            let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
+            let (cq, cr) = coords.as_chunks::<PARTIALS>();
+            let (xq, xr) = x[j * d..(j + 1) * d].as_chunks::<PARTIALS>();
+            let (wq, wr) = kernel.half_inv_l2.as_chunks::<PARTIALS>();
+            let mut acc = [[0.0; LANES]; PARTIALS];
+            for ((cols, xs), ws) in cq.iter().zip(xq).zip(wq) {
+                for p in 0..PARTIALS {
+                    add(&mut acc[p], &cols[p], xs[p], ws[p]);
+                }
+            }
+            for (p, ((col, xv), wv)) in cr.iter().zip(xr).zip(wr).enumerate() {
+                add(&mut acc[p], col, *xv, *wv);
+            }
+            for (l, o) in slot_dist.iter_mut().enumerate() {
+                let s = (acc[0][l] + acc[1][l]) + (acc[2][l] + acc[3][l]);
+                *o = if SHARED { w * s } else { s };
+            }
+        }
+    }
+}
+
+/// The body of [`RecursiveArdKernel::vector_into_single`]; `FMA`: fused multiply-adds.
+#[inline(always)]
+fn vector_single_body<const FMA: bool>(
+    kernel: &RecursiveArdKernel,
+    x: &[f64],
+    basis: &BasisSet,
+    n: usize,
+    (out, scratch): (&mut [f64], &mut [f64]),
+) {
+    debug_assert_eq!(x.len(), kernel.state_len());
+    debug_assert_eq!(basis.len(), kernel.state_len());
+    debug_assert!(n <= basis.slots());
+    let tau = kernel.tau;
+    let blocks = n.div_ceil(LANES);
+    let (dist, kv) = scratch.split_at_mut(blocks * tau * LANES);
+    match kernel.shared_weight() {
+        Some(w) => slot_distances::<FMA, true>(kernel, x, basis, dist, w),
+        None => slot_distances::<FMA, false>(kernel, x, basis, dist, 1.0),
+    }
+    let kv = &mut kv[..blocks * LANES];
+    kv.fill(1.0);
+    for j in (0..tau).rev() {
+        let groups = kv.chunks_mut(EXP_BLOCKS * LANES);
+        for (kg, group_dist) in groups.zip(dist.chunks(EXP_BLOCKS * tau * LANES)) {
+            let mut arg = [0.0; EXP_BLOCKS * LANES];
+            let block_dists = group_dist.chunks_exact(tau * LANES);
+            for ((a, k), block_dist) in arg
+                .chunks_exact_mut(LANES)
+                .zip(kg.chunks_exact(LANES))
+                .zip(block_dists)
+            {
+                let slot_dist = &block_dist[j * LANES..(j + 1) * LANES];
+                for ((a, k), dl) in a.iter_mut().zip(k).zip(slot_dist) {
+                    *a = mul_add::<FMA>(k - 1.0, kernel.inv_rho2, -dl);
+                }
+            }
+            exp_lanes::<{ EXP_BLOCKS * LANES }, FMA>(&mut arg);
+            kg.copy_from_slice(&arg[..kg.len()]);
+        }
+    }
+    for (o, k) in out[..n].iter_mut().zip(kv.iter()) {
+        *o = k * kernel.signal_variance;
     }
 }
 
@@ -141,23 +270,12 @@ dispatch! {
         basis: &BasisSet,
         n: usize,
         out: &mut [f64],
-    ) = vector_into_body::<false>;
+    ) = vector_into_body;
 }
 
-dispatch! {
-    fn vector_into_fast_exp(
-        kernel: &RecursiveArdKernel,
-        x: &[f64],
-        basis: &BasisSet,
-        n: usize,
-        out: &mut [f64],
-    ) = vector_into_body::<true>;
-}
-
-/// The kernel vector; `FAST_EXP`: the recursion's exponentials by [`exp_lanes`] (for the
-/// single-precision prediction) instead of `f64::exp`.
+/// The body of [`RecursiveArdKernel::vector_into`].
 #[inline(always)]
-fn vector_into_body<const FAST_EXP: bool>(
+fn vector_into_body(
     kernel: &RecursiveArdKernel,
     x: &[f64],
     basis: &BasisSet,
@@ -200,17 +318,8 @@ fn vector_into_body<const FAST_EXP: bool>(
                     *acc += w * t * t;
                 }
             }
-            if FAST_EXP {
-                let mut arg = [0.0; LANES];
-                for ((a, kl), dl) in arg.iter_mut().zip(&k).zip(dist) {
-                    *a = -dl + (kl - 1.0) * this.inv_rho2;
-                }
-                exp_lanes(&mut arg);
-                k = arg;
-            } else {
-                for (kl, dl) in k.iter_mut().zip(dist) {
-                    *kl = this.recursion_step(dl, *kl);
-                }
+            for (kl, dl) in k.iter_mut().zip(dist) {
+                *kl = this.recursion_step(dl, *kl);
             }
         }
         for (o, kl) in dst.iter_mut().zip(k) {
@@ -297,6 +406,36 @@ mod tests {
                 assert_eq!(out[r].to_bits(), k.eval(&x, b).to_bits());
             }
             assert!(out[n..].iter().all(|v| v.is_nan()));
+        }
+    }
+
+    #[test]
+    fn single_precision_vector_is_close_to_the_exact_one() {
+        let (d, tau, rows) = (3, 4, 70);
+        let mut basis = BasisSet::new(rows + 1, d * tau);
+        let vectors: Vec<Vec<f64>> = (0..rows)
+            .map(|r| {
+                (0..d * tau)
+                    .map(|c| ((r * 12 + c) as f64 * 0.77).sin())
+                    .collect()
+            })
+            .collect();
+        for (r, b) in vectors.iter().enumerate() {
+            basis.set(r, b);
+        }
+        for l in [vec![0.8, 1.5, 0.3], vec![0.6]] {
+            let k = kernel(d, tau, l, 0.95, 1.2);
+            let (x, _) = states(d, tau);
+            let mut work = vec![f64::NAN; k.single_scratch_len(rows + 1)];
+            for n in [0, 1, 8, 9, 31, 32, 33, 70] {
+                let (mut exact, mut single) = (vec![f64::NAN; rows + 1], vec![f64::NAN; rows + 1]);
+                k.vector_into(&x, &basis, n, &mut exact);
+                k.vector_into_single(&x, &basis, n, &mut single, &mut work);
+                for (e, s) in exact[..n].iter().zip(&single) {
+                    assert!((e - s).abs() <= 1e-14 * e, "n {n}: {s} vs {e}");
+                }
+                assert!(single[n..].iter().all(|v| v.is_nan()));
+            }
         }
     }
 

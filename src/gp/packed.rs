@@ -200,6 +200,119 @@ fn quad_form_body<T: Widen>(
     diag + 2.0 * off
 }
 
+/// `v^T M v` for the single-precision prediction's copy: with AVX2 and FMA, the products of a
+/// column's entries and `v` rounded to single precision (`v32`, written here) are formed and
+/// summed four at a time in single precision, with fused multiply-adds, and those sums are
+/// accumulated in double precision; [`quad_form`] (every product and sum in double) otherwise.
+/// The error bound of both is in docs/numerics.md. `v32` needs `n` entries.
+///
+/// Widening every entry to double (as [`quad_form`] does) costs more than the rest of the
+/// quadratic form on CPUs whose conversion is slow; this widens one value in four.
+pub(crate) fn quad_form_single(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &mut [f32]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        for (s, d) in v32[..n].iter_mut().zip(&v[..n]) {
+            *s = *d as f32;
+        }
+        // SAFETY: `fma::quad_form` only requires AVX2 and FMA, checked just above.
+        return unsafe { fma::quad_form(m, n, v, &v32[..n]) };
+    }
+    let _ = v32;
+    quad_form(m, n, v)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod fma {
+    use super::SymPacked;
+    use std::arch::x86_64::*;
+
+    /// Columns read together, sharing each load of `v`.
+    const COLS: usize = 4;
+    /// Rows of a column summed in single precision before the sums go to double: four
+    /// products per lane.
+    const GROUP: usize = 32;
+
+    /// See [`super::quad_form_single`]. Columns `j0..j0 + 4` are read together over the rows
+    /// `0..j0` above all of them; the triangle below (at most six entries and four diagonal
+    /// ones) and the last `n % 4` columns in double precision.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn quad_form(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &[f32]) -> f64 {
+        // sum_j v_j (M_0j v_0 + ... + M_(j0-1)j v_(j0-1)), four-wide.
+        let mut blocked = _mm256_setzero_pd();
+        let (mut diag, mut off) = (0.0, 0.0);
+        let mut j0 = 0;
+        while j0 + COLS <= n {
+            let cols: [&[f32]; COLS] = std::array::from_fn(|c| m.col(j0 + c));
+            let mut acc = [_mm256_setzero_pd(); COLS];
+            let mut i = 0;
+            while i + GROUP <= j0 {
+                // SAFETY: rows `i..i + GROUP` lie below `j0`, inside every column and `v32`.
+                unsafe {
+                    let pv = v32.as_ptr().add(i);
+                    let kv: [__m256; GROUP / 8] =
+                        std::array::from_fn(|g| _mm256_loadu_ps(pv.add(8 * g)));
+                    for (a, col) in acc.iter_mut().zip(&cols) {
+                        let pc = col.as_ptr().add(i);
+                        let mut s = _mm256_mul_ps(_mm256_loadu_ps(pc), kv[0]);
+                        for (g, kg) in kv.iter().enumerate().skip(1) {
+                            s = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(8 * g)), *kg, s);
+                        }
+                        *a = _mm256_add_pd(*a, widen_sum(s));
+                    }
+                }
+                i += GROUP;
+            }
+            while i + 8 <= j0 {
+                // SAFETY: rows `i..i + 8` lie below `j0`, inside every column and `v32`.
+                unsafe {
+                    let kv = _mm256_loadu_ps(v32.as_ptr().add(i));
+                    for (a, col) in acc.iter_mut().zip(&cols) {
+                        let s = _mm256_mul_ps(_mm256_loadu_ps(col.as_ptr().add(i)), kv);
+                        *a = _mm256_add_pd(*a, widen_sum(s));
+                    }
+                }
+                i += 8;
+            }
+            for (c, (a, col)) in acc.iter().zip(&cols).enumerate() {
+                let j = j0 + c;
+                let rest: f64 = col[i..j]
+                    .iter()
+                    .zip(&v[i..j])
+                    .map(|(x, y)| f64::from(*x) * y)
+                    .sum();
+                off += v[j] * rest;
+                diag += f64::from(col[j]) * v[j] * v[j];
+                blocked = _mm256_fmadd_pd(*a, _mm256_set1_pd(v[j]), blocked);
+            }
+            j0 += COLS;
+        }
+        for (j, vj) in v.iter().enumerate().take(n).skip(j0) {
+            let col = m.col(j);
+            off += vj * super::dot(&col[..j], &v[..j]);
+            diag += f64::from(col[j]) * vj * vj;
+        }
+        diag + 2.0 * (hsum(blocked) + off)
+    }
+
+    /// The eight lanes of `s` widened to double and added in pairs: lanes `l` and `l + 4`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn widen_sum(s: __m256) -> __m256d {
+        _mm256_add_pd(
+            _mm256_cvtps_pd(_mm256_castps256_ps128(s)),
+            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(s)),
+        )
+    }
+
+    /// The sum of the four lanes.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn hsum(t: __m256d) -> f64 {
+        let u = _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd::<1>(t));
+        _mm_cvtsd_f64(_mm_add_sd(u, _mm_unpackhi_pd(u, u)))
+    }
+}
+
 /// A matrix entry type the prediction reads: double, or single widened to double.
 pub(crate) trait Widen: Copy + Default + Into<f64> {
     /// Four consecutive values from `p`, as doubles.
@@ -474,6 +587,38 @@ mod tests {
             let w = if a == 3 { want[(9, 9)] } else { want[(a, 9)] };
             assert_eq!(m.get(a, 3), w);
             assert_eq!(m.get(3, a), w);
+        }
+    }
+
+    #[test]
+    fn single_precision_quadratic_form_within_its_bound() {
+        let u = f64::from(f32::EPSILON) / 2.0;
+        for n in [0, 1, 4, 5, 8, 9, 31, 33, 36, 40, 41, 64, 67, 100, 203] {
+            let mut m = SymPacked::<f32>::new(n + 1);
+            for j in 0..n {
+                for (i, c) in m.col_mut(j).iter_mut().enumerate() {
+                    let t = (i * 31 + j * 17) as f64;
+                    *c = ((t * 0.37).sin() * 10f64.powf(3.0 * (t * 0.11).cos())) as f32;
+                }
+            }
+            // Kernel-vector-like: in (0, 1], some far below single precision's range.
+            let v: Vec<f64> = (0..=n)
+                .map(|i| (-(i as f64 * 0.9).cos().abs() * 90.0).exp())
+                .collect();
+            let mut v32 = vec![0.0; n + 1];
+            let got = quad_form_single(&m, n, &v, &mut v32);
+            let want = quad_form(&m, n, &v);
+            let scale: f64 = (0..n)
+                .map(|j| {
+                    (0..n)
+                        .map(|i| (f64::from(m.col(i.max(j))[i.min(j)]) * v[i] * v[j]).abs())
+                        .sum::<f64>()
+                })
+                .sum();
+            assert!(
+                (got - want).abs() <= 6.0 * u * scale,
+                "n {n}: {got} vs {want}, scale {scale}"
+            );
         }
     }
 }

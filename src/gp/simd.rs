@@ -6,9 +6,17 @@
 //! same order: results are bit-identical whichever runs, and the binary stays portable.
 
 /// Defines `fn $name(args) -> ret` that runs `$body(args)` (an `#[inline(always)]` function)
-/// compiled with AVX2 when the CPU has it, and the baseline build of it otherwise.
+/// compiled with AVX2 when the CPU has it, and the baseline build of it otherwise. With
+/// `fma = $fused`, CPUs with AVX2 and FMA run `$fused(args)` compiled for both instead (a body
+/// that uses fused multiply-adds, so its results differ in the last bits).
 macro_rules! dispatch {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? = $body:path;) => {
+        dispatch! { $(#[$m])* $vis fn $name($($arg: $ty),*) $(-> $ret)? = $body; fma = $body; plain }
+    };
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? = $body:path; fma = $fused:path;) => {
+        dispatch! { $(#[$m])* $vis fn $name($($arg: $ty),*) $(-> $ret)? = $body; fma = $fused; fused }
+    };
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? = $body:path; fma = $fused:path; $tier:ident) => {
         $(#[$m])*
         $vis fn $name($($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
@@ -17,7 +25,15 @@ macro_rules! dispatch {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     $body($($arg),*)
                 }
+                #[target_feature(enable = "avx2,fma")]
+                fn fused($($arg: $ty),*) $(-> $ret)? {
+                    $fused($($arg),*)
+                }
                 if std::arch::is_x86_feature_detected!("avx2") {
+                    if dispatch!(@$tier) && std::arch::is_x86_feature_detected!("fma") {
+                        // SAFETY: `fused` only requires AVX2 and FMA, checked just above.
+                        return unsafe { fused($($arg),*) };
+                    }
                     // SAFETY: `avx2` only requires the CPU to support AVX2, checked just above
                     // (the check is cached by std).
                     return unsafe { avx2($($arg),*) };
@@ -26,6 +42,8 @@ macro_rules! dispatch {
             $body($($arg),*)
         }
     };
+    (@plain) => { false };
+    (@fused) => { true };
 }
 
 pub(crate) use dispatch;
@@ -44,6 +62,17 @@ pub(crate) fn prefetch<T>(v: &T) {
     let _ = v;
 }
 
+/// `a * b + c`: fused (one rounding) with `FMA`, else a product and a sum. Call it with `FMA`
+/// only from code compiled for FMA, where it is one instruction.
+#[inline(always)]
+pub(crate) fn mul_add<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
 /// and `exp(r)` by its Taylor polynomial of degree 13 on `|r| <= ln 2 / 2`. Relative error
@@ -53,41 +82,49 @@ pub(crate) fn prefetch<T>(v: &T) {
 /// 709 infinity. For
 /// the single-precision prediction only, whose own rounding is eight orders larger: the
 /// double-precision paths use `f64::exp`.
+///
+/// `FMA`: the polynomial by fused multiply-adds (call it so only from code compiled for FMA).
 #[inline(always)]
-pub(crate) fn exp_lanes<const LANES: usize>(x: &mut [f64; LANES]) {
+pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES]) {
     // 1.5 * 2^52: adding it rounds a value below 2^51 to an integer, held in the low bits.
     const ROUND: f64 = 6_755_399_441_055_744.0;
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    // 1 / n! for n = 13 down to 2.
-    const C: [f64; 12] = [
-        1.0 / 6_227_020_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
+    // 1 / n! for n = 0 to 13.
+    const C: [f64; 14] = [
+        1.0,
+        1.0,
         0.5,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5_040.0,
+        1.0 / 40_320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
     ];
+    let fma = mul_add::<FMA>;
     for v in x.iter_mut() {
         let xv = v.clamp(-745.2, 709.0);
-        let t = xv * std::f64::consts::LOG2_E + ROUND;
+        let t = fma(xv, std::f64::consts::LOG2_E, ROUND);
         let kf = t - ROUND;
-        let r = (xv - kf * LN2_HI) - kf * LN2_LO;
-        let mut p = C[0];
-        for c in &C[1..] {
-            p = p * r + c;
-        }
-        let e = (p * r + 1.0) * r + 1.0;
+        let r = fma(-kf, LN2_LO, fma(-kf, LN2_HI, xv));
+        // Estrin's scheme: pairs of terms, then pairs of pairs by r^2, r^4 and r^8, so the
+        // longest chain of dependent operations is four multiply-adds instead of thirteen.
+        let (r2, pair) = (r * r, |i: usize| fma(C[i + 1], r, C[i]));
+        let r4 = r2 * r2;
+        let low = fma(fma(pair(6), r2, pair(4)), r4, fma(pair(2), r2, pair(0)));
+        let high = fma(fma(C[13], r, C[12]), r4, fma(pair(10), r2, pair(8)));
+        let e = fma(high, r4 * r4, low);
         let k = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
         // 2^k as 2^(k / 2) 2^(k - k / 2): both normal for k down to -1075 (subnormal results),
         // and the product exact wherever the result is normal.
-        let half = k >> 1;
+        // floor(k / 2) by a logical shift (k + 2048 >= 0), which vectorises without AVX-512.
+        let half = (((k + 2048) as u64) >> 1) as i64 - 1024;
         let pow2 = |j: i64| f64::from_bits(((j + 1023) as u64) << 52);
         let out = e * pow2(half) * pow2(k - half);
         *v = if *v < -745.2 {
@@ -108,6 +145,11 @@ mod tests {
 
     #[test]
     fn exp_lanes_matches_libm_to_a_few_ulps() {
+        check_exp_lanes(exp_lanes::<8, false>);
+        check_exp_lanes(exp_lanes::<8, true>);
+    }
+
+    fn check_exp_lanes(exp_lanes: fn(&mut [f64; 8])) {
         let mut worst = 0.0f64;
         let mut x = -707.9;
         while x < 708.0 {
@@ -128,7 +170,7 @@ mod tests {
             }
             x += 0.0137;
         }
-        assert!(worst < 4e-16, "relative error {worst}");
+        assert!(worst < 5e-16, "relative error {worst}");
         let mut edge = [
             -746.0,
             -1e300,

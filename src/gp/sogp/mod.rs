@@ -30,7 +30,8 @@
 use super::basis::BasisSet;
 use super::kernel::RecursiveArdKernel;
 use super::packed::{
-    difference_col, dot, full_update_pass, mul_vec_pair, quad_form, SymPacked, UpdateCoefs,
+    difference_col, dot, full_update_pass, mul_vec_pair, quad_form, quad_form_single, SymPacked,
+    UpdateCoefs,
 };
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
@@ -173,6 +174,10 @@ struct Scratch {
     mean: Vec<f64>,
     /// `q` of the update, then the deleted row of alpha (P).
     qv: Vec<f64>,
+    /// The single-precision prediction's kernel-vector pass (slot distances and recursion).
+    kernel: Vec<f64>,
+    /// The kernel vector rounded to single precision, for the single-precision variance.
+    k32: Vec<f32>,
 }
 
 /// A sparse online GP with the recursive ARD kernel; see the module docs.
@@ -218,7 +223,6 @@ impl SparseOnlineGp {
         let p = cfg.output_dim();
         Self {
             basis: BasisSet::new(m, kernel.state_len()),
-            kernel,
             capacity: cfg.capacity(),
             outputs: p,
             noise: cfg.noise_variance(),
@@ -237,8 +241,11 @@ impl SparseOnlineGp {
                 qcol: vec![0.0; m],
                 mean: vec![0.0; p],
                 qv: vec![0.0; p],
+                kernel: vec![0.0; kernel.single_scratch_len(m)],
+                k32: vec![0.0; m],
             },
             health: Health::default(),
+            kernel,
         }
     }
 
@@ -371,8 +378,10 @@ impl SparseOnlineGp {
         match &self.predictor {
             Predictor::F64(_) => self.prepare(x),
             Predictor::F32 { .. } => {
+                let sc = &mut self.scratch;
+                let (k, work) = (&mut sc.k, &mut sc.kernel);
                 self.kernel
-                    .vector_into_fast_exp(x, &self.basis, self.n, &mut self.scratch.k);
+                    .vector_into_single(x, &self.basis, self.n, k, work);
             }
         }
     }
@@ -421,8 +430,9 @@ impl SparseOnlineGp {
                 quad_form(c, n, &self.scratch.k)
             }
             Predictor::F32 { c, alpha, .. } => {
-                latent_mean_into(alpha, stride, n, &mut self.scratch);
-                quad_form(c, n, &self.scratch.k)
+                let sc = &mut self.scratch;
+                latent_mean_into(alpha, stride, n, sc);
+                quad_form_single(c, n, &sc.k, &mut sc.k32)
             }
         };
         let s2 = self.kernel.self_value() + form;
