@@ -120,24 +120,24 @@ impl RecursiveArdKernel {
         vector_into(self, x, basis, n, out);
     }
 
-    /// Length of the scratch [`vector_into_single`](Self::vector_into_single) needs for up to
-    /// `slots` basis vectors: one distance per slot of the window and one kernel value per
-    /// basis vector, rounded up to whole blocks.
-    pub(crate) fn single_scratch_len(&self, slots: usize) -> usize {
-        slots.div_ceil(LANES) * LANES * (self.tau + 1)
+    /// Length of the scratch [`vector_into_single`](Self::vector_into_single) needs: one
+    /// distance per slot of the window for each basis vector of a group of blocks.
+    pub(crate) fn single_scratch_len(&self) -> usize {
+        EXP_BLOCKS * LANES * self.tau
     }
 
     /// The kernel vector for the single-precision prediction, whose own rounding is far larger
     /// than this one's: within a few units in the last place of double precision of
     /// [`vector_into`](Self::vector_into), but not bit-identical to it.
     ///
-    /// Two passes. The first reads the basis once, in order, and writes every slot's distance
-    /// into `scratch` (coordinates summed on four interleaved partial sums, with fused
-    /// multiply-adds where the CPU has them; a shared length scale applied once per sum). The
-    /// second runs the recursion slot by slot over all basis vectors at once, so that the
-    /// exponentials ([`exp_lanes`]) of different blocks are independent and overlap instead of
-    /// waiting on each other. `scratch` needs [`single_scratch_len`](Self::single_scratch_len)
-    /// values for `n`; `out` at least `n`. Allocates nothing.
+    /// Groups of [`EXP_BLOCKS`] blocks in two passes each. The first reads the group's basis
+    /// vectors once, in order, and writes every slot's distance into `scratch` (coordinates
+    /// summed on four interleaved partial sums, with fused multiply-adds where the CPU has them;
+    /// a shared length scale applied once per sum). The second runs the recursion slot by slot
+    /// over the group's blocks at once, so that their exponentials ([`exp_lanes`]) are
+    /// independent and overlap instead of waiting on each other. `scratch` needs
+    /// [`single_scratch_len`](Self::single_scratch_len) values; `out` at least `n`. Allocates
+    /// nothing.
     pub(crate) fn vector_into_single(
         &self,
         x: &[f64],
@@ -175,15 +175,16 @@ const PARTIALS: usize = 4;
 /// their chains of dependent operations are independent, so the CPU overlaps them.
 const EXP_BLOCKS: usize = 4;
 
-/// The first pass of [`RecursiveArdKernel::vector_into_single`]: `dist[(b tau + j) LANES + l]`
-/// is the half distance of slot `j` between `x` and basis vector `b LANES + l`, for every block
-/// `b` that `dist` has room for. `SHARED`: every dimension has the weight `w`, applied to each
+/// The distances of [`RecursiveArdKernel::vector_into_single`]: `dist[(b tau + j) LANES + l]`
+/// is the half distance of slot `j` between `x` and basis vector `(first + b) LANES + l`, for as
+/// many blocks `b` as `dist` has room for. `SHARED`: every dimension has the weight `w`, applied to each
 /// slot's sum instead of to each coordinate.
 #[inline(always)]
 fn slot_distances<const FMA: bool, const SHARED: bool>(
     kernel: &RecursiveArdKernel,
     x: &[f64],
     basis: &BasisSet,
+    first: usize,
     dist: &mut [f64],
     w: f64,
 ) {
@@ -195,7 +196,7 @@ fn slot_distances<const FMA: bool, const SHARED: bool>(
         }
     };
     for (b, block_dist) in dist.chunks_exact_mut(tau * LANES).enumerate() {
-        let block = basis.block(b);
+        let block = basis.block(first + b);
         for (j, slot_dist) in block_dist.chunks_exact_mut(LANES).enumerate() {
             let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
             let (cq, cr) = coords.as_chunks::<PARTIALS>();
@@ -231,35 +232,30 @@ fn vector_single_body<const FMA: bool>(
     debug_assert_eq!(basis.len(), kernel.state_len());
     debug_assert!(n <= basis.slots());
     let tau = kernel.tau;
-    let blocks = n.div_ceil(LANES);
-    let (dist, kv) = scratch.split_at_mut(blocks * tau * LANES);
-    match kernel.shared_weight() {
-        Some(w) => slot_distances::<FMA, true>(kernel, x, basis, dist, w),
-        None => slot_distances::<FMA, false>(kernel, x, basis, dist, 1.0),
-    }
-    let kv = &mut kv[..blocks * LANES];
-    kv.fill(1.0);
-    for j in (0..tau).rev() {
-        let groups = kv.chunks_mut(EXP_BLOCKS * LANES);
-        for (kg, group_dist) in groups.zip(dist.chunks(EXP_BLOCKS * tau * LANES)) {
+    let shared = kernel.shared_weight();
+    for (g, group_out) in out[..n].chunks_mut(EXP_BLOCKS * LANES).enumerate() {
+        let dist = &mut scratch[..group_out.len().div_ceil(LANES) * tau * LANES];
+        match shared {
+            Some(w) => slot_distances::<FMA, true>(kernel, x, basis, g * EXP_BLOCKS, dist, w),
+            None => slot_distances::<FMA, false>(kernel, x, basis, g * EXP_BLOCKS, dist, 1.0),
+        }
+        // Lanes past the group's blocks see a distance of 0 and stay at 1, unused.
+        let mut k = [1.0; EXP_BLOCKS * LANES];
+        for j in (0..tau).rev() {
             let mut arg = [0.0; EXP_BLOCKS * LANES];
-            let block_dists = group_dist.chunks_exact(tau * LANES);
-            for ((a, k), block_dist) in arg
-                .chunks_exact_mut(LANES)
-                .zip(kg.chunks_exact(LANES))
-                .zip(block_dists)
-            {
+            let lanes = arg.chunks_exact_mut(LANES).zip(k.chunks_exact(LANES));
+            for ((a, kb), block_dist) in lanes.zip(dist.chunks_exact(tau * LANES)) {
                 let slot_dist = &block_dist[j * LANES..(j + 1) * LANES];
-                for ((a, k), dl) in a.iter_mut().zip(k).zip(slot_dist) {
-                    *a = mul_add::<FMA>(k - 1.0, kernel.inv_rho2, -dl);
+                for ((a, kl), dl) in a.iter_mut().zip(kb).zip(slot_dist) {
+                    *a = mul_add::<FMA>(kl - 1.0, kernel.inv_rho2, -dl);
                 }
             }
             exp_lanes::<{ EXP_BLOCKS * LANES }, FMA>(&mut arg);
-            kg.copy_from_slice(&arg[..kg.len()]);
+            k = arg;
         }
-    }
-    for (o, k) in out[..n].iter_mut().zip(kv.iter()) {
-        *o = k * kernel.signal_variance;
+        for (o, kl) in group_out.iter_mut().zip(k) {
+            *o = kl * kernel.signal_variance;
+        }
     }
 }
 
@@ -426,7 +422,7 @@ mod tests {
         for l in [vec![0.8, 1.5, 0.3], vec![0.6]] {
             let k = kernel(d, tau, l, 0.95, 1.2);
             let (x, _) = states(d, tau);
-            let mut work = vec![f64::NAN; k.single_scratch_len(rows + 1)];
+            let mut work = vec![f64::NAN; k.single_scratch_len()];
             for n in [0, 1, 8, 9, 31, 32, 33, 70] {
                 let (mut exact, mut single) = (vec![f64::NAN; rows + 1], vec![f64::NAN; rows + 1]);
                 k.vector_into(&x, &basis, n, &mut exact);

@@ -347,29 +347,71 @@ impl Widen for f32 {
 /// each lane multiplied and added exactly as there, then summed as [`sum_lanes`] does.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{quad_form_body, SymPacked, Widen, CHUNK};
+    use super::{SymPacked, Widen, CHUNK};
     use std::arch::x86_64::*;
 
+    /// Columns of [`quad_form`] read together, sharing each load of `v`.
+    const COLS: usize = 4;
+
+    /// [`super::quad_form`], bit-identical to its scalar build: columns `j0..j0 + 4` run their
+    /// dot products together over the whole chunks below `j0` (each column on its own
+    /// accumulators, in the order [`dot_from`] adds), then each finishes alone.
     #[target_feature(enable = "avx2")]
     pub(super) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
-        quad_form_body(m, n, v, |a, b| {
-            // SAFETY: this closure runs inside a function compiled for AVX2, reached only when
-            // the CPU supports it.
-            unsafe { dot(a, b) }
-        })
+        let (mut diag, mut off) = (0.0, 0.0);
+        let zero = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut j0 = 0;
+        while j0 + COLS <= n {
+            let cols: [&[T]; COLS] = std::array::from_fn(|c| {
+                m.prefetch_ahead(j0 + c);
+                m.col(j0 + c)
+            });
+            let common = j0 / CHUNK * CHUNK;
+            let mut acc = [zero; COLS];
+            let mut i = 0;
+            while i < common {
+                // SAFETY: rows `i..i + CHUNK` lie below `j0`, inside every column and `v`.
+                unsafe {
+                    let pb = v.as_ptr().add(i);
+                    let (b0, b1) = (_mm256_loadu_pd(pb), _mm256_loadu_pd(pb.add(4)));
+                    for ((lo, hi), col) in acc.iter_mut().zip(&cols) {
+                        let pa = col.as_ptr().add(i);
+                        *lo = _mm256_add_pd(*lo, _mm256_mul_pd(T::load4(pa), b0));
+                        *hi = _mm256_add_pd(*hi, _mm256_mul_pd(T::load4(pa.add(4)), b1));
+                    }
+                }
+                i += CHUNK;
+            }
+            for (c, (col, a)) in cols.iter().zip(acc).enumerate() {
+                let j = j0 + c;
+                // SAFETY: this function is compiled for AVX2, reached only when the CPU has it.
+                off += v[j] * unsafe { dot_from(&col[..j], &v[..j], common, a) };
+                diag += col[j].into() * v[j] * v[j];
+            }
+            j0 += COLS;
+        }
+        for j in j0..n {
+            m.prefetch_ahead(j);
+            let c = m.col(j);
+            // SAFETY: as above.
+            off += v[j] * unsafe { dot_from(&c[..j], &v[..j], 0, zero) };
+            diag += c[j].into() * v[j] * v[j];
+        }
+        diag + 2.0 * off
     }
 
-    /// `a . b` as [`super::dot`] computes it.
+    /// `a . b` as [`super::dot`] computes it, its accumulators `(lo, hi)` (lanes `0..4` and
+    /// `4..8` of [`super::reduce`]'s) holding the whole chunks below `from` already.
     ///
     /// # Safety
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn dot<T: Widen>(a: &[T], b: &[f64]) -> f64 {
+    unsafe fn dot_from<T: Widen>(a: &[T], b: &[f64], from: usize, acc: (__m256d, __m256d)) -> f64 {
         let len = a.len().min(b.len());
         let whole = len / CHUNK * CHUNK;
-        let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-        let mut i = 0;
+        let (mut lo, mut hi) = acc;
+        let mut i = from;
         while i < whole {
             // SAFETY: `i + CHUNK <= len` values remain in both slices.
             unsafe {
@@ -619,6 +661,23 @@ mod tests {
                 (got - want).abs() <= 6.0 * u * scale,
                 "n {n}: {got} vs {want}, scale {scale}"
             );
+        }
+    }
+
+    #[test]
+    fn quadratic_form_is_bit_identical_to_its_scalar_order() {
+        for n in [0, 1, 3, 4, 5, 8, 9, 15, 16, 17, 31, 40, 67, 130] {
+            let (m, _, v) = sample(n);
+            let mut m32 = SymPacked::<f32>::new(n + 2);
+            for j in 0..n {
+                for (to, from) in m32.col_mut(j).iter_mut().zip(m.col(j)) {
+                    *to = (*from * 1e3) as f32;
+                }
+            }
+            let (a, b) = (quad_form(&m, n, &v), quad_form_body(&m, n, &v, dot));
+            assert_eq!(a.to_bits(), b.to_bits(), "n {n}");
+            let (a, b) = (quad_form(&m32, n, &v), quad_form_body(&m32, n, &v, dot));
+            assert_eq!(a.to_bits(), b.to_bits(), "n {n}, single");
         }
     }
 }

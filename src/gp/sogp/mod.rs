@@ -241,7 +241,7 @@ impl SparseOnlineGp {
                 qcol: vec![0.0; m],
                 mean: vec![0.0; p],
                 qv: vec![0.0; p],
-                kernel: vec![0.0; kernel.single_scratch_len(m)],
+                kernel: vec![0.0; kernel.single_scratch_len()],
                 k32: vec![0.0; m],
             },
             health: Health::default(),
