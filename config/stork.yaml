@@ -52,8 +52,9 @@ expert:
   noise_variance: 0.1
   novelty_eps: 1.0e-4
   # The copy of each expert's model that predictions read: f32 (C and alpha rounded to single
-  # precision, every sum in double: half the bytes, no decision changed on the shipped data,
-  # docs/benchmarks.md) or f64 (the reference's arithmetic). Training is in f64 either way.
+  # precision, every sum of more than four products in double: half the bytes, no decision
+  # changed on the shipped data, docs/benchmarks.md) or f64 (the reference's arithmetic).
+  # Training is in f64 either way.
   prediction_precision: f32
 
 decision:

@@ -176,9 +176,9 @@ const PARTIALS: usize = 4;
 const EXP_BLOCKS: usize = 4;
 
 /// The distances of [`RecursiveArdKernel::vector_into_single`]: `dist[(b tau + j) LANES + l]`
-/// is the half distance of slot `j` between `x` and basis vector `(first + b) LANES + l`, for as
-/// many blocks `b` as `dist` has room for. `SHARED`: every dimension has the weight `w`, applied to each
-/// slot's sum instead of to each coordinate.
+/// is the half distance of slot `j` between `x` and basis vector `(first + b) LANES + l`, for
+/// as many blocks `b` as `dist` has room for. `SHARED`: every dimension has the weight `w`,
+/// applied to each slot's sum instead of to each coordinate.
 #[inline(always)]
 fn slot_distances<const FMA: bool, const SHARED: bool>(
     kernel: &RecursiveArdKernel,

@@ -171,8 +171,8 @@ impl SymPacked {
 /// one pass over the triangle; for a single-precision matrix, each entry widened to double and
 /// every product and sum in double precision, in the same order.
 ///
-/// With AVX2, the column dot products run on four-wide registers (see [`avx2`]); the compiler
-/// keeps them two-wide otherwise. Each lane does the same operations in the same order, so the
+/// With AVX2, the column dot products run on four-wide registers, four columns at a time (see
+/// [`avx2`]); the compiler keeps them two-wide otherwise. Each lane does the same operations in the same order, so the
 /// result is bit-identical either way.
 pub(crate) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]

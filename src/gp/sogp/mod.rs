@@ -48,8 +48,10 @@ pub enum Precision {
     /// `C` and `alpha` as training leaves them: the reference's arithmetic.
     #[default]
     F64,
-    /// `C` and `alpha` rounded to single precision, every product and sum in double, and the
-    /// kernel vector's exponentials vectorised: docs/numerics.md gives the error bound.
+    /// `C` and `alpha` rounded to single precision: the means' products and sums in double,
+    /// the variance's products summed four at a time in single precision (with FMA) before the
+    /// longer sums in double, the kernel vector in double in an order of its own:
+    /// docs/numerics.md gives the error bound.
     F32,
 }
 
