@@ -4,10 +4,10 @@
 //! through a pair of one-slot mailboxes ([`Slot`]). For an observation the experts are cut into
 //! `cores` consecutive parts of about equal cost (basis vectors squared); the calling thread
 //! predicts the first part while each worker gets one of the others, moved to it by value in a
-//! [`Job`] whose buffers are reused from one observation to the next. Moving experts and buffers moves a few
-//! words each: once the workers are started and the buffers have grown, an observation allocates
-//! nothing, on any thread. Every expert's arithmetic is the same on any thread, so the results
-//! are identical whatever the split, and without threads.
+//! [`Job`] whose buffers are reused from one observation to the next. Moving experts and
+//! buffers moves a few words each: once the workers are started and the buffers have grown, an
+//! observation allocates nothing, on any thread. Every expert's arithmetic is the same on any
+//! thread, so the results are identical whatever the split, and without threads.
 
 use super::registry::Expert;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};

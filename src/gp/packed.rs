@@ -172,8 +172,8 @@ impl SymPacked {
 /// every product and sum in double precision, in the same order.
 ///
 /// With AVX2, the column dot products run on four-wide registers, four columns at a time (see
-/// [`avx2`]); the compiler keeps them two-wide otherwise. Each lane does the same operations in the same order, so the
-/// result is bit-identical either way.
+/// [`avx2`]); the compiler keeps them two-wide otherwise. Each lane does the same operations in
+/// the same order, so the result is bit-identical either way.
 pub(crate) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -223,6 +223,7 @@ pub(crate) fn quad_form_single(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &mu
 
 #[cfg(target_arch = "x86_64")]
 mod fma {
+    use super::avx2::hsum;
     use super::SymPacked;
     use std::arch::x86_64::*;
 
@@ -302,14 +303,6 @@ mod fma {
             _mm256_cvtps_pd(_mm256_castps256_ps128(s)),
             _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(s)),
         )
-    }
-
-    /// The sum of the four lanes.
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    fn hsum(t: __m256d) -> f64 {
-        let u = _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd::<1>(t));
-        _mm_cvtsd_f64(_mm_add_sd(u, _mm_unpackhi_pd(u, u)))
     }
 }
 
@@ -429,10 +422,15 @@ mod avx2 {
             .map(|(x, y)| (*x).into() * y)
             .sum();
         // (acc_l + acc_l+4) for l in 0..4, then (t0 + t2) + (t1 + t3): sum_lanes' order.
-        let t = _mm256_add_pd(lo, hi);
+        hsum(_mm256_add_pd(lo, hi)) + tail
+    }
+
+    /// The sum of the four lanes of `t`: `(t0 + t2) + (t1 + t3)`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn hsum(t: __m256d) -> f64 {
         let u = _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd::<1>(t));
-        let s = _mm_cvtsd_f64(_mm_add_sd(u, _mm_unpackhi_pd(u, u)));
-        s + tail
+        _mm_cvtsd_f64(_mm_add_sd(u, _mm_unpackhi_pd(u, u)))
     }
 }
 

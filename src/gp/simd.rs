@@ -76,12 +76,11 @@ pub(crate) fn mul_add<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
 /// and `exp(r)` by its Taylor polynomial of degree 13 on `|r| <= ln 2 / 2`. Relative error
-/// within a few units in the last place (a test checks 4e-16 against `f64::exp`), and down to
+/// within a few units in the last place (a test checks 5e-16 against `f64::exp`), and down to
 /// -745 the subnormal results of `f64::exp` within a unit of the smallest subnormal (`2^k` is
 /// applied in two halves, each a normal number); NaN stays NaN; below -745.2 it gives 0, above
-/// 709 infinity. For
-/// the single-precision prediction only, whose own rounding is eight orders larger: the
-/// double-precision paths use `f64::exp`.
+/// 709 infinity. For the single-precision prediction only, whose own rounding is eight orders
+/// larger: the double-precision paths use `f64::exp`.
 ///
 /// `FMA`: the polynomial by fused multiply-adds (call it so only from code compiled for FMA).
 #[inline(always)]

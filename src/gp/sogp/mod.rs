@@ -176,7 +176,7 @@ struct Scratch {
     mean: Vec<f64>,
     /// `q` of the update, then the deleted row of alpha (P).
     qv: Vec<f64>,
-    /// The single-precision prediction's kernel-vector pass (slot distances and recursion).
+    /// The single-precision kernel vector's slot distances, one group of blocks at a time.
     kernel: Vec<f64>,
     /// The kernel vector rounded to single precision, for the single-precision variance.
     k32: Vec<f32>,
@@ -374,7 +374,7 @@ impl SparseOnlineGp {
 
     /// Refreshes the prediction's copy and computes the kernel vector of state `x` as the
     /// precision asks, into the scratch buffers: with `F64` the one training computes too, with
-    /// `F32` one whose exponentials are the vectorised ones.
+    /// `F32` [`RecursiveArdKernel::vector_into_single`]'s.
     pub(crate) fn prepare_prediction(&mut self, x: &[f64]) {
         self.refresh_predictor();
         match &self.predictor {
