@@ -8,7 +8,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use stork::gp::TrainOutcome;
+use stork::gp::{Precision, TrainOutcome};
 
 struct Counting;
 
@@ -53,8 +53,17 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn warm_predict_and_train_do_not_allocate() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    for precision in [Precision::F64, Precision::F32] {
+        warm_steps_do_not_allocate(precision);
+    }
+}
+
+/// Predictions in `precision` (which rebuild their copy of the model after every training
+/// step) and training, once warm.
+fn warm_steps_do_not_allocate(precision: Precision) {
     let mut model = common::trained_model(common::tactile_params(40), 60, 7);
     assert_eq!(model.n_basis(), 40, "warm-up must reach capacity");
+    model.set_prediction_precision(precision);
     let mut stream = common::Stream::new(99);
     let (mut u, mut y, mut mean) = (vec![0.0; 34], vec![0.0; 34], vec![0.0; 34]);
     let mut seen = [false; 3];
@@ -78,7 +87,11 @@ fn warm_predict_and_train_do_not_allocate() {
         }
     }
     let after = allocations();
-    assert_eq!(after - before, 0, "heap allocations during warm steps");
+    assert_eq!(
+        after - before,
+        0,
+        "heap allocations during warm steps, {precision:?}"
+    );
     assert!(
         seen[0] && seen[1],
         "both full-with-deletion and sparse updates exercised: {seen:?}"
@@ -139,11 +152,16 @@ fn warm_classifier_steps_do_not_allocate() {
     let mut tc = trained_classifier(&mut stream);
     tc.set_parallel_min_work(usize::MAX);
     let probe = grasp(&mut stream);
-    assert_eq!(
-        grasp_allocations(&mut tc, &probe).0,
-        0,
-        "heap allocations during classifier steps"
-    );
+    for precision in [Precision::F64, Precision::F32] {
+        tc.set_prediction_precision(precision);
+        // One grasp to warm the new copies.
+        grasp_allocations(&mut tc, &probe);
+        assert_eq!(
+            grasp_allocations(&mut tc, &probe).0,
+            0,
+            "heap allocations during classifier steps, {precision:?}"
+        );
+    }
 }
 
 /// The experts predicting on worker threads: once the workers run, no thread allocates. Counted
@@ -157,19 +175,29 @@ fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     let mut tc = trained_classifier(&mut stream);
     tc.set_parallel_min_work(0);
     let probe = grasp(&mut stream);
+    for precision in [Precision::F64, Precision::F32] {
+        tc.set_prediction_precision(precision);
+        parallel_grasps_do_not_allocate(&mut tc, &probe, precision);
+    }
+}
+
+/// Twenty grasps of `tc` after three to warm it; see the test above.
+fn parallel_grasps_do_not_allocate(
+    tc: &mut stork::classifier::StorkTc,
+    probe: &[Vec<f64>],
+    precision: Precision,
+) {
     // Warm: the workers start and their buffers grow.
     for _ in 0..3 {
-        grasp_allocations(&mut tc, &probe);
+        grasp_allocations(tc, probe);
     }
-    let counts: Vec<(usize, usize)> = (0..20)
-        .map(|_| grasp_allocations(&mut tc, &probe))
-        .collect();
+    let counts: Vec<(usize, usize)> = (0..20).map(|_| grasp_allocations(tc, probe)).collect();
     assert!(
         counts.iter().all(|c| c.0 == 0),
-        "this thread allocated: {counts:?}"
+        "this thread allocated, {precision:?}: {counts:?}"
     );
     assert!(
         counts.iter().any(|c| c.1 == 0),
-        "heap allocations on some thread in every grasp: {counts:?}"
+        "heap allocations on some thread in every grasp, {precision:?}: {counts:?}"
     );
 }

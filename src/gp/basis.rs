@@ -82,6 +82,32 @@ impl BasisSet {
             self.data[at] = v;
         }
     }
+
+    /// Writes vector `to` from `len` consecutive values of vector `from` of `src`, starting at
+    /// its value `offset` (one slot of a window state, for a set of single inputs).
+    pub(crate) fn copy_part(&mut self, to: usize, src: &BasisSet, from: usize, offset: usize) {
+        debug_assert!(offset + self.len <= src.len);
+        for c in 0..self.len {
+            let at = self.index(to, c);
+            self.data[at] = src.data[src.index(from, c + offset)];
+        }
+    }
+
+    /// Whether vectors `a` and `b` hold the same bits.
+    pub(crate) fn same(&self, a: usize, b: usize) -> bool {
+        (0..self.len)
+            .all(|c| self.data[self.index(a, c)].to_bits() == self.data[self.index(b, c)].to_bits())
+    }
+
+    /// A hash of the bits of vector `slot`, mixed over all 64 bits of the result.
+    pub(crate) fn hash(&self, slot: usize) -> u64 {
+        let mut h = 0u64;
+        for c in 0..self.len {
+            h = (h ^ self.data[self.index(slot, c)].to_bits()).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            h ^= h >> 29;
+        }
+        h ^ (h >> 32)
+    }
 }
 
 #[cfg(test)]

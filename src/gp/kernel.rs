@@ -4,6 +4,7 @@
 //! `x[j * D .. (j + 1) * D]`. The recursion runs from the oldest slot to the newest.
 
 use super::basis::{BasisSet, LANES};
+use super::distinct::DistinctInputs;
 use super::params::StorkConfig;
 use super::simd::{dispatch, exp_lanes, mul_add, prefetch};
 
@@ -38,6 +39,16 @@ impl RecursiveArdKernel {
     /// Length of a window state, `tau * D`.
     pub fn state_len(&self) -> usize {
         self.tau * self.dim
+    }
+
+    /// Dimension `D` of one input.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Slots `tau` of a window state.
+    pub fn tau(&self) -> usize {
+        self.tau
     }
 
     /// `k(x, x)`: every slot factor is 1, so it equals the signal variance.
@@ -149,6 +160,31 @@ impl RecursiveArdKernel {
         vector_into_single(self, x, basis, n, (out, scratch));
     }
 
+    /// [`vector_into_single`](Self::vector_into_single)'s kernel vector, bit for bit, from the
+    /// distinct inputs of the basis ([`DistinctInputs`], built from the first `n` vectors of
+    /// `basis`) and the half distances kept there from earlier calls: only the inputs of `x`
+    /// that are new to it have their distances computed, one per distinct input of the basis.
+    /// Where that would read more than twice the basis itself (most inputs of `x` new, few
+    /// shared by basis vectors), it computes the kernel vector from `basis` instead, keeping
+    /// nothing. (Over a basis of consecutive windows, a window of new inputs reads about as
+    /// much as the direct form, and each step of a stream after it a `tau`-th of that.)
+    /// `scratch` and `out` as there. Allocates nothing.
+    pub(crate) fn vector_into_distinct(
+        &self,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        inputs: &mut DistinctInputs,
+        (out, scratch): (&mut [f64], &mut [f64]),
+    ) {
+        debug_assert_eq!(x.len(), self.state_len());
+        if inputs.missing(x) * inputs.rows() > 2 * self.tau * n {
+            return self.vector_into_single(x, basis, n, out, scratch);
+        }
+        inputs.assign(x);
+        vector_into_distinct(self, inputs, n, out);
+    }
+
     /// The one ARD weight `1 / (2 l^2)` when every input dimension shares it.
     fn shared_weight(&self) -> Option<f64> {
         let w = *self.half_inv_l2.first()?;
@@ -175,10 +211,46 @@ const PARTIALS: usize = 4;
 /// their chains of dependent operations are independent, so the CPU overlaps them.
 const EXP_BLOCKS: usize = 4;
 
+/// The half distances of one slot between an input `x` and the [`LANES`] vectors of a block
+/// (`coords[c][lane]`: coordinate `c`), coordinate `c` weighted by `weights[c]`: in
+/// [`PARTIALS`] interleaved sums, with fused multiply-adds if `FMA`. `SHARED`: every dimension
+/// has the weight `w`, applied to each slot's sum instead of to each coordinate.
+#[inline(always)]
+fn block_distance<const FMA: bool, const SHARED: bool>(
+    coords: &[[f64; LANES]],
+    x: &[f64],
+    weights: &[f64],
+    w: f64,
+) -> [f64; LANES] {
+    let add = |acc: &mut [f64; LANES], col: &[f64; LANES], xv: f64, wv: f64| {
+        for (al, bv) in acc.iter_mut().zip(col) {
+            let t = xv - bv;
+            *al = mul_add::<FMA>(if SHARED { t } else { wv * t }, t, *al);
+        }
+    };
+    let (cq, cr) = coords.as_chunks::<PARTIALS>();
+    let (xq, xr) = x.as_chunks::<PARTIALS>();
+    let (wq, wr) = weights.as_chunks::<PARTIALS>();
+    let mut acc = [[0.0; LANES]; PARTIALS];
+    for ((cols, xs), ws) in cq.iter().zip(xq).zip(wq) {
+        for p in 0..PARTIALS {
+            add(&mut acc[p], &cols[p], xs[p], ws[p]);
+        }
+    }
+    for (p, ((col, xv), wv)) in cr.iter().zip(xr).zip(wr).enumerate() {
+        add(&mut acc[p], col, *xv, *wv);
+    }
+    let mut out = [0.0; LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        let s = (acc[0][l] + acc[1][l]) + (acc[2][l] + acc[3][l]);
+        *o = if SHARED { w * s } else { s };
+    }
+    out
+}
+
 /// The distances of [`RecursiveArdKernel::vector_into_single`]: `dist[(b tau + j) LANES + l]`
 /// is the half distance of slot `j` between `x` and basis vector `(first + b) LANES + l`, for
-/// as many blocks `b` as `dist` has room for. `SHARED`: every dimension has the weight `w`,
-/// applied to each slot's sum instead of to each coordinate.
+/// as many blocks `b` as `dist` has room for ([`block_distance`]).
 #[inline(always)]
 fn slot_distances<const FMA: bool, const SHARED: bool>(
     kernel: &RecursiveArdKernel,
@@ -189,33 +261,45 @@ fn slot_distances<const FMA: bool, const SHARED: bool>(
     w: f64,
 ) {
     let (d, tau) = (kernel.dim, kernel.tau);
-    let add = |acc: &mut [f64; LANES], col: &[f64; LANES], xv: f64, wv: f64| {
-        for (al, bv) in acc.iter_mut().zip(col) {
-            let t = xv - bv;
-            *al = mul_add::<FMA>(if SHARED { t } else { wv * t }, t, *al);
-        }
-    };
     for (b, block_dist) in dist.chunks_exact_mut(tau * LANES).enumerate() {
         let block = basis.block(first + b);
         for (j, slot_dist) in block_dist.chunks_exact_mut(LANES).enumerate() {
             let (coords, _) = block[j * d * LANES..(j + 1) * d * LANES].as_chunks::<LANES>();
-            let (cq, cr) = coords.as_chunks::<PARTIALS>();
-            let (xq, xr) = x[j * d..(j + 1) * d].as_chunks::<PARTIALS>();
-            let (wq, wr) = kernel.half_inv_l2.as_chunks::<PARTIALS>();
-            let mut acc = [[0.0; LANES]; PARTIALS];
-            for ((cols, xs), ws) in cq.iter().zip(xq).zip(wq) {
-                for p in 0..PARTIALS {
-                    add(&mut acc[p], &cols[p], xs[p], ws[p]);
-                }
-            }
-            for (p, ((col, xv), wv)) in cr.iter().zip(xr).zip(wr).enumerate() {
-                add(&mut acc[p], col, *xv, *wv);
-            }
-            for (l, o) in slot_dist.iter_mut().enumerate() {
-                let s = (acc[0][l] + acc[1][l]) + (acc[2][l] + acc[3][l]);
-                *o = if SHARED { w * s } else { s };
-            }
+            let xj = &x[j * d..(j + 1) * d];
+            slot_dist.copy_from_slice(&block_distance::<FMA, SHARED>(
+                coords,
+                xj,
+                &kernel.half_inv_l2,
+                w,
+            ));
         }
+    }
+}
+
+/// Basis vectors whose recursion [`group_recursion`] runs at once.
+const GROUP: usize = EXP_BLOCKS * LANES;
+
+/// The recursion (eq. 14) for up to [`GROUP`] basis vectors at once, from the oldest slot to
+/// the newest, into `out` (`sf2 K` per basis vector): `slot(j, d)` writes slot `j`'s half
+/// distance of each basis vector into `d` (lanes past `out`'s length may be left at 0). The
+/// exponentials of a slot are independent and overlap instead of waiting on each other.
+#[inline(always)]
+fn group_recursion<const FMA: bool>(
+    kernel: &RecursiveArdKernel,
+    out: &mut [f64],
+    mut slot: impl FnMut(usize, &mut [f64; GROUP]),
+) {
+    let mut k = [1.0; GROUP];
+    for j in (0..kernel.tau).rev() {
+        let mut d = [0.0; GROUP];
+        slot(j, &mut d);
+        for (kl, dl) in k.iter_mut().zip(&d) {
+            *kl = mul_add::<FMA>(*kl - 1.0, kernel.inv_rho2, -dl);
+        }
+        exp_lanes::<GROUP, FMA>(&mut k);
+    }
+    for (o, kl) in out.iter_mut().zip(k) {
+        *o = kl * kernel.signal_variance;
     }
 }
 
@@ -233,29 +317,63 @@ fn vector_single_body<const FMA: bool>(
     debug_assert!(n <= basis.slots());
     let tau = kernel.tau;
     let shared = kernel.shared_weight();
-    for (g, group_out) in out[..n].chunks_mut(EXP_BLOCKS * LANES).enumerate() {
+    for (g, group_out) in out[..n].chunks_mut(GROUP).enumerate() {
         let dist = &mut scratch[..group_out.len().div_ceil(LANES) * tau * LANES];
         match shared {
             Some(w) => slot_distances::<FMA, true>(kernel, x, basis, g * EXP_BLOCKS, dist, w),
             None => slot_distances::<FMA, false>(kernel, x, basis, g * EXP_BLOCKS, dist, 1.0),
         }
-        // Lanes past the group's blocks see a distance of 0 and stay at 1, unused.
-        let mut k = [1.0; EXP_BLOCKS * LANES];
-        for j in (0..tau).rev() {
-            let mut arg = [0.0; EXP_BLOCKS * LANES];
-            let lanes = arg.chunks_exact_mut(LANES).zip(k.chunks_exact(LANES));
-            for ((a, kb), block_dist) in lanes.zip(dist.chunks_exact(tau * LANES)) {
-                let slot_dist = &block_dist[j * LANES..(j + 1) * LANES];
-                for ((a, kl), dl) in a.iter_mut().zip(kb).zip(slot_dist) {
-                    *a = mul_add::<FMA>(kl - 1.0, kernel.inv_rho2, -dl);
-                }
+        let dist = &*dist;
+        group_recursion::<FMA>(kernel, group_out, |j, d| {
+            for (lanes, block_dist) in d
+                .chunks_exact_mut(LANES)
+                .zip(dist.chunks_exact(tau * LANES))
+            {
+                lanes.copy_from_slice(&block_dist[j * LANES..(j + 1) * LANES]);
             }
-            exp_lanes::<{ EXP_BLOCKS * LANES }, FMA>(&mut arg);
-            k = arg;
+        });
+    }
+}
+
+dispatch! {
+    fn vector_into_distinct(
+        kernel: &RecursiveArdKernel,
+        inputs: &mut DistinctInputs,
+        n: usize,
+        out: &mut [f64],
+    ) = vector_distinct_body::<false>;
+    fma = vector_distinct_body::<true>;
+}
+
+/// The body of [`RecursiveArdKernel::vector_into_distinct`] once the window's inputs are
+/// assigned; `FMA`: fused multiply-adds.
+#[inline(always)]
+fn vector_distinct_body<const FMA: bool>(
+    kernel: &RecursiveArdKernel,
+    inputs: &mut DistinctInputs,
+    n: usize,
+    out: &mut [f64],
+) {
+    let shared = kernel.shared_weight();
+    while let Some((table, rows, x, dist)) = inputs.next_pending() {
+        let blocks = dist[..rows.div_ceil(LANES) * LANES].chunks_exact_mut(LANES);
+        for (b, o) in blocks.enumerate() {
+            let (coords, _) = table.block(b).as_chunks::<LANES>();
+            let w = &kernel.half_inv_l2;
+            o.copy_from_slice(&match shared {
+                Some(s) => block_distance::<FMA, true>(coords, x, w, s),
+                None => block_distance::<FMA, false>(coords, x, w, 1.0),
+            });
         }
-        for (o, kl) in group_out.iter_mut().zip(k) {
-            *o = kl * kernel.signal_variance;
-        }
+    }
+    let inputs = &*inputs;
+    for (g, group_out) in out[..n].chunks_mut(GROUP).enumerate() {
+        group_recursion::<FMA>(kernel, group_out, |j, d| {
+            let (dist, index) = inputs.slot(j);
+            for (dl, row) in d.iter_mut().zip(&index[g * GROUP..n.min((g + 1) * GROUP)]) {
+                *dl = dist[*row as usize];
+            }
+        });
     }
 }
 
@@ -431,6 +549,88 @@ mod tests {
                     assert!((e - s).abs() <= 1e-14 * e, "n {n}: {s} vs {e}");
                 }
                 assert!(single[n..].iter().all(|v| v.is_nan()));
+            }
+        }
+    }
+
+    /// Window states of `tau` inputs of `d` values over a stream (newest first, zeros before
+    /// the stream's start), one per step.
+    fn stream_windows(d: usize, tau: usize, steps: usize, seed: f64) -> Vec<Vec<f64>> {
+        let input = |t: usize| -> Vec<f64> {
+            (0..d)
+                .map(|c| ((t * d + c) as f64 * 0.61 + seed).sin())
+                .collect()
+        };
+        (0..steps)
+            .map(|s| {
+                (0..tau)
+                    .flat_map(|j| match s.checked_sub(j) {
+                        Some(t) => input(t),
+                        None => vec![0.0; d],
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn distinct_vector_is_bit_identical_to_the_single_one() {
+        let (d, tau, rows) = (3, 4, 70);
+        // Consecutive windows of two streams (inputs shared), then unrelated states.
+        let mut vectors = stream_windows(d, tau, 30, 0.0);
+        vectors.extend(stream_windows(d, tau, 25, 2.0));
+        vectors.extend((0..rows - 55).map(|r| {
+            (0..d * tau)
+                .map(|c| ((r * 12 + c) as f64 * 0.77).cos())
+                .collect()
+        }));
+        let mut basis = BasisSet::new(rows + 1, d * tau);
+        for (r, b) in vectors.iter().enumerate() {
+            basis.set(r, b);
+        }
+        // Only unrelated states: the distinct inputs are all of them.
+        let mut unrelated = BasisSet::new(rows + 1, d * tau);
+        for r in 0..rows {
+            let v: Vec<f64> = (0..d * tau)
+                .map(|c| ((r * 12 + c) as f64 * 0.43).cos())
+                .collect();
+            unrelated.set(r, &v);
+        }
+        // The windows the prediction sees: a stream over basis inputs, a new stream, a jump
+        // back, the same state twice.
+        let mut queries = stream_windows(d, tau, 12, 0.0);
+        queries.extend(stream_windows(d, tau, 9, 5.0));
+        queries.push(vectors[40].clone());
+        queries.push(vectors[40].clone());
+        queries.push(vectors[60].clone());
+        for l in [vec![0.8, 1.5, 0.3], vec![0.6]] {
+            let k = kernel(d, tau, l, 0.95, 1.2);
+            let mut work = vec![f64::NAN; k.single_scratch_len()];
+            for (n, basis) in [0, 1, 8, 31, 33, 55, 70]
+                .into_iter()
+                .map(|n| (n, &basis))
+                .chain([(9, &unrelated), (70, &unrelated)])
+            {
+                let mut inputs = DistinctInputs::new(rows + 1, d, tau);
+                inputs.rebuild(basis, n);
+                // Each stream's inputs once, the zero input once, the unrelated states' all.
+                let distinct = match n {
+                    _ if std::ptr::eq(basis, &unrelated) => n * tau,
+                    0 => 0,
+                    1..=55 => n + 1,
+                    _ => 56 + (n - 55) * tau,
+                };
+                assert_eq!(inputs.rows(), distinct, "n {n}");
+                for x in &queries {
+                    let (mut single, mut distinct) =
+                        (vec![f64::NAN; rows + 1], vec![f64::NAN; rows + 1]);
+                    k.vector_into_single(x, basis, n, &mut single, &mut work);
+                    k.vector_into_distinct(x, basis, n, &mut inputs, (&mut distinct, &mut work));
+                    for (s, t) in single[..n].iter().zip(&distinct) {
+                        assert_eq!(s.to_bits(), t.to_bits(), "n {n}");
+                    }
+                    assert!(distinct[n..].iter().all(|v| v.is_nan()));
+                }
             }
         }
     }

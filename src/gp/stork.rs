@@ -184,6 +184,12 @@ impl StorkGp {
         self.gp.n_basis()
     }
 
+    /// The distinct inputs of the basis vectors that single-precision predictions read, at the
+    /// last refresh; see [`SparseOnlineGp::distinct_inputs`].
+    pub fn distinct_inputs(&self) -> Option<usize> {
+        self.gp.distinct_inputs()
+    }
+
     /// Readies the model for predictions after training; see
     /// [`SparseOnlineGp::refresh_predictor`].
     pub fn refresh_predictor(&mut self) {

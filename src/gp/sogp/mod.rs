@@ -28,6 +28,7 @@
 //! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
 
 use super::basis::BasisSet;
+use super::distinct::DistinctInputs;
 use super::kernel::RecursiveArdKernel;
 use super::packed::{
     difference_col, dot, full_update_pass, mul_vec_pair, quad_form, quad_form_single, SymPacked,
@@ -82,8 +83,13 @@ impl std::str::FromStr for Precision {
 enum Predictor {
     /// `C = S - Q`; `alpha` is read where training keeps it.
     F64(SymPacked),
-    /// `C` and `alpha` (same layout as the learned one) in single precision.
-    F32 { c: SymPacked<f32>, alpha: Vec<f32> },
+    /// `C` and `alpha` (same layout as the learned one) in single precision, and the distinct
+    /// inputs of the basis, whose distances the kernel vector keeps from step to step.
+    F32 {
+        c: SymPacked<f32>,
+        alpha: Vec<f32>,
+        inputs: Box<DistinctInputs>,
+    },
 }
 
 impl Predictor {
@@ -297,8 +303,9 @@ impl SparseOnlineGp {
         let n = self.n;
         match &mut self.predictor {
             Predictor::F64(c) => c.set_difference(&self.s, &self.q, n),
-            Predictor::F32 { c, alpha } => {
+            Predictor::F32 { c, alpha, inputs } => {
                 c.set_rounded_difference(&self.s, &self.q, n);
+                inputs.rebuild(&self.basis, n);
                 let stride = self.alpha.nrows();
                 for (to, from) in alpha
                     .chunks_mut(stride)
@@ -311,6 +318,16 @@ impl SparseOnlineGp {
             }
         }
         self.c_fresh = true;
+    }
+
+    /// With single-precision predictions, the number of distinct inputs among the slots of the
+    /// basis vectors (`tau` per basis vector) at the last refresh: each has its distances
+    /// computed once per new input of the window. `None` in double precision.
+    pub fn distinct_inputs(&self) -> Option<usize> {
+        match &self.predictor {
+            Predictor::F64(_) => None,
+            Predictor::F32 { inputs, .. } => Some(inputs.rows()),
+        }
     }
 
     /// The precision of the copy predictions read.
@@ -337,6 +354,7 @@ impl SparseOnlineGp {
             Precision::F32 => Predictor::F32 {
                 c: SymPacked::new(m),
                 alpha: vec![0.0; m * self.outputs],
+                inputs: Box::new(DistinctInputs::new(m, self.kernel.dim(), self.kernel.tau())),
             },
         };
         self.c_fresh = false;
@@ -374,16 +392,17 @@ impl SparseOnlineGp {
 
     /// Refreshes the prediction's copy and computes the kernel vector of state `x` as the
     /// precision asks, into the scratch buffers: with `F64` the one training computes too, with
-    /// `F32` [`RecursiveArdKernel::vector_into_single`]'s.
+    /// `F32` [`RecursiveArdKernel::vector_into_single`]'s, from the distinct inputs of the
+    /// basis and the distances kept with them.
     pub(crate) fn prepare_prediction(&mut self, x: &[f64]) {
         self.refresh_predictor();
-        match &self.predictor {
+        match &mut self.predictor {
             Predictor::F64(_) => self.prepare(x),
-            Predictor::F32 { .. } => {
+            Predictor::F32 { inputs, .. } => {
                 let sc = &mut self.scratch;
-                let (k, work) = (&mut sc.k, &mut sc.kernel);
+                let work = (&mut sc.k[..], &mut sc.kernel[..]);
                 self.kernel
-                    .vector_into_single(x, &self.basis, self.n, k, work);
+                    .vector_into_distinct(x, &self.basis, self.n, inputs, work);
             }
         }
     }

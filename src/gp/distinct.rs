@@ -1,0 +1,284 @@
+//! The distinct inputs of a basis, for predictions that reuse their distances from one step to
+//! the next.
+//!
+//! A basis vector is a window of `tau` inputs, and basis vectors taken from consecutive windows
+//! of a stream share all but one of them: a basis of `n` such vectors holds about `n` distinct
+//! inputs, not `tau n`. [`DistinctInputs`] keeps each distinct input once, in a table laid out
+//! like the basis (a [`BasisSet`] of `D` values per row), and for each slot of each basis vector
+//! the row it holds. A slot's half distance depends on two inputs only, the window's and the
+//! basis vector's, so the half distances from an input of the window to every row are kept
+//! while that input stays in the window: when the window moves on by one step, one input is
+//! new and only its distances are computed. The arithmetic lives with the kernel
+//! ([`RecursiveArdKernel::vector_into_distinct`](super::kernel::RecursiveArdKernel)); this
+//! module only keeps the table and the distances.
+
+use super::basis::BasisSet;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// Marks a slot of the window whose input has no distances yet.
+const NONE: usize = usize::MAX;
+
+/// A hasher for keys that are already hashes ([`BasisSet::hash`]): it passes them through.
+#[derive(Debug, Clone, Copy, Default)]
+struct Premixed(u64);
+
+impl Hasher for Premixed {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = self.0.rotate_left(8) ^ u64::from(*b);
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v;
+    }
+}
+
+/// The distinct inputs of a basis and the half distances of the window's inputs to them; see
+/// the module docs. Sized once for a basis capacity; rebuilding and predicting allocate nothing.
+#[derive(Debug, Clone)]
+pub(crate) struct DistinctInputs {
+    dim: usize,
+    tau: usize,
+    /// Basis-vector capacity.
+    slots: usize,
+    /// One row per distinct input, `rows` of them.
+    table: BasisSet,
+    rows: usize,
+    /// `index[j * slots + b]`: the row that slot `j` of basis vector `b` holds.
+    index: Vec<u32>,
+    /// Row of each input's hash, for the rebuild (a row whose input collides with another's
+    /// hash is not found, so it is kept twice: harmless).
+    lookup: HashMap<u64, u32, BuildHasherDefault<Premixed>>,
+    /// `tau` inputs of windows (`keys[r * dim..]`) and, for those `filled`, their half
+    /// distances to every row of the table (`dist[r * stride..][..rows]`).
+    keys: Vec<f64>,
+    filled: Vec<bool>,
+    dist: Vec<f64>,
+    stride: usize,
+    /// Entry of `keys` each slot of the window reads, set by [`assign`](Self::assign).
+    slot_key: Vec<usize>,
+    /// Entries of `keys` the window uses, for [`assign`](Self::assign).
+    used: Vec<bool>,
+}
+
+impl DistinctInputs {
+    /// Room for the distinct inputs of up to `slots` basis vectors of `tau` inputs of `dim`
+    /// values; empty.
+    pub(crate) fn new(slots: usize, dim: usize, tau: usize) -> Self {
+        let table = BasisSet::new(slots * tau, dim);
+        let stride = table.slots().next_multiple_of(super::basis::LANES);
+        let mut lookup = HashMap::default();
+        lookup.reserve(slots * tau);
+        Self {
+            dim,
+            tau,
+            slots,
+            table,
+            rows: 0,
+            index: vec![0; slots * tau],
+            lookup,
+            keys: vec![0.0; tau * dim],
+            filled: vec![false; tau],
+            dist: vec![0.0; tau * stride],
+            stride,
+            slot_key: vec![NONE; tau],
+            used: vec![false; tau],
+        }
+    }
+
+    /// Takes the distinct inputs of the first `n` vectors of `basis` (window states of `tau`
+    /// inputs of `dim` values), forgetting every kept distance.
+    pub(crate) fn rebuild(&mut self, basis: &BasisSet, n: usize) {
+        debug_assert!(n <= self.slots && basis.len() == self.tau * self.dim);
+        self.lookup.clear();
+        self.rows = 0;
+        for b in 0..n {
+            for j in 0..self.tau {
+                // The candidate goes into the next free row, which it keeps if it is new.
+                let new = self.rows;
+                self.table.copy_part(new, basis, b, j * self.dim);
+                let hash = self.table.hash(new);
+                let row = match self.lookup.get(&hash) {
+                    Some(&r) if self.table.same(r as usize, new) => r,
+                    found => {
+                        if found.is_none() {
+                            self.lookup.insert(hash, new as u32);
+                        }
+                        self.rows += 1;
+                        new as u32
+                    }
+                };
+                self.index[j * self.slots + b] = row;
+            }
+        }
+        self.filled.fill(false);
+    }
+
+    /// Number of distinct inputs.
+    pub(crate) fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Kept entry holding the input `x` (`dim` values), bit for bit.
+    fn find(&self, x: &[f64]) -> Option<usize> {
+        (0..self.tau)
+            .find(|&r| self.filled[r] && same_bits(&self.keys[r * self.dim..(r + 1) * self.dim], x))
+    }
+
+    /// Number of distinct inputs of window state `x` whose distances are not kept.
+    pub(crate) fn missing(&self, x: &[f64]) -> usize {
+        let d = self.dim;
+        (0..self.tau)
+            .filter(|&j| {
+                let xj = &x[j * d..(j + 1) * d];
+                // Counted at its first slot only.
+                self.find(xj).is_none() && !(0..j).any(|i| same_bits(&x[i * d..(i + 1) * d], xj))
+            })
+            .count()
+    }
+
+    /// Points each slot of window state `x` at a kept entry holding its input, giving the
+    /// inputs without one entries no other slot uses (marked not `filled`: the caller computes
+    /// their distances, see [`next_pending`](Self::next_pending)).
+    pub(crate) fn assign(&mut self, x: &[f64]) {
+        let d = self.dim;
+        self.used.fill(false);
+        for j in 0..self.tau {
+            self.slot_key[j] = self.find(&x[j * d..(j + 1) * d]).unwrap_or(NONE);
+            if self.slot_key[j] != NONE {
+                self.used[self.slot_key[j]] = true;
+            }
+        }
+        for j in 0..self.tau {
+            if self.slot_key[j] != NONE {
+                continue;
+            }
+            let xj = &x[j * d..(j + 1) * d];
+            let earlier = (0..j)
+                .find(|&i| !self.filled[self.slot_key[i]] && same_bits(&x[i * d..(i + 1) * d], xj));
+            self.slot_key[j] = match earlier {
+                Some(i) => self.slot_key[i],
+                None => {
+                    // At most `tau` distinct inputs, so an unused entry is left.
+                    let r = (0..self.tau).find(|&r| !self.used[r]).expect("tau entries");
+                    self.used[r] = true;
+                    self.filled[r] = false;
+                    self.keys[r * d..(r + 1) * d].copy_from_slice(xj);
+                    r
+                }
+            };
+        }
+    }
+
+    /// An entry [`assign`](Self::assign) left without distances, now marked filled: the caller
+    /// writes them. Gives the table, its number of rows, the entry's input (`dim` values) and
+    /// the values its distances go into (one per row, rounded up to whole blocks of the table).
+    pub(crate) fn next_pending(&mut self) -> Option<(&BasisSet, usize, &[f64], &mut [f64])> {
+        let r = (0..self.tau).find(|&r| self.used[r] && !self.filled[r])?;
+        self.filled[r] = true;
+        Some((
+            &self.table,
+            self.rows,
+            &self.keys[r * self.dim..(r + 1) * self.dim],
+            &mut self.dist[r * self.stride..(r + 1) * self.stride],
+        ))
+    }
+
+    /// The half distances slot `j` of the window reads (one per row of the table) and the row
+    /// of each basis vector's slot `j` (one per basis vector of the capacity).
+    pub(crate) fn slot(&self, j: usize) -> (&[f64], &[u32]) {
+        let r = self.slot_key[j];
+        (
+            &self.dist[r * self.stride..(r + 1) * self.stride],
+            &self.index[j * self.slots..(j + 1) * self.slots],
+        )
+    }
+}
+
+/// Whether two inputs hold the same bits.
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Window of `tau` slots of `d` values at step `s` of a stream (zeros before its start).
+    fn window(d: usize, tau: usize, s: usize) -> Vec<f64> {
+        (0..tau)
+            .flat_map(|j| match s.checked_sub(j) {
+                Some(t) => (0..d).map(|c| (t * d + c) as f64 + 1.0).collect(),
+                None => vec![0.0; d],
+            })
+            .collect()
+    }
+
+    /// Runs the kernel's part of a prediction: assigns `x` and fills what is pending with
+    /// placeholder distances. Returns how many inputs needed distances.
+    fn predict(inputs: &mut DistinctInputs, x: &[f64]) -> usize {
+        inputs.assign(x);
+        let mut computed = 0;
+        while let Some((_, rows, key, dist)) = inputs.next_pending() {
+            dist[..rows].fill(key[0]);
+            computed += 1;
+        }
+        computed
+    }
+
+    #[test]
+    fn each_input_of_consecutive_windows_is_kept_once() {
+        let (d, tau) = (2, 3);
+        let mut basis = BasisSet::new(10, d * tau);
+        for s in 0..10 {
+            basis.set(s, &window(d, tau, s));
+        }
+        let mut inputs = DistinctInputs::new(10, d, tau);
+        inputs.rebuild(&basis, 6);
+        // Inputs 0..5 and the zero input.
+        assert_eq!(inputs.rows(), 7);
+        let zero = inputs.index[10];
+        assert_eq!(
+            inputs.index[2 * 10 + 1],
+            zero,
+            "slot 2 of step 1 holds a zero"
+        );
+        assert_eq!(inputs.index[3], inputs.index[2 * 10 + 5], "input 3");
+        inputs.rebuild(&basis, 10);
+        assert_eq!(inputs.rows(), 11);
+    }
+
+    #[test]
+    fn distances_are_kept_while_the_window_moves_on() {
+        let (d, tau) = (2, 3);
+        let basis = BasisSet::new(4, d * tau);
+        let mut inputs = DistinctInputs::new(4, d, tau);
+        inputs.rebuild(&basis, 1);
+        // The first window: one input and twice the zero input.
+        assert_eq!(inputs.missing(&window(d, tau, 0)), 2);
+        assert_eq!(predict(&mut inputs, &window(d, tau, 0)), 2);
+        assert_eq!(inputs.missing(&window(d, tau, 0)), 0);
+        for s in 1..6 {
+            let x = window(d, tau, s);
+            assert_eq!(inputs.missing(&x), 1, "step {s}");
+            assert_eq!(predict(&mut inputs, &x), 1, "step {s}");
+            // Each slot reads the distances of its own input.
+            for j in 0..tau {
+                assert_eq!(inputs.slot(j).0[0], x[j * d], "step {s} slot {j}");
+            }
+        }
+        // A state unrelated to the last: all its inputs new; the same again: none.
+        let far = window(d, tau, 20);
+        assert_eq!(predict(&mut inputs, &far), 3);
+        assert_eq!(predict(&mut inputs, &far), 0);
+        // A rebuild forgets the distances.
+        inputs.rebuild(&basis, 1);
+        assert_eq!(inputs.missing(&far), 3);
+    }
+}
