@@ -50,10 +50,12 @@ pub(crate) struct DistinctInputs {
     /// One row per distinct input, `rows` of them.
     table: BasisSet,
     rows: usize,
+    /// Basis vectors the table was built from.
+    n: usize,
     /// `index[j * slots + b]`: the row that slot `j` of basis vector `b` holds.
     index: Vec<u32>,
-    /// Row of each input's hash, for the rebuild (a row whose input collides with another's
-    /// hash is not found, so it is kept twice: harmless).
+    /// Row of each input's hash, for the rebuild (an input whose hash collides with another
+    /// input's is not found there and gets a row at each occurrence: harmless).
     lookup: HashMap<u64, u32, BuildHasherDefault<Premixed>>,
     /// `tau` inputs of windows (`keys[r * dim..]`) and, for those `filled`, their half
     /// distances to every row of the table (`dist[r * stride..][..rows]`).
@@ -71,6 +73,10 @@ impl DistinctInputs {
     /// Room for the distinct inputs of up to `slots` basis vectors of `tau` inputs of `dim`
     /// values; empty.
     pub(crate) fn new(slots: usize, dim: usize, tau: usize) -> Self {
+        assert!(
+            u32::try_from(slots * tau).is_ok(),
+            "table rows must fit u32"
+        );
         let table = BasisSet::new(slots * tau, dim);
         let stride = table.slots().next_multiple_of(super::basis::LANES);
         let mut lookup = HashMap::default();
@@ -81,6 +87,7 @@ impl DistinctInputs {
             slots,
             table,
             rows: 0,
+            n: 0,
             index: vec![0; slots * tau],
             lookup,
             keys: vec![0.0; tau * dim],
@@ -117,7 +124,13 @@ impl DistinctInputs {
                 self.index[j * self.slots + b] = row;
             }
         }
+        self.n = n;
         self.filled.fill(false);
+    }
+
+    /// Basis vectors the table was built from.
+    pub(crate) fn basis_vectors(&self) -> usize {
+        self.n
     }
 
     /// Number of distinct inputs.
@@ -178,7 +191,8 @@ impl DistinctInputs {
 
     /// An entry [`assign`](Self::assign) left without distances, now marked filled: the caller
     /// writes them. Gives the table, its number of rows, the entry's input (`dim` values) and
-    /// the values its distances go into (one per row, rounded up to whole blocks of the table).
+    /// the entry's distances, room for one per row of the table's capacity (the caller writes
+    /// the first [`rows`](Self::rows), rounded up to whole blocks).
     pub(crate) fn next_pending(&mut self) -> Option<(&BasisSet, usize, &[f64], &mut [f64])> {
         let r = (0..self.tau).find(|&r| self.used[r] && !self.filled[r])?;
         self.filled[r] = true;

@@ -178,6 +178,11 @@ impl RecursiveArdKernel {
         (out, scratch): (&mut [f64], &mut [f64]),
     ) {
         debug_assert_eq!(x.len(), self.state_len());
+        debug_assert_eq!(
+            inputs.basis_vectors(),
+            n,
+            "distinct inputs of another basis"
+        );
         if inputs.missing(x) * inputs.rows() > 2 * self.tau * n {
             return self.vector_into_single(x, basis, n, out, scratch);
         }
@@ -203,12 +208,12 @@ dispatch! {
     fma = vector_single_body::<true>;
 }
 
-/// Partial sums of a slot's distance in [`vector_single_body`]: coordinate `c` adds to sum
+/// Partial sums of a slot's distance in [`block_distance`]: coordinate `c` adds to sum
 /// `c % PARTIALS`, so consecutive additions do not wait on each other.
 const PARTIALS: usize = 4;
 
-/// Blocks whose exponentials [`vector_single_body`] computes in one call of [`exp_lanes`]:
-/// their chains of dependent operations are independent, so the CPU overlaps them.
+/// Blocks whose exponentials [`group_recursion`] computes in one call of [`exp_lanes`]: their
+/// chains of dependent operations are independent, so the CPU overlaps them.
 const EXP_BLOCKS: usize = 4;
 
 /// The half distances of one slot between an input `x` and the [`LANES`] vectors of a block
