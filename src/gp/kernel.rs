@@ -286,22 +286,40 @@ const GROUP: usize = EXP_BLOCKS * LANES;
 
 /// The recursion (eq. 14) for up to [`GROUP`] basis vectors at once, from the oldest slot to
 /// the newest, into `out` (`sf2 K` per basis vector): `slot(j, d)` writes slot `j`'s half
-/// distance of each basis vector into `d` (lanes past `out`'s length may be left at 0). The
-/// exponentials of a slot are independent and overlap instead of waiting on each other.
+/// distance of each basis vector into `d`, whole blocks of [`LANES`] (lanes past `out`'s length
+/// may be left at 0). The exponentials of a slot are independent and overlap instead of waiting
+/// on each other. A last group of fewer blocks runs on as many lanes as it has blocks (each
+/// lane's arithmetic is its own, so the results are the same).
 #[inline(always)]
 fn group_recursion<const FMA: bool>(
     kernel: &RecursiveArdKernel,
     out: &mut [f64],
-    mut slot: impl FnMut(usize, &mut [f64; GROUP]),
+    slot: impl FnMut(usize, &mut [f64]),
 ) {
-    let mut k = [1.0; GROUP];
+    match out.len().div_ceil(LANES) {
+        1 => lanes_recursion::<FMA, LANES>(kernel, out, slot),
+        2 => lanes_recursion::<FMA, { 2 * LANES }>(kernel, out, slot),
+        3 => lanes_recursion::<FMA, { 3 * LANES }>(kernel, out, slot),
+        _ => lanes_recursion::<FMA, GROUP>(kernel, out, slot),
+    }
+}
+
+/// [`group_recursion`] on `G` lanes, at least `out`'s length.
+#[inline(always)]
+fn lanes_recursion<const FMA: bool, const G: usize>(
+    kernel: &RecursiveArdKernel,
+    out: &mut [f64],
+    mut slot: impl FnMut(usize, &mut [f64]),
+) {
+    debug_assert!(out.len() <= G);
+    let mut k = [1.0; G];
     for j in (0..kernel.tau).rev() {
-        let mut d = [0.0; GROUP];
+        let mut d = [0.0; G];
         slot(j, &mut d);
         for (kl, dl) in k.iter_mut().zip(&d) {
             *kl = mul_add::<FMA>(*kl - 1.0, kernel.inv_rho2, -dl);
         }
-        exp_lanes::<GROUP, FMA>(&mut k);
+        exp_lanes::<G, FMA>(&mut k);
     }
     for (o, kl) in out.iter_mut().zip(k) {
         *o = kl * kernel.signal_variance;
@@ -630,6 +648,13 @@ mod tests {
                     let (mut single, mut distinct) =
                         (vec![f64::NAN; rows + 1], vec![f64::NAN; rows + 1]);
                     k.vector_into_single(x, basis, n, &mut single, &mut work);
+                    // A last group of fewer blocks gives each basis vector the bits of a whole
+                    // group.
+                    let mut whole = vec![f64::NAN; rows + 1];
+                    k.vector_into_single(x, basis, rows, &mut whole, &mut work);
+                    for (s, w) in single[..n].iter().zip(&whole) {
+                        assert_eq!(s.to_bits(), w.to_bits(), "n {n}");
+                    }
                     k.vector_into_distinct(x, basis, n, &mut inputs, (&mut distinct, &mut work));
                     for (s, t) in single[..n].iter().zip(&distinct) {
                         assert_eq!(s.to_bits(), t.to_bits(), "n {n}");
