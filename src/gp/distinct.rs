@@ -144,22 +144,16 @@ impl DistinctInputs {
             .find(|&r| self.filled[r] && same_bits(&self.keys[r * self.dim..(r + 1) * self.dim], x))
     }
 
-    /// Number of distinct inputs of window state `x` whose distances are not kept.
-    pub(crate) fn missing(&self, x: &[f64]) -> usize {
-        let d = self.dim;
-        (0..self.tau)
-            .filter(|&j| {
-                let xj = &x[j * d..(j + 1) * d];
-                // Counted at its first slot only.
-                self.find(xj).is_none() && !(0..j).any(|i| same_bits(&x[i * d..(i + 1) * d], xj))
-            })
-            .count()
-    }
-
     /// Points each slot of window state `x` at a kept entry holding its input, giving the
     /// inputs without one entries no other slot uses (marked not `filled`: the caller computes
-    /// their distances, see [`next_pending`](Self::next_pending)).
-    pub(crate) fn assign(&mut self, x: &[f64]) {
+    /// their distances, see [`next_pending`](Self::next_pending)), and returns how many inputs
+    /// that is. Unless `accept` refuses that number: then it returns `None` and changes no kept
+    /// entry.
+    pub(crate) fn assign(
+        &mut self,
+        x: &[f64],
+        accept: impl FnOnce(usize) -> bool,
+    ) -> Option<usize> {
         let d = self.dim;
         self.used.fill(false);
         for j in 0..self.tau {
@@ -167,6 +161,16 @@ impl DistinctInputs {
             if self.slot_key[j] != NONE {
                 self.used[self.slot_key[j]] = true;
             }
+        }
+        let first_of_its_input = |j: usize| {
+            let xj = &x[j * d..(j + 1) * d];
+            !(0..j).any(|i| self.slot_key[i] == NONE && same_bits(&x[i * d..(i + 1) * d], xj))
+        };
+        let new = (0..self.tau)
+            .filter(|&j| self.slot_key[j] == NONE && first_of_its_input(j))
+            .count();
+        if !accept(new) {
+            return None;
         }
         for j in 0..self.tau {
             if self.slot_key[j] != NONE {
@@ -187,6 +191,7 @@ impl DistinctInputs {
                 }
             };
         }
+        Some(new)
     }
 
     /// An entry [`assign`](Self::assign) left without distances, now marked filled: the caller
@@ -237,12 +242,13 @@ mod tests {
     /// Runs the kernel's part of a prediction: assigns `x` and fills what is pending with
     /// placeholder distances. Returns how many inputs needed distances.
     fn predict(inputs: &mut DistinctInputs, x: &[f64]) -> usize {
-        inputs.assign(x);
+        let new = inputs.assign(x, |_| true).expect("accepted");
         let mut computed = 0;
         while let Some((_, rows, key, dist)) = inputs.next_pending() {
             dist[..rows].fill(key[0]);
             computed += 1;
         }
+        assert_eq!(new, computed, "assign counts what it leaves pending");
         computed
     }
 
@@ -275,12 +281,10 @@ mod tests {
         let mut inputs = DistinctInputs::new(4, d, tau);
         inputs.rebuild(&basis, 1);
         // The first window: one input and twice the zero input.
-        assert_eq!(inputs.missing(&window(d, tau, 0)), 2);
         assert_eq!(predict(&mut inputs, &window(d, tau, 0)), 2);
-        assert_eq!(inputs.missing(&window(d, tau, 0)), 0);
+        assert_eq!(predict(&mut inputs, &window(d, tau, 0)), 0);
         for s in 1..6 {
             let x = window(d, tau, s);
-            assert_eq!(inputs.missing(&x), 1, "step {s}");
             assert_eq!(predict(&mut inputs, &x), 1, "step {s}");
             // Each slot reads the distances of its own input.
             for j in 0..tau {
@@ -291,8 +295,16 @@ mod tests {
         let far = window(d, tau, 20);
         assert_eq!(predict(&mut inputs, &far), 3);
         assert_eq!(predict(&mut inputs, &far), 0);
+        // A refused assignment keeps what was kept.
+        let mut refused = 0;
+        let none = inputs.assign(&window(d, tau, 30), |new| {
+            refused = new;
+            false
+        });
+        assert_eq!((none, refused), (None, 3));
+        assert_eq!(predict(&mut inputs, &far), 0);
         // A rebuild forgets the distances.
         inputs.rebuild(&basis, 1);
-        assert_eq!(inputs.missing(&far), 3);
+        assert_eq!(predict(&mut inputs, &far), 3);
     }
 }

@@ -183,10 +183,10 @@ impl RecursiveArdKernel {
             n,
             "distinct inputs of another basis"
         );
-        if inputs.missing(x) * inputs.rows() > 2 * self.tau * n {
+        let (rows, limit) = (inputs.rows(), 2 * self.tau * n);
+        if inputs.assign(x, |new| new * rows <= limit).is_none() {
             return self.vector_into_single(x, basis, n, out, scratch);
         }
-        inputs.assign(x);
         vector_into_distinct(self, inputs, n, out);
     }
 
