@@ -12,12 +12,15 @@
 //! ([`RecursiveArdKernel::vector_into_distinct`](super::kernel::RecursiveArdKernel)); this
 //! module only keeps the table and the distances.
 
-use super::basis::BasisSet;
+use super::basis::{BasisSet, LANES};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// Marks a slot of the window whose input has no distances yet.
 const NONE: usize = usize::MAX;
+
+/// Marks a block of basis vectors whose rows in a slot are not consecutive.
+pub(crate) const NO_RUN: u32 = u32::MAX;
 
 /// A hasher for keys that are already hashes ([`BasisSet::hash`]): it passes them through.
 #[derive(Debug, Clone, Copy, Default)]
@@ -54,6 +57,12 @@ pub(crate) struct DistinctInputs {
     n: usize,
     /// `index[j * slots + b]`: the row that slot `j` of basis vector `b` holds.
     index: Vec<u32>,
+    /// `runs[j * blocks + c]`: for a whole block `c` of [`LANES`] basis vectors whose slot `j`
+    /// holds consecutive rows (as consecutive windows of a stream do), the first of them;
+    /// [`NO_RUN`] otherwise.
+    runs: Vec<u32>,
+    /// Blocks of the capacity.
+    blocks: usize,
     /// Row of each input's hash, for the rebuild (an input whose hash collides with another
     /// input's is not found there and gets a row at each occurrence: harmless).
     lookup: HashMap<u64, u32, BuildHasherDefault<Premixed>>,
@@ -78,7 +87,8 @@ impl DistinctInputs {
             "table rows must fit u32"
         );
         let table = BasisSet::new(slots * tau, dim);
-        let stride = table.slots().next_multiple_of(super::basis::LANES);
+        let stride = table.slots().next_multiple_of(LANES);
+        let blocks = slots.div_ceil(LANES);
         let mut lookup = HashMap::default();
         lookup.reserve(slots * tau);
         Self {
@@ -89,6 +99,8 @@ impl DistinctInputs {
             rows: 0,
             n: 0,
             index: vec![0; slots * tau],
+            runs: vec![NO_RUN; tau * blocks],
+            blocks,
             lookup,
             keys: vec![0.0; tau * dim],
             filled: vec![false; tau],
@@ -106,7 +118,10 @@ impl DistinctInputs {
         self.lookup.clear();
         self.rows = 0;
         for b in 0..n {
-            for j in 0..self.tau {
+            // The oldest input first, so that over consecutive windows of a stream (newest
+            // first) the rows follow the stream and each slot's rows run on by one from one
+            // basis vector to the next.
+            for j in (0..self.tau).rev() {
                 // The candidate goes into the next free row, which it keeps if it is new.
                 let new = self.rows;
                 self.table.copy_part(new, basis, b, j * self.dim);
@@ -122,6 +137,19 @@ impl DistinctInputs {
                     }
                 };
                 self.index[j * self.slots + b] = row;
+            }
+        }
+        for j in 0..self.tau {
+            let index = &self.index[j * self.slots..(j + 1) * self.slots];
+            let runs = &mut self.runs[j * self.blocks..(j + 1) * self.blocks];
+            for (c, run) in runs.iter_mut().enumerate() {
+                let rows = index
+                    .get(c * LANES..(c + 1) * LANES)
+                    .filter(|_| (c + 1) * LANES <= n);
+                let first = rows.map_or(NO_RUN, |r| r[0]);
+                let consecutive =
+                    rows.is_some_and(|r| r.iter().zip(first..).all(|(row, want)| *row == want));
+                *run = if consecutive { first } else { NO_RUN };
             }
         }
         self.n = n;
@@ -209,13 +237,16 @@ impl DistinctInputs {
         ))
     }
 
-    /// The half distances slot `j` of the window reads (one per row of the table) and the row
-    /// of each basis vector's slot `j` (one per basis vector of the capacity).
-    pub(crate) fn slot(&self, j: usize) -> (&[f64], &[u32]) {
+    /// The half distances slot `j` of the window reads (one per row of the table, padded to
+    /// whole blocks), the row of each basis vector's slot `j` (one per basis vector of the
+    /// capacity) and, per block of basis vectors, the first of its consecutive rows there or
+    /// [`NO_RUN`].
+    pub(crate) fn slot(&self, j: usize) -> (&[f64], &[u32], &[u32]) {
         let r = self.slot_key[j];
         (
             &self.dist[r * self.stride..(r + 1) * self.stride],
             &self.index[j * self.slots..(j + 1) * self.slots],
+            &self.runs[j * self.blocks..(j + 1) * self.blocks],
         )
     }
 }
@@ -272,6 +303,42 @@ mod tests {
         assert_eq!(inputs.index[3], inputs.index[2 * 10 + 5], "input 3");
         inputs.rebuild(&basis, 10);
         assert_eq!(inputs.rows(), 11);
+    }
+
+    #[test]
+    fn consecutive_windows_hold_runs_of_rows() {
+        let (d, tau, slots) = (2, 3, 4 * LANES);
+        // Windows of a stream past its start (no zero inputs): each slot's rows run on by one
+        // from one basis vector to the next.
+        let mut basis = BasisSet::new(slots, d * tau);
+        for b in 0..slots {
+            basis.set(b, &window(d, tau, b + tau));
+        }
+        let mut inputs = DistinctInputs::new(slots, d, tau);
+        let whole = 3 * LANES + 2;
+        inputs.rebuild(&basis, whole);
+        let runs = |inputs: &DistinctInputs, j: usize| {
+            let blocks = inputs.blocks;
+            inputs.runs[j * blocks..(j + 1) * blocks].to_vec()
+        };
+        for j in 0..tau {
+            let (index, runs) = (&inputs.index[j * slots..], runs(&inputs, j));
+            for c in 0..3 {
+                assert_eq!(runs[c], index[c * LANES], "slot {j} block {c}");
+            }
+            assert_eq!(runs[3], NO_RUN, "a partial block is no run");
+        }
+        // Two basis vectors swapped: their block is no run, the others still are.
+        basis.set(LANES + 2, &window(d, tau, LANES + 3 + tau));
+        basis.set(LANES + 3, &window(d, tau, LANES + 2 + tau));
+        inputs.rebuild(&basis, whole);
+        for j in 0..tau {
+            let runs = runs(&inputs, j);
+            assert_eq!(
+                (runs[0] != NO_RUN, runs[1], runs[2] != NO_RUN),
+                (true, NO_RUN, true)
+            );
+        }
     }
 
     #[test]

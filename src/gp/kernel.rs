@@ -4,7 +4,7 @@
 //! `x[j * D .. (j + 1) * D]`. The recursion runs from the oldest slot to the newest.
 
 use super::basis::{BasisSet, LANES};
-use super::distinct::DistinctInputs;
+use super::distinct::{DistinctInputs, NO_RUN};
 use super::params::StorkConfig;
 use super::simd::{dispatch, exp_lanes, mul_add, prefetch};
 
@@ -138,8 +138,8 @@ impl RecursiveArdKernel {
     }
 
     /// The kernel vector for the single-precision prediction, whose own rounding is far larger
-    /// than this one's: within a few units in the last place of double precision of
-    /// [`vector_into`](Self::vector_into), but not bit-identical to it.
+    /// than this one's: within `1e-14` relative of [`vector_into`](Self::vector_into) (its
+    /// exponentials are [`exp_lanes`]'), but not bit-identical to it.
     ///
     /// Groups of [`EXP_BLOCKS`] blocks in two passes each. The first reads the group's basis
     /// vectors once, in order, and writes every slot's distance into `scratch` (coordinates
@@ -392,9 +392,18 @@ fn vector_distinct_body<const FMA: bool>(
     let inputs = &*inputs;
     for (g, group_out) in out[..n].chunks_mut(GROUP).enumerate() {
         group_recursion::<FMA>(kernel, group_out, |j, d| {
-            let (dist, index) = inputs.slot(j);
-            for (dl, row) in d.iter_mut().zip(&index[g * GROUP..n.min((g + 1) * GROUP)]) {
-                *dl = dist[*row as usize];
+            let (dist, index, runs) = inputs.slot(j);
+            let group = g * EXP_BLOCKS..n.div_ceil(LANES).min((g + 1) * EXP_BLOCKS);
+            for (lanes, c) in d.chunks_exact_mut(LANES).zip(group) {
+                match runs[c] as usize {
+                    r if runs[c] != NO_RUN => lanes.copy_from_slice(&dist[r..r + LANES]),
+                    _ => {
+                        let rows = &index[c * LANES..n.min((c + 1) * LANES)];
+                        for (dl, row) in lanes.iter_mut().zip(rows) {
+                            *dl = dist[*row as usize];
+                        }
+                    }
+                }
             }
         });
     }

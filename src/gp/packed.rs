@@ -210,15 +210,51 @@ fn quad_form_body<T: Widen>(
 /// quadratic form on CPUs whose conversion is slow; this widens one value in four.
 pub(crate) fn quad_form_single(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &mut [f32]) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        for (s, d) in v32[..n].iter_mut().zip(&v[..n]) {
-            *s = *d as f32;
-        }
+    if grouped_single() {
+        round_single(&v[..n], &mut v32[..n]);
         // SAFETY: `fma::quad_form` only requires AVX2 and FMA, checked just above.
         return unsafe { fma::quad_form(m, n, v, &v32[..n]) };
     }
     let _ = v32;
     quad_form(m, n, v)
+}
+
+/// `mean_p = sum_i alpha_pi v_i` for the single-precision prediction's copy of `alpha` (row `p`
+/// at `p * stride`, `n` values each; one mean per row): on CPUs with AVX2 and FMA grouped as
+/// [`quad_form_single`] groups a column (the products of `alpha` and `v` rounded to single
+/// precision, `v32`, written here, summed four per lane in single precision, those sums in
+/// double), each entry widened to double and every product and sum in double otherwise.
+pub(crate) fn latent_mean_single(
+    alpha: &[f32],
+    stride: usize,
+    v: &[f64],
+    v32: &mut [f32],
+    mean: &mut [f64],
+) {
+    let n = v.len();
+    #[cfg(target_arch = "x86_64")]
+    if grouped_single() {
+        round_single(v, &mut v32[..n]);
+        // SAFETY: `fma::means` only requires AVX2 and FMA, checked just above.
+        return unsafe { fma::means(alpha, stride, v, &v32[..n], mean) };
+    }
+    let _ = v32;
+    for (p, m) in mean.iter_mut().enumerate() {
+        *m = dot(&alpha[p * stride..p * stride + n], v);
+    }
+}
+
+/// Whether the CPU has what the grouped single-precision products need (AVX2 and FMA).
+#[cfg(target_arch = "x86_64")]
+fn grouped_single() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// `v` rounded to single precision, into `v32`.
+fn round_single(v: &[f64], v32: &mut [f32]) {
+    for (s, d) in v32.iter_mut().zip(v) {
+        *s = *d as f32;
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -233,55 +269,79 @@ mod fma {
     /// products per lane.
     const GROUP: usize = 32;
 
+    /// Dot products of `C` vectors of single-precision values with `v32` over rows `0..len`:
+    /// whole groups of [`GROUP`] rows, then of 8, each group's products formed and summed
+    /// per lane in single precision by fused multiply-adds and the sum widened to double into
+    /// that vector's accumulator (lane `l` of a group adds to lane `l % 4`). Returns the
+    /// accumulators and the first row they leave out (`len` rounded down to 8), which the
+    /// caller adds in double precision.
+    ///
+    /// # Safety
+    /// Every vector and `v32` must hold at least `len` values, and the CPU must support AVX2
+    /// and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn grouped_dots<const C: usize>(
+        rows: [*const f32; C],
+        v32: *const f32,
+        len: usize,
+    ) -> ([__m256d; C], usize) {
+        let mut acc = [_mm256_setzero_pd(); C];
+        let mut i = 0;
+        while i + GROUP <= len {
+            // SAFETY: rows `i..i + GROUP` lie below `len`, inside every vector and `v32`.
+            unsafe {
+                let pv = v32.add(i);
+                let kv: [__m256; GROUP / 8] =
+                    std::array::from_fn(|g| _mm256_loadu_ps(pv.add(8 * g)));
+                for (a, row) in acc.iter_mut().zip(&rows) {
+                    let pc = row.add(i);
+                    let mut s = _mm256_mul_ps(_mm256_loadu_ps(pc), kv[0]);
+                    for (g, kg) in kv.iter().enumerate().skip(1) {
+                        s = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(8 * g)), *kg, s);
+                    }
+                    *a = _mm256_add_pd(*a, widen_sum(s));
+                }
+            }
+            i += GROUP;
+        }
+        while i + 8 <= len {
+            // SAFETY: rows `i..i + 8` lie below `len`, inside every vector and `v32`.
+            unsafe {
+                let kv = _mm256_loadu_ps(v32.add(i));
+                for (a, row) in acc.iter_mut().zip(&rows) {
+                    let s = _mm256_mul_ps(_mm256_loadu_ps(row.add(i)), kv);
+                    *a = _mm256_add_pd(*a, widen_sum(s));
+                }
+            }
+            i += 8;
+        }
+        (acc, i)
+    }
+
+    /// `sum_i a_i v_i` over `i0..`, each entry widened to double, in double precision.
+    #[inline]
+    fn widened_dot(a: &[f32], v: &[f64]) -> f64 {
+        a.iter().zip(v).map(|(x, y)| f64::from(*x) * y).sum()
+    }
+
     /// See [`super::quad_form_single`]. Columns `j0..j0 + 4` are read together over the rows
-    /// `0..j0` above all of them; the triangle below (at most six entries and four diagonal
-    /// ones) and the last `n % 4` columns in double precision.
+    /// `0..j0` above all of them ([`grouped_dots`]); the triangle below (at most six entries
+    /// and four diagonal ones) and the last `n % 4` columns in double precision.
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn quad_form(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &[f32]) -> f64 {
+        debug_assert!(v.len() >= n && v32.len() >= n);
         // sum_j v_j (M_0j v_0 + ... + M_(j0-1)j v_(j0-1)), four-wide.
         let mut blocked = _mm256_setzero_pd();
         let (mut diag, mut off) = (0.0, 0.0);
         let mut j0 = 0;
         while j0 + COLS <= n {
-            let cols: [&[f32]; COLS] = std::array::from_fn(|c| m.col(j0 + c));
-            let mut acc = [_mm256_setzero_pd(); COLS];
-            let mut i = 0;
-            while i + GROUP <= j0 {
-                // SAFETY: rows `i..i + GROUP` lie below `j0`, inside every column and `v32`.
-                unsafe {
-                    let pv = v32.as_ptr().add(i);
-                    let kv: [__m256; GROUP / 8] =
-                        std::array::from_fn(|g| _mm256_loadu_ps(pv.add(8 * g)));
-                    for (a, col) in acc.iter_mut().zip(&cols) {
-                        let pc = col.as_ptr().add(i);
-                        let mut s = _mm256_mul_ps(_mm256_loadu_ps(pc), kv[0]);
-                        for (g, kg) in kv.iter().enumerate().skip(1) {
-                            s = _mm256_fmadd_ps(_mm256_loadu_ps(pc.add(8 * g)), *kg, s);
-                        }
-                        *a = _mm256_add_pd(*a, widen_sum(s));
-                    }
-                }
-                i += GROUP;
-            }
-            while i + 8 <= j0 {
-                // SAFETY: rows `i..i + 8` lie below `j0`, inside every column and `v32`.
-                unsafe {
-                    let kv = _mm256_loadu_ps(v32.as_ptr().add(i));
-                    for (a, col) in acc.iter_mut().zip(&cols) {
-                        let s = _mm256_mul_ps(_mm256_loadu_ps(col.as_ptr().add(i)), kv);
-                        *a = _mm256_add_pd(*a, widen_sum(s));
-                    }
-                }
-                i += 8;
-            }
+            let cols = [m.col(j0), m.col(j0 + 1), m.col(j0 + 2), m.col(j0 + 3)];
+            // SAFETY: column `j0 + c` holds `j0 + c + 1 > j0` values, `v32` at least `n > j0`.
+            let (acc, i) = unsafe { grouped_dots(cols.map(<[f32]>::as_ptr), v32.as_ptr(), j0) };
             for (c, (a, col)) in acc.iter().zip(&cols).enumerate() {
                 let j = j0 + c;
-                let rest: f64 = col[i..j]
-                    .iter()
-                    .zip(&v[i..j])
-                    .map(|(x, y)| f64::from(*x) * y)
-                    .sum();
-                off += v[j] * rest;
+                off += v[j] * widened_dot(&col[i..j], &v[i..j]);
                 diag += f64::from(col[j]) * v[j] * v[j];
                 blocked = _mm256_fmadd_pd(*a, _mm256_set1_pd(v[j]), blocked);
             }
@@ -293,6 +353,32 @@ mod fma {
             diag += f64::from(col[j]) * vj * vj;
         }
         diag + 2.0 * (hsum(blocked) + off)
+    }
+
+    /// See [`super::latent_mean_single`]: four rows of `alpha` at a time share each load of
+    /// `v32` ([`grouped_dots`]), the rest of each row in double precision.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn means(alpha: &[f32], stride: usize, v: &[f64], v32: &[f32], mean: &mut [f64]) {
+        let n = v.len();
+        debug_assert!(v32.len() == n && alpha.len() >= (mean.len().max(1) - 1) * stride + n);
+        let row = |p: usize| &alpha[p * stride..p * stride + n];
+        let finish = |a: &__m256d, r: &[f32], i: usize| hsum(*a) + widened_dot(&r[i..], &v[i..]);
+        let mut p = 0;
+        while p + COLS <= mean.len() {
+            let rows = [row(p), row(p + 1), row(p + 2), row(p + 3)];
+            // SAFETY: every row holds `n` values, as `v32` does.
+            let (acc, i) = unsafe { grouped_dots(rows.map(<[f32]>::as_ptr), v32.as_ptr(), n) };
+            for (c, (a, r)) in acc.iter().zip(&rows).enumerate() {
+                mean[p + c] = finish(a, r, i);
+            }
+            p += COLS;
+        }
+        for (p, m) in mean.iter_mut().enumerate().skip(p) {
+            let r = row(p);
+            // SAFETY: the row holds `n` values, as `v32` does.
+            let ([a], i) = unsafe { grouped_dots([r.as_ptr()], v32.as_ptr(), n) };
+            *m = finish(&a, r, i);
+        }
     }
 
     /// The eight lanes of `s` widened to double and added in pairs: lanes `l` and `l + 4`.
@@ -659,6 +745,47 @@ mod tests {
                 (got - want).abs() <= 6.0 * u * scale,
                 "n {n}: {got} vs {want}, scale {scale}"
             );
+        }
+    }
+
+    #[test]
+    fn single_precision_means_within_their_bound() {
+        let u = f64::from(f32::EPSILON) / 2.0;
+        for (n, outputs) in [
+            (0, 3),
+            (1, 5),
+            (7, 4),
+            (8, 1),
+            (33, 6),
+            (40, 9),
+            (100, 34),
+            (203, 2),
+        ] {
+            let stride = n + 3;
+            let alpha: Vec<f32> = (0..outputs * stride)
+                .map(|i| {
+                    ((i as f64 * 0.53).sin() * 10f64.powf(2.0 * (i as f64 * 0.07).cos())) as f32
+                })
+                .collect();
+            // Kernel-vector-like: in (0, 1], some far below single precision's range.
+            let v: Vec<f64> = (0..n)
+                .map(|i| (-(i as f64 * 0.9).cos().abs() * 90.0).exp())
+                .collect();
+            let (mut v32, mut mean) = (vec![0.0; n], vec![f64::NAN; outputs]);
+            latent_mean_single(&alpha, stride, &v, &mut v32, &mut mean);
+            for (p, got) in mean.iter().enumerate() {
+                let row = &alpha[p * stride..p * stride + n];
+                let want = dot(row, &v);
+                let scale: f64 = row
+                    .iter()
+                    .zip(&v)
+                    .map(|(a, b)| (f64::from(*a) * b).abs())
+                    .sum();
+                assert!(
+                    (got - want).abs() <= 6.0 * u * scale,
+                    "n {n}, output {p}: {got} vs {want}, scale {scale}"
+                );
+            }
         }
     }
 

@@ -75,12 +75,12 @@ pub(crate) fn mul_add<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
 
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
-/// and `exp(r)` by its Taylor polynomial of degree 13 on `|r| <= ln 2 / 2`. Relative error
-/// within a few units in the last place (a test checks 5e-16 against `f64::exp`), and down to
-/// -745 the subnormal results of `f64::exp` within a unit of the smallest subnormal (`2^k` is
-/// applied in two halves, each a normal number); NaN stays NaN; below -745.2 it gives 0, above
-/// 709 infinity. For the single-precision prediction only, whose own rounding is eight orders
-/// larger: the double-precision paths use `f64::exp`.
+/// `exp(r)` by its Taylor polynomial of degree 11 on `|r| <= ln 2 / 2` (truncation below
+/// `1.3e-14` relative) and `2^k` added to the exponent field. Relative error below `2e-14`
+/// against `f64::exp` (a test checks it) wherever the result is a normal number; below -707
+/// (results under `1e-307`) it gives 0, above 709 infinity; NaN stays NaN. For the
+/// single-precision prediction only, whose own rounding is six orders larger: the
+/// double-precision paths use `f64::exp`.
 ///
 /// `FMA`: the polynomial by fused multiply-adds (call it so only from code compiled for FMA).
 #[inline(always)]
@@ -89,8 +89,12 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
     const ROUND: f64 = 6_755_399_441_055_744.0;
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    // 1 / n! for n = 0 to 13.
-    const C: [f64; 14] = [
+    // Below this, `2^k` with `k = round(x / ln 2)` and `exp(r) >= 1 / sqrt 2` would leave the
+    // normal range of the exponent field.
+    const LOW: f64 = -707.0;
+    const HIGH: f64 = 709.0;
+    // 1 / n! for n = 0 to 11.
+    const C: [f64; 12] = [
         1.0,
         1.0,
         0.5,
@@ -103,32 +107,42 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
         1.0 / 362_880.0,
         1.0 / 3_628_800.0,
         1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 6_227_020_800.0,
     ];
+    #[cfg(target_arch = "x86_64")]
+    let x = if FMA {
+        let (fours, rest) = x.as_chunks_mut::<4>();
+        for c in fours {
+            // SAFETY: `FMA` is only set in code compiled for AVX2 and FMA (see above); `c` is
+            // four values.
+            unsafe {
+                let v = std::arch::x86_64::_mm256_loadu_pd(c.as_ptr());
+                std::arch::x86_64::_mm256_storeu_pd(c.as_mut_ptr(), fused::exp4(v, &C));
+            }
+        }
+        rest
+    } else {
+        &mut x[..]
+    };
     let fma = mul_add::<FMA>;
     for v in x.iter_mut() {
-        let xv = v.clamp(-745.2, 709.0);
+        let xv = v.clamp(LOW, HIGH);
         let t = fma(xv, std::f64::consts::LOG2_E, ROUND);
         let kf = t - ROUND;
         let r = fma(-kf, LN2_LO, fma(-kf, LN2_HI, xv));
         // Estrin's scheme: pairs of terms, then pairs of pairs by r^2, r^4 and r^8, so the
-        // longest chain of dependent operations is four multiply-adds instead of thirteen.
+        // longest chain of dependent operations is four multiply-adds instead of eleven.
         let (r2, pair) = (r * r, |i: usize| fma(C[i + 1], r, C[i]));
         let r4 = r2 * r2;
         let low = fma(fma(pair(6), r2, pair(4)), r4, fma(pair(2), r2, pair(0)));
-        let high = fma(fma(C[13], r, C[12]), r4, fma(pair(10), r2, pair(8)));
+        let high = fma(pair(10), r2, pair(8));
         let e = fma(high, r4 * r4, low);
-        let k = t.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
-        // 2^k as 2^(k / 2) 2^(k - k / 2): both normal for k down to -1075 (subnormal results),
-        // and the product exact wherever the result is normal.
-        // floor(k / 2) by a logical shift (k + 2048 >= 0), which vectorises without AVX-512.
-        let half = (((k + 2048) as u64) >> 1) as i64 - 1024;
-        let pow2 = |j: i64| f64::from_bits(((j + 1023) as u64) << 52);
-        let out = e * pow2(half) * pow2(k - half);
-        *v = if *v < -745.2 {
+        // 2^k e by adding k to the exponent of e (in [1 / sqrt 2, sqrt 2]): exact, and a
+        // normal number for k from -1021 to 1023, which `LOW` and `HIGH` keep it in.
+        let k = t.to_bits().wrapping_sub(ROUND.to_bits());
+        let out = f64::from_bits(e.to_bits().wrapping_add(k << 52));
+        *v = if *v < LOW {
             0.0
-        } else if *v > 709.0 {
+        } else if *v > HIGH {
             f64::INFINITY
         } else if v.is_nan() {
             f64::NAN
@@ -138,19 +152,105 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
     }
 }
 
+/// [`exp_lanes`] with fused multiply-adds on four-wide registers, the same operations in the
+/// same order.
+#[cfg(target_arch = "x86_64")]
+mod fused {
+    use std::arch::x86_64::*;
+
+    /// `exp` of the four lanes of `x`, as [`super::exp_lanes`] computes each.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub(super) fn exp4(x: __m256d, c: &[f64; 12]) -> __m256d {
+        const ROUND: f64 = 6_755_399_441_055_744.0;
+        const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+        const LOW: f64 = -707.0;
+        const HIGH: f64 = 709.0;
+        let s = _mm256_set1_pd;
+        let xv = _mm256_min_pd(_mm256_max_pd(x, s(LOW)), s(HIGH));
+        let t = _mm256_fmadd_pd(xv, s(std::f64::consts::LOG2_E), s(ROUND));
+        let kf = _mm256_sub_pd(t, s(ROUND));
+        let r = _mm256_fnmadd_pd(kf, s(LN2_LO), _mm256_fnmadd_pd(kf, s(LN2_HI), xv));
+        let r2 = _mm256_mul_pd(r, r);
+        let pair = |i: usize| _mm256_fmadd_pd(s(c[i + 1]), r, s(c[i]));
+        let r4 = _mm256_mul_pd(r2, r2);
+        let low = _mm256_fmadd_pd(
+            _mm256_fmadd_pd(pair(6), r2, pair(4)),
+            r4,
+            _mm256_fmadd_pd(pair(2), r2, pair(0)),
+        );
+        let high = _mm256_fmadd_pd(pair(10), r2, pair(8));
+        let e = _mm256_fmadd_pd(high, _mm256_mul_pd(r4, r4), low);
+        let k = _mm256_sub_epi64(
+            _mm256_castpd_si256(t),
+            _mm256_set1_epi64x(ROUND.to_bits() as i64),
+        );
+        let out = _mm256_castsi256_pd(_mm256_add_epi64(
+            _mm256_castpd_si256(e),
+            _mm256_slli_epi64::<52>(k),
+        ));
+        let out = _mm256_andnot_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(x, s(LOW)), out);
+        let out = _mm256_blendv_pd(
+            out,
+            s(f64::INFINITY),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(x, s(HIGH)),
+        );
+        _mm256_blendv_pd(out, s(f64::NAN), _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::exp_lanes;
 
+    /// Whether the CPU runs [`exp_lanes`] with `FMA` set (its four-wide form needs AVX2 too).
+    fn has_fma() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
     #[test]
-    fn exp_lanes_matches_libm_to_a_few_ulps() {
+    fn exp_lanes_matches_libm_wherever_the_result_is_normal() {
         check_exp_lanes(exp_lanes::<8, false>);
-        check_exp_lanes(exp_lanes::<8, true>);
+        if has_fma() {
+            check_exp_lanes(exp_lanes::<8, true>);
+        }
+    }
+
+    #[test]
+    fn lanes_past_whole_registers_get_the_same_bits() {
+        if !has_fma() {
+            return;
+        }
+        let mut x = -30.0;
+        while x < 3.0 {
+            let mut eight = [
+                x,
+                x + 0.1,
+                x + 0.2,
+                x + 0.3,
+                x * 0.7,
+                x * 1e-3,
+                -x,
+                x * 0.01,
+            ];
+            let mut six: [f64; 6] = eight[2..].try_into().unwrap();
+            exp_lanes::<8, true>(&mut eight);
+            exp_lanes::<6, true>(&mut six);
+            for (a, b) in eight[2..].iter().zip(&six) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{x}");
+            }
+            x += 0.37;
+        }
     }
 
     fn check_exp_lanes(exp_lanes: fn(&mut [f64; 8])) {
         let mut worst = 0.0f64;
-        let mut x = -707.9;
+        let mut x = -706.9;
         while x < 708.0 {
             let mut lanes = [
                 x,
@@ -169,7 +269,7 @@ mod tests {
             }
             x += 0.0137;
         }
-        assert!(worst < 5e-16, "relative error {worst}");
+        assert!(worst < 2e-14, "relative error {worst}");
         let mut edge = [
             -746.0,
             -1e300,
@@ -184,15 +284,12 @@ mod tests {
         assert_eq!(&edge[..3], &[0.0, 0.0, f64::INFINITY]);
         assert!(edge[3].is_nan());
         assert_eq!(&edge[4..7], &[0.0, 1.0, 1.0]);
-        assert!((edge[7] - std::f64::consts::E).abs() <= 2.0 * f64::EPSILON * edge[7]);
-        // Subnormal results, as libm's to within a unit of the smallest subnormal.
+        assert!((edge[7] - std::f64::consts::E).abs() <= 2e-14 * edge[7]);
+        // Below -707 (results under 1e-307): 0.
         let mut low = [
-            -708.5, -709.0, -720.0, -730.3, -740.0, -744.0, -745.0, -745.1,
+            -707.01, -708.5, -709.0, -720.0, -730.3, -740.0, -745.0, -745.1,
         ];
-        let want = low.map(f64::exp);
         exp_lanes(&mut low);
-        for (g, w) in low.iter().zip(want) {
-            assert!((g - w).abs() <= 5e-324, "{g:e} vs {w:e}");
-        }
+        assert_eq!(low, [0.0; 8]);
     }
 }

@@ -31,8 +31,8 @@ use super::basis::BasisSet;
 use super::distinct::DistinctInputs;
 use super::kernel::RecursiveArdKernel;
 use super::packed::{
-    difference_col, dot, full_update_pass, mul_vec_pair, quad_form, quad_form_single, SymPacked,
-    UpdateCoefs,
+    difference_col, dot, full_update_pass, latent_mean_single, mul_vec_pair, quad_form,
+    quad_form_single, SymPacked, UpdateCoefs,
 };
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
@@ -362,9 +362,10 @@ impl SparseOnlineGp {
     }
 
     /// The scales that the rounding of a prediction at state `x` is relative to (for error
-    /// bounds, docs/numerics.md): `max_p sum_i |alpha_ip| k_i` for the mean and
-    /// `k* + |k|^T (|S| + |Q|) |k|` (which bounds `k* + |k|^T |C| |k|`) for the variance, with
-    /// the kernel vector `k` in double precision.
+    /// bounds, docs/numerics.md): `max_p sum_i |alpha_ip| max(k_i, 2^-126)` for the mean (below
+    /// `2^-126`, the least normal single-precision value, rounding to single precision errs by
+    /// an absolute amount) and `k* + |k|^T (|S| + |Q|) |k|` (which bounds `k* + |k|^T |C| |k|`)
+    /// for the variance, with the kernel vector `k` in double precision.
     pub fn prediction_scales(&mut self, x: &[f64]) -> (f64, f64) {
         self.prepare(x);
         let (n, stride) = (self.n, self.alpha.nrows());
@@ -374,7 +375,7 @@ impl SparseOnlineGp {
                 let col = &a[p * stride..p * stride + n];
                 col.iter()
                     .zip(k)
-                    .map(|(ai, ki)| (ai * ki).abs())
+                    .map(|(ai, ki)| (ai * ki.abs().max(f64::from(f32::MIN_POSITIVE))).abs())
                     .sum::<f64>()
             })
             .fold(0.0, f64::max);
@@ -452,7 +453,7 @@ impl SparseOnlineGp {
             }
             Predictor::F32 { c, alpha, .. } => {
                 let sc = &mut self.scratch;
-                latent_mean_into(alpha, stride, n, sc);
+                latent_mean_single(alpha, stride, &sc.k[..n], &mut sc.k32, &mut sc.mean);
                 quad_form_single(c, n, &sc.k, &mut sc.k32)
             }
         };
@@ -791,8 +792,8 @@ impl SparseOnlineGp {
 }
 
 /// `sc.mean[p] = sum_i alpha_ip k_i` over the first `n` basis vectors, `alpha` stored by columns
-/// of `stride` values (in double or single precision; the sums in double).
-fn latent_mean_into<T: Copy + Into<f64>>(alpha: &[T], stride: usize, n: usize, sc: &mut Scratch) {
+/// of `stride` values.
+fn latent_mean_into(alpha: &[f64], stride: usize, n: usize, sc: &mut Scratch) {
     let k = &sc.k[..n];
     for (p, m) in sc.mean.iter_mut().enumerate() {
         *m = dot(&alpha[p * stride..p * stride + n], k);
