@@ -244,6 +244,22 @@ pub(crate) fn latent_mean_single(
     }
 }
 
+dispatch! {
+    /// `mean_p = sum_i alpha_pi v_i` in double precision (row `p` of `alpha` at `p * stride`, `n`
+    /// values each; one mean per row), each a [`dot`]: the same bits whichever build runs.
+    pub(crate) fn latent_mean(alpha: &[f64], stride: usize, v: &[f64], mean: &mut [f64]) =
+        latent_mean_body;
+}
+
+/// The body of [`latent_mean`].
+#[inline(always)]
+fn latent_mean_body(alpha: &[f64], stride: usize, v: &[f64], mean: &mut [f64]) {
+    let n = v.len();
+    for (p, m) in mean.iter_mut().enumerate() {
+        *m = dot(&alpha[p * stride..p * stride + n], v);
+    }
+}
+
 /// Whether the CPU has what the grouped single-precision products need (AVX2 and FMA).
 #[cfg(target_arch = "x86_64")]
 fn grouped_single() -> bool {

@@ -31,8 +31,8 @@ use super::basis::BasisSet;
 use super::distinct::DistinctInputs;
 use super::kernel::RecursiveArdKernel;
 use super::packed::{
-    difference_col, dot, full_update_pass, latent_mean_single, mul_vec_pair, quad_form,
-    quad_form_single, SymPacked, UpdateCoefs,
+    difference_col, dot, full_update_pass, latent_mean, latent_mean_single, mul_vec_pair,
+    quad_form, quad_form_single, SymPacked, UpdateCoefs,
 };
 use super::params::StorkConfig;
 use nalgebra::DMatrix;
@@ -794,8 +794,5 @@ impl SparseOnlineGp {
 /// `sc.mean[p] = sum_i alpha_ip k_i` over the first `n` basis vectors, `alpha` stored by columns
 /// of `stride` values.
 fn latent_mean_into(alpha: &[f64], stride: usize, n: usize, sc: &mut Scratch) {
-    let k = &sc.k[..n];
-    for (p, m) in sc.mean.iter_mut().enumerate() {
-        *m = dot(&alpha[p * stride..p * stride + n], k);
-    }
+    latent_mean(alpha, stride, &sc.k[..n], &mut sc.mean);
 }
