@@ -138,8 +138,9 @@ impl RecursiveArdKernel {
     }
 
     /// The kernel vector for the single-precision prediction, whose own rounding is far larger
-    /// than this one's: within `1e-14` relative of [`vector_into`](Self::vector_into) (its
-    /// exponentials are [`exp_lanes`]'), but not bit-identical to it.
+    /// than this one's: within `1e-9` relative of [`vector_into`](Self::vector_into) (its
+    /// exponentials are [`exp_lanes`]'), far below the rounding to single precision that the
+    /// prediction then applies.
     ///
     /// Groups of [`EXP_BLOCKS`] blocks in two passes each. The first reads the group's basis
     /// vectors once, in order, and writes every slot's distance into `scratch` (coordinates
@@ -578,7 +579,7 @@ mod tests {
                 k.vector_into(&x, &basis, n, &mut exact);
                 k.vector_into_single(&x, &basis, n, &mut single, &mut work);
                 for (e, s) in exact[..n].iter().zip(&single) {
-                    assert!((e - s).abs() <= 1e-14 * e, "n {n}: {s} vs {e}");
+                    assert!((e - s).abs() <= 1e-9 * e, "n {n}: {s} vs {e}");
                 }
                 assert!(single[n..].iter().all(|v| v.is_nan()));
             }

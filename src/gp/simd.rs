@@ -75,12 +75,12 @@ pub(crate) fn mul_add<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
 
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
-/// `exp(r)` by its Taylor polynomial of degree 11 on `|r| <= ln 2 / 2` (truncation below
-/// `1.3e-14` relative) and `2^k` added to the exponent field. Relative error below `2e-14`
-/// against `f64::exp` (a test checks it) wherever the result is a normal number; below -707
-/// (results under `1e-307`) it gives 0, above 709 infinity; NaN stays NaN. For the
-/// single-precision prediction only, whose own rounding is six orders larger: the
-/// double-precision paths use `f64::exp`.
+/// `exp(r)` by a polynomial of degree 7 fitted on `|r| <= ln 2 / 2` (relative error 4.7e-11)
+/// and `2^k` added to the exponent field. Relative error below `1e-10` against `f64::exp` (a
+/// test checks it) wherever the result is a normal number; below -707 (results under
+/// `1e-307`) it gives 0, above 709 infinity; NaN stays NaN. For the single-precision
+/// prediction only, which rounds the kernel vector to single precision (`6e-8`) before it
+/// uses it: the double-precision paths use `f64::exp`.
 ///
 /// `FMA`: the polynomial by fused multiply-adds (call it so only from code compiled for FMA).
 #[inline(always)]
@@ -93,20 +93,17 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
     // normal range of the exponent field.
     const LOW: f64 = -707.0;
     const HIGH: f64 = 709.0;
-    // 1 / n! for n = 0 to 11.
-    const C: [f64; 12] = [
+    // exp(r) on |r| <= ln 2 / 2 with the least largest relative error for its degree, 4.7e-11
+    // (scripts/fit_exp_polynomial.py); the constant term 1, so that exp(0) = 1.
+    const C: [f64; 8] = [
         1.0,
-        1.0,
-        0.5,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5_040.0,
-        1.0 / 40_320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
+        1.000_000_000_209_076_5,
+        0.500_000_007_727_957_2,
+        0.166_666_651_611_938_7,
+        0.041_666_272_096_679_64,
+        0.008_333_569_169_813_499,
+        0.001_394_593_070_850_689,
+        0.000_197_676_300_172_458_87,
     ];
     #[cfg(target_arch = "x86_64")]
     let x = if FMA {
@@ -129,13 +126,14 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
         let t = fma(xv, std::f64::consts::LOG2_E, ROUND);
         let kf = t - ROUND;
         let r = fma(-kf, LN2_LO, fma(-kf, LN2_HI, xv));
-        // Estrin's scheme: pairs of terms, then pairs of pairs by r^2, r^4 and r^8, so the
-        // longest chain of dependent operations is four multiply-adds instead of eleven.
+        // Estrin's scheme: pairs of terms, then pairs of pairs by r^2 and r^4, so the longest
+        // chain of dependent operations is three multiply-adds instead of seven.
         let (r2, pair) = (r * r, |i: usize| fma(C[i + 1], r, C[i]));
-        let r4 = r2 * r2;
-        let low = fma(fma(pair(6), r2, pair(4)), r4, fma(pair(2), r2, pair(0)));
-        let high = fma(pair(10), r2, pair(8));
-        let e = fma(high, r4 * r4, low);
+        let e = fma(
+            fma(pair(6), r2, pair(4)),
+            r2 * r2,
+            fma(pair(2), r2, pair(0)),
+        );
         // 2^k e by adding k to the exponent of e (in [1 / sqrt 2, sqrt 2]): exact, and a
         // normal number for k from -1021 to 1023, which `LOW` and `HIGH` keep it in.
         let k = t.to_bits().wrapping_sub(ROUND.to_bits());
@@ -161,7 +159,7 @@ mod fused {
     /// `exp` of the four lanes of `x`, as [`super::exp_lanes`] computes each.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub(super) fn exp4(x: __m256d, c: &[f64; 12]) -> __m256d {
+    pub(super) fn exp4(x: __m256d, c: &[f64; 8]) -> __m256d {
         const ROUND: f64 = 6_755_399_441_055_744.0;
         const LN2_HI: f64 = 6.931_471_803_691_238e-1;
         const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
@@ -174,14 +172,11 @@ mod fused {
         let r = _mm256_fnmadd_pd(kf, s(LN2_LO), _mm256_fnmadd_pd(kf, s(LN2_HI), xv));
         let r2 = _mm256_mul_pd(r, r);
         let pair = |i: usize| _mm256_fmadd_pd(s(c[i + 1]), r, s(c[i]));
-        let r4 = _mm256_mul_pd(r2, r2);
-        let low = _mm256_fmadd_pd(
+        let e = _mm256_fmadd_pd(
             _mm256_fmadd_pd(pair(6), r2, pair(4)),
-            r4,
+            _mm256_mul_pd(r2, r2),
             _mm256_fmadd_pd(pair(2), r2, pair(0)),
         );
-        let high = _mm256_fmadd_pd(pair(10), r2, pair(8));
-        let e = _mm256_fmadd_pd(high, _mm256_mul_pd(r4, r4), low);
         let k = _mm256_sub_epi64(
             _mm256_castpd_si256(t),
             _mm256_set1_epi64x(ROUND.to_bits() as i64),
@@ -269,7 +264,7 @@ mod tests {
             }
             x += 0.0137;
         }
-        assert!(worst < 2e-14, "relative error {worst}");
+        assert!(worst < 1e-10, "relative error {worst}");
         let mut edge = [
             -746.0,
             -1e300,
@@ -284,7 +279,7 @@ mod tests {
         assert_eq!(&edge[..3], &[0.0, 0.0, f64::INFINITY]);
         assert!(edge[3].is_nan());
         assert_eq!(&edge[4..7], &[0.0, 1.0, 1.0]);
-        assert!((edge[7] - std::f64::consts::E).abs() <= 2e-14 * edge[7]);
+        assert!((edge[7] - std::f64::consts::E).abs() <= 1e-10 * edge[7]);
         // Below -707 (results under 1e-307): 0.
         let mut low = [
             -707.01, -708.5, -709.0, -720.0, -730.3, -740.0, -745.0, -745.1,
