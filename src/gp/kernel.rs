@@ -396,13 +396,13 @@ fn vector_distinct_body<const FMA: bool>(
             let (dist, index, runs) = inputs.slot(j);
             let group = g * EXP_BLOCKS..n.div_ceil(LANES).min((g + 1) * EXP_BLOCKS);
             for (lanes, c) in d.chunks_exact_mut(LANES).zip(group) {
-                match runs[c] as usize {
-                    r if runs[c] != NO_RUN => lanes.copy_from_slice(&dist[r..r + LANES]),
-                    _ => {
-                        let rows = &index[c * LANES..n.min((c + 1) * LANES)];
-                        for (dl, row) in lanes.iter_mut().zip(rows) {
-                            *dl = dist[*row as usize];
-                        }
+                if runs[c] != NO_RUN {
+                    let r = runs[c] as usize;
+                    lanes.copy_from_slice(&dist[r..r + LANES]);
+                } else {
+                    let rows = &index[c * LANES..n.min((c + 1) * LANES)];
+                    for (dl, row) in lanes.iter_mut().zip(rows) {
+                        *dl = dist[*row as usize];
                     }
                 }
             }

@@ -202,7 +202,7 @@ fn quad_form_body<T: Widen>(
 
 /// `v^T M v` for the single-precision prediction's copy: with AVX2 and FMA, the products of a
 /// column's entries and `v` rounded to single precision (`v32`, written here) are formed and
-/// summed four at a time in single precision, with fused multiply-adds, and those sums are
+/// summed up to four at a time in single precision, with fused multiply-adds, and those sums are
 /// accumulated in double precision; [`quad_form`] (every product and sum in double) otherwise.
 /// The error bound of both is in docs/numerics.md. `v32` needs `n` entries.
 ///
@@ -222,7 +222,7 @@ pub(crate) fn quad_form_single(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &mu
 /// `mean_p = sum_i alpha_pi v_i` for the single-precision prediction's copy of `alpha` (row `p`
 /// at `p * stride`, `n` values each; one mean per row): on CPUs with AVX2 and FMA grouped as
 /// [`quad_form_single`] groups a column (the products of `alpha` and `v` rounded to single
-/// precision, `v32`, written here, summed four per lane in single precision, those sums in
+/// precision, `v32`, written here, summed up to four per lane in single precision, those sums in
 /// double), each entry widened to double and every product and sum in double otherwise.
 pub(crate) fn latent_mean_single(
     alpha: &[f32],
@@ -267,6 +267,7 @@ fn grouped_single() -> bool {
 }
 
 /// `v` rounded to single precision, into `v32`.
+#[cfg(target_arch = "x86_64")]
 fn round_single(v: &[f64], v32: &mut [f32]) {
     for (s, d) in v32.iter_mut().zip(v) {
         *s = *d as f32;
@@ -335,7 +336,7 @@ mod fma {
         (acc, i)
     }
 
-    /// `sum_i a_i v_i` over `i0..`, each entry widened to double, in double precision.
+    /// `sum_i a_i v_i`, each entry widened to double, in double precision.
     #[inline]
     fn widened_dot(a: &[f32], v: &[f64]) -> f64 {
         a.iter().zip(v).map(|(x, y)| f64::from(*x) * y).sum()
@@ -346,7 +347,8 @@ mod fma {
     /// and four diagonal ones) and the last `n % 4` columns in double precision.
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn quad_form(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &[f32]) -> f64 {
-        debug_assert!(v.len() >= n && v32.len() >= n);
+        // The grouped loops read `v32` by pointer: `n` values, checked here.
+        let (v, v32) = (&v[..n], &v32[..n]);
         // sum_j v_j (M_0j v_0 + ... + M_(j0-1)j v_(j0-1)), four-wide.
         let mut blocked = _mm256_setzero_pd();
         let (mut diag, mut off) = (0.0, 0.0);
@@ -376,7 +378,8 @@ mod fma {
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn means(alpha: &[f32], stride: usize, v: &[f64], v32: &[f32], mean: &mut [f64]) {
         let n = v.len();
-        debug_assert!(v32.len() == n && alpha.len() >= (mean.len().max(1) - 1) * stride + n);
+        // The grouped loops read `v32` by pointer: `n` values, checked here.
+        let v32 = &v32[..n];
         let row = |p: usize| &alpha[p * stride..p * stride + n];
         let finish = |a: &__m256d, r: &[f32], i: usize| hsum(*a) + widened_dot(&r[i..], &v[i..]);
         let mut p = 0;

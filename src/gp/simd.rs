@@ -73,47 +73,58 @@ pub(crate) fn mul_add<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
     }
 }
 
+/// 1.5 * 2^52: adding it rounds a value below 2^51 to an integer, held in the low bits.
+const ROUND: f64 = 6_755_399_441_055_744.0;
+/// `ln 2` in two parts for the reduction of [`exp_lanes`] (the first with zeros in its low bits).
+const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+/// [`exp_lanes`] gives 0 below: it keeps `k = round(x / ln 2) >= -1020`, two steps inside the
+/// normal range of the exponent field (results under `1e-307`, which single precision rounds
+/// to 0 anyway).
+const EXP_LOW: f64 = -707.0;
+/// [`exp_lanes`] gives infinity above (`exp(709)` is the last power of `e` below the largest
+/// double).
+const EXP_HIGH: f64 = 709.0;
+/// `exp(r)` on `|r| <= ln 2 / 2` with the least largest relative error for its degree, 4.7e-11
+/// (scripts/fit_exp_polynomial.py); the constant term 1, so that `exp(0) = 1`.
+const EXP_POLY: [f64; 8] = [
+    1.0,
+    1.000_000_000_209_076_5,
+    0.500_000_007_727_957_2,
+    0.166_666_651_611_938_7,
+    0.041_666_272_096_679_64,
+    0.008_333_569_169_813_499,
+    0.001_394_593_070_850_689,
+    0.000_197_676_300_172_458_87,
+];
+
 /// `x.exp()` for each of `LANES` values at once, written so that it vectorises (no call into
 /// libm): `2^k exp(r)` with `k = round(x / ln 2)`, `r = x - k ln 2` in two parts (Cody-Waite),
 /// `exp(r)` by a polynomial of degree 7 fitted on `|r| <= ln 2 / 2` (relative error 4.7e-11)
 /// and `2^k` added to the exponent field. Relative error below `1e-10` against `f64::exp` (a
-/// test checks it) wherever the result is a normal number; below -707 (results under
-/// `1e-307`) it gives 0, above 709 infinity; NaN stays NaN. For the single-precision
-/// prediction only, which rounds the kernel vector to single precision (`6e-8`) before it
-/// uses it: the double-precision paths use `f64::exp`.
+/// test checks it) from -707 to 709; below -707 (results under `1e-307`) it gives 0, above 709
+/// infinity; NaN stays NaN. For the single-precision prediction only, whose copies of `C` and
+/// `alpha` (and, with AVX2 and FMA, its kernel vector) are rounded to single precision (`6e-8`):
+/// the double-precision paths use `f64::exp`.
 ///
-/// `FMA`: the polynomial by fused multiply-adds (call it so only from code compiled for FMA).
+/// `FMA`: the polynomial by fused multiply-adds, and on x86-64 four lanes at a time with AVX2
+/// and FMA instructions: call it so only from code compiled for AVX2 and FMA, on a CPU that has
+/// them (the instructions fault otherwise).
 #[inline(always)]
 pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES]) {
-    // 1.5 * 2^52: adding it rounds a value below 2^51 to an integer, held in the low bits.
-    const ROUND: f64 = 6_755_399_441_055_744.0;
-    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    // Below this, `2^k` with `k = round(x / ln 2)` and `exp(r) >= 1 / sqrt 2` would leave the
-    // normal range of the exponent field.
-    const LOW: f64 = -707.0;
-    const HIGH: f64 = 709.0;
-    // exp(r) on |r| <= ln 2 / 2 with the least largest relative error for its degree, 4.7e-11
-    // (scripts/fit_exp_polynomial.py); the constant term 1, so that exp(0) = 1.
-    const C: [f64; 8] = [
-        1.0,
-        1.000_000_000_209_076_5,
-        0.500_000_007_727_957_2,
-        0.166_666_651_611_938_7,
-        0.041_666_272_096_679_64,
-        0.008_333_569_169_813_499,
-        0.001_394_593_070_850_689,
-        0.000_197_676_300_172_458_87,
-    ];
     #[cfg(target_arch = "x86_64")]
     let x = if FMA {
+        debug_assert!(
+            std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+        );
         let (fours, rest) = x.as_chunks_mut::<4>();
         for c in fours {
-            // SAFETY: `FMA` is only set in code compiled for AVX2 and FMA (see above); `c` is
-            // four values.
+            // SAFETY: `FMA` is only set in code compiled for AVX2 and FMA, on a CPU that has
+            // them (the contract above); `c` is four values.
             unsafe {
                 let v = std::arch::x86_64::_mm256_loadu_pd(c.as_ptr());
-                std::arch::x86_64::_mm256_storeu_pd(c.as_mut_ptr(), fused::exp4(v, &C));
+                std::arch::x86_64::_mm256_storeu_pd(c.as_mut_ptr(), fused::exp4(v));
             }
         }
         rest
@@ -122,25 +133,25 @@ pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES
     };
     let fma = mul_add::<FMA>;
     for v in x.iter_mut() {
-        let xv = v.clamp(LOW, HIGH);
+        let xv = v.clamp(EXP_LOW, EXP_HIGH);
         let t = fma(xv, std::f64::consts::LOG2_E, ROUND);
         let kf = t - ROUND;
         let r = fma(-kf, LN2_LO, fma(-kf, LN2_HI, xv));
         // Estrin's scheme: pairs of terms, then pairs of pairs by r^2 and r^4, so the longest
         // chain of dependent operations is three multiply-adds instead of seven.
-        let (r2, pair) = (r * r, |i: usize| fma(C[i + 1], r, C[i]));
+        let (r2, pair) = (r * r, |i: usize| fma(EXP_POLY[i + 1], r, EXP_POLY[i]));
         let e = fma(
             fma(pair(6), r2, pair(4)),
             r2 * r2,
             fma(pair(2), r2, pair(0)),
         );
         // 2^k e by adding k to the exponent of e (in [1 / sqrt 2, sqrt 2]): exact, and a
-        // normal number for k from -1021 to 1023, which `LOW` and `HIGH` keep it in.
+        // normal number for k from -1021 to 1023, which `EXP_LOW` and `EXP_HIGH` keep it in.
         let k = t.to_bits().wrapping_sub(ROUND.to_bits());
         let out = f64::from_bits(e.to_bits().wrapping_add(k << 52));
-        *v = if *v < LOW {
+        *v = if *v < EXP_LOW {
             0.0
-        } else if *v > HIGH {
+        } else if *v > EXP_HIGH {
             f64::INFINITY
         } else if v.is_nan() {
             f64::NAN
@@ -159,18 +170,15 @@ mod fused {
     /// `exp` of the four lanes of `x`, as [`super::exp_lanes`] computes each.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub(super) fn exp4(x: __m256d, c: &[f64; 8]) -> __m256d {
-        const ROUND: f64 = 6_755_399_441_055_744.0;
-        const LN2_HI: f64 = 6.931_471_803_691_238e-1;
-        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-        const LOW: f64 = -707.0;
-        const HIGH: f64 = 709.0;
+    pub(super) fn exp4(x: __m256d) -> __m256d {
+        use super::{EXP_HIGH as HIGH, EXP_LOW as LOW, LN2_HI, LN2_LO, ROUND};
         let s = _mm256_set1_pd;
         let xv = _mm256_min_pd(_mm256_max_pd(x, s(LOW)), s(HIGH));
         let t = _mm256_fmadd_pd(xv, s(std::f64::consts::LOG2_E), s(ROUND));
         let kf = _mm256_sub_pd(t, s(ROUND));
         let r = _mm256_fnmadd_pd(kf, s(LN2_LO), _mm256_fnmadd_pd(kf, s(LN2_HI), xv));
         let r2 = _mm256_mul_pd(r, r);
+        let c = super::EXP_POLY;
         let pair = |i: usize| _mm256_fmadd_pd(s(c[i + 1]), r, s(c[i]));
         let e = _mm256_fmadd_pd(
             _mm256_fmadd_pd(pair(6), r2, pair(4)),
@@ -209,7 +217,7 @@ mod tests {
     }
 
     #[test]
-    fn exp_lanes_matches_libm_wherever_the_result_is_normal() {
+    fn exp_lanes_matches_libm_from_minus_707_to_709() {
         check_exp_lanes(exp_lanes::<8, false>);
         if has_fma() {
             check_exp_lanes(exp_lanes::<8, true>);
@@ -217,29 +225,36 @@ mod tests {
     }
 
     #[test]
-    fn lanes_past_whole_registers_get_the_same_bits() {
+    fn four_wide_lanes_get_the_bits_of_single_lanes() {
         if !has_fma() {
             return;
         }
         let mut x = -30.0;
+        let mut values = vec![
+            -1e300,
+            -746.0,
+            -707.5,
+            -707.0,
+            709.0,
+            710.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -0.0,
+        ];
         while x < 3.0 {
-            let mut eight = [
-                x,
-                x + 0.1,
-                x + 0.2,
-                x + 0.3,
-                x * 0.7,
-                x * 1e-3,
-                -x,
-                x * 0.01,
-            ];
-            let mut six: [f64; 6] = eight[2..].try_into().unwrap();
-            exp_lanes::<8, true>(&mut eight);
-            exp_lanes::<6, true>(&mut six);
-            for (a, b) in eight[2..].iter().zip(&six) {
-                assert_eq!(a.to_bits(), b.to_bits(), "{x}");
-            }
+            values.extend([x, x + 0.1, x * 0.7, x * 1e-3, -x, x * 0.01]);
             x += 0.37;
+        }
+        for chunk in values.chunks_exact(8) {
+            let mut eight: [f64; 8] = chunk.try_into().unwrap();
+            exp_lanes::<8, true>(&mut eight);
+            for (v, four_wide) in chunk.iter().zip(eight) {
+                // One lane: no whole register, the scalar form.
+                let mut one = [*v];
+                exp_lanes::<1, true>(&mut one);
+                assert_eq!(one[0].to_bits(), four_wide.to_bits(), "{v}");
+            }
         }
     }
 
