@@ -91,8 +91,11 @@ def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, st
           f"(samples {[round(r / 1024, 1) for r in rss]})")
     # Bounded delay: a queue of bounded depth, not a backlog that grows with the run.
     assert late < 2 * early + 0.5, (early, late)
-    # Flat memory once running (the first sample is before the stream).
-    assert max(rss[1:]) - rss[1] < 8 * 1024, rss
+    # Flat memory once running: from the sample at 20 s (samples every 5 s from the stream's
+    # start), when the grasps kept for labels (node.finished_grasps_kept, 16 of one second
+    # each here) have filled up, at most 4 MiB more.
+    base = min(4, len(rss) - 1)
+    assert max(rss[base:]) - rss[base] < 4 * 1024, rss
     # What did not become a posterior was counted as lost, unpaired or kept outside a grasp.
     accounted = grown("lost_tactile") + processed + grown("dropped_unpaired") + grown("outside_grasp")
     assert accounted == n, (accounted, n, before, keys)
