@@ -238,10 +238,8 @@ pub(crate) fn latent_mean_single(
         // SAFETY: `fma::means` only requires AVX2 and FMA, checked just above.
         return unsafe { fma::means(alpha, stride, v, &v32[..n], mean) };
     }
-    let _ = v32;
-    for (p, m) in mean.iter_mut().enumerate() {
-        *m = dot(&alpha[p * stride..p * stride + n], v);
-    }
+    let _ = (v32, n);
+    latent_mean_body(alpha, stride, v, mean);
 }
 
 dispatch! {
@@ -251,9 +249,10 @@ dispatch! {
         latent_mean_body;
 }
 
-/// The body of [`latent_mean`].
+/// The body of [`latent_mean`], and [`latent_mean_single`] where the CPU lacks AVX2 or FMA:
+/// each entry widened to double if it is single.
 #[inline(always)]
-fn latent_mean_body(alpha: &[f64], stride: usize, v: &[f64], mean: &mut [f64]) {
+fn latent_mean_body<T: Copy + Into<f64>>(alpha: &[T], stride: usize, v: &[f64], mean: &mut [f64]) {
     let n = v.len();
     for (p, m) in mean.iter_mut().enumerate() {
         *m = dot(&alpha[p * stride..p * stride + n], v);
