@@ -8,7 +8,10 @@
 //! the row it holds. A slot's half distance depends on two inputs only, the window's and the
 //! basis vector's, so the half distances from an input of the window to every row are kept
 //! while that input stays in the window: when the window moves on by one step, one input is
-//! new and only its distances are computed. The arithmetic lives with the kernel
+//! new and only its distances are computed. A training step that writes a basis vector
+//! changes a few entries of the table ([`DistinctInputs::update`]), so the distances are kept
+//! across training steps too (the one-step protocol trains between every two predictions).
+//! The arithmetic lives with the kernel
 //! ([`RecursiveArdKernel::vector_into_distinct`](super::kernel::RecursiveArdKernel)); this
 //! module only keeps the table and the distances.
 
@@ -42,8 +45,56 @@ impl Hasher for Premixed {
     }
 }
 
+/// Changes a [`BasisChanges`] lists before it loses count.
+const MAX_CHANGES: usize = 4;
+
+/// The basis vectors written since [`DistinctInputs::update`] last looked (a training step
+/// writes one or two), or that it lost count.
+#[derive(Debug, Clone)]
+pub(crate) struct BasisChanges {
+    list: [usize; MAX_CHANGES],
+    len: usize,
+    all: bool,
+}
+
+impl BasisChanges {
+    /// Every basis vector changed (the table must be rebuilt).
+    pub(crate) fn all() -> Self {
+        Self {
+            list: [0; MAX_CHANGES],
+            len: 0,
+            all: true,
+        }
+    }
+
+    /// Basis vector `b` was written.
+    pub(crate) fn mark(&mut self, b: usize) {
+        if self.all || self.list[..self.len].contains(&b) {
+            return;
+        }
+        if self.len == MAX_CHANGES {
+            self.all = true;
+        } else {
+            self.list[self.len] = b;
+            self.len += 1;
+        }
+    }
+
+    /// Every basis vector may have changed.
+    pub(crate) fn mark_all(&mut self) {
+        self.all = true;
+    }
+
+    /// Nothing changed.
+    pub(crate) fn clear(&mut self) {
+        self.len = 0;
+        self.all = false;
+    }
+}
+
 /// The distinct inputs of a basis and the half distances of the window's inputs to them; see
-/// the module docs. Sized once for a basis capacity; rebuilding and predicting allocate nothing.
+/// the module docs. Sized once for a basis capacity; rebuilding, updating and predicting allocate
+/// nothing.
 #[derive(Debug, Clone)]
 pub(crate) struct DistinctInputs {
     dim: usize,
@@ -53,7 +104,7 @@ pub(crate) struct DistinctInputs {
     /// One row per distinct input, `rows` of them.
     table: BasisSet,
     rows: usize,
-    /// Basis vectors the table was built from.
+    /// Basis vectors the table holds.
     n: usize,
     /// `index[j * slots + b]`: the row that slot `j` of basis vector `b` holds.
     index: Vec<u32>,
@@ -63,7 +114,10 @@ pub(crate) struct DistinctInputs {
     runs: Vec<u32>,
     /// Blocks of the capacity.
     blocks: usize,
-    /// Row of each input's hash, for the rebuild (an input whose hash collides with another
+    /// Rows at the last rebuild: [`update`](Self::update) rebuilds when unused rows have
+    /// doubled them.
+    rebuilt_rows: usize,
+    /// Row of each input's hash, for rebuilds and updates (an input whose hash collides with another
     /// input's is not found there and gets a row at each occurrence: harmless).
     lookup: HashMap<u64, u32, BuildHasherDefault<Premixed>>,
     /// `tau` inputs of windows (`keys[r * dim..]`) and, for those `filled`, their half
@@ -101,6 +155,7 @@ impl DistinctInputs {
             index: vec![0; slots * tau],
             runs: vec![NO_RUN; tau * blocks],
             blocks,
+            rebuilt_rows: 0,
             lookup,
             keys: vec![0.0; tau * dim],
             filled: vec![false; tau],
@@ -122,41 +177,101 @@ impl DistinctInputs {
             // first) the rows follow the stream and each slot's rows run on by one from one
             // basis vector to the next.
             for j in (0..self.tau).rev() {
-                // The candidate goes into the next free row, which it keeps if it is new.
-                let new = self.rows;
-                self.table.copy_part(new, basis, b, j * self.dim);
-                let hash = self.table.hash(new);
-                let row = match self.lookup.get(&hash) {
-                    Some(&r) if self.table.same(r as usize, new) => r,
-                    found => {
-                        if found.is_none() {
-                            self.lookup.insert(hash, new as u32);
-                        }
-                        self.rows += 1;
-                        new as u32
-                    }
-                };
-                self.index[j * self.slots + b] = row;
-            }
-        }
-        for j in 0..self.tau {
-            let index = &self.index[j * self.slots..(j + 1) * self.slots];
-            let runs = &mut self.runs[j * self.blocks..(j + 1) * self.blocks];
-            for (c, run) in runs.iter_mut().enumerate() {
-                let rows = index
-                    .get(c * LANES..(c + 1) * LANES)
-                    .filter(|_| (c + 1) * LANES <= n);
-                let first = rows.map_or(NO_RUN, |r| r[0]);
-                let consecutive =
-                    rows.is_some_and(|r| r.iter().zip(first..).all(|(row, want)| *row == want));
-                *run = if consecutive { first } else { NO_RUN };
+                self.index[j * self.slots + b] = self.row_of(basis, b, j).0;
             }
         }
         self.n = n;
+        for c in 0..self.blocks {
+            self.set_runs(c);
+        }
         self.filled.fill(false);
+        self.rebuilt_rows = self.rows;
     }
 
-    /// Basis vectors the table was built from.
+    /// Brings the table up to date with `basis`, of which the first `n` vectors are the basis
+    /// now, where only the vectors `changes` lists differ from what the table holds (vectors
+    /// past `n` are left out): their inputs are looked up, the new ones added as rows, and the
+    /// kept distances of the window's inputs to each new row computed by `distance` (the
+    /// window's input, the table, the row). Rows no basis vector holds any more stay until
+    /// they are as many as the rows of the last rebuild, or the table is full: then, or when
+    /// `changes` lost count, it rebuilds (forgetting the kept distances). Clears `changes`.
+    /// Allocates nothing.
+    pub(crate) fn update(
+        &mut self,
+        basis: &BasisSet,
+        n: usize,
+        changes: &mut BasisChanges,
+        distance: impl Fn(&[f64], &BasisSet, usize) -> f64,
+    ) {
+        debug_assert!(n <= self.slots && basis.len() == self.tau * self.dim);
+        let (tau, d) = (self.tau, self.dim);
+        let room = self.table.slots() - self.rows;
+        let garbage = self.rows > 2 * self.rebuilt_rows.max(tau * LANES);
+        if changes.all || garbage || room < (changes.len + 1) * tau {
+            self.rebuild(basis, n);
+            changes.clear();
+            return;
+        }
+        let changed = &changes.list[..changes.len];
+        for &b in changed.iter().filter(|&&b| b < n) {
+            for j in (0..tau).rev() {
+                let (row, new) = self.row_of(basis, b, j);
+                self.index[j * self.slots + b] = row;
+                if new {
+                    let row = row as usize;
+                    for r in (0..tau).filter(|&r| self.filled[r]) {
+                        let key = &self.keys[r * d..(r + 1) * d];
+                        self.dist[r * self.stride + row] = distance(key, &self.table, row);
+                    }
+                }
+            }
+        }
+        let (lo, hi) = (self.n.min(n), self.n.max(n));
+        self.n = n;
+        let touched = changed.iter().map(|b| b / LANES);
+        for c in touched.chain(lo / LANES..hi.div_ceil(LANES)) {
+            if c < self.blocks {
+                self.set_runs(c);
+            }
+        }
+        changes.clear();
+    }
+
+    /// The row holding input `j` of basis vector `b`, added as a new row if no row holds it
+    /// (then also `true`).
+    fn row_of(&mut self, basis: &BasisSet, b: usize, j: usize) -> (u32, bool) {
+        // The candidate goes into the next free row, which it keeps if it is new.
+        let new = self.rows;
+        self.table.copy_part(new, basis, b, j * self.dim);
+        let hash = self.table.hash(new);
+        match self.lookup.get(&hash) {
+            Some(&r) if self.table.same(r as usize, new) => (r, false),
+            found => {
+                if found.is_none() {
+                    self.lookup.insert(hash, new as u32);
+                }
+                self.rows += 1;
+                (new as u32, true)
+            }
+        }
+    }
+
+    /// Sets the runs of block `c` of basis vectors in every slot.
+    fn set_runs(&mut self, c: usize) {
+        let n = self.n;
+        for j in 0..self.tau {
+            let index = &self.index[j * self.slots..(j + 1) * self.slots];
+            let rows = index
+                .get(c * LANES..(c + 1) * LANES)
+                .filter(|_| (c + 1) * LANES <= n);
+            let first = rows.map_or(NO_RUN, |r| r[0]);
+            let consecutive =
+                rows.is_some_and(|r| r.iter().zip(first..).all(|(row, want)| *row == want));
+            self.runs[j * self.blocks + c] = if consecutive { first } else { NO_RUN };
+        }
+    }
+
+    /// Basis vectors the table holds.
     pub(crate) fn basis_vectors(&self) -> usize {
         self.n
     }
@@ -220,6 +335,24 @@ impl DistinctInputs {
             };
         }
         Some(new)
+    }
+
+    /// After [`assign`](Self::assign) refused window state `x`, gives its newest input (slot 0)
+    /// an entry of its own, its distances left to compute ([`next_pending`](Self::next_pending)),
+    /// unless a kept entry holds it. A stream whose inputs are all new to the table (after a
+    /// rebuild, or a jump) so fills the window's entries one step at a time, and within `tau`
+    /// steps only its newest input is new.
+    pub(crate) fn keep_newest(&mut self, x: &[f64]) {
+        let x0 = &x[..self.dim];
+        if self.find(x0).is_some() {
+            return;
+        }
+        // The refused assignment marked the entries the window's other inputs hold: at most
+        // `tau - 1` of them, so an unused entry is left.
+        let r = (0..self.tau).find(|&r| !self.used[r]).expect("tau entries");
+        self.used[r] = true;
+        self.filled[r] = false;
+        self.keys[r * self.dim..(r + 1) * self.dim].copy_from_slice(x0);
     }
 
     /// An entry [`assign`](Self::assign) left without distances, now marked filled: the caller

@@ -178,6 +178,55 @@ impl RecursiveArdKernel {
         inputs: &mut DistinctInputs,
         (out, scratch): (&mut [f64], &mut [f64]),
     ) {
+        if !self.assign_window(x, n, inputs) {
+            return self.vector_into_single(x, basis, n, out, scratch);
+        }
+        vector_into_distinct(self, inputs, n, out);
+    }
+
+    /// [`vector_into`](Self::vector_into)'s kernel vector, bit for bit, from the distinct inputs
+    /// of the basis ([`DistinctInputs`], up to date with the first `n` vectors of `basis`) and
+    /// the half distances kept there from earlier calls, as
+    /// [`vector_into_distinct`](Self::vector_into_distinct) does for the single-precision one:
+    /// each distance summed as [`eval`](Self::eval) sums it, the recursion's exponentials libm's.
+    /// Where that would read more than twice the basis itself, it computes the kernel vector
+    /// from `basis` instead and keeps the distances of the window's newest input only (one per
+    /// row), so that a stream reads the table again within `tau` steps; returns whether it read
+    /// the table. `out` needs at least `n` entries. Allocates nothing.
+    pub(crate) fn vector_into_exact_distinct(
+        &self,
+        x: &[f64],
+        basis: &BasisSet,
+        n: usize,
+        inputs: &mut DistinctInputs,
+        out: &mut [f64],
+    ) -> bool {
+        if !self.assign_window(x, n, inputs) {
+            self.vector_into(x, basis, n, out);
+            inputs.keep_newest(x);
+            exact_pending_distances(self, inputs);
+            return false;
+        }
+        vector_into_exact_distinct(self, inputs, n, out);
+        true
+    }
+
+    /// The half distance of one slot between the input `x` (`D` values) and row `row` of
+    /// `table` (an input per row), summed as [`eval`](Self::eval) sums it: for
+    /// [`DistinctInputs::update`]'s new rows.
+    pub(crate) fn half_distance_to_row(&self, x: &[f64], table: &BasisSet, row: usize) -> f64 {
+        let mut acc = 0.0;
+        for (c, (xv, w)) in x.iter().zip(&self.half_inv_l2).enumerate() {
+            let t = xv - table.get(row, c);
+            acc += w * t * t;
+        }
+        acc
+    }
+
+    /// Assigns the inputs of window state `x` to the entries of `inputs` (built from `n` basis
+    /// vectors) unless the distances left to compute would read more than twice the basis
+    /// (`2 tau n` slot distances): then it changes nothing and returns `false`.
+    fn assign_window(&self, x: &[f64], n: usize, inputs: &mut DistinctInputs) -> bool {
         debug_assert_eq!(x.len(), self.state_len());
         debug_assert_eq!(
             inputs.basis_vectors(),
@@ -185,10 +234,7 @@ impl RecursiveArdKernel {
             "distinct inputs of another basis"
         );
         let (rows, limit) = (inputs.rows(), 2 * self.tau * n);
-        if inputs.assign(x, |new| new * rows <= limit).is_none() {
-            return self.vector_into_single(x, basis, n, out, scratch);
-        }
-        vector_into_distinct(self, inputs, n, out);
+        inputs.assign(x, |new| new * rows <= limit).is_some()
     }
 
     /// The one ARD weight `1 / (2 l^2)` when every input dimension shares it.
@@ -407,6 +453,77 @@ fn vector_distinct_body<const FMA: bool>(
                 }
             }
         });
+    }
+}
+
+dispatch! {
+    fn vector_into_exact_distinct(
+        kernel: &RecursiveArdKernel,
+        inputs: &mut DistinctInputs,
+        n: usize,
+        out: &mut [f64],
+    ) = vector_exact_distinct_body;
+}
+
+dispatch! {
+    fn exact_pending_distances(kernel: &RecursiveArdKernel, inputs: &mut DistinctInputs) =
+        exact_pending_body;
+}
+
+/// The body of [`RecursiveArdKernel::vector_into_exact_distinct`] once the window's inputs are
+/// assigned: the distances of the new inputs to every row ([`exact_pending_body`]), then,
+/// block by block, the recursion over the slots' kept distances, each lane as
+/// [`vector_into_body`] computes it.
+#[inline(always)]
+fn vector_exact_distinct_body(
+    kernel: &RecursiveArdKernel,
+    inputs: &mut DistinctInputs,
+    n: usize,
+    out: &mut [f64],
+) {
+    exact_pending_body(kernel, inputs);
+    let inputs = &*inputs;
+    for (c, dst) in out[..n].chunks_mut(LANES).enumerate() {
+        let mut k = [1.0; LANES];
+        for j in (0..kernel.tau).rev() {
+            let (dist, index, runs) = inputs.slot(j);
+            let mut d = [0.0; LANES];
+            if runs[c] != NO_RUN {
+                let r = runs[c] as usize;
+                d.copy_from_slice(&dist[r..r + LANES]);
+            } else {
+                for (dl, row) in d.iter_mut().zip(&index[c * LANES..n.min((c + 1) * LANES)]) {
+                    *dl = dist[*row as usize];
+                }
+            }
+            for (kl, dl) in k.iter_mut().zip(d) {
+                *kl = kernel.recursion_step(dl, *kl);
+            }
+        }
+        for (o, kl) in dst.iter_mut().zip(k) {
+            *o = kl * kernel.signal_variance;
+        }
+    }
+}
+
+/// The distances of the inputs left pending ([`DistinctInputs::assign`],
+/// [`DistinctInputs::keep_newest`]) to every row of the table, each summed as
+/// [`vector_into_body`] sums a slot's.
+#[inline(always)]
+fn exact_pending_body(kernel: &RecursiveArdKernel, inputs: &mut DistinctInputs) {
+    while let Some((table, rows, x, dist)) = inputs.next_pending() {
+        let blocks = dist[..rows.div_ceil(LANES) * LANES].chunks_exact_mut(LANES);
+        for (b, o) in blocks.enumerate() {
+            let (coords, _) = table.block(b).as_chunks::<LANES>();
+            let mut acc = [0.0; LANES];
+            for ((col, xv), w) in coords.iter().zip(x).zip(&kernel.half_inv_l2) {
+                for (a, bv) in acc.iter_mut().zip(col) {
+                    let t = xv - bv;
+                    *a += w * t * t;
+                }
+            }
+            o.copy_from_slice(&acc);
+        }
     }
 }
 
@@ -673,6 +790,100 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn exact_distinct_vector_is_bit_identical_through_basis_changes() {
+        use crate::gp::distinct::BasisChanges;
+        let (d, tau, capacity) = (3, 4, 21);
+        let k = kernel(d, tau, vec![0.8, 1.5, 0.3], 0.95, 1.2);
+        let distance =
+            |key: &[f64], table: &BasisSet, row: usize| k.half_distance_to_row(key, table, row);
+        let (mut basis, decoy) = (
+            BasisSet::new(capacity + 1, d * tau),
+            BasisSet::new(capacity + 1, d * tau),
+        );
+        let mut inputs = DistinctInputs::new(capacity + 1, d, tau);
+        let mut changes = BasisChanges::all();
+        let (mut n, mut lcg) = (0, 7u64);
+        let mut next = |m: usize| {
+            lcg = lcg
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (lcg >> 33) as usize % m
+        };
+        // A stream of 600 steps, jumping to unrelated states now and then, as the one-step
+        // protocol sees it: predict, then train (a new basis vector while below capacity, past
+        // it one more and a deletion that moves it into the deleted slot, or no change). Where
+        // the table holds more than twice as many rows as there are basis vectors, a window
+        // whose inputs are all new has its kernel vector computed from the basis.
+        let stream = stream_windows(d, tau, 600, 0.3);
+        let (mut jumps, mut cleared, mut used_table) = (0, 0, 0);
+        let (mut run, mut longest) = (0, 0);
+        for (s, window) in stream.iter().enumerate() {
+            let jump = s % 97 == 50;
+            let x: Vec<f64> = if jump {
+                jumps += 1;
+                (0..d * tau).map(|c| ((s * 31 + c) as f64).cos()).collect()
+            } else {
+                window.clone()
+            };
+            inputs.update(&basis, n, &mut changes, distance);
+            let (mut want, mut got) = (vec![f64::NAN; capacity + 1], vec![f64::NAN; capacity + 1]);
+            k.vector_into(&x, &basis, n, &mut want);
+            // With at most twice as many rows as basis vectors, the kernel vector must come
+            // from the table: the decoy basis (zeros) is only read by the fallback.
+            let must = n > 0 && inputs.rows() <= 2 * n;
+            let fallback = if must { &decoy } else { &basis };
+            let from_table = k.vector_into_exact_distinct(&x, fallback, n, &mut inputs, &mut got);
+            assert!(from_table || !must, "step {s}");
+            used_table += usize::from(from_table);
+            // A stream at capacity reads the table again within `tau` steps of falling back
+            // (twice that if the table is rebuilt meanwhile).
+            run = if from_table || jump || n < capacity {
+                0
+            } else {
+                run + 1
+            };
+            longest = longest.max(run);
+            for (w, g) in want[..n].iter().zip(&got) {
+                assert_eq!(w.to_bits(), g.to_bits(), "step {s}, {n} basis vectors");
+            }
+            assert!(got[n..].iter().all(|v| v.is_nan()));
+            match next(5) {
+                _ if s % 211 == 100 => {
+                    n = 0;
+                    changes.mark_all();
+                    cleared += 1;
+                }
+                0 => {}
+                _ if n < capacity => {
+                    basis.set(n, &x);
+                    changes.mark(n);
+                    n += 1;
+                }
+                _ => {
+                    basis.set(n, &x);
+                    changes.mark(n);
+                    // Random deletions scatter the basis over the stream; deleting the oldest
+                    // keeps it consecutive windows (few rows, each block a run).
+                    let i = if s < 300 { next(n + 1) } else { (s - 300) % n };
+                    if i != n {
+                        basis.copy_slot(n, i);
+                        changes.mark(i);
+                    }
+                }
+            }
+        }
+        // Both the table and the fallback ran.
+        assert!(
+            jumps >= 5 && cleared >= 2,
+            "{jumps} jumps, {cleared} clears"
+        );
+        assert!(
+            (300..590).contains(&used_table),
+            "{used_table} from the table"
+        );
     }
 
     #[test]

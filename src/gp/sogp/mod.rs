@@ -28,7 +28,7 @@
 //! symmetric. Basis-vector deletion moves the last basis vector into the freed slot.
 
 use super::basis::BasisSet;
-use super::distinct::DistinctInputs;
+use super::distinct::{BasisChanges, DistinctInputs};
 use super::kernel::RecursiveArdKernel;
 use super::packed::{
     difference_col, dot, full_update_pass, latent_mean, latent_mean_single, mul_vec_pair,
@@ -81,8 +81,13 @@ impl std::str::FromStr for Precision {
 /// The copy of the model that predictions read, rebuilt from the learned state after training.
 #[derive(Debug, Clone)]
 enum Predictor {
-    /// `C = S - Q`; `alpha` is read where training keeps it.
-    F64(SymPacked),
+    /// `C = S - Q` (`alpha` is read where training keeps it), and the distinct inputs of the
+    /// basis, kept up to date with it from one training step to the next, whose distances the
+    /// kernel vector keeps from step to step.
+    F64 {
+        c: SymPacked,
+        inputs: Box<DistinctInputs>,
+    },
     /// `C` and `alpha` (same layout as the learned one) in single precision, and the distinct
     /// inputs of the basis, whose distances the kernel vector keeps from step to step.
     F32 {
@@ -93,11 +98,19 @@ enum Predictor {
 }
 
 impl Predictor {
+    /// The double-precision copy for up to `m` basis vectors of `kernel`'s states.
+    fn exact(m: usize, kernel: &RecursiveArdKernel) -> Self {
+        Self::F64 {
+            c: SymPacked::new(m),
+            inputs: Box::new(DistinctInputs::new(m, kernel.dim(), kernel.tau())),
+        }
+    }
+
     /// The double-precision `C` when training is asked to keep it current (`keep`); the single
     /// copy is only ever rebuilt by a refresh.
     fn kept(&mut self, keep: bool) -> Option<&mut SymPacked> {
         match self {
-            Self::F64(c) if keep => Some(c),
+            Self::F64 { c, .. } if keep => Some(c),
             _ => None,
         }
     }
@@ -206,6 +219,9 @@ pub struct SparseOnlineGp {
     /// `c_fresh`; see the module docs.
     predictor: Predictor,
     c_fresh: bool,
+    /// Basis vectors written since the double-precision predictor's distinct inputs were
+    /// last brought up to date.
+    changes: BasisChanges,
     scratch: Scratch,
     health: Health,
 }
@@ -239,8 +255,9 @@ impl SparseOnlineGp {
             alpha: DMatrix::zeros(m, p),
             s: SymPacked::new(m),
             q: SymPacked::new(m),
-            predictor: Predictor::F64(SymPacked::new(m)),
+            predictor: Predictor::exact(m, &kernel),
             c_fresh: false,
+            changes: BasisChanges::all(),
             scratch: Scratch {
                 k: vec![0.0; m],
                 v: vec![0.0; m],
@@ -291,6 +308,7 @@ impl SparseOnlineGp {
     pub fn clear(&mut self) {
         self.n = 0;
         self.c_fresh = false;
+        self.changes.mark_all();
     }
 
     /// Recomputes the predict-only `C = S - Q` if training has changed `S` or `Q` since; the
@@ -302,10 +320,11 @@ impl SparseOnlineGp {
         }
         let n = self.n;
         match &mut self.predictor {
-            Predictor::F64(c) => c.set_difference(&self.s, &self.q, n),
+            Predictor::F64 { c, .. } => c.set_difference(&self.s, &self.q, n),
             Predictor::F32 { c, alpha, inputs } => {
                 c.set_rounded_difference(&self.s, &self.q, n);
                 inputs.rebuild(&self.basis, n);
+                self.changes.clear();
                 let stride = self.alpha.nrows();
                 for (to, from) in alpha
                     .chunks_mut(stride)
@@ -322,10 +341,11 @@ impl SparseOnlineGp {
 
     /// With single-precision predictions, the number of distinct inputs among the slots of the
     /// basis vectors (`tau` per basis vector) at the last refresh: each has its distances
-    /// computed once per new input of the window. `None` in double precision.
+    /// computed once per new input of the window. `None` in double precision (whose table
+    /// also holds inputs no basis vector holds any more, until its next rebuild).
     pub fn distinct_inputs(&self) -> Option<usize> {
         match &self.predictor {
-            Predictor::F64(_) => None,
+            Predictor::F64 { .. } => None,
             Predictor::F32 { inputs, .. } => Some(inputs.rows()),
         }
     }
@@ -333,7 +353,7 @@ impl SparseOnlineGp {
     /// The precision of the copy predictions read.
     pub fn prediction_precision(&self) -> Precision {
         match self.predictor {
-            Predictor::F64(_) => Precision::F64,
+            Predictor::F64 { .. } => Precision::F64,
             Predictor::F32 { .. } => Precision::F32,
         }
     }
@@ -350,7 +370,7 @@ impl SparseOnlineGp {
         }
         let m = self.capacity + 1;
         self.predictor = match precision {
-            Precision::F64 => Predictor::F64(SymPacked::new(m)),
+            Precision::F64 => Predictor::exact(m, &self.kernel),
             Precision::F32 => Predictor::F32 {
                 c: SymPacked::new(m),
                 alpha: vec![0.0; m * self.outputs],
@@ -358,6 +378,7 @@ impl SparseOnlineGp {
             },
         };
         self.c_fresh = false;
+        self.changes.mark_all();
         self.refresh_predictor();
     }
 
@@ -392,13 +413,22 @@ impl SparseOnlineGp {
     }
 
     /// Refreshes the prediction's copy and computes the kernel vector of state `x` as the
-    /// precision asks, into the scratch buffers: with `F64` the one training computes too, with
-    /// `F32` [`RecursiveArdKernel::vector_into_single`]'s, from the distinct inputs of the
-    /// basis and the distances kept with them.
+    /// precision asks, into the scratch buffers, from the distinct inputs of the basis and the
+    /// distances kept with them: with `F64` the one training computes, bit for bit
+    /// ([`RecursiveArdKernel::vector_into_exact_distinct`], the distinct inputs first brought
+    /// up to date with the basis), with `F32` [`RecursiveArdKernel::vector_into_single`]'s.
     pub(crate) fn prepare_prediction(&mut self, x: &[f64]) {
         self.refresh_predictor();
         match &mut self.predictor {
-            Predictor::F64(_) => self.prepare(x),
+            Predictor::F64 { inputs, .. } => {
+                let kernel = &self.kernel;
+                let distance = |key: &[f64], table: &BasisSet, row: usize| {
+                    kernel.half_distance_to_row(key, table, row)
+                };
+                inputs.update(&self.basis, self.n, &mut self.changes, distance);
+                let k = &mut self.scratch.k;
+                kernel.vector_into_exact_distinct(x, &self.basis, self.n, inputs, k);
+            }
             Predictor::F32 { inputs, .. } => {
                 let sc = &mut self.scratch;
                 let work = (&mut sc.k[..], &mut sc.kernel[..]);
@@ -447,7 +477,7 @@ impl SparseOnlineGp {
         self.refresh_predictor();
         let (n, stride) = (self.n, self.alpha.nrows());
         let form = match &self.predictor {
-            Predictor::F64(c) => {
+            Predictor::F64 { c, .. } => {
                 latent_mean_into(self.alpha.as_slice(), stride, n, &mut self.scratch);
                 quad_form(c, n, &self.scratch.k)
             }
@@ -610,6 +640,7 @@ impl SparseOnlineGp {
 
     fn set_basis_row(&mut self, i: usize, x: &[f64]) {
         self.basis.set(i, x);
+        self.changes.mark(i);
     }
 
     /// Full update (docs/algorithm.md §2): `x` becomes basis vector `n`; past capacity, the basis
@@ -737,6 +768,7 @@ impl SparseOnlineGp {
                 self.n = n;
                 if i != n {
                     self.basis.copy_slot(n, i);
+                    self.changes.mark(i);
                     for p in 0..self.outputs {
                         self.alpha[(i, p)] = self.alpha[(n, p)];
                     }

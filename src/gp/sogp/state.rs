@@ -70,6 +70,7 @@ impl SparseOnlineGp {
         self.n = n;
         self.health = st.health;
         self.c_fresh = false;
+        self.changes.mark_all();
         self.refresh_predictor();
         Ok(())
     }
