@@ -12,8 +12,9 @@
 //! changes a few entries of the table ([`DistinctInputs::update`]), so the distances are kept
 //! across training steps too (the one-step protocol trains between every two predictions).
 //! The arithmetic lives with the kernel
-//! ([`RecursiveArdKernel::vector_into_distinct`](super::kernel::RecursiveArdKernel)); this
-//! module only keeps the table and the distances.
+//! ([`RecursiveArdKernel::vector_into_distinct`](super::kernel::RecursiveArdKernel) for the
+//! single-precision kernel vector, `vector_into_exact_distinct` for the double-precision one);
+//! this module only keeps the table and the distances.
 
 use super::basis::{BasisSet, LANES};
 use std::collections::HashMap;
@@ -114,9 +115,13 @@ pub(crate) struct DistinctInputs {
     runs: Vec<u32>,
     /// Blocks of the capacity.
     blocks: usize,
-    /// Rows at the last rebuild: [`update`](Self::update) rebuilds when unused rows have
-    /// doubled them.
+    /// Rows at the last rebuild: [`update`](Self::update) rebuilds when the table has doubled
+    /// them.
     rebuilt_rows: usize,
+    /// The newest input of the last window [`keep_newest`](Self::keep_newest) saw (`dim`
+    /// values), if any: a window whose second input is that one slides on from it.
+    last_newest: Vec<f64>,
+    last_seen: bool,
     /// Row of each input's hash, for rebuilds and updates (an input whose hash collides with another
     /// input's is not found there and gets a row at each occurrence: harmless).
     lookup: HashMap<u64, u32, BuildHasherDefault<Premixed>>,
@@ -137,14 +142,17 @@ impl DistinctInputs {
     /// values; empty.
     pub(crate) fn new(slots: usize, dim: usize, tau: usize) -> Self {
         assert!(
-            u32::try_from(slots * tau).is_ok(),
+            u32::try_from(slots * (tau + 1)).is_ok(),
             "table rows must fit u32"
         );
-        let table = BasisSet::new(slots * tau, dim);
+        // Room for every input of every basis vector, and as many more rows again as there are
+        // basis vectors, so that rows no basis vector holds any more (a training step leaves
+        // at most `tau`) can stay a while even in a table of distinct inputs only.
+        let table = BasisSet::new(slots * (tau + 1), dim);
         let stride = table.slots().next_multiple_of(LANES);
         let blocks = slots.div_ceil(LANES);
         let mut lookup = HashMap::default();
-        lookup.reserve(slots * tau);
+        lookup.reserve(slots * (tau + 1));
         Self {
             dim,
             tau,
@@ -156,6 +164,8 @@ impl DistinctInputs {
             runs: vec![NO_RUN; tau * blocks],
             blocks,
             rebuilt_rows: 0,
+            last_newest: vec![0.0; dim],
+            last_seen: false,
             lookup,
             keys: vec![0.0; tau * dim],
             filled: vec![false; tau],
@@ -192,10 +202,10 @@ impl DistinctInputs {
     /// now, where only the vectors `changes` lists differ from what the table holds (vectors
     /// past `n` are left out): their inputs are looked up, the new ones added as rows, and the
     /// kept distances of the window's inputs to each new row computed by `distance` (the
-    /// window's input, the table, the row). Rows no basis vector holds any more stay until
-    /// they are as many as the rows of the last rebuild, or the table is full: then, or when
-    /// `changes` lost count, it rebuilds (forgetting the kept distances). Clears `changes`.
-    /// Allocates nothing.
+    /// window's input, the table, the row). Rows no basis vector holds any more stay: it
+    /// rebuilds (forgetting the kept distances) when the table has grown to twice its rows at
+    /// the last rebuild (or to `2 tau LANES`, if that is more), when it has no room left for
+    /// the changes' inputs, or when `changes` lost count. Clears `changes`. Allocates nothing.
     pub(crate) fn update(
         &mut self,
         basis: &BasisSet,
@@ -339,12 +349,21 @@ impl DistinctInputs {
 
     /// After [`assign`](Self::assign) refused window state `x`, gives its newest input (slot 0)
     /// an entry of its own, its distances left to compute ([`next_pending`](Self::next_pending)),
-    /// unless a kept entry holds it. A stream whose inputs are all new to the table (after a
-    /// rebuild, or a jump) so fills the window's entries one step at a time, and within `tau`
-    /// steps only its newest input is new.
+    /// if the window slides on from the last one refused (its second input is that one's
+    /// newest) and no kept entry holds the input. A stream whose inputs are all new to the
+    /// table (after a rebuild, or a jump) so fills the window's entries one step at a time, and
+    /// within `tau + 1` steps only its newest input is new; states that do not slide cost
+    /// nothing more.
     pub(crate) fn keep_newest(&mut self, x: &[f64]) {
-        let x0 = &x[..self.dim];
-        if self.find(x0).is_some() {
+        let d = self.dim;
+        if self.tau < 2 {
+            return;
+        }
+        let sliding = self.last_seen && same_bits(&x[d..2 * d], &self.last_newest);
+        self.last_newest.copy_from_slice(&x[..d]);
+        self.last_seen = true;
+        let x0 = &x[..d];
+        if !sliding || self.find(x0).is_some() {
             return;
         }
         // The refused assignment marked the entries the window's other inputs hold: at most

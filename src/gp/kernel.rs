@@ -819,7 +819,7 @@ mod tests {
         // whose inputs are all new has its kernel vector computed from the basis.
         let stream = stream_windows(d, tau, 600, 0.3);
         let (mut jumps, mut cleared, mut used_table) = (0, 0, 0);
-        let (mut run, mut longest) = (0, 0);
+        let (mut run, mut longest, mut overflowed) = (0, 0, 0);
         for (s, window) in stream.iter().enumerate() {
             let jump = s % 97 == 50;
             let x: Vec<f64> = if jump {
@@ -856,6 +856,14 @@ mod tests {
                     changes.mark_all();
                     cleared += 1;
                 }
+                // More writes than the changes list counts: the table is rebuilt.
+                _ if s % 89 == 60 && n > 6 => {
+                    for b in 0..6 {
+                        basis.set(b, &stream[(s + 7 * b) % stream.len()]);
+                        changes.mark(b);
+                    }
+                    overflowed += 1;
+                }
                 0 => {}
                 _ if n < capacity => {
                     basis.set(n, &x);
@@ -877,8 +885,8 @@ mod tests {
         }
         // Both the table and the fallback ran.
         assert!(
-            jumps >= 5 && cleared >= 2,
-            "{jumps} jumps, {cleared} clears"
+            jumps >= 5 && cleared >= 2 && overflowed >= 4,
+            "{jumps} jumps, {cleared} clears, {overflowed} overflows"
         );
         assert!(
             (300..590).contains(&used_table),

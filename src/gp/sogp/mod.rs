@@ -83,10 +83,13 @@ impl std::str::FromStr for Precision {
 enum Predictor {
     /// `C = S - Q` (`alpha` is read where training keeps it), and the distinct inputs of the
     /// basis, kept up to date with it from one training step to the next, whose distances the
-    /// kernel vector keeps from step to step.
+    /// kernel vector keeps from step to step: where windows have no more slots than an input
+    /// has values (`tau <= D`), so that the kept distances (`tau` per row, up to `tau` rows per
+    /// basis vector) take no more room than the basis. Inputs of fewer values have their slot
+    /// distances computed about as fast as they would be read from the table.
     F64 {
         c: SymPacked,
-        inputs: Box<DistinctInputs>,
+        inputs: Option<Box<DistinctInputs>>,
     },
     /// `C` and `alpha` (same layout as the learned one) in single precision, and the distinct
     /// inputs of the basis, whose distances the kernel vector keeps from step to step.
@@ -100,9 +103,10 @@ enum Predictor {
 impl Predictor {
     /// The double-precision copy for up to `m` basis vectors of `kernel`'s states.
     fn exact(m: usize, kernel: &RecursiveArdKernel) -> Self {
+        let (dim, tau) = (kernel.dim(), kernel.tau());
         Self::F64 {
             c: SymPacked::new(m),
-            inputs: Box::new(DistinctInputs::new(m, kernel.dim(), kernel.tau())),
+            inputs: (tau <= dim).then(|| Box::new(DistinctInputs::new(m, dim, tau))),
         }
     }
 
@@ -420,7 +424,11 @@ impl SparseOnlineGp {
     pub(crate) fn prepare_prediction(&mut self, x: &[f64]) {
         self.refresh_predictor();
         match &mut self.predictor {
-            Predictor::F64 { inputs, .. } => {
+            Predictor::F64 { inputs: None, .. } => self.prepare(x),
+            Predictor::F64 {
+                inputs: Some(inputs),
+                ..
+            } => {
                 let kernel = &self.kernel;
                 let distance = |key: &[f64], table: &BasisSet, row: usize| {
                     kernel.half_distance_to_row(key, table, row)
