@@ -150,6 +150,8 @@ fn short_speed_run_prints_every_figure_and_writes_json() {
         "predict right after training, 20 BVs",
         "train, full update with deletion, 12 BVs",
         "train, sparse update, 20 BVs",
+        "one-step: predict after training, 12 BVs",
+        "one-step: predict, no training between, 20 BVs",
     ] {
         assert!(stdout.contains(needle), "`{needle}` missing:\n{stdout}");
     }
@@ -160,12 +162,21 @@ fn short_speed_run_prints_every_figure_and_writes_json() {
         "predict_after_train_us",
         "train_full_us",
         "train_sparse_us",
+        "one_step_predict_after_train_us",
+        "one_step_predict_us",
     ] {
         for n in ["12", "20"] {
             let us = v[key][n]
                 .as_f64()
                 .unwrap_or_else(|| panic!("{key}[{n}] in {v}"));
             assert!(us.is_finite() && us > 0.0, "{key}[{n}] = {us}");
+        }
+    }
+    // A batch at so few basis vectors may hold no update of a kind: 0 then.
+    for key in ["one_step_train_full_us", "one_step_train_sparse_us"] {
+        for n in ["12", "20"] {
+            let us = v[key][n].as_f64().unwrap_or(f64::NAN);
+            assert!(us.is_finite() && us >= 0.0, "{key}[{n}] in {v}");
         }
     }
     assert_eq!(v["classify_us"], serde_json::json!({}));

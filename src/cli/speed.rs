@@ -188,6 +188,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     let mut after_train = Map::new();
     let (mut one_step_predict, mut one_step_full, mut one_step_sparse) =
         (Map::new(), Map::new(), Map::new());
+    let mut one_step_plain = Map::new();
     println!(
         "{:<44} {:>10} {:>10} {:>10}",
         "figure (D = P = 34, tau = 5)", "min", "median", "max"
@@ -195,21 +196,26 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     for &n in &args.basis {
         anyhow::ensure!(n >= 1, "--basis counts must be at least 1");
         let base = full_model(n, &mut rng)?;
-        let (mut u, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
         let batch = 50;
         let (mut p_us, mut f_us, mut s_us) = (Vec::new(), Vec::new(), Vec::new());
         let mut pt_us = Vec::new();
         let (mut kpt_us, mut kf_us, mut ks_us) = (Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..args.repeats {
-            let mut m = base.clone();
-            m.set_prediction_precision(args.precision);
+        let mut kp_us = Vec::new();
+        // Push + predict, `batch` times: the mean microseconds of one.
+        let predict_batch = |m: &mut StorkGp, rng: &mut SplitMix64| {
+            let (mut u, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
             let t = Instant::now();
             for _ in 0..batch {
-                fill(&mut rng, &mut u);
+                fill(rng, &mut u);
                 m.push(&u);
                 std::hint::black_box(m.predict(&mut mean));
             }
-            p_us.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
+            t.elapsed().as_secs_f64() * 1e6 / batch as f64
+        };
+        for _ in 0..args.repeats {
+            let mut m = base.clone();
+            m.set_prediction_precision(args.precision);
+            p_us.push(predict_batch(&mut m, &mut rng));
             m.set_prediction_precision(Precision::F64);
             for (keep, (pt, f, s)) in [
                 (false, (&mut pt_us, &mut f_us, &mut s_us)),
@@ -220,10 +226,14 @@ pub fn run(args: SpeedArgs) -> Result<()> {
                 f.push(t.1);
                 s.push(t.2);
             }
+            // Plain predictions on the model the one-step rows have trained: what the
+            // prediction after training costs without the training step before it.
+            kp_us.push(predict_batch(&mut m, &mut rng));
         }
         let (p, f, s) = (stats(p_us), stats(f_us), stats(s_us));
         let pt = stats(pt_us);
         let (kpt, kf, ks) = (stats(kpt_us), stats(kf_us), stats(ks_us));
+        let kp = stats(kp_us);
         row(&format!("predict (push + predict), {n} BVs"), "us", p);
         row(&format!("predict right after training, {n} BVs"), "us", pt);
         row(
@@ -243,6 +253,11 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             kf,
         );
         row(&format!("one-step: train, sparse, {n} BVs"), "us", ks);
+        row(
+            &format!("one-step: predict, no training between, {n} BVs"),
+            "us",
+            kp,
+        );
         let key = n.to_string();
         predict.insert(key.clone(), json!(p.1));
         after_train.insert(key.clone(), json!(pt.1));
@@ -250,7 +265,8 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         sparse.insert(key.clone(), json!(s.1));
         one_step_predict.insert(key.clone(), json!(kpt.1));
         one_step_full.insert(key.clone(), json!(kf.1));
-        one_step_sparse.insert(key, json!(ks.1));
+        one_step_sparse.insert(key.clone(), json!(ks.1));
+        one_step_plain.insert(key, json!(kp.1));
     }
     let mut classify = Map::new();
     if !args.experts.is_empty() {
@@ -294,6 +310,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         "one_step_train_sparse_us".into(),
         Value::Object(one_step_sparse),
     );
+    out.insert("one_step_predict_us".into(), Value::Object(one_step_plain));
     out.insert("classify_us".into(), Value::Object(classify));
     out.insert("classify_10_experts_us".into(), Value::Object(classify_10));
     if args.e2e {
