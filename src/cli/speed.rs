@@ -136,8 +136,10 @@ fn row(name: &str, unit: &str, s: (f64, f64, f64)) {
 /// One batch of `batch` steps of the one-step pattern on `m` at capacity: push a novel input,
 /// predict (timed: right after the previous step's training), train (a full update with
 /// deletion, timed), train on the same state again (a sparse update, timed); `keep`: training
-/// keeps the prediction's copy current, as the one-step protocol does. Returns the mean
-/// microseconds of the prediction, the full update and the sparse update.
+/// keeps the prediction's copy current, as the one-step protocol does. One untimed step comes
+/// first, so that the first timed prediction too follows a training step of the batch's kind
+/// (not the plain predictions or the other kind of training before the batch). Returns the
+/// mean microseconds of the prediction, the full update and the sparse update.
 fn train_batch(m: &mut StorkGp, rng: &mut SplitMix64, batch: usize, keep: bool) -> (f64, f64, f64) {
     let (mut u, mut y, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM], [0.0; OBS_DIM]);
     let (mut tf, mut nf, mut ts, mut ns, mut tp) = (0.0, 0, 0.0, 0, 0.0);
@@ -148,6 +150,12 @@ fn train_batch(m: &mut StorkGp, rng: &mut SplitMix64, batch: usize, keep: bool) 
             m.train(y)
         }
     };
+    fill(rng, &mut u);
+    fill(rng, &mut y);
+    m.push(&u);
+    m.predict(&mut mean);
+    train(m, &y);
+    train(m, &y);
     for _ in 0..batch {
         fill(rng, &mut u);
         fill(rng, &mut y);
@@ -201,21 +209,29 @@ pub fn run(args: SpeedArgs) -> Result<()> {
         let mut pt_us = Vec::new();
         let (mut kpt_us, mut kf_us, mut ks_us) = (Vec::new(), Vec::new(), Vec::new());
         let mut kp_us = Vec::new();
-        // Push + predict, `batch` times: the mean microseconds of one.
-        let predict_batch = |m: &mut StorkGp, rng: &mut SplitMix64| {
+        // Push + predict, `batch` times: the mean microseconds of one, or with `alone` of the
+        // prediction alone (each timed by itself, as `train_batch` times them).
+        let predict_batch = |m: &mut StorkGp, rng: &mut SplitMix64, alone: bool| {
             let (mut u, mut mean) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
-            let t = Instant::now();
+            let (all, mut predicting) = (Instant::now(), 0.0);
             for _ in 0..batch {
                 fill(rng, &mut u);
                 m.push(&u);
+                let t = alone.then(Instant::now);
                 std::hint::black_box(m.predict(&mut mean));
+                predicting += t.map_or(0.0, |t| t.elapsed().as_secs_f64());
             }
-            t.elapsed().as_secs_f64() * 1e6 / batch as f64
+            let total = if alone {
+                predicting
+            } else {
+                all.elapsed().as_secs_f64()
+            };
+            total * 1e6 / batch as f64
         };
         for _ in 0..args.repeats {
             let mut m = base.clone();
             m.set_prediction_precision(args.precision);
-            p_us.push(predict_batch(&mut m, &mut rng));
+            p_us.push(predict_batch(&mut m, &mut rng, false));
             m.set_prediction_precision(Precision::F64);
             for (keep, (pt, f, s)) in [
                 (false, (&mut pt_us, &mut f_us, &mut s_us)),
@@ -228,7 +244,7 @@ pub fn run(args: SpeedArgs) -> Result<()> {
             }
             // Plain predictions on the model the one-step rows have trained: what the
             // prediction after training costs without the training step before it.
-            kp_us.push(predict_batch(&mut m, &mut rng));
+            kp_us.push(predict_batch(&mut m, &mut rng, true));
         }
         let (p, f, s) = (stats(p_us), stats(f_us), stats(s_us));
         let pt = stats(pt_us);

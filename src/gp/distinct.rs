@@ -115,8 +115,8 @@ pub(crate) struct DistinctInputs {
     runs: Vec<u32>,
     /// Blocks of the capacity.
     blocks: usize,
-    /// Rows at the last rebuild: [`update`](Self::update) rebuilds when the table has doubled
-    /// them.
+    /// Rows at the last rebuild or compaction: [`update`](Self::update) compacts when the table
+    /// has doubled them.
     rebuilt_rows: usize,
     /// The newest input of the last window [`keep_newest`](Self::keep_newest) saw (`dim`
     /// values), if any: a window whose second input is that one slides on from it.
@@ -135,7 +135,13 @@ pub(crate) struct DistinctInputs {
     slot_key: Vec<usize>,
     /// Entries of `keys` the window uses, for [`assign`](Self::assign).
     used: Vec<bool>,
+    /// For [`compact`](Self::compact): the new row of each row, [`DEAD`] for one no basis
+    /// vector holds.
+    remap: Vec<u32>,
 }
+
+/// Marks a row [`DistinctInputs::compact`] drops.
+const DEAD: u32 = u32::MAX;
 
 impl DistinctInputs {
     /// Room for the distinct inputs of up to `slots` basis vectors of `tau` inputs of `dim`
@@ -173,6 +179,7 @@ impl DistinctInputs {
             stride,
             slot_key: vec![NONE; tau],
             used: vec![false; tau],
+            remap: vec![DEAD; slots * (tau + 1)],
         }
     }
 
@@ -202,10 +209,12 @@ impl DistinctInputs {
     /// now, where only the vectors `changes` lists differ from what the table holds (vectors
     /// past `n` are left out): their inputs are looked up, the new ones added as rows, and the
     /// kept distances of the window's inputs to each new row computed by `distance` (the
-    /// window's input, the table, the row). Rows no basis vector holds any more stay: it
-    /// rebuilds (forgetting the kept distances) when the table has grown to twice its rows at
-    /// the last rebuild (or to `2 tau LANES`, if that is more), when it has no room left for
-    /// the changes' inputs, or when `changes` lost count. Clears `changes`. Allocates nothing.
+    /// window's input, the table, the row). Rows no basis vector holds any more stay until the
+    /// table has grown to twice its rows at the last rebuild or compaction (or to `2 tau
+    /// LANES`, if that is more), or has no room left for the changes' inputs: it then drops
+    /// them ([`compact`](Self::compact), which keeps the distances). It rebuilds (forgetting
+    /// the kept distances) when `changes` lost count, or if no room is left even so. Clears
+    /// `changes`. Allocates nothing.
     pub(crate) fn update(
         &mut self,
         basis: &BasisSet,
@@ -215,9 +224,13 @@ impl DistinctInputs {
     ) {
         debug_assert!(n <= self.slots && basis.len() == self.tau * self.dim);
         let (tau, d) = (self.tau, self.dim);
-        let room = self.table.slots() - self.rows;
+        let need = (changes.len + 1) * tau;
+        let room = |s: &Self| s.table.slots() - s.rows;
         let garbage = self.rows > 2 * self.rebuilt_rows.max(tau * LANES);
-        if changes.all || garbage || room < (changes.len + 1) * tau {
+        if !changes.all && (garbage || room(self) < need) {
+            self.compact();
+        }
+        if changes.all || room(self) < need {
             self.rebuild(basis, n);
             changes.clear();
             return;
@@ -245,6 +258,49 @@ impl DistinctInputs {
             }
         }
         changes.clear();
+    }
+
+    /// Drops the rows no basis vector the table holds refers to, moving the others down in
+    /// their order (so runs of consecutive rows stay runs) with their kept distances: the
+    /// distances the window reads are the same values after it, and none is computed again.
+    /// Allocates nothing.
+    fn compact(&mut self) {
+        let (n, slots) = (self.n, self.slots);
+        let remap = &mut self.remap[..self.rows];
+        remap.fill(DEAD);
+        for j in 0..self.tau {
+            for &row in &self.index[j * slots..j * slots + n] {
+                remap[row as usize] = 0;
+            }
+        }
+        let mut next = 0;
+        for (row, to) in remap.iter_mut().enumerate() {
+            if *to == DEAD {
+                continue;
+            }
+            *to = next as u32;
+            if row != next {
+                self.table.copy_slot(row, next);
+                for r in (0..self.tau).filter(|&r| self.filled[r]) {
+                    self.dist[r * self.stride + next] = self.dist[r * self.stride + row];
+                }
+            }
+            next += 1;
+        }
+        for j in 0..self.tau {
+            for row in &mut self.index[j * slots..j * slots + n] {
+                *row = remap[*row as usize];
+            }
+        }
+        self.lookup.retain(|_, row| {
+            *row = remap[*row as usize];
+            *row != DEAD
+        });
+        self.rows = next;
+        for c in 0..self.blocks {
+            self.set_runs(c);
+        }
+        self.rebuilt_rows = next;
     }
 
     /// The row holding input `j` of basis vector `b`, added as a new row if no row holds it
@@ -491,6 +547,77 @@ mod tests {
                 (true, NO_RUN, true)
             );
         }
+    }
+
+    /// A placeholder distance between an input and a row: tells every pair apart.
+    fn tag(key: &[f64], table: &BasisSet, row: usize) -> f64 {
+        key[0] * 1e4 + table.get(row, 0)
+    }
+
+    #[test]
+    fn compacting_drops_dead_rows_and_keeps_the_distances() {
+        let (d, tau, slots) = (2, 3, 2 * LANES);
+        let mut basis = BasisSet::new(slots, d * tau);
+        for b in 0..slots {
+            basis.set(b, &window(d, tau, b + tau));
+        }
+        let mut inputs = DistinctInputs::new(slots, d, tau);
+        inputs.rebuild(&basis, slots);
+        let live = inputs.rows();
+        let mut changes = BasisChanges::all();
+        changes.clear();
+        let x = window(d, tau, 500);
+        let fill = |inputs: &mut DistinctInputs| {
+            inputs.assign(&x, |_| true).expect("accepted");
+            while let Some((table, rows, key, dist)) = inputs.next_pending() {
+                for (row, v) in dist[..rows].iter_mut().enumerate() {
+                    *v = tag(key, table, row);
+                }
+            }
+        };
+        fill(&mut inputs);
+        // Basis vectors written over with windows of another stream, two per step: each step
+        // leaves rows no basis vector holds, until the table has doubled and is compacted.
+        let mut compacted = false;
+        for step in 0..4 * slots {
+            for b in [step % slots, (step * 7 + 3) % slots] {
+                basis.set(b, &window(d, tau, 1000 + 3 * step + b));
+                changes.mark(b);
+            }
+            let before = inputs.rows();
+            inputs.update(&basis, slots, &mut changes, tag);
+            compacted |= inputs.rows() < before;
+            // Every slot of every basis vector holds its own input.
+            for b in 0..slots {
+                for j in 0..tau {
+                    let row = inputs.index[j * slots + b] as usize;
+                    for c in 0..d {
+                        assert_eq!(inputs.table.get(row, c), basis.get(b, j * d + c));
+                    }
+                }
+            }
+            // The window's inputs keep their distances, to the rows that hold them now.
+            assert_eq!(inputs.assign(&x, |_| true), Some(0), "step {step}");
+            for j in 0..tau {
+                let (dist, index, _) = inputs.slot(j);
+                for &row in &index[..slots] {
+                    let want = tag(&x[j * d..(j + 1) * d], &inputs.table, row as usize);
+                    assert_eq!(dist[row as usize], want, "step {step} slot {j}");
+                }
+            }
+        }
+        assert!(compacted, "the table was compacted");
+        assert!(inputs.rows() <= 2 * live.max(tau * LANES) + 2 * tau);
+        // Consecutive windows again: their runs come back.
+        for b in 0..slots {
+            basis.set(b, &window(d, tau, 2000 + b));
+            changes.mark(b);
+            inputs.update(&basis, slots, &mut changes, tag);
+        }
+        let runs = &inputs.runs[..inputs.blocks];
+        assert!(runs.iter().any(|r| *r != NO_RUN), "{runs:?}");
+        fill(&mut inputs);
+        assert_eq!(inputs.assign(&x, |_| true), Some(0));
     }
 
     #[test]

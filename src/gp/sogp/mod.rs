@@ -346,7 +346,7 @@ impl SparseOnlineGp {
     /// With single-precision predictions, the number of distinct inputs among the slots of the
     /// basis vectors (`tau` per basis vector) at the last refresh: each has its distances
     /// computed once per new input of the window. `None` in double precision (whose table
-    /// also holds inputs no basis vector holds any more, until its next rebuild).
+    /// also holds inputs no basis vector holds any more, until it is next compacted).
     pub fn distinct_inputs(&self) -> Option<usize> {
         match &self.predictor {
             Predictor::F64 { .. } => None,
