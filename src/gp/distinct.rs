@@ -479,12 +479,24 @@ mod tests {
     }
 
     /// Runs the kernel's part of a prediction: assigns `x` and fills what is pending with
-    /// placeholder distances. Returns how many inputs needed distances.
+    /// placeholder distances (the first value of the window's input). Returns how many inputs
+    /// needed distances.
     fn predict(inputs: &mut DistinctInputs, x: &[f64]) -> usize {
+        predict_with(inputs, x, |key, _, _| key[0])
+    }
+
+    /// [`predict`] with the distances `distance` gives (the window's input, the table, the row).
+    fn predict_with(
+        inputs: &mut DistinctInputs,
+        x: &[f64],
+        distance: impl Fn(&[f64], &BasisSet, usize) -> f64,
+    ) -> usize {
         let new = inputs.assign(x, |_| true).expect("accepted");
         let mut computed = 0;
-        while let Some((_, rows, key, dist)) = inputs.next_pending() {
-            dist[..rows].fill(key[0]);
+        while let Some((table, rows, key, dist)) = inputs.next_pending() {
+            for (row, v) in dist[..rows].iter_mut().enumerate() {
+                *v = distance(key, table, row);
+            }
             computed += 1;
         }
         assert_eq!(new, computed, "assign counts what it leaves pending");
@@ -567,15 +579,7 @@ mod tests {
         let mut changes = BasisChanges::all();
         changes.clear();
         let x = window(d, tau, 500);
-        let fill = |inputs: &mut DistinctInputs| {
-            inputs.assign(&x, |_| true).expect("accepted");
-            while let Some((table, rows, key, dist)) = inputs.next_pending() {
-                for (row, v) in dist[..rows].iter_mut().enumerate() {
-                    *v = tag(key, table, row);
-                }
-            }
-        };
-        fill(&mut inputs);
+        predict_with(&mut inputs, &x, tag);
         // Basis vectors written over with windows of another stream, two per step: each step
         // leaves rows no basis vector holds, until the table has doubled and is compacted.
         let mut compacted = false;
@@ -616,7 +620,7 @@ mod tests {
         }
         let runs = &inputs.runs[..inputs.blocks];
         assert!(runs.iter().any(|r| *r != NO_RUN), "{runs:?}");
-        fill(&mut inputs);
+        predict_with(&mut inputs, &x, tag);
         assert_eq!(inputs.assign(&x, |_| true), Some(0));
     }
 
