@@ -84,14 +84,26 @@ decision:
   # see stork_differenced.yaml.
   calibrated_variance: false
   calibration_prior_steps: 100.0
-  # Novelty: how many robust standard deviations (1.4826 MAD, at least min_sd nats per step)
-  # the best class's mean per-step log-likelihood lies below the median of every class's own
-  # grasps scored before learning them (docs/algorithm.md §6.2), once min_history of those
-  # exist. A grasp above the threshold is flagged novel, and passed.
+  # An object not yet taught is a hypothesis of the filter beside the taught classes
+  # (docs/algorithm.md §6.5): its prior alpha / (n + alpha) after n labelled grasps, alpha
+  # fitted to how many labels named a new class; its likelihood that of a model knowing no
+  # object (the next observation where the last one was, each output give or take spread times
+  # its mean squared one-step change over the labelled grasps). A grasp is novel (and passed)
+  # when that hypothesis is at least as probable as the best class, or when the novelty z-score
+  # below is above its threshold. enabled: false keeps the posterior over the taught classes
+  # only, as the paper.
+  new_object:
+    enabled: true
+    spread: 50.0
+  # The novelty z-score published with every posterior: how many robust standard deviations
+  # (1.4826 MAD, at least min_sd nats per step) the best class's mean per-step log-likelihood
+  # lies below the median of every class's own grasps scored before learning them
+  # (docs/algorithm.md §6.2), once min_history of those exist; 0 before. A grasp above the
+  # threshold is flagged novel, and passed.
   novelty:
     min_history: 3
     min_sd: 1.0
-    threshold: 2.0
+    threshold: 3.5
 
 # The ROS 2 node (`stork node`).
 node:

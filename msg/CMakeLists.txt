@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GraspEvent.msg"
   "msg/ClassPosterior.msg"
   "msg/GraspDecision.msg"
+  "msg/LabelRequest.msg"
   "srv/LabelFeedback.srv"
   "srv/ListClasses.srv"
   "srv/ForgetClass.srv"

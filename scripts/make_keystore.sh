@@ -4,8 +4,9 @@
 # Default enclaves: stork:node labeller:labeller observer:observer. ROLE is one of
 #   node      the stork node: its topics and services, rosout, parameter events
 #   labeller  publishes joint/tactile states and grasp events, calls every stork service,
-#             reads posteriors, decisions and diagnostics
-#   observer  reads posteriors, decisions and diagnostics and may list classes; may NOT label
+#             reads posteriors, decisions, label requests and diagnostics
+#   observer  reads posteriors, decisions, label requests and diagnostics and may list classes;
+#             may NOT label
 # KEYSTORE/public/ca.cert.pem and KEYSTORE/private/ca.key.pem are one CA (EC P-256, PKCS#8 keys) acting as
 # identity and permissions CA, as SROS2 does; it is made once and reused when enclaves are
 # added later. KEYSTORE/enclaves/governance.xml (signed: governance.p7s) refuses unauthenticated
@@ -81,17 +82,19 @@ topics() { for t in "$@"; do printf '          <topic>%s</topic>\n' "$t"; done; 
 role_topics() { # role_topics ROLE publish|subscribe
   case "$1:$2" in
     node:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
-        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
+        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" \
+        "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
     node:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
         "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
     labeller:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
     labeller:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
-        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
+        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" \
+        "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
     observer:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rq/${P}stork/list_classesRequest" ;;
     observer:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
-        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}diagnostics" \
+        "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" "rt/${P}diagnostics" \
         "rr/${P}stork/list_classesReply" ;;
     *) echo "error: unknown role ${1} (node, labeller, observer)" >&2; exit 2 ;;
   esac

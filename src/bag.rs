@@ -1,7 +1,8 @@
 //! rosbag2 MCAP files of grasps, in memory: the iCub dataset written as the messages the node
 //! receives (schemas embedded as `ros2msg` text with every nested type, payloads CDR
 //! little-endian with the 4-byte encapsulation header), such a file read back as typed messages,
-//! and recordings of a replay (inputs, posteriors and decisions) written by [`BagWriter`].
+//! and recordings of a replay (inputs, posteriors, decisions and label requests) written by
+//! [`BagWriter`].
 //! Reading and writing files is the caller's job.
 //!
 //! Per grasp: `/stork/grasp_event` START, then per 10 Hz time slice `/joint_states` (the 9
@@ -11,8 +12,8 @@
 use crate::dataset::Grasp;
 use crate::ros;
 use crate::ros::msg::{
-    ChannelFloat32, ClassPosterior, GraspDecision, GraspEvent, Header, JointState, StringMsg,
-    TactileState, Time,
+    ChannelFloat32, ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
+    StringMsg, TactileState, Time,
 };
 use crate::tactile::HandProfile;
 use byteorder::LittleEndian;
@@ -37,19 +38,22 @@ pub enum BagTopic {
     Posterior,
     /// `/stork/decision`.
     Decision,
+    /// `/stork/label_request`.
+    LabelRequest,
 }
 
 impl BagTopic {
     /// The inputs: what a bag of grasps holds and what [`read_bag`] reads.
     pub const INPUTS: [BagTopic; 4] = [Self::Joint, Self::Tactile, Self::Event, Self::Label];
     /// Inputs and outputs: what a recording holds.
-    pub const ALL: [BagTopic; 6] = [
+    pub const ALL: [BagTopic; 7] = [
         Self::Joint,
         Self::Tactile,
         Self::Event,
         Self::Label,
         Self::Posterior,
         Self::Decision,
+        Self::LabelRequest,
     ];
 
     /// The topic's name in the bag (the node's topic under the root namespace).
@@ -61,6 +65,7 @@ impl BagTopic {
             Self::Label => ros::TRUE_LABEL.full_name(""),
             Self::Posterior => ros::POSTERIOR.full_name(""),
             Self::Decision => ros::DECISION.full_name(""),
+            Self::LabelRequest => ros::LABEL_REQUEST.full_name(""),
         }
     }
 
@@ -73,6 +78,7 @@ impl BagTopic {
             Self::Label => ros::TRUE_LABEL.type_name(),
             Self::Posterior => ros::POSTERIOR.type_name(),
             Self::Decision => ros::DECISION.type_name(),
+            Self::LabelRequest => ros::LABEL_REQUEST.type_name(),
         }
     }
 
@@ -174,6 +180,9 @@ fn definition(topic: BagTopic) -> String {
         BagTopic::Decision => {
             format!("{}{header_deps}", include_str!("../msg/msg/GraspDecision.msg"))
         }
+        BagTopic::LabelRequest => {
+            format!("{}{header_deps}", include_str!("../msg/msg/LabelRequest.msg"))
+        }
     }
 }
 
@@ -248,6 +257,12 @@ impl BagWriter {
     pub fn put_decision(&mut self, log_time: u64, m: &GraspDecision) -> Result<(), BagError> {
         let data = encode_cdr("GraspDecision", m)?;
         self.put(BagTopic::Decision, log_time, &data)
+    }
+
+    /// Writes a label request at `log_time`.
+    pub fn put_label_request(&mut self, log_time: u64, m: &LabelRequest) -> Result<(), BagError> {
+        let data = encode_cdr("LabelRequest", m)?;
+        self.put(BagTopic::LabelRequest, log_time, &data)
     }
 
     /// Closes the file and returns its bytes.
@@ -393,7 +408,7 @@ pub fn read_bag(bytes: &[u8]) -> Result<Vec<Stamped>, BagError> {
                 BagMessage::Label(decode_cdr(&m.data).map_err(|e| fail("String", e))?)
             }
             // A recording's outputs are not inputs (`of` finds inputs only).
-            BagTopic::Posterior | BagTopic::Decision => continue,
+            BagTopic::Posterior | BagTopic::Decision | BagTopic::LabelRequest => continue,
         };
         out.push(Stamped {
             log_time: m.log_time,

@@ -207,6 +207,7 @@ pub fn replay(
                     match o {
                         Output::Posterior(post) => w.put_posterior(*t, post)?,
                         Output::Decision(d) => w.put_decision(*t, d)?,
+                        Output::LabelRequest(r) => w.put_label_request(*t, r)?,
                         Output::Refused(_) | Output::Reanchored { .. } => {}
                     }
                 }
@@ -235,7 +236,10 @@ pub fn replay(
             .iter()
             .filter_map(|o| match o {
                 Output::Decision(d) => Some(d),
-                Output::Posterior(_) | Output::Refused(_) | Output::Reanchored { .. } => None,
+                Output::Posterior(_)
+                | Output::LabelRequest(_)
+                | Output::Refused(_)
+                | Output::Reanchored { .. } => None,
             })
             .collect();
         let decision = decisions

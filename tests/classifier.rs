@@ -6,7 +6,7 @@ mod common;
 use stork::classifier::{DecisionConfig, ExpertRegistry, StorkTc};
 use stork::config::Config;
 use stork::dataset::Dataset;
-use stork::evaluation::{run_repeat, EvalSettings, Perturbation};
+use stork::evaluation::{run_repeat, EvalSettings, Perturbation, TrialSplit};
 use stork::tactile::{FeatureExtractor, HandProfile, Observation, TaxelConvention};
 
 use common::dataset;
@@ -94,7 +94,8 @@ fn labels_grow_classes_forgetting_removes_them_and_snapshots_keep_decisions() {
         assert!(out.basis_vectors > 0);
     }
     let (_, _, record) = classify(&mut tc, &observations(&ds, "book", 2, false));
-    assert_eq!(record.scores.len(), 3);
+    // The three classes and the new-object hypothesis.
+    assert_eq!(record.scores.len(), 4);
     assert_eq!(record.scored_steps as usize, record.observations.len() - 1);
     assert_eq!(tc.registry().experts()[0].residuals().steps(), 0);
     let out = tc.learn("book", &record).unwrap();
@@ -194,6 +195,7 @@ fn one_shuffle(differenced: bool, traces: usize, unknown_classes: usize) -> Eval
         perturbation: Perturbation::default(),
         traces,
         unknown_classes,
+        split: None,
     }
 }
 
@@ -344,9 +346,100 @@ fn an_object_never_taught_is_flagged_novel_and_passed() {
     }
     for novel in ["monkey_toy", "med_coke"] {
         let (d, _) = decide(&mut tc, novel, 1);
-        assert!(d.novel && d.passed && d.novelty > 2.0, "{novel}: {d:?}");
-        assert_eq!(tc.filter().posterior().len(), 3);
+        assert!(
+            d.novel && d.passed && d.new_probability > 0.5,
+            "{novel}: {d:?}"
+        );
+        // The classes, then the new-object hypothesis.
+        assert_eq!(tc.filter().posterior().len(), 4);
+        assert_eq!(tc.class_posterior().len(), 3);
     }
     let (d, _) = decide(&mut tc, "book", 4);
     assert!(d.label == "book" && !d.novel && !d.passed, "{d:?}");
+}
+
+/// The filter weighs "an object not yet taught" from the first grasp: with nothing taught it is
+/// certain; a second object is flagged new, never named as the first, and no early decision
+/// names a class while it is at or above 1 - threshold; a grasp of a taught object is
+/// recognised.
+#[test]
+fn an_object_not_yet_taught_is_a_hypothesis_from_the_first_grasp() {
+    let ds = dataset();
+    let cfg = Config::from_yaml("").unwrap();
+    let threshold = cfg.decision.params().confidence_threshold;
+    let mut tc = StorkTc::new(cfg.expert, cfg.decision);
+    let run = |tc: &mut StorkTc, class: &str, trial: u32| {
+        tc.start_grasp().unwrap();
+        for o in observations(&ds, class, trial, false) {
+            let step = tc.observe(&o).unwrap();
+            let sum = tc.class_posterior().iter().sum::<f64>() + step.new_probability;
+            assert!((sum - 1.0).abs() < 1e-12, "{class}_{trial}: {sum}");
+            if let Some(d) = &step.early_decision {
+                assert!(
+                    step.new_probability < 1.0 - threshold,
+                    "{class}_{trial}: {d:?}"
+                );
+            }
+        }
+        tc.end_grasp().unwrap()
+    };
+    let (first, record) = run(&mut tc, "book", 1);
+    assert!(
+        first.novel && first.passed && first.label.is_empty(),
+        "{first:?}"
+    );
+    assert_eq!(first.new_probability, 1.0);
+    assert_eq!(
+        record.scores.len(),
+        1,
+        "only the new-object hypothesis was weighed"
+    );
+    tc.learn("book", &record).unwrap();
+    for (class, trial) in [("lotion", 1), ("empty_coke", 1), ("none", 1)] {
+        let (d, _) = run(&mut tc, class, trial);
+        assert!(d.novel && d.passed, "{class}_{trial}: {d:?}");
+        assert!(d.new_probability > 0.5, "{class}_{trial}: {d:?}");
+    }
+    let (again, record) = run(&mut tc, "book", 2);
+    assert!(!again.novel && again.label == "book", "{again:?}");
+    assert!(again.new_probability < 0.5, "{again:?}");
+    tc.learn("book", &record).unwrap();
+    let (lotion, record) = run(&mut tc, "lotion", 2);
+    assert!(lotion.novel, "{lotion:?}");
+    let created = tc.learn("lotion", &record).unwrap();
+    assert!(created.created);
+    // The class's creation is evidence for the temperature: its truth was "not yet taught".
+    let lotion_expert = &tc.registry().experts()[created.class];
+    assert!(lotion_expert.creation_evidence().is_some());
+    assert!(lotion_expert.changes().steps() > 0);
+    let (known, _) = run(&mut tc, "lotion", 3);
+    assert!(!known.novel && known.label == "lotion", "{known:?}");
+}
+
+/// Teach early, test late: only the teach trials are labelled; every test grasp is presented
+/// and none is learned.
+#[test]
+fn a_teach_early_test_late_split_never_labels_its_test_grasps() {
+    let ds = five_classes_six_grasps();
+    let settings = EvalSettings {
+        split: Some(TrialSplit {
+            teach: (1, 3),
+            test: (5, 6),
+        }),
+        ..one_shuffle(false, 0, 1)
+    };
+    let mut calls = 0;
+    let r = run_repeat(&ds, &settings, 0, |_, _| calls += 1).unwrap();
+    // 4 taught classes x 3 teach trials, then 5 classes x 2 test trials.
+    assert_eq!(calls, 12 + 10);
+    let total: u32 = r.confusion.iter().flatten().sum();
+    assert_eq!(total, 8, "the test grasps of the 4 taught classes: {r:?}");
+    let labelled = r.grasps.iter().filter(|g| g.trial <= 3).count();
+    assert_eq!(labelled, 12);
+    assert!(r.grasps.iter().all(|g| g.trial <= 3 || g.trial >= 5));
+    // The never-taught class's test grasps are all new objects.
+    let unknown = r.grasps.iter().filter(|g| g.unknown).count();
+    assert_eq!(unknown, 2);
+    assert!(r.grasps.iter().filter(|g| g.unknown).all(|g| g.new));
+    assert!((0.0..=1.0).contains(&r.novelty_recall), "{r:?}");
 }

@@ -15,6 +15,7 @@ use stork::ros::msg::*;
 struct Run {
     posteriors: Vec<ClassPosterior>,
     decisions: Vec<GraspDecision>,
+    label_requests: Vec<LabelRequest>,
 }
 
 /// Sends one grasp (START, joint + tactile per slice, END) from time `t0`.
@@ -65,11 +66,17 @@ fn grasps_as_messages_classify_like_the_library() {
     for s in &probe.slices {
         direct.observe(&fx.observe(s).unwrap()).unwrap();
     }
-    let expected = direct.filter().posterior().to_vec();
+    let expected = direct.class_posterior().to_vec();
     let run = send(&mut p, &probe, 0, t);
     assert_eq!(run.posteriors.len(), probe.slices.len());
     let last = run.posteriors.last().unwrap();
     assert_eq!(last.probabilities, expected);
+    assert_eq!(last.new_probability, direct.new_probability());
+    assert_eq!(last.novelty, direct.novelty().unwrap_or(0.0));
+    assert_eq!(
+        last.log_likelihoods,
+        direct.filter().cumulative_log_likelihoods()[..3]
+    );
     assert_eq!(last.classes, ["book", "lotion", "none"]);
     assert_eq!(last.step as usize, probe.slices.len());
     assert_eq!(last.grasp_id, id, "id 0 takes the next free id");
@@ -79,10 +86,17 @@ fn grasps_as_messages_classify_like_the_library() {
         (end.label.as_str(), end.steps as usize),
         ("lotion", probe.slices.len())
     );
-    assert!(run
-        .posteriors
-        .iter()
-        .all(|m| (m.probabilities.iter().sum::<f64>() - 1.0).abs() < 1e-12));
+    assert_eq!(end.new_probability, last.new_probability);
+    assert!(run.posteriors.iter().all(|m| {
+        let total = m.probabilities.iter().sum::<f64>() + m.new_probability;
+        (total - 1.0).abs() < 1e-12 && m.log_likelihoods.len() == m.classes.len()
+    }));
+    // A label request follows an end decision exactly when it is passed or novel.
+    assert_eq!(
+        run.label_requests.len(),
+        usize::from(end.passed || end.novel),
+        "{end:?}"
+    );
     let c = p.counters();
     assert_eq!((c.grasps, c.labels, c.rejected_total()), (7, 6, 0));
 }
@@ -353,11 +367,12 @@ fn send_with_late_start(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64, overtakin
     let end = t0 + 0.1 * (g.slices.len() + 1) as f64;
     p.on_grasp_event(&event(end, GraspEvent::END, id), &mut out)
         .unwrap();
-    let (posteriors, decisions, refused) = split(out);
+    let (posteriors, decisions, label_requests, refused) = split(out);
     assert!(refused.is_empty(), "{refused:?}");
     Run {
         posteriors,
         decisions,
+        label_requests,
     }
 }
 
@@ -431,18 +446,27 @@ fn a_start_without_a_stamp_adopts_nothing() {
     assert_eq!(p.counters().outside_grasp, 2);
 }
 
+/// A pipeline's outputs, split by kind.
+type Split = (
+    Vec<ClassPosterior>,
+    Vec<GraspDecision>,
+    Vec<LabelRequest>,
+    Vec<InputError>,
+);
+
 /// Splits a pipeline's outputs.
-fn split(out: Vec<Output>) -> (Vec<ClassPosterior>, Vec<GraspDecision>, Vec<InputError>) {
-    let (mut ps, mut ds, mut rs) = (vec![], vec![], vec![]);
+fn split(out: Vec<Output>) -> Split {
+    let (mut ps, mut ds, mut ls, mut rs) = (vec![], vec![], vec![], vec![]);
     for o in out {
         match o {
             Output::Posterior(m) => ps.push(m),
             Output::Decision(d) => ds.push(d),
+            Output::LabelRequest(l) => ls.push(l),
             Output::Refused(e) => rs.push(e),
             Output::Reanchored { topic, .. } => panic!("{topic} re-anchored"),
         }
     }
-    (ps, ds, rs)
+    (ps, ds, ls, rs)
 }
 
 #[test]
@@ -473,7 +497,7 @@ fn tactile_messages_wait_for_a_joint_state_that_comes_after_them() {
     swapped
         .on_grasp_event(&event(end, GraspEvent::END, 2), &mut out)
         .unwrap();
-    let (ps, ds, rs) = split(out);
+    let (ps, ds, _, rs) = split(out);
     assert_eq!(ps.len(), g.slices.len() - 1);
     assert!(
         matches!(rs.as_slice(), [InputError::Unpaired { stamp, .. }] if (stamp - 20.4).abs() < 1e-6),
@@ -495,7 +519,7 @@ fn tactile_messages_wait_for_a_joint_state_that_comes_after_them() {
     swapped
         .on_grasp_event(&event(30.2, GraspEvent::END, 3), &mut out)
         .unwrap();
-    let (ps, ds, rs) = split(out);
+    let (ps, ds, _, rs) = split(out);
     assert!(ps.is_empty());
     assert_eq!(rs.len(), 1);
     assert_eq!(ds.len(), 1);

@@ -160,7 +160,7 @@ with AnyReader([Path(sys.argv[1])]) as r:
 }
 
 #[test]
-fn a_recording_holds_the_inputs_posteriors_and_decisions_and_replays_alike() {
+fn a_recording_holds_the_inputs_posteriors_decisions_and_label_requests_and_replays_alike() {
     let bag = make_bag(
         "three.mcap",
         &["--max-trial", "3", "--classes", "book,lotion,none"],
@@ -199,6 +199,13 @@ fn a_recording_holds_the_inputs_posteriors_and_decisions_and_replays_alike() {
         .filter(|d| !d["early_label"].is_null())
         .count();
     assert_eq!(count["/stork/decision"], 9 + early);
+    // A label request per grasp whose end decision is passed or novel (the first always is).
+    let asked = decisions
+        .iter()
+        .filter(|d| d["passed"] == true || d["novel"] == true)
+        .count();
+    assert!(asked >= 1);
+    assert_eq!(count.get("/stork/label_request").copied(), Some(asked));
     // The recording's inputs are the bag's, re-timed: replayed, they decide alike.
     replay(&rec, &again, None);
     assert_eq!(

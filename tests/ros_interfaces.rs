@@ -29,6 +29,7 @@ fn mirrors_match_the_generated_python_classes() {
     entry::<GraspEvent>(&mut map);
     entry::<ClassPosterior>(&mut map);
     entry::<GraspDecision>(&mut map);
+    entry::<LabelRequest>(&mut map);
     entry::<LabelFeedbackRequest>(&mut map);
     entry::<LabelFeedbackResponse>(&mut map);
     entry::<ListClassesRequest>(&mut map);
@@ -61,7 +62,7 @@ fn mirrors_match_the_generated_python_classes() {
     );
     assert_eq!(
         stdout.lines().filter(|l| l.starts_with("ok ")).count(),
-        21,
+        22,
         "{stdout}"
     );
 }

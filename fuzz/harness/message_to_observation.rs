@@ -334,14 +334,22 @@ fn check_outputs(out: &[Output]) {
                     "posterior {:?}",
                     p.probabilities
                 );
-                if !p.probabilities.is_empty() {
-                    let sum: f64 = p.probabilities.iter().sum();
-                    assert!((sum - 1.0).abs() < 1e-9, "posterior sums to {sum}");
-                }
+                assert!((0.0..=1.0).contains(&p.new_probability), "{p:?}");
+                let sum = p.probabilities.iter().sum::<f64>() + p.new_probability;
+                assert!((sum - 1.0).abs() < 1e-9, "posterior sums to {sum}");
                 assert!((0.0..=1.0).contains(&p.confidence), "{p:?}");
             }
             Output::Decision(d) => {
                 assert!((0.0..=1.0).contains(&d.confidence), "{d:?}");
+                assert!((0.0..=1.0).contains(&d.new_probability), "{d:?}");
+                // An object not yet taught at least as probable as the label is novel, and a
+                // novel grasp is passed.
+                assert!(d.new_probability < d.confidence || d.novel, "{d:?}");
+                assert!(!d.novel || d.passed, "{d:?}");
+            }
+            Output::LabelRequest(r) => {
+                assert!(r.passed || r.novel, "{r:?}");
+                assert!((0.0..=1.0).contains(&r.new_probability), "{r:?}");
             }
             Output::Refused(e) => assert!(!e.to_string().is_empty()),
             Output::Reanchored { from, to, .. } => assert!(to < from, "{from} -> {to}"),

@@ -70,9 +70,11 @@ fn use_expert(expert: Expert) {
     for o in observations() {
         let step = tc.observe(&o).expect("a finite observation is classified");
         assert!(step.step > 0);
-        let p = tc.filter().posterior();
+        let p = tc.class_posterior();
         assert_eq!(p.len(), 1);
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)), "posterior {p:?}");
+        let total = p[0] + tc.new_probability();
+        assert!((total - 1.0).abs() < 1e-9, "posterior sums to {total}");
     }
     let (decision, record) = tc.end_grasp().expect("a grasp is in progress");
     assert!(decision.confidence.is_finite(), "{decision:?}");

@@ -160,6 +160,21 @@ impl BayesFilter {
         self.skipped = 0;
     }
 
+    /// Starts a grasp over `log_prior.len()` hypotheses with the prior `exp(log_prior)`
+    /// (normalised here), zero cumulative log-likelihoods. Keeps its buffers' memory.
+    pub fn reset_with_log_prior(&mut self, log_prior: &[f64]) {
+        let z = log_sum_exp(log_prior);
+        self.log_posterior.clear();
+        self.log_posterior.extend(log_prior.iter().map(|l| l - z));
+        self.posterior.clear();
+        self.posterior
+            .extend(self.log_posterior.iter().map(|l| l.exp()));
+        self.cumulative.clear();
+        self.cumulative.resize(log_prior.len(), 0.0);
+        self.updates = 0;
+        self.skipped = 0;
+    }
+
     /// One step of eq. 17: `log p(c | o_1..t+1) = log p(c | o_1..t) + log p(o_t+1 | m_c) - log Z`.
     /// A step in which no class gives a finite likelihood (or any gives NaN) carries no
     /// information: it is skipped and counted, and the posterior stays as it was.
@@ -240,18 +255,24 @@ impl BayesFilter {
         self.skipped
     }
 
-    /// The most probable class and its probability (`None` without classes). Ties go to the
-    /// lower index.
+    /// The most probable hypothesis and its probability (`None` without hypotheses). Ties go
+    /// to the lower index.
     pub fn best(&self) -> Option<(usize, f64)> {
-        self.posterior
-            .iter()
-            .copied()
-            .enumerate()
-            .fold(None, |best, (i, p)| match best {
-                Some((_, bp)) if bp >= p => best,
-                _ => Some((i, p)),
-            })
+        most_probable(&self.posterior)
     }
+}
+
+/// The index and value of the largest of `probabilities` (`None` for none); ties go to the
+/// lower index.
+pub fn most_probable(probabilities: &[f64]) -> Option<(usize, f64)> {
+    probabilities
+        .iter()
+        .copied()
+        .enumerate()
+        .fold(None, |best, (i, p)| match best {
+            Some((_, bp)) if bp >= p => best,
+            _ => Some((i, p)),
+        })
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! then [`StorkTc::learn`] with the true label.
 
 pub mod filter;
+pub mod new_object;
 pub mod novelty;
 pub mod params;
 mod pool;
@@ -18,6 +19,7 @@ pub use filter::{
     gaussian_log_likelihood, gaussian_log_likelihood_per_output, ln_gamma, log_sum_exp,
     BayesFilter, OutputDensity,
 };
+pub use new_object::{new_object_prior, ChangeScale, NewObjectParams, NEW_OBJECT};
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
 pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_GRASP_STEPS};
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
@@ -40,9 +42,14 @@ pub struct Decision {
     pub passed: bool,
     /// Whether this is an early decision (made before the grasp ended).
     pub early: bool,
-    /// Whether the grasp looks like an object no expert knows.
+    /// Whether the grasp looks like an object not yet taught: the new-object hypothesis has at
+    /// least the posterior of the best class (always with no class taught), or the novelty
+    /// z-score is above `decision.novelty.threshold`.
     pub novel: bool,
-    /// Novelty z-score (0 while there is not enough history to judge).
+    /// The posterior probability that the grasp is of an object not yet taught (0 with the
+    /// hypothesis disabled).
+    pub new_probability: f64,
+    /// Novelty z-score of the best class (0 while there is not enough history to judge).
     pub novelty: f64,
     /// Observations seen when the decision was made.
     pub steps: u32,
@@ -70,7 +77,8 @@ pub struct GraspRecord {
     pub observations: Vec<Observation>,
     /// Steps scored by the filter.
     pub scored_steps: u32,
-    /// One score per class known during the grasp (none without scored steps).
+    /// One score per class known during the grasp, then one of the new-object hypothesis named
+    /// [`NEW_OBJECT`] if it was weighed (none without scored steps).
     pub scores: Vec<ClassScore>,
 }
 
@@ -81,6 +89,8 @@ pub struct StepReport {
     pub step: u32,
     /// The most probable class index and its probability (`None` without classes).
     pub best: Option<(usize, f64)>,
+    /// The posterior probability of an object not yet taught.
+    pub new_probability: f64,
     /// The early decision, at the one step where it is made.
     pub early_decision: Option<Decision>,
 }
@@ -147,18 +157,38 @@ fn train_copy(
     expert: &mut Expert,
     record: &GraspRecord,
 ) -> Result<Vec<TrainOutcome>, ClassifyError> {
+    let scores = record
+        .scores
+        .iter()
+        .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
     if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
         expert.record_own_score(score.mean_log_likelihood);
         expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
-        let scores = record
-            .scores
-            .iter()
-            .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
         if let Some(evidence) = Evidence::of_grasp(scores, expert.name()) {
             expert.record_evidence(evidence);
         }
+    } else if expert.grasps_learned() == 0 {
+        // The grasp that creates the class: its truth was "not yet taught".
+        if let Some(evidence) = Evidence::of_grasp(scores, NEW_OBJECT) {
+            expert.record_creation_evidence(evidence);
+        }
     }
+    let (changes, steps) = one_step_changes(&record.observations);
+    expert.record_changes(&changes, steps);
     Ok(expert.learn_grasp_unguarded(&record.observations)?)
+}
+
+/// The squared one-step changes `(o_t+1 - o_t)^2` of a grasp, summed per output, and the number
+/// of steps.
+pub fn one_step_changes(observations: &[Observation]) -> (Vec<f64>, u64) {
+    let dim = observations.first().map_or(0, Vec::len);
+    let mut sum = vec![0.0; dim];
+    for w in observations.windows(2) {
+        for ((s, a), b) in sum.iter_mut().zip(&w[1]).zip(&w[0]) {
+            *s += (a - b) * (a - b);
+        }
+    }
+    (sum, observations.len().saturating_sub(1) as u64)
 }
 
 #[derive(Clone, Debug, Default)]
@@ -188,6 +218,16 @@ pub struct StorkTc {
     density: OutputDensity,
     checkpoints: Vec<f64>,
     inverse_temperature: f64,
+    /// Per-output scales of the new-object hypothesis.
+    new_scale: ChangeScale,
+    /// Its prior probability at the next grasp's start.
+    new_prior: f64,
+    /// The grasp's previous observation (the new-object hypothesis's prediction).
+    previous: Vec<f64>,
+    /// The grasp's squared one-step changes so far, per output.
+    new_squared: Vec<f64>,
+    /// The prior of each hypothesis at the grasp's start (classes, then new).
+    log_prior: Vec<f64>,
     /// The inverse temperature and the novelty reference are out of date: the experts or the
     /// settings changed since they were computed.
     learned_stale: bool,
@@ -234,6 +274,11 @@ impl StorkTc {
             density: params.output_density(),
             checkpoints: Vec::new(),
             inverse_temperature: 1.0,
+            new_scale: ChangeScale::default(),
+            new_prior: 1.0,
+            previous: vec![0.0; dim],
+            new_squared: vec![0.0; dim],
+            log_prior: Vec::new(),
             learned_stale: true,
             novelty_reference: NoveltyReference::default(),
             scratch: Vec::new(),
@@ -277,23 +322,104 @@ impl StorkTc {
         self.inverse_temperature
     }
 
-    /// Recomputes what the decisions take from the grasps learned (the inverse temperature and
-    /// the novelty reference) if the experts or the settings changed.
+    /// Recomputes what the decisions take from the grasps learned (the inverse temperature, the
+    /// novelty reference, the new-object hypothesis's prior and scales) if the experts or the
+    /// settings changed.
     fn refresh_learned(&mut self) {
         if !self.learned_stale {
             return;
         }
-        let pooled = self.registry.experts().iter().flat_map(|e| e.own_scores());
+        let reg = &self.registry;
+        let pooled = reg.experts().iter().flat_map(|e| e.own_scores());
         self.novelty_reference = NoveltyReference::of_scores(pooled, &mut self.scratch);
+        let new_object = self.params.params().new_object;
+        let labels: u64 = reg
+            .experts()
+            .iter()
+            .map(|e| u64::from(e.grasps_learned()))
+            .sum();
+        self.new_prior = new_object_prior(labels, reg.len());
+        self.new_scale = ChangeScale::pooled(
+            reg.experts().iter().map(Expert::changes),
+            self.dim,
+            new_object.spread,
+            reg.template().noise_variance(),
+        );
         self.inverse_temperature = match self.params.params().likelihood {
             Likelihood::Paper => 1.0,
             Likelihood::Fitted => {
-                let reg = &self.registry;
-                let evidence = reg.experts().iter().flat_map(|e| e.evidence());
-                fit_inverse_temperature(evidence, |c| reg.index_of(c).is_some(), self.dim)
+                let own = reg.experts().iter().flat_map(|e| e.evidence());
+                let created = reg.experts().iter().filter_map(|e| e.creation_evidence());
+                let evidence: Box<dyn Iterator<Item = &tempering::Evidence>> =
+                    match new_object.enabled {
+                        true => Box::new(own.chain(created)),
+                        false => Box::new(own),
+                    };
+                let known = |c: &str| match c {
+                    NEW_OBJECT => new_object.enabled,
+                    c => reg.index_of(c).is_some(),
+                };
+                fit_inverse_temperature(evidence, known, self.dim)
             }
         };
         self.learned_stale = false;
+    }
+
+    /// The prior probability of an object not yet taught at the next grasp's start (0 with the
+    /// hypothesis disabled and classes taught).
+    pub fn new_object_prior(&mut self) -> f64 {
+        self.refresh_learned();
+        self.prior_of_new()
+    }
+
+    fn prior_of_new(&self) -> f64 {
+        match (self.weighs_new(), self.registry.len()) {
+            (true, _) => self.new_prior,
+            (false, 0) => 1.0,
+            (false, _) => 0.0,
+        }
+    }
+
+    /// Whether the filter weighs the new-object hypothesis (the last of its hypotheses).
+    fn weighs_new(&self) -> bool {
+        self.params.params().new_object.enabled
+    }
+
+    /// The posterior of the taught classes, in the order of [`classes`](Self::classes).
+    pub fn class_posterior(&self) -> &[f64] {
+        &self.filter.posterior()[..self.registry.len().min(self.filter.posterior().len())]
+    }
+
+    /// The posterior probability that the grasp in progress (or the last one) is of an object
+    /// not yet taught: 1 with no class taught, 0 with the hypothesis disabled and classes taught.
+    pub fn new_probability(&self) -> f64 {
+        let k = self.registry.len();
+        match self.weighs_new() {
+            true => self.filter.posterior().get(k).copied().unwrap_or(1.0),
+            false => f64::from(u8::from(k == 0)),
+        }
+    }
+
+    /// The log posterior odds of an object not yet taught against the best taught class
+    /// (`+inf` with no class taught); with the hypothesis disabled, the novelty z-score (0 without
+    /// one). A score that ranks grasps by how new they look, never saturating as a probability
+    /// does.
+    pub fn new_log_odds(&self) -> f64 {
+        let k = self.registry.len();
+        if !self.weighs_new() {
+            return self.novelty().unwrap_or(0.0);
+        }
+        let lp = self.filter.log_posterior();
+        let best = lp[..k.min(lp.len())]
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        lp.get(k).map_or(f64::INFINITY, |l| l - best)
+    }
+
+    /// The best taught class of the posterior and its probability (`None` without classes).
+    fn best_class(&self) -> Option<(usize, f64)> {
+        filter::most_probable(self.class_posterior())
     }
 
     /// Changes the configuration of experts created from now on; existing experts keep theirs.
@@ -340,7 +466,17 @@ impl StorkTc {
         for e in self.registry.experts_mut() {
             e.model_mut().reset_window();
         }
-        self.filter.reset(n);
+        self.refresh_learned();
+        let hypotheses = n + usize::from(self.weighs_new());
+        let p_new = self.prior_of_new();
+        self.log_prior.clear();
+        self.log_prior
+            .resize(n, ((1.0 - p_new) / n.max(1) as f64).ln());
+        if self.weighs_new() {
+            self.log_prior.push(p_new.ln());
+        }
+        self.filter.reset_with_log_prior(&self.log_prior);
+        self.new_squared.fill(0.0);
         let dim = self.dim;
         for rows in [
             &mut self.means,
@@ -351,10 +487,9 @@ impl StorkTc {
         }
         self.squared_errors.iter_mut().for_each(|s| s.fill(0.0));
         self.variances.resize(n, 0.0);
-        self.step_ll.resize(n, 0.0);
+        self.step_ll.resize(hypotheses, 0.0);
         self.checkpoints.clear();
-        self.checkpoints.resize(n * CHECKPOINTS, 0.0);
-        self.refresh_learned();
+        self.checkpoints.resize(hypotheses * CHECKPOINTS, 0.0);
         let (calibrated, prior) = (
             self.params.params().calibrated_variance,
             self.params.params().calibration_prior_steps,
@@ -408,6 +543,15 @@ impl StorkTc {
                     *s += (v - y) * (v - y);
                 }
             }
+            if self.params.params().new_object.enabled {
+                let n = self.registry.len();
+                self.step_ll[n] = self
+                    .new_scale
+                    .log_likelihood(&self.density, o, &self.previous);
+                for ((s, v), y) in self.new_squared.iter_mut().zip(o).zip(&self.previous) {
+                    *s += (v - y) * (v - y);
+                }
+            }
             self.filter
                 .update_tempered(&self.step_ll, 1.0 / self.inverse_temperature);
             if let Some(slot) = checkpoint_slot(self.filter.updates()) {
@@ -428,12 +572,17 @@ impl StorkTc {
         if self.observations.len() < self.params.params().max_grasp_steps * self.dim {
             self.observations.extend_from_slice(o);
         }
+        self.previous.copy_from_slice(o);
         grasp.steps += 1;
-        let best = self.filter.best();
+        let best = self.best_class();
+        let new_probability = self.new_probability();
+        let threshold = self.params.params().confidence_threshold;
+        let grasp = self.grasp.as_mut().expect("in a grasp");
         let mut early_decision = None;
         if self.filter.updates() > 0 {
             match best {
-                Some((c, p)) if p >= self.params.params().confidence_threshold => {
+                // A class is named early only while an object not yet taught is unlikely.
+                Some((c, p)) if p >= threshold && new_probability < 1.0 - threshold => {
                     if grasp.streak > 0 && grasp.streak_class == c {
                         grasp.streak += 1;
                     } else {
@@ -444,8 +593,8 @@ impl StorkTc {
                 _ => grasp.streak = 0,
             }
             let sure = grasp.streak >= self.params.params().early_decision_steps.max(1);
-            let (made, class) = (grasp.early_made, grasp.streak_class);
-            if !made && sure && !self.looks_novel(class) {
+            let class = grasp.streak_class;
+            if !grasp.early_made && sure && !self.flags_novel(self.novelty_of(class)) {
                 let grasp = self.grasp.as_mut().expect("in a grasp");
                 grasp.early_made = true;
                 let steps = grasp.steps;
@@ -455,6 +604,7 @@ impl StorkTc {
         Ok(StepReport {
             step: self.grasp.as_ref().map_or(0, |g| g.steps),
             best,
+            new_probability,
             early_decision,
         })
     }
@@ -468,12 +618,14 @@ impl StorkTc {
             Vec::new()
         } else {
             let (reached, at_end) = checkpoints_reached(updates);
+            let new = self.weighs_new().then_some((NEW_OBJECT, &self.new_squared));
             self.registry
                 .classes()
-                .zip(self.filter.cumulative_log_likelihoods())
                 .zip(&self.squared_errors)
+                .chain(new)
+                .zip(self.filter.cumulative_log_likelihoods())
                 .zip(self.checkpoints.chunks_exact(CHECKPOINTS))
-                .map(|(((c, &ll), sq), kept)| {
+                .map(|(((c, sq), &ll), kept)| {
                     let mut checkpoints = kept[..reached].to_vec();
                     if at_end {
                         checkpoints.push(ll);
@@ -501,28 +653,42 @@ impl StorkTc {
 
     /// The decision from the current posterior.
     fn decide(&self, early: bool, steps: u32) -> Decision {
-        let Some((best, confidence)) = self.filter.best() else {
+        let new_probability = self.new_probability();
+        let Some((best, confidence)) = self.best_class() else {
             return Decision {
                 label: String::new(),
                 confidence: 0.0,
                 passed: true,
                 early,
                 novel: true,
+                new_probability,
                 novelty: f64::INFINITY,
                 steps,
             };
         };
         let novelty = self.novelty_of(best);
-        let novel = self.flags_novel(novelty);
+        let novel = self.weighs_new() && new_probability >= confidence || self.flags_novel(novelty);
         Decision {
             label: self.registry.experts()[best].name().to_string(),
             confidence,
             passed: novel || confidence < self.params.params().confidence_threshold,
             early,
             novel,
+            new_probability,
             novelty: novelty.unwrap_or(0.0),
             steps,
         }
+    }
+
+    /// Whether a novelty z-score flags the grasp.
+    fn flags_novel(&self, novelty: Option<f64>) -> bool {
+        novelty.is_some_and(|z| z > self.params.params().novelty.threshold)
+    }
+
+    /// The novelty z-score of the grasp so far against its best class (`None` before the first
+    /// update, without classes, or while the reference is too small).
+    pub fn novelty(&self) -> Option<f64> {
+        self.best_class().and_then(|(c, _)| self.novelty_of(c))
     }
 
     /// The novelty z-score of the grasp so far if `class` is its best class (`None` before the
@@ -539,16 +705,6 @@ impl StorkTc {
                 )
             }
         }
-    }
-
-    /// Whether a novelty score flags an unknown object.
-    fn flags_novel(&self, novelty: Option<f64>) -> bool {
-        novelty.is_some_and(|z| z > self.params.params().novelty.threshold)
-    }
-
-    /// Whether the grasp so far looks like an unknown object if `class` is its best class.
-    fn looks_novel(&self, class: usize) -> bool {
-        self.flags_novel(self.novelty_of(class))
     }
 
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well

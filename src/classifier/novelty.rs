@@ -1,5 +1,8 @@
-//! Novelty of a grasp: how badly the best expert explains it, against how well experts explained
-//! their own classes' grasps before learning them (docs/algorithm.md §6.2).
+//! The novelty z-score of a grasp: how badly the best expert explains it, against how well
+//! experts explained their own classes' grasps before learning them (docs/algorithm.md §6.2).
+//! It is published beside the posterior, and a score above `decision.novelty.threshold` flags a
+//! grasp novel as the filter's new-object hypothesis does ([`super::new_object`]): the score
+//! follows the experts as they learn, the hypothesis is there from the first grasp.
 //!
 //! The score is a robust z-value: `(median - x) / max(1.4826 MAD, min_sd)`, with `x` the best
 //! class's mean per-step log-likelihood over the grasp, and the median and the median absolute
@@ -114,7 +117,8 @@ pub struct NoveltyParams {
     pub min_history: u32,
     /// Floor on the reference's robust spread, nats per step.
     pub min_sd: f64,
-    /// A grasp whose score exceeds this is flagged as a probably unknown object (and passed).
+    /// A grasp whose score exceeds this is flagged novel (and passed) whatever the new-object
+    /// hypothesis's posterior.
     pub threshold: f64,
 }
 
@@ -123,7 +127,7 @@ impl Default for NoveltyParams {
         Self {
             min_history: 3,
             min_sd: 1.0,
-            threshold: 2.0,
+            threshold: 3.5,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The classifier's decision settings, in two stages: [`DecisionParams`] as written in the
 //! configuration, and [`DecisionConfig`], checked, which is all the classifier accepts.
 
-use super::{NoveltyParams, OutputDensity};
+use super::{NewObjectParams, NoveltyParams, OutputDensity};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -58,8 +58,10 @@ pub struct DecisionParams {
     /// Pseudo-steps of zero error the per-output error estimate starts from, so that a class
     /// with few grasps stays close to the shared variance.
     pub calibration_prior_steps: f64,
-    /// The novelty test.
+    /// The novelty z-score (published with every posterior; above its threshold, a flag).
     pub novelty: NoveltyParams,
+    /// The hypothesis "an object not yet taught" (docs/algorithm.md §6.5).
+    pub new_object: NewObjectParams,
 }
 
 impl Default for DecisionParams {
@@ -73,6 +75,7 @@ impl Default for DecisionParams {
             tail_dof: 1.0,
             calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
+            new_object: NewObjectParams::default(),
         }
     }
 }
@@ -131,6 +134,13 @@ impl DecisionParams {
             return bad(
                 "novelty.threshold",
                 format!("must be finite, got {threshold}"),
+            );
+        }
+        let spread = d.new_object.spread;
+        if !(spread.is_finite() && spread > 0.0) {
+            return bad(
+                "new_object.spread",
+                format!("must be positive and finite, got {spread}"),
             );
         }
         Ok(DecisionConfig(*self))
@@ -229,6 +239,16 @@ mod tests {
                     ..d()
                 },
                 "novelty.threshold",
+            ),
+            (
+                DecisionParams {
+                    new_object: NewObjectParams {
+                        spread: 0.0,
+                        ..NewObjectParams::default()
+                    },
+                    ..d()
+                },
+                "new_object.spread",
             ),
         ] {
             assert_eq!(params.validate().unwrap_err().key, key);

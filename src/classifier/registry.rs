@@ -10,9 +10,9 @@ use thiserror::Error;
 
 /// Longest class label accepted, in bytes.
 pub const MAX_LABEL_BYTES: usize = 128;
-/// Format version of [`Expert::to_bytes`] and [`ExpertRegistry::to_bytes`]; version 1 (no own
-/// scores, no evidence) still loads.
-pub const EXPERT_FORMAT_VERSION: u32 = 2;
+/// Format version of [`Expert::to_bytes`] and [`ExpertRegistry::to_bytes`]; versions 1 (no own
+/// scores, no evidence) and 2 (no one-step changes) still load.
+pub const EXPERT_FORMAT_VERSION: u32 = 3;
 /// Own-grasp scores each expert keeps for the novelty test (the most recent).
 pub const OWN_SCORES_KEPT: usize = 256;
 
@@ -110,6 +110,8 @@ pub struct Expert {
     own_scores: Vec<f64>,
     evidence: Vec<Evidence>,
     residuals: Residuals,
+    changes: Residuals,
+    creation_evidence: Option<Evidence>,
 }
 
 /// Per-output mean squared one-step error of an expert on its own class's grasps, scored before
@@ -140,6 +142,16 @@ impl Residuals {
     /// Steps recorded.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// Outputs recorded (0 before any step).
+    pub fn dim(&self) -> usize {
+        self.sum_sq.len()
+    }
+
+    /// The squared errors of output `k` summed over the steps recorded (0 past the outputs).
+    pub fn sum_sq(&self, k: usize) -> f64 {
+        self.sum_sq.get(k).copied().unwrap_or(0.0)
     }
 
     /// Mean squared error of output `k` (0 before any step).
@@ -173,7 +185,40 @@ struct ExpertRecord {
     residuals: Residuals,
     own_scores: Vec<f64>,
     evidence: Vec<Evidence>,
+    changes: Residuals,
+    creation_evidence: Option<Evidence>,
     model: Vec<u8>,
+}
+
+/// The layout of format version 2.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct ExpertRecordV2 {
+    version: u32,
+    name: String,
+    grasps_learned: u32,
+    history: RunningStats,
+    residuals: Residuals,
+    own_scores: Vec<f64>,
+    evidence: Vec<Evidence>,
+    model: Vec<u8>,
+}
+
+impl From<ExpertRecordV2> for ExpertRecord {
+    fn from(r: ExpertRecordV2) -> Self {
+        Self {
+            version: r.version,
+            name: r.name,
+            grasps_learned: r.grasps_learned,
+            history: r.history,
+            residuals: r.residuals,
+            own_scores: r.own_scores,
+            evidence: r.evidence,
+            changes: Residuals::default(),
+            creation_evidence: None,
+            model: r.model,
+        }
+    }
 }
 
 /// The layout of format version 1.
@@ -198,6 +243,8 @@ impl From<ExpertRecordV1> for ExpertRecord {
             residuals: r.residuals,
             own_scores: Vec::new(),
             evidence: Vec::new(),
+            changes: Residuals::default(),
+            creation_evidence: None,
             model: r.model,
         }
     }
@@ -224,6 +271,8 @@ impl Expert {
             own_scores: Vec::new(),
             evidence: Vec::new(),
             residuals: Residuals::default(),
+            changes: Residuals::default(),
+            creation_evidence: None,
         })
     }
 
@@ -292,6 +341,29 @@ impl Expert {
         self.residuals.add(sum_sq, steps);
     }
 
+    /// The one-step changes of its own labelled grasps (squared, summed per output): what the
+    /// new-object hypothesis takes its scale from.
+    pub fn changes(&self) -> &Residuals {
+        &self.changes
+    }
+
+    /// The evidence of the grasp whose label created this class, decided when its truth was "an
+    /// object not yet taught": how each class known then scored against that hypothesis.
+    pub fn creation_evidence(&self) -> Option<&Evidence> {
+        self.creation_evidence.as_ref()
+    }
+
+    /// Records the evidence of the grasp that creates this class.
+    pub fn record_creation_evidence(&mut self, evidence: Evidence) {
+        self.creation_evidence = Some(evidence);
+    }
+
+    /// Records the squared one-step changes (summed per output over `steps` steps) of one of
+    /// its own grasps.
+    pub fn record_changes(&mut self, sum_sq: &[f64], steps: u64) {
+        self.changes.add(sum_sq, steps);
+    }
+
     /// Trains on one grasp (window reset, then for each t: push o_t, train on o_t+1); returns
     /// the outcome of each step. A grasp that would leave a non-finite value in the model (finite
     /// observations near `f64::MAX`) is refused and the expert left as it was.
@@ -345,6 +417,8 @@ impl Expert {
             residuals: self.residuals.clone(),
             own_scores: self.own_scores.clone(),
             evidence: self.evidence.clone(),
+            changes: self.changes.clone(),
+            creation_evidence: self.creation_evidence.clone(),
             model: self.model.to_bytes(),
         })
         .expect("serialising to memory cannot fail")
@@ -356,6 +430,9 @@ impl Expert {
         let (version, _) = postcard::take_from_bytes::<u32>(bytes).map_err(decode)?;
         let rec: ExpertRecord = match version {
             1 => postcard::from_bytes::<ExpertRecordV1>(bytes)
+                .map_err(decode)?
+                .into(),
+            2 => postcard::from_bytes::<ExpertRecordV2>(bytes)
                 .map_err(decode)?
                 .into(),
             EXPERT_FORMAT_VERSION => postcard::from_bytes(bytes).map_err(decode)?,
@@ -385,6 +462,8 @@ impl Expert {
             own_scores: rec.own_scores,
             evidence: rec.evidence,
             residuals: rec.residuals,
+            changes: rec.changes,
+            creation_evidence: rec.creation_evidence,
         })
     }
 }
@@ -475,15 +554,7 @@ impl ExpertRegistry {
         }
         let mut model = StorkGp::new(self.template.clone());
         model.set_prediction_precision(self.precision);
-        self.experts.push(Expert {
-            name: label.to_string(),
-            model,
-            grasps_learned: 0,
-            history: RunningStats::default(),
-            own_scores: Vec::new(),
-            evidence: Vec::new(),
-            residuals: Residuals::default(),
-        });
+        self.experts.push(Expert::new(label, model)?);
         Ok((self.experts.len() - 1, true))
     }
 
@@ -573,7 +644,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn version_1_experts_load_without_scores_or_evidence_and_save_as_version_2() {
+    fn older_experts_load_without_what_their_version_lacks_and_save_as_the_current_one() {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
         let mut e = Expert::new("cup", StorkGp::new(cfg.expert.clone())).unwrap();
         e.record_own_score(-3.0);
@@ -604,10 +675,28 @@ pub(crate) mod tests {
                 .len(),
             1
         );
-        let mut v3 = v1;
-        v3[0] = 3;
-        let err = Expert::from_bytes(&v3).unwrap_err().to_string();
-        assert!(err.contains("version 3"), "{err}");
+        // Version 2: scores and evidence, no one-step changes.
+        e.record_changes(&[1.0; 3], 2);
+        let v2 = postcard::to_stdvec(&ExpertRecordV2 {
+            version: 2,
+            name: "cup".into(),
+            grasps_learned: 2,
+            history: e.history().clone(),
+            residuals: Residuals::default(),
+            own_scores: e.own_scores().to_vec(),
+            evidence: e.evidence().to_vec(),
+            model: e.model().to_bytes(),
+        })
+        .unwrap();
+        let two = Expert::from_bytes(&v2).unwrap();
+        assert_eq!(two.own_scores(), [-3.0]);
+        assert_eq!(two.changes().steps(), 0);
+        let again = Expert::from_bytes(&e.to_bytes()).unwrap();
+        assert_eq!(again.changes(), e.changes());
+        let mut v4 = v1;
+        v4[0] = 4;
+        let err = Expert::from_bytes(&v4).unwrap_err().to_string();
+        assert!(err.contains("version 4"), "{err}");
     }
 
     #[test]

@@ -112,7 +112,7 @@ pub fn fit_inverse_temperature<'a>(
 }
 
 /// The minimiser of `f` on `[lo, hi]` by golden-section search (to 1e-6 in the argument).
-fn golden_section_min(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
+pub(crate) fn golden_section_min(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> f64 {
     let r = (5f64.sqrt() - 1.0) / 2.0;
     let (mut a, mut b) = (hi - r * (hi - lo), lo + r * (hi - lo));
     let (mut fa, mut fb) = (f(a), f(b));

@@ -8,7 +8,7 @@ use serde_json::{json, Value};
 use std::path::PathBuf;
 use stork::classifier::DecisionParams;
 use stork::evaluation::{
-    mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult,
+    mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult, TrialSplit,
 };
 use stork::gp::Precision;
 
@@ -44,6 +44,13 @@ pub struct EvaluateArgs {
     /// presented among phase 2's and never labelled, to measure the novelty flag.
     #[arg(long, default_value_t = 0)]
     unknown_classes: usize,
+    /// Teach early, test late: teach only the grasps of these trials (`A-B`, e.g. 1-6) by the
+    /// protocol, then present those of --test-trials, never labelled.
+    #[arg(long, value_parser = trial_range, requires = "test_trials")]
+    teach_trials: Option<(u32, u32)>,
+    /// The trials presented after --teach-trials, never labelled (`A-B`, e.g. 11-20).
+    #[arg(long, value_parser = trial_range, requires = "teach_trials")]
+    test_trials: Option<(u32, u32)>,
     /// White noise added to every raw taxel reading, standard deviation in raw units.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     taxel_noise: f64,
@@ -123,6 +130,20 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let dataset = load_dataset(&args.dataset, &config.features.hand)?
         .paper_selection(args.max_trial)
         .filter(|g| g.trial >= args.min_trial);
+    let split = args
+        .teach_trials
+        .zip(args.test_trials)
+        .map(|(teach, test)| TrialSplit { teach, test });
+    if let Some(s) = split {
+        ensure!(
+            s.teach.1 < s.test.0 || s.test.1 < s.teach.0,
+            "--teach-trials {}-{} and --test-trials {}-{} must not overlap",
+            s.teach.0,
+            s.teach.1,
+            s.test.0,
+            s.test.1
+        );
+    }
     let classes = dataset.classes();
     let settings = EvalSettings {
         repeats: args.repeats,
@@ -137,6 +158,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         },
         traces: 4,
         unknown_classes: args.unknown_classes,
+        split,
     };
     eprintln!(
         "evaluating {} grasps of {} classes ({} never taught), {} streams, {} repeats, \
@@ -210,6 +232,17 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     Ok(())
 }
 
+/// Parses a range of trials `A-B` (`A <= B`, both at least 1).
+fn trial_range(text: &str) -> Result<(u32, u32), String> {
+    let rule = || format!("{text:?} is not a range of trials A-B with 1 <= A <= B, e.g. 1-6");
+    let (a, b) = text.split_once('-').ok_or_else(rule)?;
+    let (a, b): (u32, u32) = (
+        a.trim().parse().map_err(|_| rule())?,
+        b.trim().parse().map_err(|_| rule())?,
+    );
+    (a >= 1 && a <= b).then_some((a, b)).ok_or_else(rule)
+}
+
 /// A mean and a standard deviation.
 type MeanSd = (f64, f64);
 
@@ -256,6 +289,12 @@ impl Report {
         let brier = stat(results, |r| r.brier);
         let log_loss = stat(results, |r| r.log_loss);
         let own_ll = stat(results, |r| r.own_log_likelihood);
+        let new_recall = stat(results, |r| r.new_object_recall);
+        let new_claimed = stat(results, |r| r.new_object_claimed);
+        let new_n = stat(results, |r| r.new_objects as f64);
+        let open_ece = stat(results, |r| r.open_expected_calibration_error);
+        let open_brier = stat(results, |r| r.open_brier);
+        let open_ll = stat(results, |r| r.open_log_loss);
         let beta = stat(results, |r| r.inverse_temperature);
         let mut fractions: Vec<f64> = results
             .iter()
@@ -292,6 +331,15 @@ impl Report {
             "own_log_likelihood": ms(own_ll),
             "inverse_temperature": ms(beta),
             "novel_flag_rate": ms(novel),
+            "known_flagged": ms(novel),
+            "new_objects": ms(new_n),
+            "new_object_recall": ms(new_recall),
+            "new_object_claimed": ms(new_claimed),
+            "open_world_calibration": {
+                "expected_calibration_error": ms(open_ece),
+                "brier": ms(open_brier),
+                "log_loss": ms(open_ll),
+            },
             "expected_calibration_error": ms(ece),
             "brier": ms(brier),
             "log_loss": ms(log_loss),
@@ -339,14 +387,20 @@ impl Report {
             ("accuracy of early decisions", early, None),
             ("grasps with an early decision", early_cov, None),
             ("fraction of grasp at early decision", early_frac, None),
-            ("known objects flagged novel", novel, None),
+            ("known grasps flagged new (known_flagged)", novel, None),
+            ("new objects per repeat", new_n, None),
+            ("new objects flagged new (recall)", new_recall, None),
+            ("new objects claimed as known", new_claimed, None),
+            ("ECE over K+1 outcomes, every grasp", open_ece, None),
+            ("Brier over K+1 outcomes", open_brier, None),
+            ("log loss over K+1 outcomes", open_ll, None),
             ("expected calibration error (15 bins)", ece, None),
             ("Brier score", brier, None),
             ("log loss of the true class", log_loss, None),
         ];
         if unknown > 0 {
-            rows.push(("unknown objects flagged novel", recall, None));
-            rows.push(("novelty AUROC, unknown vs known", auroc, None));
+            rows.push(("never-taught objects flagged new", recall, None));
+            rows.push(("AUROC of the new-object odds", auroc, None));
         }
         rows.push(("own-class log-likelihood per step", own_ll, None));
         rows.push(("inverse temperature at the end", beta, None));

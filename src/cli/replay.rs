@@ -200,11 +200,12 @@ pub fn run(args: ReplayArgs) -> Result<()> {
                     "WRONG".to_string()
                 };
                 let line = format!(
-                    "grasp {:>3} {:<20} -> {:<20} {:.3}{}{}{} [{mark}]  accuracy {}",
+                    "grasp {:>3} {:<20} -> {:<20} {:.3}, new {:.3}{}{}{} [{mark}]  accuracy {}",
                     k + 1,
                     r.truth,
                     format!("{:?}", r.decision.label),
                     r.decision.confidence,
+                    r.decision.new_probability,
                     if r.decision.passed { " pass" } else { "" },
                     if r.decision.novel { " novel" } else { "" },
                     early,
@@ -225,7 +226,11 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         },
     )?;
     bar.finish_and_clear();
-    print_summary(&results, tc.classes().map(str::to_string).collect());
+    print_summary(
+        &results,
+        tc.classes().map(str::to_string).collect(),
+        config.decision.params().confidence_threshold,
+    );
     if let (Some(path), Some(w)) = (&args.record, recording) {
         let bytes = w.finish()?;
         std::fs::write(path, bytes)
@@ -242,6 +247,8 @@ pub fn run(args: ReplayArgs) -> Result<()> {
                     "truth": r.truth,
                     "label": r.decision.label,
                     "confidence": r.decision.confidence,
+                    "new_probability": r.decision.new_probability,
+                    "new_class": r.created,
                     "passed": r.decision.passed,
                     "novel": r.decision.novel,
                     "steps": r.decision.steps,
@@ -330,7 +337,7 @@ fn live(args: &ReplayArgs, config: &Config, grasps: &[&RecordedGrasp]) -> Result
     Ok(())
 }
 
-fn print_summary(results: &[GraspResult], classes: Vec<String>) {
+fn print_summary(results: &[GraspResult], classes: Vec<String>, threshold: f64) {
     let scored: Vec<&GraspResult> = results.iter().filter(|r| !r.created).collect();
     let hits = scored.iter().filter(|r| r.correct()).count();
     let early: Vec<&GraspResult> = scored
@@ -394,26 +401,48 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>) {
         "expected calibration error (15 bins)",
         format!("{:.3}", expected_calibration_error(&calibration))
     );
-    // Grasps of a class not taught yet, once some class is known: what the novelty flag is for.
+    // Grasps of a class not taught yet, once some class is known: new objects.
     let untaught: Vec<&GraspResult> = results
         .iter()
         .filter(|r| r.created && !r.decision.label.is_empty())
         .collect();
     let flagged = |rs: &[&GraspResult]| rs.iter().filter(|r| r.decision.novel).count();
+    let claimed = untaught
+        .iter()
+        .filter(|r| (!r.decision.novel && r.decision.confidence >= threshold) || r.early.is_some())
+        .count();
+    let count = |n: usize, of: usize| format!("{:.3} ({n}/{of})", frac(n, of));
     println!(
         "{:<40} {:>8}",
-        "untaught classes flagged novel",
-        format!(
-            "{:.3} ({}/{})",
-            frac(flagged(&untaught), untaught.len()),
-            flagged(&untaught),
-            untaught.len()
-        )
+        "new objects flagged new (recall)",
+        count(flagged(&untaught), untaught.len())
     );
     println!(
         "{:<40} {:>8}",
-        "known classes flagged novel",
-        format!("{:.3}", frac(flagged(&scored), scored.len()))
+        "new objects claimed as known",
+        count(claimed, untaught.len())
+    );
+    println!(
+        "{:<40} {:>8}",
+        "known grasps flagged new",
+        count(flagged(&scored), scored.len())
+    );
+    // Over the taught classes and "not yet taught": the decision's top outcome, right when it
+    // names the truth (a class, or new for a class not taught yet).
+    let open: Vec<Scored> = results
+        .iter()
+        .filter(|r| !(r.created && r.decision.label.is_empty()))
+        .map(|r| {
+            let d = &r.decision;
+            let says_new = d.new_probability >= d.confidence;
+            let right = if says_new { r.created } else { r.correct() };
+            Scored::of_decision(d.confidence.max(d.new_probability), right)
+        })
+        .collect();
+    println!(
+        "{:<40} {:>8}",
+        "ECE over K+1 outcomes (15 bins)",
+        format!("{:.3}", expected_calibration_error(&open))
     );
     println!("{:<40} {:>8}", "sensor messages refused (skipped)", refused);
     println!("\nconfusion (rows: true class, columns: decided)");

@@ -70,15 +70,17 @@ pub struct Live {
     pub active: bool,
     /// Its observations so far.
     pub step: u32,
-    /// Classes, in posterior order.
+    /// Taught classes, in posterior order.
     pub classes: Vec<String>,
-    /// Posterior probabilities.
+    /// Posterior probability of each taught class.
     pub probabilities: Vec<f64>,
-    /// Most probable class.
+    /// Posterior probability of an object not yet taught (the page's "new object" bar).
+    pub new_probability: f64,
+    /// Most probable taught class.
     pub best_class: String,
     /// Its probability.
     pub confidence: f64,
-    /// Novelty score.
+    /// The running novelty z-score.
     pub novelty: f64,
     /// The confidence a decision needs.
     pub threshold: f64,
@@ -105,6 +107,8 @@ pub struct Entry {
     pub passed: bool,
     /// Looks like an object never taught.
     pub novel: bool,
+    /// Posterior probability of an object not yet taught at the grasp's end.
+    pub new_probability: f64,
     /// Observations of the grasp.
     pub steps: u32,
     /// The early decision, if one was made.
@@ -117,8 +121,11 @@ pub struct Entry {
     pub created: bool,
     /// In a replay, the label the bag recorded.
     pub recorded: Option<String>,
-    /// Passed or novel, and not labelled yet (and still kept for a label).
+    /// The grasp's label was requested (`stork/label_request`) and is not taught yet, and the
+    /// grasp is still kept for a label.
     pub needs_label: bool,
+    /// Why its label was requested, if it was.
+    pub label_request: Option<String>,
     /// Still among the finished grasps the node keeps for a label.
     pub labellable: bool,
 }
@@ -307,7 +314,8 @@ impl Feed {
         });
     }
 
-    /// The outputs of one input: posteriors update the grasp in progress, decisions the log.
+    /// The outputs of one input: posteriors update the grasp in progress, decisions the log,
+    /// label requests mark their grasp's entry as needing a label.
     pub fn outputs(&self, out: &[Output]) {
         for o in out {
             match o {
@@ -320,6 +328,7 @@ impl Feed {
                     l.step = p.step;
                     l.classes.clone_from(&p.classes);
                     l.probabilities.clone_from(&p.probabilities);
+                    l.new_probability = p.new_probability;
                     l.best_class.clone_from(&p.best_class);
                     l.confidence = p.confidence;
                     l.novelty = p.novelty;
@@ -362,9 +371,9 @@ impl Feed {
                             confidence: d.confidence,
                             passed: d.passed,
                             novel: d.novel,
+                            new_probability: d.new_probability,
                             steps: d.steps,
                             early,
-                            needs_label: d.passed || d.novel,
                             labellable: true,
                             ..Entry::default()
                         });
@@ -374,6 +383,18 @@ impl Feed {
                             e.labellable = false;
                             e.needs_label = false;
                         }
+                    });
+                }
+                Output::LabelRequest(r) => {
+                    self.board.send_if_modified(|b| {
+                        b.log
+                            .iter_mut()
+                            .find(|e| e.grasp_id == r.grasp_id)
+                            .map(|e| {
+                                e.label_request = Some(r.reason.clone());
+                                e.needs_label = e.truth.is_none() && e.labellable;
+                            })
+                            .is_some()
                     });
                 }
                 Output::Refused(_) | Output::Reanchored { .. } => {}

@@ -1,7 +1,7 @@
 //! The feed's bookkeeping: what a page sees after posteriors, decisions and labels.
 
 use super::*;
-use crate::ros::msg::{ChannelFloat32, ClassPosterior, GraspDecision};
+use crate::ros::msg::{ChannelFloat32, ClassPosterior, GraspDecision, LabelRequest};
 use crate::tactile::{HandProfile, TaxelConvention};
 
 fn feed() -> (Feed, Watchers) {
@@ -23,13 +23,20 @@ fn feed() -> (Feed, Watchers) {
 }
 
 fn posterior(grasp_id: u64, step: u32, p_cup: f64) -> Output {
+    posterior_with_new(grasp_id, step, p_cup, 0.0)
+}
+
+/// A posterior with `p_new` on an object not yet taught and the rest split `p_cup` : 1 - `p_cup`.
+fn posterior_with_new(grasp_id: u64, step: u32, p_cup: f64, p_new: f64) -> Output {
+    let (cup, book) = (p_cup * (1.0 - p_new), (1.0 - p_cup) * (1.0 - p_new));
     Output::Posterior(ClassPosterior {
         grasp_id,
         step,
         classes: vec!["cup".into(), "book".into()],
-        probabilities: vec![p_cup, 1.0 - p_cup],
+        probabilities: vec![cup, book],
+        new_probability: p_new,
         best_class: if p_cup >= 0.5 { "cup" } else { "book" }.into(),
-        confidence: p_cup.max(1.0 - p_cup),
+        confidence: cup.max(book),
         ..Default::default()
     })
 }
@@ -42,6 +49,21 @@ fn decision(grasp_id: u64, label: &str, confidence: f64, early: bool, passed: bo
         passed,
         early,
         steps: 7,
+        ..Default::default()
+    })
+}
+
+fn label_request(grasp_id: u64, novel: bool) -> Output {
+    Output::LabelRequest(LabelRequest {
+        grasp_id,
+        novel,
+        passed: true,
+        reason: if novel {
+            LabelRequest::NEW_OBJECT
+        } else {
+            LabelRequest::BELOW_THRESHOLD
+        }
+        .into(),
         ..Default::default()
     })
 }
@@ -76,8 +98,12 @@ fn posteriors_and_decisions_reach_the_page_and_labels_score_them() {
         (4, "cup", false)
     );
     assert_eq!(e.early.as_ref().map(|e| e.steps), Some(7));
-    // A passed grasp needs a label; a wrong label is scored wrong.
-    f.outputs(&[posterior(5, 1, 0.4), decision(5, "book", 0.6, false, true)]);
+    // A passed grasp's label request makes it need a label; a wrong label is scored wrong.
+    f.outputs(&[
+        posterior(5, 1, 0.4),
+        decision(5, "book", 0.6, false, true),
+        label_request(5, false),
+    ]);
     let board = w.board.borrow().clone();
     assert_eq!(
         board.log.iter().map(|e| e.grasp_id).collect::<Vec<_>>(),
@@ -197,4 +223,64 @@ fn sensor_messages_are_mirrored_in_place() {
         (w.live.borrow().threshold, w.board.borrow().threshold),
         (0.9, 0.9)
     );
+}
+
+#[test]
+fn the_new_object_bar_follows_the_posterior_and_needs_label_follows_the_label_request() {
+    let (f, w) = feed();
+    f.outputs(&[posterior_with_new(3, 1, 0.5, 0.2)]);
+    assert_eq!(w.live.borrow().new_probability, 0.2);
+    f.outputs(&[posterior_with_new(3, 2, 0.5, 0.7)]);
+    let live = w.live.borrow().clone();
+    assert_eq!((live.step, live.new_probability), (2, 0.7));
+    assert!((live.probabilities.iter().sum::<f64>() + live.new_probability - 1.0).abs() < 1e-12);
+    // The posterior of the next grasp replaces it.
+    f.outputs(&[posterior_with_new(4, 1, 0.9, 0.0)]);
+    assert_eq!(w.live.borrow().new_probability, 0.0);
+
+    // A passed decision alone does not ask for a label: its label request does.
+    let novel = Output::Decision(GraspDecision {
+        grasp_id: 4,
+        label: "cup".into(),
+        confidence: 0.3,
+        passed: true,
+        novel: true,
+        new_probability: 0.7,
+        steps: 5,
+        ..Default::default()
+    });
+    f.outputs(&[novel]);
+    let e = w.board.borrow().log[0].clone();
+    assert_eq!((e.grasp_id, e.new_probability), (4, 0.7));
+    assert!(
+        e.novel && !e.needs_label && e.label_request.is_none(),
+        "{e:?}"
+    );
+    f.outputs(&[label_request(4, true)]);
+    let e = w.board.borrow().log[0].clone();
+    assert!(e.needs_label, "{e:?}");
+    assert_eq!(e.label_request.as_deref(), Some(LabelRequest::NEW_OBJECT));
+    // A request for a grasp not in the log changes nothing.
+    let before = w.board.borrow().clone();
+    f.outputs(&[label_request(99, false)]);
+    assert_eq!(*w.board.borrow(), before);
+    // Taught, it no longer needs one; the request's reason stays.
+    f.labelled(&learned(4, "mug", true), &ListClassesResponse::default());
+    let e = w.board.borrow().log[0].clone();
+    assert!(!e.needs_label && e.label_request.is_some(), "{e:?}");
+    // Beyond the grasps the node keeps (16 here), a request cannot make a grasp need a label.
+    f.outputs(&[decision(6, "cup", 0.6, false, true)]);
+    for g in 10..(10 + 16) {
+        f.outputs(&[decision(g, "cup", 0.999, false, false)]);
+    }
+    f.outputs(&[label_request(6, false)]);
+    let e = w
+        .board
+        .borrow()
+        .log
+        .iter()
+        .find(|e| e.grasp_id == 6)
+        .cloned();
+    let e = e.expect("grasp 6 is in the log");
+    assert!(!e.labellable && !e.needs_label, "{e:?}");
 }

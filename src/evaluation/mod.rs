@@ -60,6 +60,18 @@ pub struct EvalSettings {
     pub traces: usize,
     /// Classes never taught in each repeat (chosen at random per repeat).
     pub unknown_classes: usize,
+    /// Teach early, test late: the protocol teaches only the grasps of `teach` trials, then
+    /// presents those of `test` trials, never labelled (`None`: the protocol of every trial).
+    pub split: Option<TrialSplit>,
+}
+
+/// The trials a teach-early, test-late repeat teaches and tests (inclusive ranges).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TrialSplit {
+    /// Trials taught, first and last.
+    pub teach: (u32, u32),
+    /// Trials tested (never labelled), first and last.
+    pub test: (u32, u32),
 }
 
 /// An evaluation that cannot run.
@@ -133,9 +145,15 @@ pub struct GraspOutcome {
     pub phase2: bool,
     /// Its class is never taught in this repeat.
     pub unknown: bool,
+    /// Its class had no expert when it was presented, and another class had one: an object not
+    /// yet taught (every grasp of a never-taught class, the first of each other class but the
+    /// first grasp of all).
+    pub new: bool,
+    /// The posterior probability the classifier gave to an object not yet taught.
+    pub new_probability: f64,
     /// The decision at the end of the grasp.
     pub label: String,
-    /// The posterior of `label`.
+    /// The posterior of `label` (over the taught classes and an object not yet taught).
     pub confidence: f64,
     /// Passed on (confidence below the threshold).
     pub passed: bool,
@@ -145,7 +163,7 @@ pub struct GraspOutcome {
     pub novelty: f64,
     /// The early decision, if one was made: its label and the observations seen.
     pub early: Option<(String, u32)>,
-    /// The final posterior, in the order of `classes`.
+    /// The final posterior of the taught classes, in the order of `classes`.
     pub posterior: Vec<f64>,
     /// The classes known during the grasp.
     pub classes: Vec<String>,
@@ -186,6 +204,22 @@ pub struct RepeatResult {
     pub inverse_temperature: f64,
     /// Each phase-2 grasp's final posterior, scored against its true class.
     pub scored: Vec<Scored>,
+    /// Grasps of objects not yet taught (see [`GraspOutcome::new`]).
+    pub new_objects: usize,
+    /// Their fraction flagged novel.
+    pub new_object_recall: f64,
+    /// Their fraction claimed as a known class: at or above the threshold at the end, or named
+    /// by an early decision.
+    pub new_object_claimed: f64,
+    /// Every grasp presented with at least one class taught, its final posterior over the
+    /// taught classes and "not yet taught" scored against its truth (a class, or new).
+    pub open_scored: Vec<Scored>,
+    /// Expected calibration error of `open_scored`.
+    pub open_expected_calibration_error: f64,
+    /// Its mean Brier score.
+    pub open_brier: f64,
+    /// Its log loss.
+    pub open_log_loss: f64,
     /// Every grasp's decision, in presentation order.
     pub grasps: Vec<GraspOutcome>,
     /// Expected calibration error of the phase-2 grasps' final confidences.
@@ -322,7 +356,6 @@ pub fn run_repeat(
         });
     }
     let mut rng = SplitMix64::new(settings.seed.wrapping_add(repeat as u64));
-    let (mut phase1, phase2) = presentation_order(dataset, &mut rng);
     // A stream of its own, so that the presentation order and the noise do not depend on it.
     let mut pick = SplitMix64::new(!settings.seed.wrapping_add(repeat as u64));
     let mut unknown = classes.clone();
@@ -330,7 +363,14 @@ pub fn run_repeat(
     unknown.truncate(settings.unknown_classes);
     unknown.sort();
     let is_unknown = |gi: usize| unknown.contains(&dataset.grasps()[gi].class);
-    phase1.retain(|&gi| !is_unknown(gi));
+    let (phase1, phase2) = match settings.split {
+        None => {
+            let (mut phase1, phase2) = presentation_order(dataset, &mut rng);
+            phase1.retain(|&gi| !is_unknown(gi));
+            (phase1, phase2)
+        }
+        Some(split) => split_order(dataset, split, &unknown, &mut rng),
+    };
     let total = phase1.len() + phase2.len();
     let mut tc = StorkTc::new(settings.expert.clone(), settings.decision);
     tc.set_prediction_precision(settings.prediction_precision);
@@ -352,6 +392,13 @@ pub fn run_repeat(
         own_log_likelihood: 0.0,
         inverse_temperature: 0.0,
         scored: Vec::with_capacity(phase2.len()),
+        new_objects: 0,
+        new_object_recall: f64::NAN,
+        new_object_claimed: f64::NAN,
+        open_scored: Vec::with_capacity(total),
+        open_expected_calibration_error: 0.0,
+        open_brier: 0.0,
+        open_log_loss: 0.0,
         grasps: Vec::with_capacity(total),
         expected_calibration_error: 0.0,
         brier: 0.0,
@@ -366,6 +413,13 @@ pub fn run_repeat(
     let (mut kept, mut kept_hits, mut early_hits) = (0, 0, 0);
     let (mut novel, mut own_ll, mut own_n) = (0, 0.0, 0usize);
     let (mut known_scores, mut unknown_scores, mut unknown_flagged) = (Vec::new(), Vec::new(), 0);
+    let (mut new_flagged, mut new_claimed) = (0, 0);
+    let threshold = settings.decision.params().confidence_threshold;
+    // In the teach-early, test-late split, phase 2 is the test: every grasp unlabelled.
+    let labelled = |k: usize, gi: usize| match settings.split {
+        None => !is_unknown(gi),
+        Some(_) => k < phase1.len(),
+    };
     for (k, &gi) in phase1.iter().chain(&phase2).enumerate() {
         let grasp = &dataset.grasps()[gi];
         let drift = settings.perturbation.taxel_drift * k as f64 / total as f64;
@@ -377,7 +431,9 @@ pub fn run_repeat(
             &mut rng,
         )?;
         let in_phase2 = k >= phase1.len();
-        let never_taught = is_unknown(gi);
+        let never_taught = !labelled(k, gi);
+        let taught = tc.classes().position(|c| c == grasp.class);
+        let new = taught.is_none() && !tc.registry().is_empty();
         tc.start_grasp()?;
         let mut best_at = Vec::with_capacity(obs.len());
         let mut trace = Vec::new();
@@ -399,18 +455,38 @@ pub fn run_repeat(
                 early = Some(d);
             }
         }
-        if in_phase2 && !never_taught {
-            let truth = tc.classes().position(|c| c == grasp.class);
-            let scored = Scored::of_posterior(tc.filter().posterior(), truth);
-            result.scored.push(scored);
+        let n_classes = tc.registry().len();
+        // The posterior over the taught classes and, last, "not yet taught" (when weighed).
+        let open = tc.filter().posterior();
+        let open_truth = match (taught, open.len() > n_classes) {
+            (Some(c), _) => Some(c),
+            (None, true) => Some(n_classes),
+            (None, false) => None,
+        };
+        if in_phase2 && taught.is_some() {
+            result.scored.push(Scored::of_posterior(open, taught));
         }
-        let posterior = tc.filter().posterior().to_vec();
+        if n_classes > 0 {
+            result
+                .open_scored
+                .push(Scored::of_posterior(open, open_truth));
+        }
+        let posterior = tc.class_posterior().to_vec();
+        let new_log_odds = tc.new_log_odds();
         let (decision, record) = tc.end_grasp()?;
+        if new {
+            result.new_objects += 1;
+            new_flagged += usize::from(decision.novel);
+            let claims = !decision.novel && decision.confidence >= threshold;
+            new_claimed += usize::from(claims || early.is_some());
+        }
         result.grasps.push(GraspOutcome {
             class: grasp.class.clone(),
             trial: grasp.trial,
             phase2: in_phase2,
-            unknown: never_taught,
+            unknown: is_unknown(gi),
+            new,
+            new_probability: decision.new_probability,
             label: decision.label.clone(),
             confidence: decision.confidence,
             passed: decision.passed,
@@ -420,14 +496,14 @@ pub fn run_repeat(
             posterior,
             classes: tc.classes().map(str::to_string).collect(),
         });
-        if never_taught {
-            unknown_scores.push(decision.novelty);
+        if never_taught && taught.is_none() {
+            unknown_scores.push(new_log_odds);
             unknown_flagged += usize::from(decision.novel);
             progress(k + 1, total);
             continue;
         }
         if in_phase2 {
-            known_scores.push(decision.novelty);
+            known_scores.push(new_log_odds);
             if let Some(s) = record.scores.iter().find(|s| s.class == grasp.class) {
                 own_ll += s.mean_log_likelihood;
                 own_n += 1;
@@ -472,11 +548,13 @@ pub fn run_repeat(
                 });
             }
         }
-        let t0 = Instant::now();
-        let learned = tc.learn(&grasp.class, &record)?;
-        train_time += t0.elapsed().as_secs_f64();
-        train_steps += learned.steps;
-        ncm.learn(&grasp.class, &average_observation(&obs, obs.len()));
+        if !never_taught {
+            let t0 = Instant::now();
+            let learned = tc.learn(&grasp.class, &record)?;
+            train_time += t0.elapsed().as_secs_f64();
+            train_steps += learned.steps;
+            ncm.learn(&grasp.class, &average_observation(&obs, obs.len()));
+        }
         progress(k + 1, total);
     }
     let n = hits.len();
@@ -493,6 +571,14 @@ pub fn run_repeat(
         result.early_fractions.iter().sum::<f64>() / early_n as f64
     };
     result.novel_flag_rate = fraction(novel, n);
+    if result.new_objects > 0 {
+        result.new_object_recall = fraction(new_flagged, result.new_objects);
+        result.new_object_claimed = fraction(new_claimed, result.new_objects);
+    }
+    result.open_expected_calibration_error =
+        calibration::expected_calibration_error(&result.open_scored);
+    result.open_brier = calibration::brier(&result.open_scored);
+    result.open_log_loss = calibration::log_loss(&result.open_scored);
     if !unknown_scores.is_empty() {
         result.novelty_recall = fraction(unknown_flagged, unknown_scores.len());
         result.novelty_auroc = calibration::auroc(&unknown_scores, &known_scores);
@@ -505,6 +591,33 @@ pub fn run_repeat(
     result.seconds_per_observation = obs_time / obs_count.max(1) as f64;
     result.seconds_per_train_step = train_time / train_steps.max(1) as f64;
     Ok(result)
+}
+
+/// The presentation order of a teach-early, test-late repeat: the protocol's two phases over the
+/// grasps of the `teach` trials of the classes not `unknown` (every one labelled), then every
+/// grasp of the `test` trials in random order (none labelled).
+fn split_order(
+    dataset: &Dataset,
+    split: TrialSplit,
+    unknown: &[String],
+    rng: &mut SplitMix64,
+) -> (Vec<usize>, Vec<usize>) {
+    let within = |t: u32, (lo, hi): (u32, u32)| (lo..=hi).contains(&t);
+    let index: Vec<usize> = (0..dataset.grasps().len())
+        .filter(|&i| {
+            let g = &dataset.grasps()[i];
+            within(g.trial, split.teach) && !unknown.contains(&g.class)
+        })
+        .collect();
+    let teach = Dataset::new(index.iter().map(|&i| dataset.grasps()[i].clone()).collect());
+    // Dataset::new keeps the order it was given, sorted as the dataset is: `index` maps back.
+    let (p1, p2) = presentation_order(&teach, rng);
+    let taught: Vec<usize> = p1.iter().chain(&p2).map(|&i| index[i]).collect();
+    let mut test: Vec<usize> = (0..dataset.grasps().len())
+        .filter(|&i| within(dataset.grasps()[i].trial, split.test))
+        .collect();
+    rng.shuffle(&mut test);
+    (taught, test)
 }
 
 /// Mean and sample standard deviation (n - 1; 0 for one value).

@@ -10,7 +10,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 25] = [
+pub const SETTABLE: [&str; 27] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -20,6 +20,8 @@ pub const SETTABLE: [&str; 25] = [
     "decision.novelty.min_history",
     "decision.novelty.min_sd",
     "decision.novelty.threshold",
+    "decision.new_object.enabled",
+    "decision.new_object.spread",
     "expert.tau",
     "expert.capacity",
     "expert.length_scales",

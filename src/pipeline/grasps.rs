@@ -71,8 +71,6 @@ pub(super) struct Active {
     pub(super) start: f64,
     /// An early decision was made.
     pub(super) decided: bool,
-    /// The novelty z-score of the early decision.
-    pub(super) novelty: f64,
     /// Started by contact (automatic boundaries), so it also ends by them.
     pub(super) automatic: bool,
 }
@@ -149,7 +147,6 @@ impl Grasps {
             id,
             start,
             decided: false,
-            novelty: 0.0,
             automatic: false,
         });
     }

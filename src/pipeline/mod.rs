@@ -26,8 +26,8 @@ pub use stamps::StampRules;
 use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
 use crate::config::Config;
 use crate::ros::msg::{
-    ClassPosterior, GraspDecision, GraspEvent, Header, JointState, ListClassesResponse,
-    TactileState,
+    ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
+    ListClassesResponse, TactileState,
 };
 use crate::tactile::{FeatureExtractor, RawSlice};
 use grasps::Grasps;
@@ -48,6 +48,9 @@ pub enum Output {
     Posterior(ClassPosterior),
     /// `/stork/decision`.
     Decision(GraspDecision),
+    /// `/stork/label_request`: at a grasp's END, after its decision, when that is passed or
+    /// novel.
+    LabelRequest(LabelRequest),
     /// A tactile message held for its joint state, kept for an early START, or ended with a
     /// grasp, then refused (counted like any refusal; the caller reports it as it reports the
     /// errors it is returned).
@@ -344,27 +347,29 @@ impl Pipeline {
         self.counters.observations += 1;
         let active = self.grasps.active.as_mut().expect("a grasp is active");
         let grasp_id = active.id;
-        if let Some(d) = &step.early_decision {
-            active.decided = true;
-            active.novelty = d.novelty;
-        }
-        let (decided, novelty) = (active.decided, active.novelty);
-        let f = self.tc.filter();
+        active.decided |= step.early_decision.is_some();
+        let decided = active.decided;
         let (best_class, confidence) = match step.best {
             Some((c, p)) => (self.tc.classes().nth(c).unwrap_or("").to_string(), p),
             None => (String::new(), 0.0),
         };
+        // The filter's last hypothesis, when weighed, is the new object: only the taught
+        // classes' entries are published per class.
+        let probabilities = self.tc.class_posterior().to_vec();
+        let cumulative = self.tc.filter().cumulative_log_likelihoods();
+        let log_likelihoods = cumulative[..probabilities.len().min(cumulative.len())].to_vec();
         out.push(Output::Posterior(ClassPosterior {
             header: header.clone(),
             grasp_id,
             step: step.step,
             classes: self.tc.classes().map(str::to_string).collect(),
-            probabilities: f.posterior().to_vec(),
-            log_likelihoods: f.cumulative_log_likelihoods().to_vec(),
+            probabilities,
+            new_probability: step.new_probability,
+            log_likelihoods,
             best_class,
             confidence,
             decided,
-            novelty,
+            novelty: self.tc.novelty().unwrap_or(0.0),
         }));
         if let Some(d) = step.early_decision {
             out.push(Output::Decision(decision_msg(header, grasp_id, &d)));
@@ -418,7 +423,8 @@ impl Pipeline {
     }
 
     /// A grasp event: START begins a grasp (id 0 = the next free id), END decides it (the
-    /// decision goes to `out`) and keeps it for a label.
+    /// decision goes to `out`, then a label request when the decision is passed or novel) and
+    /// keeps it for a label.
     pub fn on_grasp_event(
         &mut self,
         msg: &GraspEvent,
@@ -457,6 +463,9 @@ impl Pipeline {
                 };
                 self.counters.grasps += 1;
                 out.push(Output::Decision(decision_msg(&msg.header, id, &decision)));
+                if let Some(request) = label_request(&msg.header, id, &decision) {
+                    out.push(Output::LabelRequest(request));
+                }
                 self.grasps.finish(id, record);
                 Ok(())
             }
@@ -543,6 +552,26 @@ fn decision_msg(header: &Header, grasp_id: u64, d: &Decision) -> GraspDecision {
         passed: d.passed,
         early: d.early,
         novel: d.novel,
+        new_probability: d.new_probability,
         steps: d.steps,
     }
+}
+
+/// The label request of an end decision that is passed or novel.
+fn label_request(header: &Header, grasp_id: u64, d: &Decision) -> Option<LabelRequest> {
+    (d.passed || d.novel).then(|| LabelRequest {
+        header: header.clone(),
+        grasp_id,
+        best_class: d.label.clone(),
+        confidence: d.confidence,
+        new_probability: d.new_probability,
+        novel: d.novel,
+        passed: d.passed,
+        reason: if d.novel {
+            LabelRequest::NEW_OBJECT
+        } else {
+            LabelRequest::BELOW_THRESHOLD
+        }
+        .to_string(),
+    })
 }

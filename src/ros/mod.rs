@@ -17,8 +17,9 @@ pub mod node;
 
 use msg::{
     ClassPosterior, Clock, DiagnosticArray, ForgetClassRequest, ForgetClassResponse, GraspDecision,
-    GraspEvent, JointState, LabelFeedbackRequest, LabelFeedbackResponse, ListClassesRequest,
-    ListClassesResponse, RosType, SaveModelsRequest, SaveModelsResponse, StringMsg, TactileState,
+    GraspEvent, JointState, LabelFeedbackRequest, LabelFeedbackResponse, LabelRequest,
+    ListClassesRequest, ListClassesResponse, RosType, SaveModelsRequest, SaveModelsResponse,
+    StringMsg, TactileState,
 };
 use std::marker::PhantomData;
 
@@ -137,6 +138,8 @@ pub const GRASP_EVENT: Topic<GraspEvent> = Topic::new("stork/grasp_event", Qos::
 pub const POSTERIOR: Topic<ClassPosterior> = Topic::new("stork/posterior", Qos::Reliable);
 /// Each grasp's decision (early and at END), out.
 pub const DECISION: Topic<GraspDecision> = Topic::new("stork/decision", Qos::Reliable);
+/// The label asked for at the end of each grasp whose decision is passed or novel, out.
+pub const LABEL_REQUEST: Topic<LabelRequest> = Topic::new("stork/label_request", Qos::Reliable);
 /// The node's figures, out.
 pub const DIAGNOSTICS: Topic<DiagnosticArray> = Topic::new("diagnostics", Qos::Reliable);
 /// Simulated time, in, when `use_sim_time` is true (absolute: `/clock` whatever the namespace).
@@ -196,5 +199,7 @@ mod tests {
         assert_eq!(node_namespace(""), "/");
         assert_eq!(CLOCK.full_name("/right_hand"), "/clock");
         assert_eq!(CLOCK.type_name(), "rosgraph_msgs/msg/Clock");
+        assert_eq!(LABEL_REQUEST.full_name(""), "/stork/label_request");
+        assert_eq!(LABEL_REQUEST.type_name(), "stork_msgs/msg/LabelRequest");
     }
 }

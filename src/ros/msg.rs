@@ -213,27 +213,30 @@ impl GraspEvent {
 }
 
 ros_struct!(
-    /// `stork_msgs/ClassPosterior`: the posterior after one observation.
+    /// `stork_msgs/ClassPosterior`: the posterior after one observation, over the taught classes
+    /// and an object not yet taught.
     ClassPosterior as "stork_msgs/ClassPosterior" {
         /// Header.
         header: Header,
         /// Grasp id.
         grasp_id: u64,
-        /// Observations of the grasp so far.
+        /// Observations of the grasp so far, this one included.
         step: u32,
-        /// Classes, in posterior order.
+        /// Taught classes, in posterior order.
         classes: Vec<String>,
-        /// Posterior probabilities.
+        /// Posterior probability of each taught class (with `new_probability`, they sum to 1).
         probabilities: Vec<f64>,
+        /// Posterior probability of an object not yet taught (1 with no class taught).
+        new_probability: f64,
         /// Cumulative log-likelihoods per class.
         log_likelihoods: Vec<f64>,
-        /// Most probable class.
+        /// Most probable taught class ("" with none).
         best_class: String,
         /// Its probability.
         confidence: f64,
-        /// Whether a decision (early) has been made.
+        /// Whether an early decision has been made in the grasp.
         decided: bool,
-        /// Novelty score.
+        /// The running novelty z-score against the best class (0 before enough history).
         novelty: f64,
     }
 );
@@ -245,20 +248,54 @@ ros_struct!(
         header: Header,
         /// Grasp id.
         grasp_id: u64,
-        /// Decided class.
+        /// Most probable taught class ("" with none).
         label: String,
         /// Its posterior probability.
         confidence: f64,
-        /// Below the threshold: the classifier passes.
+        /// Novel, or below the threshold: the classifier passes.
         passed: bool,
         /// Made before the grasp ended.
         early: bool,
-        /// Looks like an unknown object.
+        /// Looks like an object not yet taught (`new_probability` at least the confidence, or
+        /// the novelty z-score above its threshold).
         novel: bool,
+        /// Posterior probability of an object not yet taught.
+        new_probability: f64,
         /// Observations seen.
         steps: u32,
     }
 );
+
+ros_struct!(
+    /// `stork_msgs/LabelRequest`: a finished grasp whose decision was passed or novel asks for its
+    /// true label.
+    LabelRequest as "stork_msgs/LabelRequest" {
+        /// Header (the grasp's END).
+        header: Header,
+        /// Grasp id.
+        grasp_id: u64,
+        /// Most probable taught class at the end ("" with none).
+        best_class: String,
+        /// Its posterior probability.
+        confidence: f64,
+        /// Posterior probability of an object not yet taught.
+        new_probability: f64,
+        /// Looks like an object not yet taught (as [`GraspDecision::novel`]).
+        novel: bool,
+        /// The classifier passed.
+        passed: bool,
+        /// Why the label is asked for: [`LabelRequest::NEW_OBJECT`] or
+        /// [`LabelRequest::BELOW_THRESHOLD`].
+        reason: String,
+    }
+);
+
+impl LabelRequest {
+    /// The reason of a novel grasp.
+    pub const NEW_OBJECT: &'static str = "new object";
+    /// The reason of a grasp passed for a confidence below the threshold.
+    pub const BELOW_THRESHOLD: &'static str = "below the threshold";
+}
 
 ros_struct!(
     /// `stork_msgs/LabelFeedback` request.
@@ -408,6 +445,7 @@ mod tests {
         check::<GraspEvent>(include_str!("../../msg/msg/GraspEvent.msg"));
         check::<ClassPosterior>(include_str!("../../msg/msg/ClassPosterior.msg"));
         check::<GraspDecision>(include_str!("../../msg/msg/GraspDecision.msg"));
+        check::<LabelRequest>(include_str!("../../msg/msg/LabelRequest.msg"));
         let (req, res) = parts(include_str!("../../msg/srv/LabelFeedback.srv"));
         check::<LabelFeedbackRequest>(req);
         check::<LabelFeedbackResponse>(res);

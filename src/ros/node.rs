@@ -5,7 +5,7 @@
 use super::dds::{context, dds, publisher, qos, server, subscribe, subscribe_in_package, RosError};
 use super::{
     node_namespace, CLOCK, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
-    LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
+    LABEL_REQUEST, LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
 };
 use crate::config::{Config, RawConfig};
 use crate::dashboard::{next_command, serve_command, Feed, Station};
@@ -107,6 +107,7 @@ struct Entities {
     clock: ros2_client::Subscription<crate::ros::msg::Clock>,
     posterior_pub: ros2_client::Publisher<crate::ros::msg::ClassPosterior>,
     decision_pub: ros2_client::Publisher<crate::ros::msg::GraspDecision>,
+    label_request_pub: ros2_client::Publisher<crate::ros::msg::LabelRequest>,
     diag_pub: ros2_client::Publisher<crate::ros::msg::DiagnosticArray>,
     label_srv: ros2_client::Server<
         crate::ros::msg::LabelFeedbackRequest,
@@ -143,6 +144,12 @@ impl Entities {
             clock: subscribe(node, ns, &CLOCK, &qos(CLOCK.qos, sensor))?,
             posterior_pub: publisher(node, ns, &POSTERIOR, &qos(POSTERIOR.qos, sensor))?,
             decision_pub: publisher(node, ns, &DECISION, &qos(DECISION.qos, sensor))?,
+            label_request_pub: publisher(
+                node,
+                ns,
+                &LABEL_REQUEST,
+                &qos(LABEL_REQUEST.qos, sensor),
+            )?,
             diag_pub: publisher(node, ns, &DIAGNOSTICS, &qos(DIAGNOSTICS.qos, sensor))?,
             label_srv: server(node, ns, &LABEL)?,
             list_srv: server(node, ns, &LIST_CLASSES)?,
@@ -458,6 +465,11 @@ async fn run_loop(
                         .await
                         .map_err(|e| format!("{e:?}"))
                 }
+                Output::LabelRequest(r) => en
+                    .label_request_pub
+                    .async_publish(r)
+                    .await
+                    .map_err(|e| format!("{e:?}")),
             };
             if let Err(e) = sent {
                 say!(node, Warn, "not published: {e}");

@@ -1,5 +1,5 @@
-"""An rclpy client of the stork node: publishes grasps of the dataset, collects posteriors and
-decisions, calls the services."""
+"""An rclpy client of the stork node: publishes grasps of the dataset or of a bag, collects
+posteriors, decisions and label requests, calls the services."""
 import pathlib
 import time
 
@@ -9,7 +9,7 @@ from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy, HistoryPolicy
 from sensor_msgs.msg import ChannelFloat32, JointState
-from stork_msgs.msg import ClassPosterior, GraspDecision, GraspEvent, TactileState
+from stork_msgs.msg import ClassPosterior, GraspDecision, GraspEvent, LabelRequest, TactileState
 from stork_msgs.srv import ForgetClass, LabelFeedback, ListClasses, SaveModels
 
 JOINTS = ["r_hand_finger", "r_thumb_oppose", "r_thumb_proximal", "r_thumb_distal",
@@ -27,6 +27,29 @@ def read_grasp(path):
             for i in range(0, len(body), 7)]
 
 
+def bag_grasps(path):
+    """The grasps of a bag of grasps (bags/README.md), in its order: (true label, time slices as
+    read_grasp gives them: 9 encoders in JOINTS order, 5 x 12 raw taxels in FINGERS order)."""
+    from rosbags.highlevel import AnyReader
+    grasps, slices, joints = [], None, None
+    with AnyReader([pathlib.Path(path)]) as reader:
+        for conn, _, raw in reader.messages():
+            m = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/stork/grasp_event":
+                if m.event == GraspEvent.START:
+                    slices = []
+                else:
+                    grasps.append([None, slices])
+            elif conn.topic == "/joint_states":
+                joints = dict(zip(m.name, m.position))
+            elif conn.topic == "/tactile_states":
+                taxels = {s.name: [float(v) for v in s.values] for s in m.sensors}
+                slices.append(([float(joints[j]) for j in JOINTS], [taxels[f] for f in FINGERS]))
+            elif conn.topic == "/stork/true_label":
+                grasps[-1][0] = m.data
+    return [(label, s) for label, s in grasps]
+
+
 class Client(Node):
     def __init__(self, tactile_type=TactileState, joints=JOINTS, fingers=FINGERS):
         """`tactile_type`: the message class published on /tactile_states; `joints` and
@@ -38,9 +61,10 @@ class Client(Node):
         self.joints = self.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
         self.tactile = self.create_publisher(tactile_type, "/tactile_states", qos_profile_sensor_data)
         self.events = self.create_publisher(GraspEvent, "/stork/grasp_event", RELIABLE)
-        self.posteriors, self.decisions, self.diagnostics = [], [], []
+        self.posteriors, self.decisions, self.diagnostics, self.label_requests = [], [], [], []
         self.create_subscription(ClassPosterior, "/stork/posterior", self.posteriors.append, RELIABLE)
         self.create_subscription(GraspDecision, "/stork/decision", self.decisions.append, RELIABLE)
+        self.create_subscription(LabelRequest, "/stork/label_request", self.label_requests.append, RELIABLE)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, RELIABLE)
         self.rosout = []
         self.create_subscription(Log, "/rosout", self.rosout.append, RELIABLE)

@@ -285,6 +285,11 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
         assert page.text("source") == "node"
         client.send_grasp(read_grasp(DATASET / "book_1.txt"), 1)
         page.until(lambda d: page.row(1), "grasp 1 in the log")
+        # No class known: a new object, whose label the node requested.
+        assert client.spin_until(lambda: [r for r in client.label_requests if r.grasp_id == 1], 5.0)
+        page.until(lambda d: "needs-label" in page.row(1).get_attribute("class"), "grasp 1 needing a label")
+        badge = page.row(1).find_element(page.By.CSS_SELECTOR, ".badge.needs")
+        assert "new object" in badge.get_attribute("title"), badge.get_attribute("title")
         _, answer = page.teach(1, "book")
         assert "new class" in answer, answer
         wait_for(lambda: expert_file(model_dir, "book").exists(), what="book's model file")
@@ -299,8 +304,21 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
         steps = [int(s["step"]) for s in page.samples(2)]
         assert len(set(steps)) >= 2 and steps == sorted(steps), steps
         assert page.css('#bars .bar[data-class="book"]')
+        # Beside the classes, the new object's bar shows the last posterior's P(new).
+        last = max((p for p in client.posteriors if p.grasp_id == 2), key=lambda p: p.step)
+        page.until(lambda d: page.text("new-bar").split()[-1] == f"{last.new_probability:.3f}",
+                   "the new object's bar at grasp 2's last step")
+        style = page.css("#new-bar .fill")[0].get_attribute("style")
+        width = re.fullmatch(r"width: (\d+(?:\.\d+)?)%;", style)
+        assert width and abs(float(width.group(1)) - 100 * last.new_probability) <= 0.005, style
         page.until(lambda d: page.row(2).find_elements(page.By.CSS_SELECTOR, "td")[1].text == "book",
                    "grasp 2's decision in the log")
+        # Needs a label exactly when the node asked for one (a passed or novel decision).
+        client.spin_for(0.3)
+        asked = any(r.grasp_id == 2 for r in client.label_requests)
+        assert asked == (decision.passed or decision.novel), (decision, client.label_requests)
+        page.until(lambda d: ("needs-label" in page.row(2).get_attribute("class")) == asked,
+                   "grasp 2's row marked as the label request says")
         assert not page.console_errors(), page.console_errors()
     finally:
         client.destroy_node()

@@ -36,7 +36,7 @@ def test_grasps_posteriors_decisions_labels_and_class_list(client):
     assert [p.step for p in post] == list(range(1, len(slices) + 1)), "one posterior per step"
     for p in post:
         assert list(p.classes) == ["book", "lotion"]
-        assert math.isclose(sum(p.probabilities), 1.0, rel_tol=1e-9)
+        assert math.isclose(sum(p.probabilities) + p.new_probability, 1.0, rel_tol=1e-9)
         assert len(p.log_likelihoods) == 2
     assert post[-1].best_class == "book" and post[-1].confidence == max(post[-1].probabilities)
     r = client.label(0, "book")  # 0 = the most recent finished grasp

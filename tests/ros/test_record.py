@@ -1,6 +1,6 @@
 """`stork replay --record`: the recording is read back by an independent reader (rosbags), every
 message decoded with the schemas embedded in the file alone (an empty type store), the
-decisions compared with `stork replay`'s own output, and every message path of the shipped
+decisions and label requests compared with `stork replay`'s own output, and every message path of the shipped
 Foxglove layout resolved on the recorded messages. Opens no DDS participant."""
 import json
 import re
@@ -16,7 +16,7 @@ from conftest import ROOT, stork_binary
 BAG = ROOT / "bags/icub_grasps.mcap"
 LAYOUT = ROOT / "foxglove/stork.json"
 TOPICS = {"/joint_states", "/tactile_states", "/stork/grasp_event", "/stork/true_label",
-          "/stork/posterior", "/stork/decision"}
+          "/stork/posterior", "/stork/decision", "/stork/label_request"}
 
 
 def record(tmp_path, *extra):
@@ -49,11 +49,12 @@ def shuffled(tmp_path_factory):
     return (*read_all(rec), replayed)
 
 
-def test_a_recording_holds_inputs_posteriors_and_decisions_with_their_schemas(shuffled):
+def test_a_recording_holds_inputs_posteriors_decisions_and_label_requests_with_their_schemas(shuffled):
     types, msgs, replayed = shuffled
     assert set(types) == TOPICS, types
     assert types["/stork/posterior"] == "stork_msgs/msg/ClassPosterior"
     assert types["/stork/decision"] == "stork_msgs/msg/GraspDecision"
+    assert types["/stork/label_request"] == "stork_msgs/msg/LabelRequest"
     # Log times never go back (the replay re-times every grasp onto one clock).
     for topic, ms in msgs.items():
         times = [t for t, _ in ms]
@@ -66,10 +67,15 @@ def test_a_recording_holds_inputs_posteriors_and_decisions_with_their_schemas(sh
     for d, r in zip(ends, replayed):
         assert d.label == r["label"] and d.passed == r["passed"] and d.novel == r["novel"], (d, r)
         assert abs(d.confidence - r["confidence"]) < 1e-12 and d.steps == r["steps"]
+    # A label request right after each end decision that is passed or novel, and no other.
+    asked = [(m.grasp_id, m.novel, m.passed) for _, m in msgs["/stork/label_request"]]
+    assert asked == [(d.grasp_id, d.novel, d.passed) for d in ends if d.passed or d.novel]
+    assert asked and len(asked) < len(ends), len(asked)
     assert [m.data for _, m in msgs["/stork/true_label"]] == [r["truth"] for r in replayed]
     for _, p in msgs["/stork/posterior"]:
+        assert abs(sum(p.probabilities) + p.new_probability - 1.0) < 1e-9
+        assert len(p.probabilities) == len(p.classes) == len(p.log_likelihoods)
         if p.classes:
-            assert abs(sum(p.probabilities) - 1.0) < 1e-9 and len(p.probabilities) == len(p.classes)
             assert p.best_class in p.classes
 
 
