@@ -4,8 +4,8 @@
 //!
 //! Grasps can be replayed as recorded or shuffled; either way their messages are re-timed onto
 //! one increasing clock and their grasp ids left to the pipeline (0 = the next free id). A replay
-//! can be recorded: the re-timed inputs, every posterior and every decision, each at the time of
-//! the input that produced it.
+//! can be recorded: the re-timed inputs, every posterior, decision and label request, each at the
+//! time of the input that produced it.
 
 use crate::bag::{BagError, BagMessage, BagWriter, Stamped};
 use crate::classifier::StorkTc;
@@ -163,7 +163,7 @@ fn shift(h: &mut Header, delta: f64) {
 
 /// Replays grasps in order through a fresh pipeline with `config` (no experts at start);
 /// `on_grasp` sees each result as it comes, and `record`, if given, gets every re-timed input
-/// and every posterior and decision (a writer with [`BagTopic::ALL`](crate::bag::BagTopic)).
+/// and every posterior, decision and label request (a writer with [`BagTopic::ALL`](crate::bag::BagTopic)).
 /// Returns every result and the final classifier.
 pub fn replay(
     config: &Config,

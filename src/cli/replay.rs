@@ -113,8 +113,8 @@ pub struct ReplayArgs {
     /// "passed", "novel", "early_label", "early_steps", "steps"}]`).
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Record the replay as a rosbag2 MCAP file: the re-timed inputs and every posterior and
-    /// decision, with complete `ros2msg` schemas (for Foxglove, Lichtblick, PlotJuggler; a
+    /// Record the replay as a rosbag2 MCAP file: the re-timed inputs and every posterior,
+    /// decision and label request, with complete `ros2msg` schemas (for Foxglove, Lichtblick, PlotJuggler; a
     /// layout is in foxglove/).
     #[arg(long)]
     record: Option<PathBuf>,
