@@ -173,3 +173,64 @@ proptest! {
         }
     }
 }
+
+/// A grasp of a random stream: its observations and the label taught after it (`None`: never
+/// labelled).
+type RandomGrasp = (Vec<Vec<f64>>, Option<usize>);
+
+fn random_grasps(dim: usize) -> impl Strategy<Value = Vec<RandomGrasp>> {
+    let grasp = (
+        prop::collection::vec(prop::collection::vec(-50.0f64..50.0, dim), 2..7),
+        prop::option::of(0usize..3),
+    );
+    prop::collection::vec(grasp, 1..8)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Over the taught classes and "an object not yet taught", the posterior is a distribution
+    /// at every step; with nothing taught the new object is certain; the decision's novel flag
+    /// and early decisions follow the rules of docs/algorithm.md §6.5.
+    #[test]
+    fn the_open_world_posterior_is_a_distribution_and_the_flags_follow_it(
+        grasps in random_grasps(7),
+    ) {
+        let yaml = "hand: {joints: [a, b], patches: [p], taxels: [1]}\n\
+                    expert: {capacity: 8, tau: 2}";
+        let cfg = stork::config::Config::from_yaml(yaml).unwrap();
+        let threshold = cfg.decision.params().confidence_threshold;
+        let z_threshold = cfg.decision.params().novelty.threshold;
+        let mut tc = stork::classifier::StorkTc::new(cfg.expert, cfg.decision);
+        let labels = ["cup", "book", "ball"];
+        for (observations, label) in &grasps {
+            let taught = tc.registry().len();
+            let prior = tc.new_object_prior();
+            prop_assert!(prior > 0.0 && prior <= 1.0, "prior {prior}");
+            prop_assert!(taught > 0 || prior == 1.0);
+            tc.start_grasp().unwrap();
+            let mut last = 0.0;
+            for o in observations {
+                let step = tc.observe(o).unwrap();
+                let p_new = step.new_probability;
+                let sum = tc.class_posterior().iter().sum::<f64>() + p_new;
+                prop_assert!((sum - 1.0).abs() < 1e-9, "sum {sum}");
+                prop_assert!((0.0..=1.0).contains(&p_new));
+                prop_assert!(taught > 0 || p_new == 1.0, "nothing taught, P(new) {p_new}");
+                if step.early_decision.is_some() {
+                    prop_assert!(p_new < 1.0 - threshold, "early at P(new) {p_new}");
+                }
+                last = p_new;
+            }
+            let (d, record) = tc.end_grasp().unwrap();
+            prop_assert_eq!(d.new_probability, last);
+            let z_flags = d.novelty > z_threshold;
+            prop_assert_eq!(d.novel, taught == 0 || d.new_probability >= d.confidence || z_flags);
+            prop_assert!(!d.novel || d.passed);
+            if let Some(l) = label {
+                // A refused grasp (non-finite model) changes nothing; either way the stream goes on.
+                let _ = tc.learn(labels[*l], &record);
+            }
+        }
+    }
+}
