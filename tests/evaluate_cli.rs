@@ -69,6 +69,25 @@ fn short_run_prints_and_writes_every_figure() {
         assert!(m.is_finite() && m >= 0.0, "{key} = {m}");
         assert!(v[key]["sd"].as_f64().is_some(), "{key}");
     }
+    // The open-world figures: 9 new objects (phase 1 but its first grasp), each a fraction.
+    assert_eq!(v["new_objects"]["mean"].as_f64(), Some(9.0), "{v}");
+    for key in ["new_object_recall", "new_object_claimed", "known_flagged"] {
+        let m = v[key]["mean"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key}: {v}"));
+        assert!((0.0..=1.0).contains(&m), "{key} = {m}");
+    }
+    let open = &v["open_world_calibration"];
+    for key in ["expected_calibration_error", "brier", "log_loss"] {
+        let m = open[key]["mean"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key}: {v}"));
+        assert!(m.is_finite() && m >= 0.0, "open-world {key} = {m}");
+    }
+    assert!(
+        stdout.contains("new objects flagged new (recall)"),
+        "{stdout}"
+    );
     let ece = v["expected_calibration_error"]["mean"].as_f64().unwrap();
     assert!(ece <= 1.0, "{ece}");
     assert!(v["brier"]["mean"].as_f64().unwrap() <= 2.0);
@@ -245,4 +264,58 @@ fn soak_reports_flat_memory_once_experts_are_full() {
         "{stdout}"
     );
     assert!(stdout.contains("every expert at capacity (20)"), "{stdout}");
+}
+
+#[test]
+fn teach_early_test_late_presents_the_test_trials_unlabelled() {
+    let json = tmp("split.json");
+    let out = stork()
+        .args(["evaluate", "--dataset", &dataset(), "--repeats", "1"])
+        .args([
+            "--max-trial",
+            "5",
+            "--teach-trials",
+            "1-2",
+            "--test-trials",
+            "4-5",
+        ])
+        .args(["--unknown-classes", "2", "--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // The 8 taught classes' test grasps (2 each) are decided; the 2 others are new objects.
+    let counts: u64 = v["confusion"]["counts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap())
+        .map(|c| c.as_u64().unwrap())
+        .sum();
+    assert_eq!(counts, 16, "{v}");
+    let recall = v["novelty_recall"]["mean"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&recall), "{v}");
+    for (teach, test, rule) in [
+        ("1-3", "3-5", "must not overlap"),
+        ("1-2", "6-8", "selects no grasp"),
+        ("2-1", "4-5", "is not a range of trials"),
+    ] {
+        let out = stork()
+            .args(["evaluate", "--dataset", &dataset(), "--repeats", "1"])
+            .args([
+                "--max-trial",
+                "5",
+                "--teach-trials",
+                teach,
+                "--test-trials",
+                test,
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{teach} {test}: {err}");
+        assert!(err.contains(rule), "{teach} {test}: {err}");
+    }
 }

@@ -143,6 +143,17 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
             s.test.0,
             s.test.1
         );
+        for (name, (lo, hi)) in [("--teach-trials", s.teach), ("--test-trials", s.test)] {
+            ensure!(
+                dataset
+                    .grasps()
+                    .iter()
+                    .any(|g| (lo..=hi).contains(&g.trial)),
+                "{name} {lo}-{hi} selects no grasp of trials {}-{} (--min-trial, --max-trial)",
+                args.min_trial,
+                args.max_trial
+            );
+        }
     }
     let classes = dataset.classes();
     let settings = EvalSettings {
