@@ -15,6 +15,17 @@ fn dataset() -> String {
     )
 }
 
+/// The grasps counted in a report's confusion matrix.
+fn confusion_total(v: &serde_json::Value) -> u64 {
+    v["confusion"]["counts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap())
+        .map(|c| c.as_u64().unwrap())
+        .sum()
+}
+
 fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("stork-eval-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -93,13 +104,7 @@ fn short_run_prints_and_writes_every_figure() {
     assert!(v["brier"]["mean"].as_f64().unwrap() <= 2.0);
     assert!(stdout.contains("expected calibration error"), "{stdout}");
     assert_eq!(v["confusion"]["classes"].as_array().unwrap().len(), 10);
-    let counts: u64 = v["confusion"]["counts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .flat_map(|r| r.as_array().unwrap())
-        .map(|c| c.as_u64().unwrap())
-        .sum();
+    let counts = confusion_total(&v);
     assert_eq!(counts, 20, "10 classes x 3 trials, 2 per class in phase 2");
     for png in [
         "accuracy_by_block.png",
@@ -287,13 +292,7 @@ fn teach_early_test_late_presents_the_test_trials_unlabelled() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     // The 8 taught classes' test grasps (2 each) are decided; the 2 others are new objects.
-    let counts: u64 = v["confusion"]["counts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .flat_map(|r| r.as_array().unwrap())
-        .map(|c| c.as_u64().unwrap())
-        .sum();
+    let counts = confusion_total(&v);
     assert_eq!(counts, 16, "{v}");
     let recall = v["novelty_recall"]["mean"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&recall), "{v}");

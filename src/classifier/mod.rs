@@ -224,8 +224,6 @@ pub struct StorkTc {
     new_prior: f64,
     /// The grasp's previous observation (the new-object hypothesis's prediction).
     previous: Vec<f64>,
-    /// The grasp's squared one-step changes so far, per output.
-    new_squared: Vec<f64>,
     /// The prior of each hypothesis at the grasp's start (classes, then new).
     log_prior: Vec<f64>,
     /// The inverse temperature and the novelty reference are out of date: the experts or the
@@ -277,7 +275,6 @@ impl StorkTc {
             new_scale: ChangeScale::default(),
             new_prior: 1.0,
             previous: vec![0.0; dim],
-            new_squared: vec![0.0; dim],
             log_prior: Vec::new(),
             learned_stale: true,
             novelty_reference: NoveltyReference::default(),
@@ -349,12 +346,12 @@ impl StorkTc {
             Likelihood::Paper => 1.0,
             Likelihood::Fitted => {
                 let own = reg.experts().iter().flat_map(|e| e.evidence());
-                let created = reg.experts().iter().filter_map(|e| e.creation_evidence());
-                let evidence: Box<dyn Iterator<Item = &tempering::Evidence>> =
-                    match new_object.enabled {
-                        true => Box::new(own.chain(created)),
-                        false => Box::new(own),
-                    };
+                let created = reg
+                    .experts()
+                    .iter()
+                    .filter_map(|e| e.creation_evidence())
+                    .filter(|_| new_object.enabled);
+                let evidence = own.chain(created);
                 let known = |c: &str| match c {
                     NEW_OBJECT => new_object.enabled,
                     c => reg.index_of(c).is_some(),
@@ -385,9 +382,21 @@ impl StorkTc {
         self.params.params().new_object.enabled
     }
 
+    /// The taught classes' entries of a per-hypothesis slice of the filter (the classes, then
+    /// the new-object hypothesis when it is weighed).
+    fn of_classes<'a>(&self, per_hypothesis: &'a [f64]) -> &'a [f64] {
+        &per_hypothesis[..self.registry.len().min(per_hypothesis.len())]
+    }
+
     /// The posterior of the taught classes, in the order of [`classes`](Self::classes).
     pub fn class_posterior(&self) -> &[f64] {
-        &self.filter.posterior()[..self.registry.len().min(self.filter.posterior().len())]
+        self.of_classes(self.filter.posterior())
+    }
+
+    /// The cumulative log-likelihood of the grasp so far under each taught class's expert, in
+    /// the order of [`classes`](Self::classes).
+    pub fn class_log_likelihoods(&self) -> &[f64] {
+        self.of_classes(self.filter.cumulative_log_likelihoods())
     }
 
     /// The posterior probability that the grasp in progress (or the last one) is of an object
@@ -396,7 +405,7 @@ impl StorkTc {
         let k = self.registry.len();
         match self.weighs_new() {
             true => self.filter.posterior().get(k).copied().unwrap_or(1.0),
-            false => f64::from(u8::from(k == 0)),
+            false => self.prior_of_new(),
         }
     }
 
@@ -410,7 +419,8 @@ impl StorkTc {
             return self.novelty().unwrap_or(0.0);
         }
         let lp = self.filter.log_posterior();
-        let best = lp[..k.min(lp.len())]
+        let best = self
+            .of_classes(lp)
             .iter()
             .copied()
             .fold(f64::NEG_INFINITY, f64::max);
@@ -476,7 +486,6 @@ impl StorkTc {
             self.log_prior.push(p_new.ln());
         }
         self.filter.reset_with_log_prior(&self.log_prior);
-        self.new_squared.fill(0.0);
         let dim = self.dim;
         for rows in [
             &mut self.means,
@@ -543,14 +552,12 @@ impl StorkTc {
                     *s += (v - y) * (v - y);
                 }
             }
+            // `weighs_new`, by field: the grasp state is borrowed.
             if self.params.params().new_object.enabled {
                 let n = self.registry.len();
                 self.step_ll[n] = self
                     .new_scale
                     .log_likelihood(&self.density, o, &self.previous);
-                for ((s, v), y) in self.new_squared.iter_mut().zip(o).zip(&self.previous) {
-                    *s += (v - y) * (v - y);
-                }
             }
             self.filter
                 .update_tempered(&self.step_ll, 1.0 / self.inverse_temperature);
@@ -614,11 +621,18 @@ impl StorkTc {
         let grasp = self.grasp.take().ok_or(ClassifyError::NoGrasp)?;
         let decision = self.decide(false, grasp.steps);
         let updates = self.filter.updates();
+        let observations: Vec<Observation> = self
+            .observations
+            .chunks_exact(self.dim)
+            .map(<[f64]>::to_vec)
+            .collect();
         let scores = if updates == 0 {
             Vec::new()
         } else {
             let (reached, at_end) = checkpoints_reached(updates);
-            let new = self.weighs_new().then_some((NEW_OBJECT, &self.new_squared));
+            // The new-object hypothesis's errors are the grasp's one-step changes.
+            let changes = self.weighs_new().then(|| one_step_changes(&observations).0);
+            let new = changes.as_ref().map(|c| (NEW_OBJECT, c));
             self.registry
                 .classes()
                 .zip(&self.squared_errors)
@@ -640,11 +654,7 @@ impl StorkTc {
                 .collect()
         };
         let record = GraspRecord {
-            observations: self
-                .observations
-                .chunks_exact(self.dim)
-                .map(<[f64]>::to_vec)
-                .collect(),
+            observations,
             scored_steps: updates,
             scores,
         };

@@ -10,6 +10,7 @@ use stork::bag::{read_bag, write_grasp_bag, BagTopic, BagWriter};
 use stork::config::Config;
 use stork::dashboard::replay::{run_live, serve_until_signal, Ended, Teacher};
 use stork::evaluation::calibration::{expected_calibration_error, Scored};
+use stork::evaluation::claims_a_class;
 use stork::replay::{order, replay, split_grasps, GraspResult, RecordedGrasp};
 
 /// Arguments of `stork dataset-to-bag`.
@@ -409,7 +410,10 @@ fn print_summary(results: &[GraspResult], classes: Vec<String>, threshold: f64) 
     let flagged = |rs: &[&GraspResult]| rs.iter().filter(|r| r.decision.novel).count();
     let claimed = untaught
         .iter()
-        .filter(|r| (!r.decision.novel && r.decision.confidence >= threshold) || r.early.is_some())
+        .filter(|r| {
+            let d = &r.decision;
+            claims_a_class(d.novel, d.confidence, r.early.is_some(), threshold)
+        })
         .count();
     let count = |n: usize, of: usize| format!("{:.3} ({n}/{of})", frac(n, of));
     println!(

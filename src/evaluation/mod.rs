@@ -477,8 +477,13 @@ pub fn run_repeat(
         if new {
             result.new_objects += 1;
             new_flagged += usize::from(decision.novel);
-            let claims = !decision.novel && decision.confidence >= threshold;
-            new_claimed += usize::from(claims || early.is_some());
+            let claims = claims_a_class(
+                decision.novel,
+                decision.confidence,
+                early.is_some(),
+                threshold,
+            );
+            new_claimed += usize::from(claims);
         }
         result.grasps.push(GraspOutcome {
             class: grasp.class.clone(),
@@ -591,6 +596,13 @@ pub fn run_repeat(
     result.seconds_per_observation = obs_time / obs_count.max(1) as f64;
     result.seconds_per_train_step = train_time / train_steps.max(1) as f64;
     Ok(result)
+}
+
+/// Whether a decision about a grasp of an object not yet taught claims a taught class for it:
+/// not flagged novel and at or above the threshold at the end, or named by an early decision
+/// (`new_object_claimed`).
+pub fn claims_a_class(novel: bool, confidence: f64, early: bool, threshold: f64) -> bool {
+    early || (!novel && confidence >= threshold)
 }
 
 /// The presentation order of a teach-early, test-late repeat: the protocol's two phases over the

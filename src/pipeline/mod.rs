@@ -356,8 +356,7 @@ impl Pipeline {
         // The filter's last hypothesis, when weighed, is the new object: only the taught
         // classes' entries are published per class.
         let probabilities = self.tc.class_posterior().to_vec();
-        let cumulative = self.tc.filter().cumulative_log_likelihoods();
-        let log_likelihoods = cumulative[..probabilities.len().min(cumulative.len())].to_vec();
+        let log_likelihoods = self.tc.class_log_likelihoods().to_vec();
         out.push(Output::Posterior(ClassPosterior {
             header: header.clone(),
             grasp_id,
