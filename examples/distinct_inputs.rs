@@ -18,10 +18,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let data = read_dir(std::path::Path::new(&dir))?
         .filter(|g| !UNRELIABLE_CLASSES.contains(&g.class.as_str()));
     let cfg = Config::from_yaml("")?;
-    let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+    let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
     tc.set_prediction_precision(Precision::F32);
     for grasp in data.grasps() {
-        let mut fx = cfg.features.extractor();
+        let mut fx = cfg.features().extractor();
         fx.start_grasp();
         tc.start_grasp()?;
         for slice in &grasp.slices {
@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (_, record) = tc.end_grasp()?;
         tc.learn(&grasp.class, &record)?;
     }
-    let tau = cfg.expert.tau();
+    let tau = cfg.expert().tau();
     println!(
         "{:<20} {:>6} {:>8} {:>9} {:>7}",
         "expert", "n", "tau n", "distinct", "ratio"

@@ -64,7 +64,7 @@ fn main() {
     }
     let mut p = stork::config::Config::from_yaml("")
         .expect("the shipped defaults")
-        .expert
+        .expert()
         .params()
         .clone();
     p.capacity = bvs;

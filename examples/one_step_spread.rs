@@ -39,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let n: usize = args.next().map_or(Ok(250), |s| s.parse())?;
     let steps: usize = args.next().map_or(Ok(2000), |s| s.parse())?;
-    let mut params = Config::from_yaml("")?.expert.params().clone();
+    let mut params = Config::from_yaml("")?.expert().params().clone();
     params.capacity = n;
     let mut model = StorkGp::new(params.validate()?);
     let mut rng = SplitMix64::new(42);

@@ -10,8 +10,8 @@
 //! dataset has them), then END, then the true label on `/stork/true_label` (std_msgs/String).
 
 use crate::dataset::Grasp;
-use crate::ros;
-use crate::ros::msg::{
+use crate::interface;
+use crate::interface::msg::{
     ChannelFloat32, ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
     StringMsg, TactileState, Time,
 };
@@ -59,26 +59,26 @@ impl BagTopic {
     /// The topic's name in the bag (the node's topic under the root namespace).
     fn name(self) -> String {
         match self {
-            Self::Joint => ros::JOINT_STATES.full_name(""),
-            Self::Tactile => ros::TACTILE_STATES.full_name(""),
-            Self::Event => ros::GRASP_EVENT.full_name(""),
-            Self::Label => ros::TRUE_LABEL.full_name(""),
-            Self::Posterior => ros::POSTERIOR.full_name(""),
-            Self::Decision => ros::DECISION.full_name(""),
-            Self::LabelRequest => ros::LABEL_REQUEST.full_name(""),
+            Self::Joint => interface::JOINT_STATES.full_name(""),
+            Self::Tactile => interface::TACTILE_STATES.full_name(""),
+            Self::Event => interface::GRASP_EVENT.full_name(""),
+            Self::Label => interface::TRUE_LABEL.full_name(""),
+            Self::Posterior => interface::POSTERIOR.full_name(""),
+            Self::Decision => interface::DECISION.full_name(""),
+            Self::LabelRequest => interface::LABEL_REQUEST.full_name(""),
         }
     }
 
     /// The message type, as rosbag2 writes it.
     fn type_name(self) -> String {
         match self {
-            Self::Joint => ros::JOINT_STATES.type_name(),
-            Self::Tactile => ros::TACTILE_STATES.type_name(),
-            Self::Event => ros::GRASP_EVENT.type_name(),
-            Self::Label => ros::TRUE_LABEL.type_name(),
-            Self::Posterior => ros::POSTERIOR.type_name(),
-            Self::Decision => ros::DECISION.type_name(),
-            Self::LabelRequest => ros::LABEL_REQUEST.type_name(),
+            Self::Joint => interface::JOINT_STATES.type_name(),
+            Self::Tactile => interface::TACTILE_STATES.type_name(),
+            Self::Event => interface::GRASP_EVENT.type_name(),
+            Self::Label => interface::TRUE_LABEL.type_name(),
+            Self::Posterior => interface::POSTERIOR.type_name(),
+            Self::Decision => interface::DECISION.type_name(),
+            Self::LabelRequest => interface::LABEL_REQUEST.type_name(),
         }
     }
 

@@ -22,6 +22,7 @@
 pub mod bag;
 pub mod bench;
 pub mod classifier;
+pub mod clock;
 pub mod config;
 #[cfg(feature = "ros")]
 pub mod dashboard;
@@ -29,6 +30,7 @@ pub mod dataset;
 pub mod evaluation;
 pub mod gp;
 pub mod grasp_journal;
+pub mod interface;
 pub mod metrics;
 pub mod model_file;
 #[cfg(feature = "node")]
@@ -37,6 +39,8 @@ pub mod pipeline;
 pub mod protocol;
 pub mod replay;
 pub mod rng;
+#[cfg(feature = "ros")]
 pub mod ros;
+pub mod rule;
 pub mod table;
 pub mod tactile;

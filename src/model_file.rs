@@ -216,7 +216,7 @@ mod tests {
 
     fn expert() -> Expert {
         let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
-        let mut reg = ExpertRegistry::new(cfg.expert);
+        let mut reg = ExpertRegistry::new(cfg.expert().clone());
         reg.get_or_create("blue bear").unwrap();
         let grasp: Vec<Vec<f64>> = (0..6).map(|t| vec![t as f64; 34]).collect();
         reg.experts_mut()[0].learn_grasp(&grasp).unwrap();

@@ -10,9 +10,9 @@
 use crate::bag::{BagError, BagMessage, BagWriter, Stamped};
 use crate::classifier::StorkTc;
 use crate::config::Config;
+use crate::interface::msg::{GraspDecision, GraspEvent, Header, StringMsg, Time};
 use crate::pipeline::{InputError, LabelError, Output, Pipeline};
 use crate::rng::SplitMix64;
-use crate::ros::msg::{GraspDecision, GraspEvent, Header, StringMsg, Time};
 use thiserror::Error;
 
 /// A bag that cannot be replayed.
@@ -171,7 +171,10 @@ pub fn replay(
     mut record: Option<&mut BagWriter>,
     mut on_grasp: impl FnMut(usize, &GraspResult),
 ) -> Result<(Vec<GraspResult>, StorkTc), ReplayError> {
-    let mut p = Pipeline::new(config, StorkTc::new(config.expert.clone(), config.decision));
+    let mut p = Pipeline::new(
+        config.pipeline(),
+        StorkTc::new(config.expert().clone(), config.decision()),
+    );
     let mut out = Vec::new();
     let mut results = Vec::with_capacity(grasps.len());
     let mut clock = crate::bag::START_TIME;

@@ -58,7 +58,7 @@ fn whole_dataset_parses_into_the_papers_selection() {
 
 fn classifier() -> StorkTc {
     let cfg = Config::from_yaml("expert: {capacity: 60}").unwrap();
-    StorkTc::new(cfg.expert, cfg.decision)
+    StorkTc::new(cfg.expert().clone(), cfg.decision())
 }
 
 /// Classifies one grasp; checks the posterior sums to 1 after every step.
@@ -182,15 +182,13 @@ fn five_classes_six_grasps() -> Dataset {
 
 /// One shuffle (seed 3) of the protocol with the default configuration.
 fn one_shuffle(differenced: bool, traces: usize, unknown_classes: usize) -> EvalSettings {
-    let cfg = Config::from_yaml("").unwrap();
-    let mut features = cfg.features;
-    features.differenced = differenced;
+    let cfg = Config::from_yaml(&format!("features: {{differenced: {differenced}}}")).unwrap();
     EvalSettings {
         repeats: 1,
         seed: 3,
-        features,
-        expert: cfg.expert,
-        prediction_precision: cfg.prediction_precision,
+        features: cfg.features().clone(),
+        expert: cfg.expert().clone(),
+        prediction_precision: cfg.prediction_precision(),
         decision: DecisionConfig::default(),
         perturbation: Perturbation::default(),
         traces,
@@ -252,7 +250,7 @@ fn unknown_classes_are_presented_but_never_taught() {
 fn a_posterior_depends_only_on_grasps_labelled_before_it() {
     let ds = dataset().filter(|g| g.trial <= 4);
     let cfg = Config::from_yaml("").unwrap();
-    let fx = cfg.features;
+    let fx = cfg.features();
     let grasps: Vec<(&str, Vec<Vec<f64>>)> = ds
         .grasps()
         .iter()
@@ -265,7 +263,7 @@ fn a_posterior_depends_only_on_grasps_labelled_before_it() {
         .collect();
     let probe = 25;
     let run = |order: &[usize]| {
-        let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+        let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
         let mut probe_posteriors = Vec::new();
         for &i in order {
             let (label, obs) = &grasps[i];
@@ -326,11 +324,11 @@ fn an_object_never_taught_is_flagged_novel_and_passed() {
             .iter()
             .find(|g| g.class == class && g.trial == trial)
             .unwrap();
-        let mut ex = cfg.features.extractor();
+        let mut ex = cfg.features().extractor();
         ex.start_grasp();
         g.slices.iter().map(|s| ex.observe(s).unwrap()).collect()
     };
-    let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+    let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
     let decide = |tc: &mut StorkTc, class: &str, trial: u32| {
         tc.start_grasp().unwrap();
         for o in &obs(class, trial) {
@@ -366,8 +364,8 @@ fn an_object_never_taught_is_flagged_novel_and_passed() {
 fn an_object_not_yet_taught_is_a_hypothesis_from_the_first_grasp() {
     let ds = dataset();
     let cfg = Config::from_yaml("").unwrap();
-    let threshold = cfg.decision.params().confidence_threshold;
-    let mut tc = StorkTc::new(cfg.expert, cfg.decision);
+    let threshold = cfg.decision().params().confidence_threshold;
+    let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
     let run = |tc: &mut StorkTc, class: &str, trial: u32| {
         tc.start_grasp().unwrap();
         for o in observations(&ds, class, trial, false) {

@@ -161,7 +161,8 @@ fn bad_files_and_settings_are_named() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("--threshold must be in (0, 1], got 1.5"),
+        err.contains("with --threshold")
+            && err.contains("decision.confidence_threshold: must be in (0, 1], got 1.5"),
         "{err}"
     );
 }

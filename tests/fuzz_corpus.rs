@@ -82,7 +82,10 @@ fn write_model_seeds() {
     let icub = HandLayout::icub();
     let observation_model = |capacity: usize| {
         let yaml = format!("expert: {{capacity: {capacity}, tau: 2}}");
-        stork::config::Config::from_yaml(&yaml).unwrap().expert
+        stork::config::Config::from_yaml(&yaml)
+            .unwrap()
+            .expert()
+            .clone()
     };
     // An observation expert as the node saves it: taught one short grasp.
     let mut reg = ExpertRegistry::new(observation_model(4));

@@ -9,8 +9,8 @@ use common::messages::{event, joint_state, tactile};
 use stork::classifier::StorkTc;
 use stork::config::Config;
 use stork::dataset::Grasp;
+use stork::interface::msg::*;
 use stork::pipeline::{InputError, LabelError, Output, Pipeline, RejectReason};
-use stork::ros::msg::*;
 
 struct Run {
     posteriors: Vec<ClassPosterior>,
@@ -25,8 +25,8 @@ fn send(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64) -> Run {
 
 fn pipeline() -> (Config, Pipeline) {
     let cfg = Config::from_yaml("expert: {capacity: 80}").unwrap();
-    let tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
-    let p = Pipeline::new(&cfg, tc);
+    let tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
+    let p = Pipeline::new(cfg.pipeline(), tc);
     (cfg, p)
 }
 
@@ -60,7 +60,7 @@ fn grasps_as_messages_classify_like_the_library() {
     // The same experts driven directly by the library give the same last posterior.
     let probe = grasp("lotion", 7);
     let mut direct = p.classifier().clone();
-    let mut fx = cfg.features.extractor();
+    let mut fx = cfg.features().extractor();
     fx.start_grasp();
     direct.start_grasp().unwrap();
     for s in &probe.slices {
@@ -297,7 +297,10 @@ fn automatic_boundaries_follow_contact_and_stillness() {
          release_threshold: 5, still_time: 0.5, still_tolerance: 0.5}}",
     )
     .unwrap();
-    let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
+    let mut p = Pipeline::new(
+        cfg.pipeline(),
+        StorkTc::new(cfg.expert().clone(), cfg.decision()),
+    );
     let g = grasp("book", 4);
     let untouched = vec![vec![252.0; 12]; 5]; // pressure 3: no contact
     let mut out = Vec::new();
@@ -535,8 +538,11 @@ fn a_hand_without_joints_classifies_from_its_pads_alone() {
          conventions: [inverted, compensated]}\nexpert: {capacity: 40, length_scales: [20]}",
     )
     .unwrap();
-    assert_eq!(cfg.expert.input_dim(), 10);
-    let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
+    assert_eq!(cfg.expert().input_dim(), 10);
+    let mut p = Pipeline::new(
+        cfg.pipeline(),
+        StorkTc::new(cfg.expert().clone(), cfg.decision()),
+    );
     let pads = |t: f64, left: f32, right: f32| TactileState {
         header: common::messages::header(t),
         sensors: vec![

@@ -199,9 +199,9 @@ proptest! {
         let yaml = "hand: {joints: [a, b], patches: [p], taxels: [1]}\n\
                     expert: {capacity: 8, tau: 2}";
         let cfg = stork::config::Config::from_yaml(yaml).unwrap();
-        let threshold = cfg.decision.params().confidence_threshold;
-        let z_threshold = cfg.decision.params().novelty.threshold;
-        let mut tc = stork::classifier::StorkTc::new(cfg.expert, cfg.decision);
+        let threshold = cfg.decision().params().confidence_threshold;
+        let z_threshold = cfg.decision().params().novelty.threshold;
+        let mut tc = stork::classifier::StorkTc::new(cfg.expert().clone(), cfg.decision());
         let labels = ["cup", "book", "ball"];
         for (observations, label) in &grasps {
             let taught = tc.registry().len();

@@ -4,7 +4,7 @@
 
 use serde_json::{json, Map, Value};
 use std::process::Command;
-use stork::ros::msg::*;
+use stork::interface::msg::*;
 
 fn entry<T: RosType + RosFields>(map: &mut Map<String, Value>) {
     let fields: Vec<Value> = T::ros_fields()

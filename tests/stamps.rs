@@ -11,8 +11,8 @@ use std::sync::OnceLock;
 use stork::classifier::StorkTc;
 use stork::config::Config;
 use stork::dataset::Grasp;
+use stork::interface::msg::{GraspEvent, Time};
 use stork::pipeline::{InputError, Output, Pipeline, RejectReason};
-use stork::ros::msg::{GraspEvent, Time};
 
 const K: u32 = 3;
 
@@ -42,7 +42,7 @@ thread_local! {
     /// A classifier taught one grasp each of two classes (built once per test thread).
     static TAUGHT: StorkTc = {
         let cfg = config();
-        let mut p = Pipeline::new(&cfg, StorkTc::new(cfg.expert.clone(), cfg.decision));
+        let mut p = Pipeline::new(cfg.pipeline(), StorkTc::new(cfg.expert().clone(), cfg.decision()));
         let mut out = Vec::new();
         for (k, class) in ["book", "lotion"].into_iter().enumerate() {
             let t0 = 100.0 * (k + 1) as f64;
@@ -85,7 +85,7 @@ fn idle(p: &mut Pipeline, t0: f64, n: u32, out: &mut Vec<Output>) {
 }
 
 fn pipeline() -> Pipeline {
-    Pipeline::new(&config(), TAUGHT.with(StorkTc::clone))
+    Pipeline::new(config().pipeline(), TAUGHT.with(StorkTc::clone))
 }
 
 #[test]

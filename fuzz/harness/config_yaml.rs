@@ -22,12 +22,12 @@ pub fn run(data: &[u8]) {
     };
     // Validation is a pure function of the parsed values.
     assert!(raw.clone().validate().is_ok());
-    let tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
-    let mut pipeline = Pipeline::new(&cfg, tc);
-    pipeline.reconfigure(&cfg);
-    let mut model = StorkGp::new(cfg.expert.clone());
-    let mut mean = vec![0.0; cfg.expert.output_dim()];
-    model.push(&vec![1.0; cfg.expert.input_dim()]);
+    let tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
+    let mut pipeline = Pipeline::new(cfg.pipeline(), tc);
+    pipeline.reconfigure(cfg.pipeline());
+    let mut model = StorkGp::new(cfg.expert().clone());
+    let mut mean = vec![0.0; cfg.expert().output_dim()];
+    model.push(&vec![1.0; cfg.expert().input_dim()]);
     model.predict(&mut mean);
 }
 
@@ -37,9 +37,9 @@ fn check_error(e: &ConfigError) {
     if let ConfigError::Invalid { key, rule } = e {
         let section = key.split('.').next().unwrap_or("");
         assert!(
-            ["features", "expert", "decision", "node"].contains(&section),
+            ["features", "expert", "decision", "node", "hand"].contains(&section),
             "key {key:?} names a section"
         );
-        assert!(!rule.is_empty());
+        assert!(!rule.to_string().is_empty());
     }
 }

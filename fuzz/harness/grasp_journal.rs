@@ -44,7 +44,7 @@ fn use_entry(entry: JournalEntry) {
     );
     // A small expert learns the grasp, or refuses it with a typed error; it never panics.
     let cfg = Config::from_yaml("expert: {capacity: 4, tau: 2}").unwrap();
-    let mut reg = ExpertRegistry::new(cfg.expert);
+    let mut reg = ExpertRegistry::new(cfg.expert().clone());
     reg.get_or_create("x").unwrap();
     let _ = reg.experts_mut()[0]
         .learn_grasp(&entry.record.observations[..entry.record.observations.len().min(64)]);

@@ -1,4 +1,4 @@
-//! Fuzz body: ROS 2 message structs (the `stork::interfaces` mirrors) built by `arbitrary`
+//! Fuzz body: ROS 2 message structs (the `stork::interface::msg` mirrors) built by `arbitrary`
 //! (NaN and infinite values, wrong lengths, odd names, arbitrary stamps and event codes) and fed
 //! to a [`Pipeline`] with two small experts, as the node does: joint states, tactile states
 //! (paired with joint states, turned into observations by `stork::tactile`, classified), grasp
@@ -9,9 +9,9 @@ use arbitrary::{Arbitrary, Unstructured};
 use std::sync::OnceLock;
 use stork::classifier::{ExpertRegistry, StorkTc};
 use stork::config::Config;
+use stork::interface::msg::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
 use stork::model_file::{decode, encode};
 use stork::pipeline::{Output, Pipeline};
-use stork::ros::msg::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
 use stork::tactile::{
     HandLayout, Observation, ICUB_FINGERS as FINGER_NAMES, ICUB_JOINTS as ICUB_RIGHT_HAND_JOINTS,
     ICUB_TAXELS as TAXELS_PER_FINGER,
@@ -306,7 +306,7 @@ fn experts() -> &'static ExpertRegistry {
     static REGISTRY: OnceLock<ExpertRegistry> = OnceLock::new();
     REGISTRY.get_or_init(|| {
         let cfg = Setup::default().config();
-        let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
+        let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
         for (c, label) in LABELS[..2].iter().enumerate() {
             tc.start_grasp().expect("no grasp is in progress");
             for t in 0..6 {
@@ -364,8 +364,8 @@ pub fn run(data: &[u8]) {
         return;
     };
     let cfg = setup.config();
-    let tc = StorkTc::with_registry(experts().clone(), cfg.decision);
-    let mut p = Pipeline::new(&cfg, tc);
+    let tc = StorkTc::with_registry(experts().clone(), cfg.decision());
+    let mut p = Pipeline::new(cfg.pipeline(), tc);
     let mut clock = Clock(1.0);
     let mut out = Vec::new();
     for _ in 0..MAX_OPS {
@@ -412,7 +412,7 @@ pub fn run(data: &[u8]) {
                 Ok(())
             }
             Op::Reconfigure(s) => {
-                p.reconfigure(&s.config());
+                p.reconfigure(s.config().pipeline());
                 Ok(())
             }
         };

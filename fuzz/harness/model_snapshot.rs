@@ -59,9 +59,10 @@ fn use_expert(expert: Expert) {
     use_model(expert.model().clone());
     let template = Config::from_yaml("expert: {capacity: 8, tau: 2}")
         .expect("the harness's configuration is valid")
-        .expert;
+        .expert()
+        .clone();
     let cfg = Config::from_yaml("").expect("defaults are valid");
-    let mut tc = StorkTc::new(template, cfg.decision);
+    let mut tc = StorkTc::new(template, cfg.decision());
     let name = expert.name().to_string();
     if tc.insert_expert(expert).is_err() {
         return;

@@ -12,7 +12,7 @@ pub mod models;
 pub mod regression;
 pub mod series;
 
-use crate::gp::ParamError;
+use crate::gp::HyperParamError;
 use crate::protocol::ProtocolError;
 
 /// A benchmark computation that could not be done; the message states the rule and value.
@@ -20,7 +20,7 @@ use crate::protocol::ProtocolError;
 pub enum BenchError {
     /// A GP hyper-parameter broke a rule.
     #[error(transparent)]
-    Gp(#[from] ParamError),
+    Gp(#[from] HyperParamError),
     /// The table does not fit the model or the number of steps.
     #[error(transparent)]
     Protocol(#[from] ProtocolError),

@@ -21,7 +21,7 @@ pub use filter::{
 };
 pub use new_object::{new_object_prior, ChangeScale, NewObjectParams, NEW_OBJECT};
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
-pub use params::{DecisionConfig, DecisionError, DecisionParams, Likelihood, MAX_GRASP_STEPS};
+pub use params::{DecisionConfig, DecisionParams, Likelihood, Settings, MAX_GRASP_STEPS};
 pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
 
 use crate::gp::{Precision, StorkConfig, TrainOutcome};
@@ -828,7 +828,7 @@ mod tests {
     #[test]
     fn a_refused_learn_changes_nothing() {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
-        let mut tc = StorkTc::new(cfg.expert, cfg.decision);
+        let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
         tc.install(overflowing_expert()).unwrap();
         let before = tc.registry().to_bytes();
         // Scores of the grasp, which a successful learn would add to book's history.

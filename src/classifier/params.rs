@@ -2,22 +2,13 @@
 //! configuration, and [`DecisionConfig`], checked, which is all the classifier accepts.
 
 use super::{NewObjectParams, NoveltyParams, OutputDensity};
+use crate::gp::{Precision, StorkConfig};
+use crate::rule::{AtKey, Invalid, Rule};
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 /// Largest `decision.max_grasp_steps`: the classifier reserves memory for that many
 /// observations (272 bytes each) when it is built; 100 000 steps is almost 3 hours at 10 Hz.
 pub const MAX_GRASP_STEPS: usize = 100_000;
-
-/// A decision setting that breaks a rule.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{key}: {rule}")]
-pub struct DecisionError {
-    /// The key under `decision.`, e.g. `novelty.min_sd`.
-    pub key: &'static str,
-    /// The rule and the value found.
-    pub rule: String,
-}
 
 /// How the posterior weighs each step's log-likelihoods (docs/algorithm.md §6.1).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,67 +73,33 @@ impl Default for DecisionParams {
 
 impl DecisionParams {
     /// Checks every rule and returns the settings the classifier trusts.
-    pub fn validate(&self) -> Result<DecisionConfig, DecisionError> {
-        let bad = |key, rule: String| Err(DecisionError { key, rule });
+    pub fn validate(&self) -> Result<DecisionConfig, Invalid> {
         let d = self;
-        if !(d.confidence_threshold > 0.0 && d.confidence_threshold <= 1.0) {
-            return bad(
-                "confidence_threshold",
-                format!("must be in (0, 1], got {}", d.confidence_threshold),
-            );
-        }
+        Rule::within(d.confidence_threshold, 0.0, true, 1.0, "").at("confidence_threshold")?;
         if d.early_decision_steps == 0 {
-            return bad("early_decision_steps", "must be at least 1, got 0".into());
+            return Err(Invalid::new(
+                "early_decision_steps",
+                Rule::AtLeast { min: 1, got: 0 },
+            ));
         }
-        if !(2..=MAX_GRASP_STEPS).contains(&d.max_grasp_steps) {
-            return bad(
-                "max_grasp_steps",
-                format!(
-                    "must be between 2 and {MAX_GRASP_STEPS} (memory is reserved for them), got {}",
-                    d.max_grasp_steps
-                ),
-            );
-        }
-        if !(d.tail_dof > 0.0 && d.tail_dof <= 1e6) {
-            return bad(
-                "tail_dof",
-                format!(
-                    "must be in (0, 1e6] (1e6 is all but Gaussian), got {}",
-                    d.tail_dof
-                ),
-            );
-        }
-        if !(d.calibration_prior_steps.is_finite() && d.calibration_prior_steps >= 0.0) {
-            return bad(
-                "calibration_prior_steps",
-                format!(
-                    "must be finite and non-negative, got {}",
-                    d.calibration_prior_steps
-                ),
-            );
-        }
+        Rule::within(
+            d.max_grasp_steps as f64,
+            2.0,
+            false,
+            MAX_GRASP_STEPS as f64,
+            " (memory is reserved for them)",
+        )
+        .at("max_grasp_steps")?;
+        Rule::within(d.tail_dof, 0.0, true, 1e6, " (1e6 is all but Gaussian)").at("tail_dof")?;
+        Rule::non_negative(d.calibration_prior_steps).at("calibration_prior_steps")?;
         let NoveltyParams {
             min_sd, threshold, ..
         } = d.novelty;
-        if !(min_sd.is_finite() && min_sd > 0.0) {
-            return bad(
-                "novelty.min_sd",
-                format!("must be positive and finite, got {min_sd}"),
-            );
-        }
+        Rule::positive(min_sd).at("novelty.min_sd")?;
         if !threshold.is_finite() {
-            return bad(
-                "novelty.threshold",
-                format!("must be finite, got {threshold}"),
-            );
+            return Err(Invalid::new("novelty.threshold", Rule::Finite(threshold)));
         }
-        let spread = d.new_object.spread;
-        if !(spread.is_finite() && spread > 0.0) {
-            return bad(
-                "new_object.spread",
-                format!("must be positive and finite, got {spread}"),
-            );
-        }
+        Rule::positive(d.new_object.spread).at("new_object.spread")?;
         Ok(DecisionConfig(*self))
     }
 }
@@ -170,6 +127,46 @@ impl Default for DecisionConfig {
     /// The defaults, which pass every check.
     fn default() -> Self {
         DecisionConfig(DecisionParams::default())
+    }
+}
+
+/// The classifier's checked settings: the configuration of the experts it creates, its
+/// decision settings, and the precision of the copy of each expert's model its predictions
+/// read.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    expert: StorkConfig,
+    decision: DecisionConfig,
+    prediction_precision: Precision,
+}
+
+impl Settings {
+    /// The settings, each part already checked.
+    pub fn new(
+        expert: StorkConfig,
+        decision: DecisionConfig,
+        prediction_precision: Precision,
+    ) -> Self {
+        Self {
+            expert,
+            decision,
+            prediction_precision,
+        }
+    }
+
+    /// The configuration of the experts created from these settings.
+    pub fn expert(&self) -> &StorkConfig {
+        &self.expert
+    }
+
+    /// The decision settings.
+    pub fn decision(&self) -> DecisionConfig {
+        self.decision
+    }
+
+    /// The precision of the copy of each expert's model that predictions read.
+    pub fn prediction_precision(&self) -> Precision {
+        self.prediction_precision
     }
 }
 

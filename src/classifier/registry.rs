@@ -630,7 +630,7 @@ pub(crate) mod tests {
     /// it and overflows on any grasp.
     pub(crate) fn overflowing_expert() -> Expert {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
-        let mut reg = ExpertRegistry::new(cfg.expert);
+        let mut reg = ExpertRegistry::new(cfg.expert().clone());
         reg.get_or_create("book").unwrap();
         let bytes = reg.forget("book").unwrap().to_bytes();
         let (sf2, tiny) = (
@@ -646,7 +646,7 @@ pub(crate) mod tests {
     #[test]
     fn older_experts_load_without_what_their_version_lacks_and_save_as_the_current_one() {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
-        let mut e = Expert::new("cup", StorkGp::new(cfg.expert.clone())).unwrap();
+        let mut e = Expert::new("cup", StorkGp::new(cfg.expert().clone())).unwrap();
         e.record_own_score(-3.0);
         e.record_evidence(Evidence {
             others: vec![("book".into(), vec![-4.0])],
@@ -670,7 +670,7 @@ pub(crate) mod tests {
         // A registry of version-1 bytes loads too; an unknown version is refused by number.
         let reg = postcard::to_stdvec(&(1u32, vec![v1.clone()])).unwrap();
         assert_eq!(
-            ExpertRegistry::from_bytes(cfg.expert.clone(), &reg)
+            ExpertRegistry::from_bytes(cfg.expert().clone(), &reg)
                 .unwrap()
                 .len(),
             1
@@ -702,7 +702,7 @@ pub(crate) mod tests {
     #[test]
     fn own_scores_and_evidence_keep_the_most_recent() {
         let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
-        let mut e = Expert::new("cup", StorkGp::new(cfg.expert)).unwrap();
+        let mut e = Expert::new("cup", StorkGp::new(cfg.expert().clone())).unwrap();
         for i in 0..OWN_SCORES_KEPT + 5 {
             e.record_own_score(-(i as f64));
             e.record_evidence(Evidence {
@@ -731,7 +731,7 @@ pub(crate) mod tests {
     #[test]
     fn every_expert_predicts_at_the_registry_precision() {
         let cfg = crate::config::Config::from_yaml("expert: {capacity: 8, tau: 2}").unwrap();
-        let mut reg = ExpertRegistry::new(cfg.expert.clone());
+        let mut reg = ExpertRegistry::new(cfg.expert().clone());
         let precisions = |r: &ExpertRegistry| -> Vec<Precision> {
             r.experts()
                 .iter()

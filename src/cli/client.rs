@@ -8,9 +8,9 @@ use super::ros::SecurityArgs;
 use anyhow::{bail, Context as _, Result};
 use std::collections::HashSet;
 use std::path::PathBuf;
+use stork::interface::msg::*;
+use stork::interface::{FORGET_CLASS, LABEL, LIST_CLASSES, SAVE_MODELS};
 use stork::ros::client::{label_answer, play, AskAgain, ClientNode, Played};
-use stork::ros::msg::*;
-use stork::ros::{FORGET_CLASS, LABEL, LIST_CLASSES, SAVE_MODELS};
 
 /// Options every client command has.
 #[derive(Debug, Clone, clap::Args)]

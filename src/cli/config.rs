@@ -34,9 +34,25 @@ pub fn load_raw_config(path: Option<&Path>) -> Result<(RawConfig, Option<PathBuf
 /// Loads and checks the configuration at `path`; without a path, the default file if it
 /// exists, else the built-in defaults.
 pub fn load_config(path: Option<&Path>) -> Result<Config> {
-    let (raw, from) = load_raw_config(path)?;
+    load_config_with(path, "", |_| {})
+}
+
+/// Loads the configuration at `path` as [`load_config`] does, applies a command's overrides
+/// (`overrides` names them, e.g. `--threshold`) to it as written, then checks it once.
+pub fn load_config_with(
+    path: Option<&Path>,
+    overrides: &str,
+    apply: impl FnOnce(&mut RawConfig),
+) -> Result<Config> {
+    let (mut raw, from) = load_raw_config(path)?;
+    apply(&mut raw);
+    let with = if overrides.is_empty() {
+        String::new()
+    } else {
+        format!(" with {overrides}")
+    };
     raw.validate().with_context(|| match from {
-        Some(p) => format!("in {}", p.display()),
-        None => "in the built-in defaults".into(),
+        Some(p) => format!("in {}{with}", p.display()),
+        None => format!("in the built-in defaults{with}"),
     })
 }

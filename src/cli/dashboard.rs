@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use std::net::SocketAddr;
 use stork::dashboard::server::{open, parse_addr, Dashboard};
 use stork::dashboard::{Feed, Station};
-use stork::ros::msg::ListClassesResponse;
+use stork::interface::msg::ListClassesResponse;
 use stork::tactile::HandProfile;
 
 /// The environment variable that may hold the dashboard's token (kept off the command line,

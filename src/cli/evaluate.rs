@@ -1,12 +1,11 @@
 //! `stork evaluate`: the online protocol of docs/algorithm.md §5 on the iCub dataset, STORK-TC beside the
 //! nearest-class-mean baseline, figures as mean (sd) over repeats.
 
-use super::config::load_config;
+use super::config::load_config_with;
 use super::dataset::load_dataset;
 use anyhow::{ensure, Context, Result};
 use serde_json::{json, Value};
 use std::path::PathBuf;
-use stork::classifier::DecisionParams;
 use stork::evaluation::{
     mean_sd, run_repeat, Accuracies, EvalSettings, Perturbation, RepeatResult, TrialSplit,
 };
@@ -103,31 +102,33 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         "--taxel-drift must be finite, got {}",
         args.taxel_drift
     );
-    let mut config = load_config(args.config.as_deref())?;
-    if let Some(p) = args.prediction_precision {
-        config.prediction_precision = p;
-    }
-    if args.differenced {
-        config.features.differenced = true;
-    }
-    if let Some(t) = args.threshold {
-        ensure!(
-            t > 0.0 && t <= 1.0,
-            "--threshold must be in (0, 1], got {t}"
-        );
-        config.decision = DecisionParams {
-            confidence_threshold: t,
-            ..*config.decision.params()
+    let overrides = [
+        (
+            args.prediction_precision.is_some(),
+            "--prediction-precision",
+        ),
+        (args.differenced, "--differenced"),
+        (args.threshold.is_some(), "--threshold"),
+    ];
+    let named: Vec<&str> = overrides.iter().filter(|o| o.0).map(|o| o.1).collect();
+    let config = load_config_with(args.config.as_deref(), &named.join(", "), |raw| {
+        if let Some(p) = args.prediction_precision {
+            raw.expert.prediction_precision = p;
         }
-        .validate()?;
-    }
+        if args.differenced {
+            raw.features.differenced = true;
+        }
+        if let Some(t) = args.threshold {
+            raw.decision.confidence_threshold = t;
+        }
+    })?;
     ensure!(
         args.min_trial <= args.max_trial,
         "--min-trial ({}) must not exceed --max-trial ({})",
         args.min_trial,
         args.max_trial
     );
-    let dataset = load_dataset(&args.dataset, &config.features.hand)?
+    let dataset = load_dataset(&args.dataset, &config.features().hand())?
         .paper_selection(args.max_trial)
         .filter(|g| g.trial >= args.min_trial);
     let split = args
@@ -159,10 +160,10 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let settings = EvalSettings {
         repeats: args.repeats,
         seed: args.seed,
-        features: config.features.clone(),
-        expert: config.expert.clone(),
-        prediction_precision: config.prediction_precision,
-        decision: config.decision,
+        features: config.features().clone(),
+        expert: config.expert().clone(),
+        prediction_precision: config.prediction_precision(),
+        decision: config.decision(),
         perturbation: Perturbation {
             taxel_noise_sd: args.taxel_noise,
             taxel_drift: args.taxel_drift,
@@ -177,7 +178,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         dataset.grasps().len(),
         classes.len(),
         args.unknown_classes,
-        if settings.features.differenced {
+        if settings.features.differenced() {
             "differenced"
         } else {
             "normal"
@@ -201,7 +202,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let mut report = Report::new(&results, &classes);
-    report.print(settings.features.differenced, &settings);
+    report.print(settings.features.differenced(), &settings);
     if args.offline_baselines {
         let offline = super::offline::run(
             &dataset,
@@ -214,7 +215,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         report.json["offline_baselines"] = offline;
     }
     if let Some(dir) = &args.plot_dir {
-        let streams = if settings.features.differenced {
+        let streams = if settings.features.differenced() {
             "differenced"
         } else {
             "normal"

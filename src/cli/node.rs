@@ -1,5 +1,5 @@
 //! `stork node`: loads the configuration, applies the ROS arguments, opens the model directory
-//! and runs the node ([`stork::ros::node::serve`] around a [`stork::node::NodeCore`]).
+//! and runs the node ([`stork::ros::event_loop::serve`] around a [`stork::node::NodeCore`]).
 
 use super::config::load_raw_config;
 use super::ros::SecurityArgs;
@@ -37,7 +37,11 @@ pub fn open_core(config: &Config, dir: &std::path::Path) -> Result<(NodeCore<Mod
         experts,
         grasps,
         rejected,
-    } = ModelStore::open(dir, &config.features.hand.layout())?;
+    } = ModelStore::open(
+        dir,
+        &config.features().hand().layout(),
+        stork::clock::system_now(),
+    )?;
     for r in &rejected {
         log::error!(
             "file {} does not load ({}); moved to {}",
@@ -84,22 +88,23 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .model_dir
         .clone()
         .or_else(|| {
-            (!config.node.model_dir.is_empty()).then(|| PathBuf::from(&config.node.model_dir))
+            (!config.node().model_dir().is_empty())
+                .then(|| PathBuf::from(&config.node().model_dir()))
         })
         .unwrap_or_else(default_dir);
     let (core, journalled) = open_core(&config, &dir)?;
     log::info!(
         "hand profile {}; {} classes loaded from {}, {journalled} finished grasps kept for a \
          label",
-        config.features.hand.layout(),
+        config.features().hand().layout(),
         core.num_classes(),
         core.store().dir().display()
     );
     let dashboard = args.dashboard.start(
         "node",
-        &config.features.hand,
-        config.node.finished_grasps_kept,
-        config.decision.params().confidence_threshold,
+        &config.features().hand(),
+        config.pipeline().finished_grasps_kept(),
+        config.decision().params().confidence_threshold,
         core.store().dir().display().to_string(),
         &core.list(),
     )?;
@@ -107,7 +112,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(stork::ros::node::serve(
+    runtime.block_on(stork::ros::event_loop::serve(
         raw,
         config,
         core,

@@ -5,9 +5,9 @@ use anyhow::{bail, Context, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use stork::config::FeatureConfig;
 use stork::dataset::Dataset;
 use stork::evaluation::offline::{feature_rows, table_iii_names};
+use stork::tactile::FeatureSettings;
 
 /// The scikit-learn script, embedded so the binary works from any directory.
 const SCRIPT: &str = include_str!("../../scripts/offline_baselines.py");
@@ -20,14 +20,15 @@ fn python(arg: &Option<PathBuf>) -> PathBuf {
 }
 
 /// Writes the feature CSV (normal and differenced streams) of `dataset`.
-fn write_csv(path: &Path, dataset: &Dataset, features: &FeatureConfig) -> Result<()> {
-    let names = table_iii_names(&features.hand);
+fn write_csv(path: &Path, dataset: &Dataset, features: &FeatureSettings) -> Result<()> {
+    let names = table_iii_names(&features.hand());
     let mut text = format!("stream,class,trial,{}\n", names.join(","));
     for differenced in [false, true] {
-        let cfg = FeatureConfig {
+        let cfg = FeatureSettings::new(
+            features.hand().clone(),
+            features.normalisation(),
             differenced,
-            ..features.clone()
-        };
+        )?;
         let stream = if differenced { "differenced" } else { "normal" };
         for row in feature_rows(dataset, &cfg)? {
             let values: Vec<String> = row.features.iter().map(|v| format!("{v:e}")).collect();
@@ -45,7 +46,7 @@ fn write_csv(path: &Path, dataset: &Dataset, features: &FeatureConfig) -> Result
 /// Runs the baselines; returns the script's JSON.
 pub fn run(
     dataset: &Dataset,
-    features: &FeatureConfig,
+    features: &FeatureSettings,
     python_arg: &Option<PathBuf>,
     seed: u64,
     cv_repeats: u32,

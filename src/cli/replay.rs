@@ -49,7 +49,10 @@ pub enum Layout {
 
 /// Runs `stork dataset-to-bag`.
 pub fn dataset_to_bag(args: DatasetToBagArgs) -> Result<()> {
-    let hand = load_config(args.config.as_deref())?.features.hand;
+    let hand = load_config(args.config.as_deref())?
+        .features()
+        .hand()
+        .clone();
     let ds = load_dataset(&args.dataset, &hand)?.paper_selection(args.max_trial);
     let ds = if args.classes.is_empty() {
         ds
@@ -230,7 +233,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     print_summary(
         &results,
         tc.classes().map(str::to_string).collect(),
-        config.decision.params().confidence_threshold,
+        config.decision().params().confidence_threshold,
     );
     if let (Some(path), Some(w)) = (&args.record, recording) {
         let bytes = w.finish()?;
@@ -296,9 +299,9 @@ fn live(args: &ReplayArgs, config: &Config, grasps: &[&RecordedGrasp]) -> Result
     let (mut core, _) = super::node::open_core(config, &dir)?;
     let Some((mut station, server)) = args.dashboard.start(
         "replay",
-        &config.features.hand,
-        config.node.finished_grasps_kept,
-        config.decision.params().confidence_threshold,
+        &config.features().hand(),
+        config.pipeline().finished_grasps_kept(),
+        config.decision().params().confidence_threshold,
         dir.display().to_string(),
         &core.list(),
     )?

@@ -2,9 +2,9 @@
 //! their labels, memory (RSS) reported at intervals. Once every class's expert has reached its
 //! basis-vector capacity, memory must stay flat.
 
-use super::config::load_config;
+use super::config::load_config_with;
 use super::dataset::load_dataset;
-use anyhow::{ensure, Context, Result};
+use anyhow::{ensure, Result};
 use std::path::PathBuf;
 use std::time::Instant;
 use stork::classifier::StorkTc;
@@ -56,14 +56,13 @@ pub fn run(args: SoakArgs) -> Result<()> {
         "--taxel-noise must be finite and non-negative, got {}",
         args.taxel_noise
     );
-    let mut config = load_config(args.config.as_deref())?;
-    if let Some(cap) = args.capacity {
-        let mut p = config.expert.params().clone();
-        p.capacity = cap;
-        config.expert = p.validate().context("--capacity")?;
-    }
-    let ds = load_dataset(&args.dataset, &config.features.hand)?.paper_selection(20);
-    let mut fx = config.features.extractor();
+    let config = load_config_with(args.config.as_deref(), "--capacity", |raw| {
+        if let Some(cap) = args.capacity {
+            raw.expert.params.capacity = cap;
+        }
+    })?;
+    let ds = load_dataset(&args.dataset, &config.features().hand())?.paper_selection(20);
+    let mut fx = config.features().extractor();
     let mut noise = SplitMix64::new(args.seed ^ 0x5eed);
     let mut observe = |g: &stork::dataset::Grasp| -> Result<Vec<Observation>> {
         fx.start_grasp();
@@ -78,10 +77,10 @@ pub fn run(args: SoakArgs) -> Result<()> {
             })
             .collect()
     };
-    let mut tc = StorkTc::new(config.expert.clone(), config.decision);
-    tc.set_prediction_precision(config.prediction_precision);
+    let mut tc = StorkTc::new(config.expert().clone(), config.decision());
+    tc.set_prediction_precision(config.prediction_precision());
     let mut rng = SplitMix64::new(args.seed);
-    let cap = config.expert.capacity();
+    let cap = config.expert().capacity();
     println!(
         "{:>8} {:>10} {:>12} {:>10} {:>14} {:>10}",
         "grasps", "RSS MiB", "min BVs", "max BVs", "ms per grasp", "accuracy"

@@ -94,7 +94,7 @@ fn classify_us(
 /// The shipped configuration's expert settings (D = P = 34) at a capacity.
 fn params(capacity: usize) -> Result<StorkParams> {
     let mut p = stork::config::Config::from_yaml("")?
-        .expert
+        .expert()
         .params()
         .clone();
     p.capacity = capacity;

@@ -13,12 +13,12 @@ pub mod replay;
 #[cfg(feature = "dashboard")]
 pub mod server;
 
+use crate::interface::msg::{
+    ForgetClassResponse, JointState, LabelFeedbackResponse, ListClassesResponse, TactileState,
+};
 use crate::node::store::ExpertStore;
 use crate::node::{LabelRefused, Learned, NodeCore};
 use crate::pipeline::Output;
-use crate::ros::msg::{
-    ForgetClassResponse, JointState, LabelFeedbackResponse, ListClassesResponse, TactileState,
-};
 use crate::tactile::{HandProfile, TaxelConvention};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -402,11 +402,15 @@ impl Feed {
         }
     }
 
-    /// A label learned (or refused, which changes nothing on the board); `classes` is the
-    /// classifier's list afterwards.
-    pub fn labelled(&self, result: &Result<Learned, LabelRefused>, classes: &ListClassesResponse) {
+    /// A label learned (or refused, which changes nothing on the board) at `now` (seconds since
+    /// the epoch); `classes` is the classifier's list afterwards.
+    pub fn labelled(
+        &self,
+        result: &Result<Learned, LabelRefused>,
+        classes: &ListClassesResponse,
+        now: f64,
+    ) {
         let Ok(l) = result else { return };
-        let now = crate::ros::node::wall_now();
         self.board.send_modify(|b| {
             if let Some(e) = b.log.iter_mut().find(|e| e.grasp_id == l.grasp) {
                 e.truth = Some(l.label.clone());
@@ -514,7 +518,7 @@ pub fn serve_command<S: ExpertStore>(
             let result = core.label(grasp_id, &label);
             let answer = core.label_answer(&result);
             log_label(&answer);
-            feed.labelled(&result, &core.list());
+            feed.labelled(&result, &core.list(), crate::clock::system_now());
             // A page that went away needs no answer.
             let _ = reply.send(answer);
             result.ok().map(|l| l.grasp)

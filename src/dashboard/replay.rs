@@ -182,7 +182,9 @@ fn after_grasp<S: ExpertStore>(
         Teacher::Recorded => {
             let result = core.label(id, &g.label);
             super::log_label(&core.label_answer(&result));
-            station.feed.labelled(&result, &core.list());
+            station
+                .feed
+                .labelled(&result, &core.list(), crate::clock::system_now());
             None
         }
     }

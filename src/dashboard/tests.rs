@@ -1,7 +1,7 @@
 //! The feed's bookkeeping: what a page sees after posteriors, decisions and labels.
 
 use super::*;
-use crate::ros::msg::{ChannelFloat32, ClassPosterior, GraspDecision, LabelRequest};
+use crate::interface::msg::{ChannelFloat32, ClassPosterior, GraspDecision, LabelRequest};
 use crate::tactile::{HandProfile, TaxelConvention};
 
 fn feed() -> (Feed, Watchers) {
@@ -68,6 +68,9 @@ fn label_request(grasp_id: u64, novel: bool) -> Output {
     })
 }
 
+/// The time the tests teach at (seconds since the epoch).
+const T: f64 = 1_800_000_000.25;
+
 fn learned(grasp: u64, label: &str, created: bool) -> Result<Learned, LabelRefused> {
     Ok(Learned {
         grasp,
@@ -116,8 +119,8 @@ fn posteriors_and_decisions_reach_the_page_and_labels_score_them() {
         basis_vectors: vec![45, 50],
         ..Default::default()
     };
-    f.labelled(&learned(5, "cup", false), &after);
-    f.labelled(&learned(4, "cup", false), &after);
+    f.labelled(&learned(5, "cup", false), &after, T);
+    f.labelled(&learned(4, "cup", false), &after, T);
     let board = w.board.borrow().clone();
     assert_eq!(board.log[0].correct, Some(false));
     assert!(!board.log[0].needs_label);
@@ -140,7 +143,7 @@ fn a_label_that_creates_a_class_is_not_scored_and_a_refused_one_changes_nothing(
     let refused: Result<Learned, LabelRefused> = Err(LabelRefused::Label(
         crate::pipeline::LabelError::NoFinishedGrasp,
     ));
-    f.labelled(&refused, &ListClassesResponse::default());
+    f.labelled(&refused, &ListClassesResponse::default(), T);
     assert_eq!(*w.board.borrow(), before);
     let after = ListClassesResponse {
         classes: vec!["cup".into(), "book".into(), "mug".into()],
@@ -148,8 +151,10 @@ fn a_label_that_creates_a_class_is_not_scored_and_a_refused_one_changes_nothing(
         basis_vectors: vec![40, 50, 6],
         ..Default::default()
     };
-    f.labelled(&learned(1, "mug", true), &after);
+    f.labelled(&learned(1, "mug", true), &after, T);
     let board = w.board.borrow().clone();
+    let mug = board.classes.iter().find(|c| c.name == "mug").unwrap();
+    assert_eq!(mug.updated, Some(T));
     assert_eq!(board.log[0].truth.as_deref(), Some("mug"));
     assert!(board.log[0].created && board.log[0].correct.is_none());
     assert!(board.accuracy.is_empty());
@@ -176,6 +181,7 @@ fn the_log_keeps_the_newest_decisions_and_a_replay_waits_for_its_label() {
     f.labelled(
         &learned(LOG_KEPT as u64 + 5, "book", false),
         &ListClassesResponse::default(),
+        T,
     );
     assert_eq!(w.board.borrow().waiting_for_label, None);
     assert!(!w.board.borrow().finished);
@@ -265,7 +271,7 @@ fn the_new_object_bar_follows_the_posterior_and_needs_label_follows_the_label_re
     f.outputs(&[label_request(99, false)]);
     assert_eq!(*w.board.borrow(), before);
     // Taught, it no longer needs one; the request's reason stays.
-    f.labelled(&learned(4, "mug", true), &ListClassesResponse::default());
+    f.labelled(&learned(4, "mug", true), &ListClassesResponse::default(), T);
     let e = w.board.borrow().log[0].clone();
     assert!(!e.needs_label && e.label_request.is_some(), "{e:?}");
     // Beyond the grasps the node keeps (16 here), a request cannot make a grasp need a label.

@@ -14,10 +14,10 @@ pub mod calibration;
 pub mod offline;
 
 use crate::classifier::{ClassifyError, DecisionConfig, StorkTc};
-use crate::config::FeatureConfig;
 use crate::dataset::{Dataset, Grasp};
 use crate::gp::{Precision, StorkConfig};
 use crate::rng::SplitMix64;
+use crate::tactile::FeatureSettings;
 use crate::tactile::{FeatureError, Observation, RawSlice};
 use baseline::{average_observation, NearestClassMean};
 use calibration::Scored;
@@ -47,7 +47,7 @@ pub struct EvalSettings {
     /// Seed of the first repeat; repeat r uses `seed + r`.
     pub seed: u64,
     /// Feature settings (differenced mode among them).
-    pub features: FeatureConfig,
+    pub features: FeatureSettings,
     /// Configuration of every expert.
     pub expert: StorkConfig,
     /// The precision of the copy of each expert's model that its predictions read.
@@ -241,7 +241,7 @@ pub struct RepeatResult {
 /// The observations of a grasp after perturbation and feature extraction.
 fn grasp_observations(
     grasp: &Grasp,
-    features: &FeatureConfig,
+    features: &FeatureSettings,
     perturbation: &Perturbation,
     drift: f64,
     rng: &mut SplitMix64,

@@ -3,8 +3,8 @@
 //! the per-step mean, std and skewness of its taxels (75), and the joint readings at the times of
 //! the patch's maximum and minimum mean pressure (90).
 
-use crate::config::FeatureConfig;
 use crate::dataset::Dataset;
+use crate::tactile::FeatureSettings;
 use crate::tactile::{moments, FeatureError, HandProfile, Observation, MOMENTS_PER_PATCH};
 
 /// Number of Table III features of a hand of `joints` joints and `patches` patches (165 for the
@@ -55,7 +55,7 @@ pub struct FeatureRow {
 /// the given feature settings (normal or differenced observations).
 pub fn feature_rows(
     dataset: &Dataset,
-    features: &FeatureConfig,
+    features: &FeatureSettings,
 ) -> Result<Vec<FeatureRow>, FeatureError> {
     dataset
         .grasps()
@@ -73,8 +73,8 @@ pub fn feature_rows(
                 trial: g.trial,
                 features: table_iii_features(
                     &obs,
-                    features.hand.joints().len(),
-                    features.hand.patches().len(),
+                    features.hand().joints().len(),
+                    features.hand().patches().len(),
                 ),
             })
         })

@@ -16,7 +16,7 @@ pub mod window;
 
 pub use basis::BasisSet;
 pub use kernel::RecursiveArdKernel;
-pub use params::{ParamError, StorkConfig, StorkParams, MAX_MODEL_VALUES};
+pub use params::{HyperParamError, StorkConfig, StorkParams, MAX_MODEL_VALUES};
 pub use sogp::{Health, Precision, Refusal, SparseOnlineGp, TrainOutcome};
 pub use stork::{SnapshotError, StorkGp, SNAPSHOT_FORMAT_VERSION};
 pub use window::Window;

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// A hyper-parameter that broke a rule; the message names the field and the value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ParamError {
+pub enum HyperParamError {
     /// A real parameter that must be finite and strictly positive was not.
     #[error("`{field}` must be finite and > 0, got {value}")]
     NotPositive {
@@ -60,7 +60,7 @@ pub enum ParamError {
     },
 }
 
-impl ParamError {
+impl HyperParamError {
     /// The field (snake case, as in the YAML config) that broke the rule.
     pub fn field(&self) -> &'static str {
         match self {
@@ -143,10 +143,10 @@ impl StorkParams {
     }
 
     /// Checks every rule and returns the trusted configuration.
-    pub fn validate(&self) -> Result<StorkConfig, ParamError> {
+    pub fn validate(&self) -> Result<StorkConfig, HyperParamError> {
         let at_least = |field, min, value| {
             if value < min {
-                Err(ParamError::TooSmall { field, min, value })
+                Err(HyperParamError::TooSmall { field, min, value })
             } else {
                 Ok(())
             }
@@ -155,7 +155,7 @@ impl StorkParams {
             if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(ParamError::NotPositive { field, value })
+                Err(HyperParamError::NotPositive { field, value })
             }
         };
         at_least("input_dim", 1, self.input_dim)?;
@@ -177,7 +177,7 @@ impl StorkParams {
                 .max_by_key(|&(_, v)| v)
                 .map_or("tau", |(f, _)| f)
             };
-            return Err(ParamError::TooLarge {
+            return Err(HyperParamError::TooLarge {
                 field,
                 capacity: self.capacity,
                 tau: self.tau,
@@ -187,7 +187,7 @@ impl StorkParams {
             });
         }
         if self.length_scales.len() != 1 && self.length_scales.len() != self.input_dim {
-            return Err(ParamError::LengthScaleCount {
+            return Err(HyperParamError::LengthScaleCount {
                 dim: self.input_dim,
                 got: self.length_scales.len(),
             });
@@ -323,7 +323,7 @@ mod tests {
         p.length_scales = vec![1.0, 2.0, 3.0];
         assert_eq!(
             p.validate().unwrap_err(),
-            ParamError::LengthScaleCount { dim: 2, got: 3 }
+            HyperParamError::LengthScaleCount { dim: 2, got: 3 }
         );
         let mut p = base();
         p.tau = 0;

@@ -1,6 +1,6 @@
 //! STORK-GP: a window of past inputs feeding a sparse online GP with the recursive kernel.
 
-use super::params::{ParamError, StorkConfig, StorkParams};
+use super::params::{HyperParamError, StorkConfig, StorkParams};
 use super::sogp::{GpState, Health, Precision, SparseOnlineGp, TrainOutcome};
 use super::window::Window;
 use serde::{Deserialize, Serialize};
@@ -24,7 +24,7 @@ pub enum SnapshotError {
     },
     /// The stored hyper-parameters break a rule.
     #[error("model snapshot has invalid parameters: {0}")]
-    Params(#[from] ParamError),
+    Params(#[from] HyperParamError),
     /// The stored state is inconsistent with its parameters or holds non-finite values.
     #[error("model snapshot is inconsistent: {0}")]
     State(String),

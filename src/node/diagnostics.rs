@@ -4,7 +4,7 @@
 
 use super::store::ExpertStore;
 use super::NodeCore;
-use crate::ros::msg::{DiagnosticArray, DiagnosticStatus, Header, KeyValue, Time};
+use crate::interface::msg::{DiagnosticArray, DiagnosticStatus, Header, KeyValue, Time};
 
 /// Steps whose figures the diagnostics' percentiles cover.
 pub const RECENT_STEPS: usize = 1024;
@@ -71,12 +71,10 @@ impl Latency {
         self.recent.add(s);
     }
 
-    /// Records how long ago (by the system clock) a message stamped `source_ns` was sent.
-    pub fn add_delay(&mut self, source_ns: i64) {
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as i64);
-        self.delay.add((now - source_ns).max(0) as f64 * 1e-9);
+    /// Records how long before `now` (seconds since the epoch, by the clock the source stamps
+    /// with) a message stamped `source_ns` was sent.
+    pub fn add_delay(&mut self, source_ns: i64, now: f64) {
+        self.delay.add((now - source_ns as f64 * 1e-9).max(0.0));
     }
 
     fn mean(&self) -> f64 {

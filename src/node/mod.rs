@@ -19,11 +19,11 @@ pub mod store;
 use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
 use crate::config::Config;
 use crate::grasp_journal::{JournalEntry, Labelling};
-use crate::pipeline::{InputError, LabelError, Output, Pipeline};
-use crate::ros::msg::{
+use crate::interface::msg::{
     ForgetClassResponse, GraspEvent, JointState, LabelFeedbackResponse, ListClassesResponse,
     SaveModelsResponse, TactileState,
 };
+use crate::pipeline::{InputError, LabelError, Output, Pipeline};
 use std::collections::VecDeque;
 use store::{ExpertStore, StoreError};
 use thiserror::Error;
@@ -208,7 +208,7 @@ impl<S: ExpertStore> NodeCore<S> {
         experts: Vec<Expert>,
         grasps: Vec<JournalEntry>,
     ) -> (Self, Vec<LeftOut>) {
-        let mut registry = ExpertRegistry::new(config.expert.clone());
+        let mut registry = ExpertRegistry::new(config.expert().clone());
         let mut left_out = Vec::new();
         for e in experts {
             let label = e.name().to_string();
@@ -219,12 +219,12 @@ impl<S: ExpertStore> NodeCore<S> {
                 });
             }
         }
-        let tc = StorkTc::with_registry(registry, config.decision);
+        let tc = StorkTc::with_registry(registry, config.decision());
         let mut core = Self {
-            pipeline: Pipeline::new(config, tc),
+            pipeline: Pipeline::new(config.pipeline(), tc),
             store,
             journal: VecDeque::new(),
-            keep: config.node.finished_grasps_kept,
+            keep: config.pipeline().finished_grasps_kept(),
             stale: Vec::new(),
             next_seq: grasps.iter().map(|g| g.seq + 1).max().unwrap_or(0),
             finished_seen: 0,
@@ -396,7 +396,7 @@ impl<S: ExpertStore> NodeCore<S> {
 
     /// Applies settings changed while running (see [`Pipeline::reconfigure`]).
     pub fn reconfigure(&mut self, config: &Config) {
-        self.pipeline.reconfigure(config);
+        self.pipeline.reconfigure(config.pipeline());
     }
 
     /// Learns the true label of a finished grasp (0 = the most recent): trains the expert

@@ -305,7 +305,7 @@ mod tests {
         assert_eq!(
             (
                 r.decision.confidence_threshold,
-                c.decision.params().confidence_threshold
+                c.decision().params().confidence_threshold
             ),
             (0.5, 0.5)
         );
@@ -315,7 +315,7 @@ mod tests {
             &ParamValue::DoubleArray(vec![50.0]),
         )
         .unwrap();
-        assert_eq!(c.expert.length_scales()[0], 50.0);
+        assert_eq!(c.expert().length_scales()[0], 50.0);
         let e = changed(
             &raw,
             "decision.confidence_threshold",

@@ -128,11 +128,10 @@ pub struct Opened {
 /// The folder of the grasp journal in a model directory.
 const GRASPS_DIR: &str = "grasps";
 
-/// Moves a file that does not load aside as `<name>.corrupt-<unix seconds>`.
-fn move_aside(path: &Path, reason: String) -> Result<Rejected, StoreError> {
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+/// Moves a file that does not load aside as `<name>.corrupt-<unix seconds>`, stamped `now`
+/// (seconds since the epoch).
+fn move_aside(path: &Path, reason: String, now: f64) -> Result<Rejected, StoreError> {
+    let stamp = now.max(0.0) as u64;
     let name = path
         .file_name()
         .and_then(|n| n.to_str())
@@ -209,9 +208,9 @@ fn remove_durably(path: &Path) -> Result<(), StoreError> {
 impl ModelStore {
     /// Opens (creating it if needed) a model directory of experts of `hand` and loads them.
     /// Leftover temporary files of an interrupted write are removed; files that do not load are
-    /// moved aside as `<name>.corrupt-<unix seconds>` and returned. An expert or grasp of
-    /// another hand is an error, before anything is moved.
-    pub fn open(dir: &Path, hand: &HandLayout) -> Result<Opened, StoreError> {
+    /// moved aside as `<name>.corrupt-<now>` (`now` in seconds since the epoch) and returned.
+    /// An expert or grasp of another hand is an error, before anything is moved.
+    pub fn open(dir: &Path, hand: &HandLayout, now: f64) -> Result<Opened, StoreError> {
         create_dir(dir)?;
         let lock_path = dir.join(".lock");
         let lock = File::options()
@@ -293,13 +292,13 @@ impl ModelStore {
         for (path, loaded) in expert_files {
             match loaded {
                 Ok(e) => experts.push(e),
-                Err(reason) => rejected.push(move_aside(&path, reason)?),
+                Err(reason) => rejected.push(move_aside(&path, reason, now)?),
             }
         }
         for (path, loaded) in grasp_files {
             match loaded {
                 Ok(g) => grasps.push(g),
-                Err(reason) => rejected.push(move_aside(&path, reason)?),
+                Err(reason) => rejected.push(move_aside(&path, reason, now)?),
             }
         }
         grasps.sort_by_key(|g| g.seq);
@@ -369,9 +368,12 @@ mod tests {
     use crate::classifier::ExpertRegistry;
     use crate::config::Config;
 
+    /// The time the tests open a model directory at (seconds since the epoch).
+    const NOW: f64 = 1_800_000_000.5;
+
     fn expert(label: &str) -> Expert {
         let cfg = Config::from_yaml("expert: {capacity: 10}").unwrap();
-        let mut reg = ExpertRegistry::new(cfg.expert);
+        let mut reg = ExpertRegistry::new(cfg.expert().clone());
         reg.get_or_create(label).unwrap();
         let grasp: Vec<Vec<f64>> = (0..5).map(|t| vec![t as f64 * 0.5; 34]).collect();
         reg.experts_mut()[0].learn_grasp(&grasp).unwrap();
@@ -392,9 +394,9 @@ mod tests {
             experts,
             rejected,
             ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert!(experts.is_empty() && rejected.is_empty());
-        let e = ModelStore::open(&dir, &HandLayout::icub())
+        let e = ModelStore::open(&dir, &HandLayout::icub(), NOW)
             .err()
             .expect("the directory is locked")
             .to_string();
@@ -417,7 +419,7 @@ mod tests {
 
         let Opened {
             experts, rejected, ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert_eq!(
             experts.iter().map(|e| e.name()).collect::<Vec<_>>(),
             ["blue bear"]
@@ -442,12 +444,12 @@ mod tests {
             experts,
             rejected,
             ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert_eq!((experts.len(), rejected.len()), (1, 0));
         store.remove("blue bear").unwrap();
         store.remove("never there").unwrap();
         drop(store);
-        let Opened { experts, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        let Opened { experts, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert!(experts.is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
@@ -455,7 +457,7 @@ mod tests {
     #[test]
     fn a_directory_of_another_hand_is_refused_and_left_alone() {
         let dir = tmpdir("other-hand");
-        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         let path = store.save_file(&expert("book")).unwrap();
         fs::write(dir.join("bad.expert"), b"STORKEXP").unwrap();
         drop(store);
@@ -463,7 +465,10 @@ mod tests {
         let mut three = HandLayout::icub();
         three.name = "three_finger".into();
         three.patches.truncate(3);
-        let err = ModelStore::open(&dir, &three).err().unwrap().to_string();
+        let err = ModelStore::open(&dir, &three, NOW)
+            .err()
+            .unwrap()
+            .to_string();
         assert!(
             err.contains("book.expert: expert learned with hand profile icub_right_hand (9 joints"),
             "{err}"
@@ -476,7 +481,7 @@ mod tests {
         assert!(dir.join("bad.expert").exists(), "nothing is moved aside");
         let Opened {
             experts, rejected, ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert_eq!((experts.len(), rejected.len()), (1, 1));
         fs::remove_dir_all(&dir).unwrap();
     }
@@ -484,13 +489,13 @@ mod tests {
     #[test]
     fn a_file_under_another_name_is_refused() {
         let dir = tmpdir("renamed");
-        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         let path = store.save_file(&expert("book")).unwrap();
         fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
         drop(store);
         let Opened {
             experts, rejected, ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert!(experts.is_empty());
         assert!(
             rejected[0].reason.contains("holds class \"book\""),
@@ -503,7 +508,8 @@ mod tests {
     fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
         use crate::classifier::GraspRecord;
         let dir = tmpdir("journal");
-        let Opened { store, grasps, .. } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        let Opened { store, grasps, .. } =
+            ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert!(grasps.is_empty() && dir.join(GRASPS_DIR).is_dir());
         let entry = |seq: u64| JournalEntry {
             seq,
@@ -524,13 +530,15 @@ mod tests {
         drop(store);
         let Opened {
             grasps, rejected, ..
-        } = ModelStore::open(&dir, &HandLayout::icub()).unwrap();
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert_eq!(grasps, vec![entry(2), entry(11)]);
         assert_eq!(rejected.len(), 1);
         assert!(
             rejected[0].moved_to.exists() && !bad.exists(),
             "{rejected:?}"
         );
+        let moved = format!("{}.corrupt-1800000000", grasp_journal::file_name(30));
+        assert_eq!(rejected[0].moved_to.file_name().unwrap(), moved.as_str());
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -3,7 +3,7 @@
 
 use super::store::{ExpertStore, StoreError};
 use super::*;
-use crate::ros::msg::{ChannelFloat32, Header, Time};
+use crate::interface::msg::{ChannelFloat32, Header, Time};
 use crate::tactile::{ICUB_FINGERS, ICUB_JOINTS};
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;

@@ -4,7 +4,7 @@
 
 use super::counters::RejectReason;
 use crate::classifier::ClassifyError;
-use crate::ros::msg::{Header, JointState, TactileState};
+use crate::interface::msg::{Header, JointState, TactileState};
 use crate::tactile::{FeatureError, HandProfile};
 use thiserror::Error;
 

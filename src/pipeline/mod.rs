@@ -15,17 +15,19 @@ pub mod grasps;
 pub mod input;
 pub mod pairing;
 pub mod segmentation;
+pub mod settings;
 pub mod stamps;
 
 pub use counters::{Counters, RejectReason, Rejections};
 pub use grasps::{LabelError, PendingLabel};
 pub use input::InputError;
 pub use pairing::{EARLY_KEPT, HELD_KEPT, JOINT_HISTORY};
+pub use segmentation::AutoGrasp;
+pub use settings::{Handling, Settings};
 pub use stamps::StampRules;
 
 use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
-use crate::config::Config;
-use crate::ros::msg::{
+use crate::interface::msg::{
     ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
     ListClassesResponse, TactileState,
 };
@@ -37,9 +39,9 @@ use segmentation::{Boundary, Segmenter};
 use stamps::{check_future, stamp_seconds, Order, StampTrack};
 
 /// Topic names in refusals.
-const JOINTS: &str = crate::ros::JOINT_STATES.name;
-const TACTILE: &str = crate::ros::TACTILE_STATES.name;
-const EVENTS: &str = crate::ros::GRASP_EVENT.name;
+const JOINTS: &str = crate::interface::JOINT_STATES.name;
+const TACTILE: &str = crate::interface::TACTILE_STATES.name;
+const EVENTS: &str = crate::interface::GRASP_EVENT.name;
 
 /// A message to publish.
 #[derive(Debug)]
@@ -85,21 +87,19 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// A pipeline with the configuration and the experts of `tc`.
-    pub fn new(config: &Config, mut tc: StorkTc) -> Self {
-        tc.set_prediction_precision(config.prediction_precision);
+    /// A pipeline with these settings and the experts of `tc`.
+    pub fn new(settings: &Settings, mut tc: StorkTc) -> Self {
+        tc.set_prediction_precision(settings.classifier().prediction_precision());
+        let hand = settings.features().hand();
         Self {
             tc,
-            features: config.features.extractor(),
-            input: InputChecks::new(&config.features.hand),
-            pairing: Pairing::new(
-                config.node.sync_tolerance,
-                !config.features.hand.joints().is_empty(),
-            ),
-            segmenter: Segmenter::new(config.node.auto_grasp),
-            grasps: Grasps::new(config.node.finished_grasps_kept),
+            features: settings.features().extractor(),
+            input: InputChecks::new(hand),
+            pairing: Pairing::new(settings.sync_tolerance(), !hand.joints().is_empty()),
+            segmenter: Segmenter::new(settings.auto_grasp()),
+            grasps: Grasps::new(settings.finished_grasps_kept()),
             counters: Counters::default(),
-            rules: config.node.stamp_rules,
+            rules: settings.stamp_rules(),
             now: None,
             joint_stamps: StampTrack::default(),
             tactile_stamps: StampTrack::default(),
@@ -121,14 +121,14 @@ impl Pipeline {
     /// configuration of experts created from now on, the precision every expert's predictions
     /// read, the pairing tolerance, automatic grasp boundaries. Features, names and the experts
     /// already learned are left as they are.
-    pub fn reconfigure(&mut self, config: &Config) {
-        self.tc.set_params(config.decision);
-        self.tc.set_expert_template(config.expert.clone());
-        self.tc
-            .set_prediction_precision(config.prediction_precision);
-        self.pairing.tolerance = config.node.sync_tolerance;
-        self.segmenter.auto = config.node.auto_grasp;
-        self.rules = config.node.stamp_rules;
+    pub fn reconfigure(&mut self, settings: &Settings) {
+        let c = settings.classifier();
+        self.tc.set_params(c.decision());
+        self.tc.set_expert_template(c.expert().clone());
+        self.tc.set_prediction_precision(c.prediction_precision());
+        self.pairing.tolerance = settings.sync_tolerance();
+        self.segmenter.auto = settings.auto_grasp();
+        self.rules = settings.stamp_rules();
     }
 
     /// The classifier.

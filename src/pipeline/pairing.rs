@@ -3,12 +3,12 @@
 //! outside a grasp kept in case their grasp's START comes after them.
 
 use super::input::{stamp_of, Encoders, Taxels};
-use crate::ros::msg::Header;
+use crate::interface::msg::Header;
 use std::collections::VecDeque;
 
 /// Joint states kept for pairing: a tactile message is paired with the one closest to it in
 /// time, so one that arrives after newer joint states still finds its own. More than the node's
-/// topic queue ([`TOPIC_QUEUE`](crate::ros::TOPIC_QUEUE)): the node drains queued joint states
+/// topic queue ([`TOPIC_QUEUE`](crate::interface::TOPIC_QUEUE)): the node drains queued joint states
 /// before tactile ones, so when it falls a full queue behind, each tactile message's own joint
 /// state is still here.
 pub const JOINT_HISTORY: usize = 128;

@@ -2,7 +2,62 @@
 //! release, or when the encoders have stayed still for a while with contact held.
 
 use super::input::Encoders;
-use crate::config::AutoGrasp;
+use crate::rule::{AtKey, Invalid, Rule};
+use serde::{Deserialize, Serialize};
+
+/// `node.auto_grasp:` grasp boundaries from the sensors instead of `/stork/grasp_event`, as
+/// written and, once [`AutoGrasp::validate`] passes, as the segmenter trusts it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutoGrasp {
+    /// Detect grasps automatically.
+    pub enabled: bool,
+    /// A grasp starts when the highest taxel pressure reaches this.
+    pub contact_threshold: f64,
+    /// It ends when the highest pressure falls below this (contact lost)...
+    pub release_threshold: f64,
+    /// ...or when no encoder has moved more than `still_tolerance` degrees for this long, s.
+    pub still_time: f64,
+    /// Encoder movement below this counts as still, degrees.
+    pub still_tolerance: f64,
+}
+
+impl Default for AutoGrasp {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            contact_threshold: 20.0,
+            release_threshold: 15.0,
+            still_time: 0.5,
+            still_tolerance: 0.5,
+        }
+    }
+}
+
+impl AutoGrasp {
+    /// Checks the thresholds and times (keys under `node.auto_grasp.`).
+    pub fn validate(self) -> Result<Self, Invalid> {
+        for (key, v) in [
+            ("contact_threshold", self.contact_threshold),
+            ("release_threshold", self.release_threshold),
+            ("still_time", self.still_time),
+            ("still_tolerance", self.still_tolerance),
+        ] {
+            Rule::non_negative(v).at(key)?;
+        }
+        if self.release_threshold > self.contact_threshold {
+            return Err(Invalid::new(
+                "release_threshold",
+                Rule::NotAbove {
+                    other: "contact_threshold",
+                    limit: self.contact_threshold,
+                    got: self.release_threshold,
+                },
+            ));
+        }
+        Ok(self)
+    }
+}
 
 /// What one tactile message does to the grasp boundaries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

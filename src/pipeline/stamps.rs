@@ -8,16 +8,41 @@
 //! it is, however many come.
 
 use super::input::InputError;
-use crate::ros::msg::Header;
+use crate::interface::msg::Header;
+use crate::rule::{AtKey, Invalid, Rule};
 
-/// The stamp rules' settings.
+/// The stamp rules' settings, checked by [`StampRules::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StampRules {
     /// Seconds a stamp may be ahead of the node's clock.
-    pub future_tolerance: f64,
+    future_tolerance: f64,
     /// Consecutive messages behind the last accepted stamp, each later than the one before,
     /// that re-anchor a stream (1: at the first).
-    pub reanchor_after: u32,
+    reanchor_after: u32,
+}
+
+impl StampRules {
+    /// The rules from `node.future_stamp_tolerance` (seconds, positive) and
+    /// `node.stamp_reanchor_after` (messages, 1 to 10 000); keys under `node.`.
+    pub fn new(future_tolerance: f64, reanchor_after: u32) -> Result<Self, Invalid> {
+        Rule::positive(future_tolerance).at("future_stamp_tolerance")?;
+        Rule::within(reanchor_after as f64, 1.0, false, 10_000.0, " messages")
+            .at("stamp_reanchor_after")?;
+        Ok(Self {
+            future_tolerance,
+            reanchor_after,
+        })
+    }
+
+    /// Seconds a stamp may be ahead of the node's clock.
+    pub fn future_tolerance(&self) -> f64 {
+        self.future_tolerance
+    }
+
+    /// Messages behind the last accepted stamp, in order, that re-anchor a stream.
+    pub fn reanchor_after(&self) -> u32 {
+        self.reanchor_after
+    }
 }
 
 /// Seconds of a well-formed stamp, or why it is not one.
@@ -187,7 +212,7 @@ mod tests {
     #[test]
     fn malformed_and_future_stamps_are_refused() {
         let h = |sec, nanosec| Header {
-            stamp: crate::ros::msg::Time { sec, nanosec },
+            stamp: crate::interface::msg::Time { sec, nanosec },
             frame_id: String::new(),
         };
         assert!(matches!(

@@ -4,15 +4,15 @@
 //! node has decided the grasp.
 
 use super::dds::{client, context, dds, publisher, qos_reliable, subscribe, RosError};
-use super::{
-    node_namespace, Service, DECISION, GRASP_EVENT, JOINT_STATES, LABEL, POSTERIOR, TACTILE_STATES,
-};
 use crate::bag::BagMessage;
-use crate::node::LabelReason;
-use crate::replay::RecordedGrasp;
-use crate::ros::msg::{
+use crate::interface::msg::{
     GraspDecision, GraspEvent, LabelFeedbackRequest, LabelFeedbackResponse, RosType,
 };
+use crate::interface::{
+    node_namespace, Service, DECISION, GRASP_EVENT, JOINT_STATES, LABEL, POSTERIOR, TACTILE_STATES,
+};
+use crate::node::LabelReason;
+use crate::replay::RecordedGrasp;
 use futures::StreamExt;
 use ros2_client::{Node, NodeName, NodeOptions};
 use std::collections::HashMap;
@@ -399,8 +399,8 @@ pub async fn play(
 }
 
 struct Publishers<'a> {
-    joints: &'a ros2_client::Publisher<crate::ros::msg::JointState>,
-    tactile: &'a ros2_client::Publisher<crate::ros::msg::TactileState>,
+    joints: &'a ros2_client::Publisher<crate::interface::msg::JointState>,
+    tactile: &'a ros2_client::Publisher<crate::interface::msg::TactileState>,
     events: &'a ros2_client::Publisher<GraspEvent>,
 }
 

@@ -1,11 +1,11 @@
-//! The DDS side of the node's interface: QoS profiles for the [`Qos`](super::Qos) of each
-//! topic, entity constructors for the typed [`Topic`](super::Topic) and
-//! [`Service`](super::Service) constants, the ROS domain, and DDS Security (an SROS2 enclave,
+//! The DDS side of the node's interface: QoS profiles for the [`Qos`](crate::interface::Qos) of each
+//! topic, entity constructors for the typed [`Topic`](crate::interface::Topic) and
+//! [`Service`](crate::interface::Service) constants, the ROS domain, and DDS Security (an SROS2 enclave,
 //! with the `security` cargo feature).
 
-use super::{Qos, Service, Topic, SERVICE_QUEUE, TOPIC_QUEUE};
 use crate::config::SensorQos;
-use crate::ros::msg::RosType;
+use crate::interface::msg::RosType;
+use crate::interface::{Qos, Service, Topic, SERVICE_QUEUE, TOPIC_QUEUE};
 use ros2_client::{
     qos::{Durability, History, WhenFull},
     Context, ContextOptions, MessageTypeName, Name, Node, QosProfile, ServiceMapping,
@@ -85,7 +85,7 @@ pub fn qos(kind: Qos, sensor: SensorQos) -> QosProfile {
 
 /// A name under the namespace, as ROS 2 takes it.
 pub fn name(ns: &str, rel: &str) -> Result<Name, RosError> {
-    let full = super::full_name(ns, rel);
+    let full = crate::interface::full_name(ns, rel);
     let (base_ns, base) = full.rsplit_once('/').expect("has a slash");
     let base_ns = if base_ns.is_empty() { "/" } else { base_ns };
     Name::new(base_ns, base).map_err(|e| RosError::Name {

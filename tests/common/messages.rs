@@ -1,6 +1,6 @@
 //! Messages of the node's topics, as a robot's drivers send them.
 
-use stork::ros::msg::*;
+use stork::interface::msg::*;
 use stork::tactile::{ICUB_FINGERS as FINGER_NAMES, ICUB_JOINTS as ICUB_RIGHT_HAND_JOINTS};
 
 /// A header stamped `t` seconds.

@@ -3,12 +3,13 @@
 //! signals. It only translates messages and calls the core.
 
 use super::dds::{context, dds, publisher, qos, server, subscribe, subscribe_in_package, RosError};
-use super::{
+use crate::clock::system_now;
+use crate::config::{Config, RawConfig};
+use crate::dashboard::{next_command, serve_command, Feed, Station};
+use crate::interface::{
     node_namespace, CLOCK, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
     LABEL_REQUEST, LIST_CLASSES, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
 };
-use crate::config::{Config, RawConfig};
-use crate::dashboard::{next_command, serve_command, Feed, Station};
 use crate::node::diagnostics::Diagnostics;
 use crate::node::params::{changed, declared, ParamValue};
 use crate::node::ros_args::USE_SIM_TIME;
@@ -101,36 +102,36 @@ fn declare(options: NodeOptions, raw: &RawConfig, changes: UnboundedSender<Confi
 
 /// The node's subscriptions, publishers and servers.
 struct Entities {
-    joints: ros2_client::Subscription<crate::ros::msg::JointState>,
-    tactile: ros2_client::Subscription<crate::ros::msg::TactileState>,
-    events: ros2_client::Subscription<crate::ros::msg::GraspEvent>,
-    clock: ros2_client::Subscription<crate::ros::msg::Clock>,
-    posterior_pub: ros2_client::Publisher<crate::ros::msg::ClassPosterior>,
-    decision_pub: ros2_client::Publisher<crate::ros::msg::GraspDecision>,
-    label_request_pub: ros2_client::Publisher<crate::ros::msg::LabelRequest>,
-    diag_pub: ros2_client::Publisher<crate::ros::msg::DiagnosticArray>,
+    joints: ros2_client::Subscription<crate::interface::msg::JointState>,
+    tactile: ros2_client::Subscription<crate::interface::msg::TactileState>,
+    events: ros2_client::Subscription<crate::interface::msg::GraspEvent>,
+    clock: ros2_client::Subscription<crate::interface::msg::Clock>,
+    posterior_pub: ros2_client::Publisher<crate::interface::msg::ClassPosterior>,
+    decision_pub: ros2_client::Publisher<crate::interface::msg::GraspDecision>,
+    label_request_pub: ros2_client::Publisher<crate::interface::msg::LabelRequest>,
+    diag_pub: ros2_client::Publisher<crate::interface::msg::DiagnosticArray>,
     label_srv: ros2_client::Server<
-        crate::ros::msg::LabelFeedbackRequest,
-        crate::ros::msg::LabelFeedbackResponse,
+        crate::interface::msg::LabelFeedbackRequest,
+        crate::interface::msg::LabelFeedbackResponse,
     >,
     list_srv: ros2_client::Server<
-        crate::ros::msg::ListClassesRequest,
-        crate::ros::msg::ListClassesResponse,
+        crate::interface::msg::ListClassesRequest,
+        crate::interface::msg::ListClassesResponse,
     >,
     forget_srv: ros2_client::Server<
-        crate::ros::msg::ForgetClassRequest,
-        crate::ros::msg::ForgetClassResponse,
+        crate::interface::msg::ForgetClassRequest,
+        crate::interface::msg::ForgetClassResponse,
     >,
     save_srv: ros2_client::Server<
-        crate::ros::msg::SaveModelsRequest,
-        crate::ros::msg::SaveModelsResponse,
+        crate::interface::msg::SaveModelsRequest,
+        crate::interface::msg::SaveModelsResponse,
     >,
 }
 
 impl Entities {
     fn new(node: &mut Node, config: &Config) -> Result<Self, RosError> {
-        let ns = config.node.namespace.as_str();
-        let sensor = config.node.sensor_qos;
+        let ns = config.node().namespace();
+        let sensor = config.node().sensor_qos();
         Ok(Self {
             joints: subscribe(node, ns, &JOINT_STATES, &qos(JOINT_STATES.qos, sensor))?,
             tactile: subscribe_in_package(
@@ -138,7 +139,7 @@ impl Entities {
                 ns,
                 &TACTILE_STATES,
                 &qos(TACTILE_STATES.qos, sensor),
-                config.node.tactile_type.package(),
+                config.node().tactile_type().package(),
             )?,
             events: subscribe(node, ns, &GRASP_EVENT, &qos(GRASP_EVENT.qos, sensor))?,
             clock: subscribe(node, ns, &CLOCK, &qos(CLOCK.qos, sensor))?,
@@ -173,7 +174,7 @@ pub async fn serve(
 ) -> Result<(), RosError> {
     let (context, domain) = context(enclave.as_deref())?;
     let (changes_tx, changes_rx) = tokio::sync::mpsc::unbounded_channel();
-    let ns = config.node.namespace.clone();
+    let ns = config.node().namespace().to_string();
     let node_name = NodeName::new(node_namespace(&ns), NODE_NAME).map_err(|e| RosError::Name {
         name: ns.clone(),
         reason: e.to_string(),
@@ -221,13 +222,6 @@ pub async fn serve(
     result
 }
 
-/// Seconds since the epoch by the system clock.
-pub(crate) fn wall_now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 /// The node's clock: the system clock, or with `use_sim_time` the latest `/clock` (none until
 /// one arrives), as rclcpp and rclpy nodes keep it. `use_sim_time` is read at every `/clock`
 /// message and every diagnostics period, so a change applies within one period.
@@ -255,7 +249,7 @@ impl NodeClock {
         if self.simulated {
             self.sim
         } else {
-            Some(wall_now())
+            Some(system_now())
         }
     }
 }
@@ -264,7 +258,7 @@ impl NodeClock {
 /// turn: both topic queues' worth, so a grasp event or a service request waits for the sensor
 /// messages queued before it, but not for a stream that never pauses (a node that falls behind
 /// its publishers would otherwise never see a grasp's END).
-pub const SENSOR_BURST: usize = 2 * super::TOPIC_QUEUE;
+pub const SENSOR_BURST: usize = 2 * crate::interface::TOPIC_QUEUE;
 
 /// The state task: one `select!` over every input until a shutdown signal.
 async fn run_loop(
@@ -286,7 +280,8 @@ async fn run_loop(
     let mut list_stream = std::pin::pin!(en.list_srv.receive_request_stream());
     let mut forget_stream = std::pin::pin!(en.forget_srv.receive_request_stream());
     let mut save_stream = std::pin::pin!(en.save_srv.receive_request_stream());
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(config.node.diagnostics_period));
+    let mut tick =
+        tokio::time::interval(Duration::from_secs_f64(config.node().diagnostics_period()));
     let signal =
         |kind| tokio::signal::unix::signal(kind).map_err(dds("listen for shutdown signals"));
     let mut term = signal(tokio::signal::unix::SignalKind::terminate())?;
@@ -295,7 +290,7 @@ async fn run_loop(
     let mut diag = Diagnostics::<Gid>::default();
     let mut clock = NodeClock::default();
     clock.refresh(node);
-    let period = config.node.diagnostics_period;
+    let period = config.node().diagnostics_period();
     // Sensor messages taken in a row, and whether the other inputs have their turn.
     let (mut sensor_run, mut others_turn) = (0usize, false);
 
@@ -342,7 +337,7 @@ async fn run_loop(
                 Ok((m, info)) => {
                     took_sensor = true;
                     diag.lost.tactile.observe(info.publisher_gid(), info.sequence_number());
-                    if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos()) }
+                    if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos(), system_now()) }
                     let t0 = Instant::now();
                     core.set_clock(clock.now());
                     if let Some(f) = feed { f.tactile(&m) }
@@ -375,7 +370,7 @@ async fn run_loop(
                 Ok((id, req)) => {
                     let result = core.label(req.grasp_id, &req.label);
                     let resp = core.label_answer(&result);
-                    if let Some(f) = feed { f.labelled(&result, &core.list()) }
+                    if let Some(f) = feed { f.labelled(&result, &core.list(), system_now()) }
                     if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
                     if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
                 }
@@ -400,7 +395,7 @@ async fn run_loop(
             _ = tick.tick() => report = !clock.refresh(node),
             Some(c) = changes.recv() => {
                 core.reconfigure(&c);
-                if let Some(f) = feed { f.threshold(c.decision.params().confidence_threshold) }
+                if let Some(f) = feed { f.threshold(c.decision().params().confidence_threshold) }
             }
             Some(c) = next_command(&mut commands) => if let Some(f) = feed { serve_command(core, f, c); },
             _ = interrupt.recv() => break,
