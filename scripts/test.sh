@@ -21,6 +21,17 @@ if cargo clippy --version >/dev/null 2>&1; then
   cargo clippy --locked --lib --no-default-features -- -D warnings
 fi
 cargo test --locked --lib --no-default-features
+# The offline command line (`--no-default-features --features cli`: predict, evaluate, bench,
+# replay, dataset-to-bag) builds and lints without DDS or an HTTP server, and replays a bag.
+if cargo tree --locked --no-default-features --features cli -e normal | grep -E "^.*(rustdds|ros2-client|axum) v"; then
+  echo "error: the offline command line pulls in DDS or axum (above)" >&2
+  exit 1
+fi
+if cargo clippy --version >/dev/null 2>&1; then
+  cargo clippy --locked --no-default-features --features cli --bin stork -- -D warnings
+fi
+cargo build --locked --no-default-features --features cli --bin stork
+target/debug/stork replay bags/icub_small.mcap --verbose false >/dev/null
 # The Python venv (scikit-learn for the offline baselines, tested through `stork evaluate`).
 bash scripts/setup_python.sh
 export STORK_PYTHON="$PWD/.venv/bin/python"

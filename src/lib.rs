@@ -24,7 +24,7 @@ pub mod bench;
 pub mod classifier;
 pub mod clock;
 pub mod config;
-#[cfg(feature = "ros")]
+#[cfg(any(feature = "ros", feature = "dashboard"))]
 pub mod dashboard;
 pub mod dataset;
 pub mod evaluation;

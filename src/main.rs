@@ -24,12 +24,15 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Converts the iCub grasp dataset into a rosbag2 MCAP file (no ROS needed).
     DatasetToBag(cli::replay::DatasetToBagArgs),
+    #[cfg(feature = "ros")]
     /// The ROS 2 node: classifies grasps from /joint_states and /tactile_states, learns from
     /// /stork/label (run it in a loopback-only network namespace on shared machines).
     Node(cli::node::NodeArgs),
+    #[cfg(feature = "ros")]
     /// Calls a service of a running node (`label`, `list-classes`, `forget-class`,
     /// `save-models`), with DDS Security if asked.
     Call(cli::client::CallArgs),
+    #[cfg(feature = "ros")]
     /// Publishes a bag's grasps to a running node with their recorded timing and teaches each
     /// recorded label once the node has decided the grasp.
     Play(cli::client::PlayArgs),
@@ -48,8 +51,11 @@ fn main() -> std::process::ExitCode {
         Command::Predict(args) => cli::predict::run(args),
         Command::Evaluate(args) => cli::evaluate::run(args),
         Command::Bench(cmd) => cli::bench::run(cmd),
+        #[cfg(feature = "ros")]
         Command::Node(args) => cli::node::run(args),
+        #[cfg(feature = "ros")]
         Command::Call(args) => cli::client::call(args),
+        #[cfg(feature = "ros")]
         Command::Play(args) => cli::client::play_bag(args),
         Command::Replay(args) => cli::replay::run(args),
         Command::DatasetToBag(args) => cli::replay::dataset_to_bag(args),

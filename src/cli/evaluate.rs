@@ -128,7 +128,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         args.min_trial,
         args.max_trial
     );
-    let dataset = load_dataset(&args.dataset, &config.features().hand())?
+    let dataset = load_dataset(&args.dataset, config.features().hand())?
         .paper_selection(args.max_trial)
         .filter(|g| g.trial >= args.min_trial);
     let split = args

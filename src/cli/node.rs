@@ -7,8 +7,7 @@ use anyhow::{Context as _, Result};
 use std::path::PathBuf;
 use stork::config::Config;
 use stork::node::ros_args::{apply_ros_args, RosArgs};
-use stork::node::store::{default_dir, ModelStore};
-use stork::node::NodeCore;
+use stork::node::store::default_dir;
 
 /// Arguments of `stork node`.
 #[derive(Debug, clap::Args)]
@@ -21,41 +20,13 @@ pub struct NodeArgs {
     model_dir: Option<PathBuf>,
     #[command(flatten)]
     security: SecurityArgs,
+    #[cfg(feature = "dashboard")]
     #[command(flatten)]
     dashboard: super::dashboard::DashboardArgs,
     /// ROS arguments: `--ros-args [-p KEY:=VALUE]... [--params-file FILE] [-r __ns:=/NS]`.
     /// Keys are the configuration's dotted keys, e.g. `decision.confidence_threshold`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
     ros_args: Vec<String>,
-}
-
-/// A node's core on the model directory `dir`: files that do not load are moved aside and
-/// experts that do not fit left out, each logged. Returns it and the grasps journalled.
-pub fn open_core(config: &Config, dir: &std::path::Path) -> Result<(NodeCore<ModelStore>, usize)> {
-    let stork::node::store::Opened {
-        store,
-        experts,
-        grasps,
-        rejected,
-    } = ModelStore::open(
-        dir,
-        &config.features().hand().layout(),
-        stork::clock::system_now(),
-    )?;
-    for r in &rejected {
-        log::error!(
-            "file {} does not load ({}); moved to {}",
-            r.path.display(),
-            r.reason,
-            r.moved_to.display()
-        );
-    }
-    let journalled = grasps.len();
-    let (core, left_out) = NodeCore::new(config, store, experts, grasps);
-    for l in &left_out {
-        log::error!("model of class {:?} left out: {}", l.label, l.error);
-    }
-    Ok((core, journalled))
 }
 
 /// Runs `stork node`.
@@ -92,7 +63,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
                 .then(|| PathBuf::from(&config.node().model_dir()))
         })
         .unwrap_or_else(default_dir);
-    let (core, journalled) = open_core(&config, &dir)?;
+    let (core, journalled) = super::model_dir::open_core(&config, &dir)?;
     log::info!(
         "hand profile {}; {} classes loaded from {}, {journalled} finished grasps kept for a \
          label",
@@ -100,15 +71,20 @@ pub fn run(args: NodeArgs) -> Result<()> {
         core.num_classes(),
         core.store().dir().display()
     );
-    let dashboard = args.dashboard.start(
-        "node",
-        &config.features().hand(),
-        config.pipeline().finished_grasps_kept(),
-        config.decision().params().confidence_threshold,
-        core.store().dir().display().to_string(),
-        &core.list(),
-    )?;
-    let (station, server) = dashboard.unzip();
+    #[cfg(feature = "dashboard")]
+    let (station, server) = args
+        .dashboard
+        .start(
+            "node",
+            config.features().hand(),
+            config.pipeline().finished_grasps_kept(),
+            config.decision().params().confidence_threshold,
+            core.store().dir().display().to_string(),
+            &core.list(),
+        )?
+        .unzip();
+    #[cfg(not(feature = "dashboard"))]
+    let station = None;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -120,6 +96,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         use_sim_time,
         station,
     ))?;
+    #[cfg(feature = "dashboard")]
     drop(server);
     Ok(())
 }

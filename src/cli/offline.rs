@@ -21,7 +21,7 @@ fn python(arg: &Option<PathBuf>) -> PathBuf {
 
 /// Writes the feature CSV (normal and differenced streams) of `dataset`.
 fn write_csv(path: &Path, dataset: &Dataset, features: &FeatureSettings) -> Result<()> {
-    let names = table_iii_names(&features.hand());
+    let names = table_iii_names(features.hand());
     let mut text = format!("stream,class,trial,{}\n", names.join(","));
     for differenced in [false, true] {
         let cfg = FeatureSettings::new(

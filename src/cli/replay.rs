@@ -7,11 +7,9 @@ use super::plot::{line_chart, ChartSpec, Series};
 use anyhow::{ensure, Context, Result};
 use std::path::PathBuf;
 use stork::bag::{read_bag, write_grasp_bag, BagTopic, BagWriter};
-use stork::config::Config;
-use stork::dashboard::replay::{run_live, serve_until_signal, Ended, Teacher};
 use stork::evaluation::calibration::{expected_calibration_error, Scored};
 use stork::evaluation::claims_a_class;
-use stork::replay::{order, replay, split_grasps, GraspResult, RecordedGrasp};
+use stork::replay::{order, replay, split_grasps, GraspResult};
 
 /// Arguments of `stork dataset-to-bag`.
 #[derive(Debug, clap::Args)]
@@ -125,35 +123,9 @@ pub struct ReplayArgs {
     /// Print one line per grasp (decision, confidence, running accuracy).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     verbose: bool,
+    #[cfg(feature = "dashboard")]
     #[command(flatten)]
-    dashboard: super::dashboard::DashboardArgs,
-    /// With --dashboard: replay at this many times the recorded speed.
-    #[arg(long, default_value_t = 1.0, requires = "dashboard", value_parser = parse_rate)]
-    rate: f64,
-    /// With --dashboard: who teaches each grasp (`page`: the replay waits after each grasp
-    /// until it is labelled on the page).
-    #[arg(long, value_enum, default_value = "recorded", requires = "dashboard")]
-    labels: Labels,
-    /// With --dashboard: the model directory the labels are saved in (as `stork node` saves
-    /// them) [default: a new directory under the system's temporary directory].
-    #[arg(long, requires = "dashboard")]
-    model_dir: Option<PathBuf>,
-}
-
-/// Who teaches a replay with a dashboard.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Labels {
-    /// The labels recorded in the bag.
-    Recorded,
-    /// A person on the dashboard's page.
-    Page,
-}
-
-fn parse_rate(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(r) if r > 0.0 && r <= 1000.0 => Ok(r),
-        _ => Err(format!("must be a number in (0, 1000], got {text:?}")),
-    }
+    live: super::live_replay::LiveArgs,
 }
 
 /// Runs `stork replay`.
@@ -169,8 +141,9 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         (args.order == Order::Shuffled).then_some(args.seed),
     );
     let ordered: Vec<_> = idx.iter().map(|&i| &grasps[i]).collect();
-    if args.dashboard.dashboard.is_some() {
-        return live(&args, &config, &ordered);
+    #[cfg(feature = "dashboard")]
+    if args.live.dashboard.dashboard.is_some() {
+        return super::live_replay::live(&args.live, &config, &ordered);
     }
     let bar = super::progress::bar(ordered.len() as u64, "replay");
     let (mut known, mut hits) = (0usize, 0usize);
@@ -287,57 +260,6 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         )?;
         eprintln!("wrote {}", path.display());
     }
-    Ok(())
-}
-
-/// `stork replay --dashboard`: the grasps in real time through a node's core, with the
-/// labelling station; it serves the page after the last grasp until SIGINT or SIGTERM.
-fn live(args: &ReplayArgs, config: &Config, grasps: &[&RecordedGrasp]) -> Result<()> {
-    let dir = args.model_dir.clone().unwrap_or_else(|| {
-        std::env::temp_dir().join(format!("stork-replay-{}", std::process::id()))
-    });
-    let (mut core, _) = super::node::open_core(config, &dir)?;
-    let Some((mut station, server)) = args.dashboard.start(
-        "replay",
-        &config.features().hand(),
-        config.pipeline().finished_grasps_kept(),
-        config.decision().params().confidence_threshold,
-        dir.display().to_string(),
-        &core.list(),
-    )?
-    else {
-        return Ok(());
-    };
-    eprintln!(
-        "replaying {} grasps at {}x, labels {}, models in {}",
-        grasps.len(),
-        args.rate,
-        match args.labels {
-            Labels::Recorded => "as recorded",
-            Labels::Page => "from the page",
-        },
-        dir.display()
-    );
-    let teacher = match args.labels {
-        Labels::Recorded => Teacher::Recorded,
-        Labels::Page => Teacher::Page,
-    };
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(async {
-        let ended = run_live(&mut core, &mut station, grasps, args.rate, teacher).await?;
-        if ended == Ended::Done {
-            station.feed.finished();
-            eprintln!(
-                "replay done: {} classes; the dashboard serves until Ctrl-C",
-                core.num_classes()
-            );
-            serve_until_signal(&mut core, &mut station).await?;
-        }
-        anyhow::Ok(())
-    })?;
-    drop(server);
     Ok(())
 }
 

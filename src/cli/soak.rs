@@ -61,7 +61,7 @@ pub fn run(args: SoakArgs) -> Result<()> {
             raw.expert.params.capacity = cap;
         }
     })?;
-    let ds = load_dataset(&args.dataset, &config.features().hand())?.paper_selection(20);
+    let ds = load_dataset(&args.dataset, config.features().hand())?.paper_selection(20);
     let mut fx = config.features().extractor();
     let mut noise = SplitMix64::new(args.seed ^ 0x5eed);
     let mut observe = |g: &stork::dataset::Grasp| -> Result<Vec<Observation>> {

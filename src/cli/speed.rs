@@ -330,7 +330,10 @@ pub fn run(args: SpeedArgs) -> Result<()> {
     out.insert("classify_us".into(), Value::Object(classify));
     out.insert("classify_10_experts_us".into(), Value::Object(classify_10));
     if args.e2e {
+        #[cfg(feature = "ros")]
         out.extend(super::e2e::run(args.e2e_seconds, &args.e2e_rates)?);
+        #[cfg(not(feature = "ros"))]
+        anyhow::bail!("--e2e runs the node over DDS: it needs a stork built with the ros feature");
     }
     if let Some(path) = &args.json {
         std::fs::write(

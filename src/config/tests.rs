@@ -197,7 +197,7 @@ fn a_hand_profile_sets_the_observation() {
          features: {taxel_full_scale: 4095}\n",
     )
     .unwrap();
-    let h = &c.features().hand();
+    let h = c.features().hand();
     assert_eq!((h.name(), h.obs_dim()), ("gripper", 15));
     assert_eq!(c.expert().input_dim(), 15);
     assert_eq!(c.expert().output_dim(), 15);

@@ -5,6 +5,7 @@
 //! parts, each exposing the equations it implements.
 
 pub mod basis;
+mod cpu;
 mod distinct;
 pub mod kernel;
 mod packed;

@@ -176,7 +176,7 @@ impl SymPacked {
 /// the same order, so the result is bit-identical either way.
 pub(crate) fn quad_form<T: Widen>(m: &SymPacked<T>, n: usize, v: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if super::cpu::avx2() {
         // SAFETY: `avx2::quad_form` only requires the CPU to support AVX2, checked just above.
         return unsafe { avx2::quad_form(m, n, v) };
     }
@@ -210,7 +210,7 @@ fn quad_form_body<T: Widen>(
 /// quadratic form on CPUs whose conversion is slow; this widens one value in four.
 pub(crate) fn quad_form_single(m: &SymPacked<f32>, n: usize, v: &[f64], v32: &mut [f32]) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if grouped_single() {
+    if super::cpu::avx2_fma() {
         round_single(&v[..n], &mut v32[..n]);
         // SAFETY: `fma::quad_form` only requires AVX2 and FMA, checked just above.
         return unsafe { fma::quad_form(m, n, v, &v32[..n]) };
@@ -233,7 +233,7 @@ pub(crate) fn latent_mean_single(
 ) {
     let n = v.len();
     #[cfg(target_arch = "x86_64")]
-    if grouped_single() {
+    if super::cpu::avx2_fma() {
         round_single(v, &mut v32[..n]);
         // SAFETY: `fma::means` only requires AVX2 and FMA, checked just above.
         return unsafe { fma::means(alpha, stride, v, &v32[..n], mean) };
@@ -257,12 +257,6 @@ fn latent_mean_body<T: Copy + Into<f64>>(alpha: &[T], stride: usize, v: &[f64], 
     for (p, m) in mean.iter_mut().enumerate() {
         *m = dot(&alpha[p * stride..p * stride + n], v);
     }
-}
-
-/// Whether the CPU has what the grouped single-precision products need (AVX2 and FMA).
-#[cfg(target_arch = "x86_64")]
-fn grouped_single() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// `v` rounded to single precision, into `v32`.

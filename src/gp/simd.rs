@@ -29,8 +29,8 @@ macro_rules! dispatch {
                 fn fused($($arg: $ty),*) $(-> $ret)? {
                     $fused($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    if dispatch!(@$tier) && std::arch::is_x86_feature_detected!("fma") {
+                if $crate::gp::cpu::avx2() {
+                    if dispatch!(@$tier) && $crate::gp::cpu::avx2_fma() {
                         // SAFETY: `fused` only requires AVX2 and FMA, checked just above.
                         return unsafe { fused($($arg),*) };
                     }
@@ -114,10 +114,7 @@ const EXP_POLY: [f64; 8] = [
 pub(crate) fn exp_lanes<const LANES: usize, const FMA: bool>(x: &mut [f64; LANES]) {
     #[cfg(target_arch = "x86_64")]
     let x = if FMA {
-        debug_assert!(
-            std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-        );
+        debug_assert!(crate::gp::cpu::avx2_fma());
         let (fours, rest) = x.as_chunks_mut::<4>();
         for c in fours {
             // SAFETY: `FMA` is only set in code compiled for AVX2 and FMA, on a CPU that has
@@ -208,25 +205,32 @@ mod tests {
     use super::exp_lanes;
 
     /// Whether the CPU runs [`exp_lanes`] with `FMA` set (its four-wide form needs AVX2 too).
-    fn has_fma() -> bool {
-        #[cfg(target_arch = "x86_64")]
-        return std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("fma");
-        #[cfg(not(target_arch = "x86_64"))]
+    /// A CPU without them fails the tests that need them, naming what is missing, unless
+    /// `STORK_TEST_WITHOUT_FMA=1` says the machine is known to lack them (then they report the
+    /// skip on stderr).
+    fn has_fma(test: &str) -> bool {
+        if crate::gp::cpu::avx2_fma() {
+            return true;
+        }
+        assert!(
+            std::env::var("STORK_TEST_WITHOUT_FMA").is_ok_and(|v| v == "1"),
+            "{test} needs a CPU with AVX2 and FMA; set STORK_TEST_WITHOUT_FMA=1 to skip it"
+        );
+        eprintln!("{test}: skipped, the CPU lacks AVX2 or FMA (STORK_TEST_WITHOUT_FMA=1)");
         false
     }
 
     #[test]
     fn exp_lanes_matches_libm_from_minus_707_to_709() {
         check_exp_lanes(exp_lanes::<8, false>);
-        if has_fma() {
+        if has_fma("exp_lanes_matches_libm_from_minus_707_to_709") {
             check_exp_lanes(exp_lanes::<8, true>);
         }
     }
 
     #[test]
     fn four_wide_lanes_get_the_bits_of_single_lanes() {
-        if !has_fma() {
+        if !has_fma("four_wide_lanes_get_the_bits_of_single_lanes") {
             return;
         }
         let mut x = -30.0;
