@@ -245,11 +245,31 @@ fn unknown_classes_are_presented_but_never_taught() {
     assert!(e.to_string().contains("4 unknown classes of 5"), "{e}");
 }
 
+/// What a run shows of its probe grasp: the posterior and the novelty z-score after every step,
+/// the inverse temperature and the new-object prior it was classified with, and the registry
+/// right after its label was learned; and the records and labels of the grasps before it.
+struct ProbeRun {
+    posteriors: Vec<Vec<f64>>,
+    novelty: Vec<Option<f64>>,
+    /// The best class's cumulative log-likelihood and the filter's updates after every step.
+    best_log_likelihood: Vec<Option<(f64, u32)>>,
+    inverse_temperature: f64,
+    new_object_prior: f64,
+    registry_after: Vec<u8>,
+    earlier: Vec<(String, stork::classifier::GraspRecord)>,
+}
+
 /// Every estimate behind a grasp's posterior (the experts, the fitted temperature, the novelty
-/// reference) uses only grasps labelled before it: reordering the grasps labelled after it
-/// leaves its posterior at every step unchanged.
+/// reference, the new-object prior) uses only grasps labelled before it. The probe's posterior
+/// at every step is bit-identical whether the probe is then labelled right or wrong and whatever
+/// follows it; and its temperature, novelty reference and new-object prior are those fitted
+/// here to the records of the grasps before it alone (one grasp more or less changes them).
 #[test]
 fn a_posterior_depends_only_on_grasps_labelled_before_it() {
+    use stork::classifier::filter::most_probable;
+    use stork::classifier::tempering::{fit_inverse_temperature, Evidence};
+    use stork::classifier::{new_object_prior, novelty_score, NoveltyReference, NEW_OBJECT};
+
     let ds = dataset().filter(|g| g.trial <= 4);
     let cfg = Config::from_yaml("").unwrap();
     let fx = cfg.features;
@@ -264,35 +284,113 @@ fn a_posterior_depends_only_on_grasps_labelled_before_it() {
         })
         .collect();
     let probe = 25;
-    let run = |order: &[usize]| {
+    // Grasps in order, each with the label it is taught.
+    let run = |order: &[(usize, &str)]| {
         let mut tc = StorkTc::new(cfg.expert.clone(), cfg.decision);
-        let mut probe_posteriors = Vec::new();
-        for &i in order {
-            let (label, obs) = &grasps[i];
+        let mut out = ProbeRun {
+            posteriors: Vec::new(),
+            novelty: Vec::new(),
+            best_log_likelihood: Vec::new(),
+            inverse_temperature: f64::NAN,
+            new_object_prior: f64::NAN,
+            registry_after: Vec::new(),
+            earlier: Vec::new(),
+        };
+        let mut seen_probe = false;
+        for &(i, label) in order {
             tc.start_grasp().unwrap();
-            for o in obs {
+            if i == probe {
+                out.inverse_temperature = tc.inverse_temperature();
+                out.new_object_prior = tc.new_object_prior();
+            }
+            for o in &grasps[i].1 {
                 tc.observe(o).unwrap();
                 if i == probe {
-                    probe_posteriors.push(tc.filter().posterior().to_vec());
+                    out.posteriors.push(tc.filter().posterior().to_vec());
+                    out.novelty.push(tc.novelty());
+                    let best = most_probable(tc.class_posterior())
+                        .map(|(c, _)| (tc.class_log_likelihoods()[c], tc.filter().updates()));
+                    out.best_log_likelihood.push(best);
                 }
             }
             let (_, record) = tc.end_grasp().unwrap();
             tc.learn(label, &record).unwrap();
+            if i == probe {
+                out.registry_after = tc.registry().to_bytes();
+                seen_probe = true;
+            } else if !seen_probe {
+                out.earlier.push((label.to_string(), record));
+            }
         }
-        probe_posteriors
+        out
     };
-    // The probe comes 30th; the 30 grasps before it fixed, the rest in two different orders.
-    let mut first: Vec<usize> = (0..grasps.len()).filter(|&i| i != probe).collect();
-    let (before, after) = first.split_at_mut(30);
-    let mut order_a: Vec<usize> = before.to_vec();
-    order_a.push(probe);
-    let mut order_b = order_a.clone();
-    order_a.extend(after.iter());
-    after.reverse();
-    order_b.extend(after.iter());
-    assert_ne!(order_a, order_b);
+    let truth = |i: usize| (i, grasps[i].0);
+    // The probe comes 31st, after the same 30 grasps in both runs.
+    let others: Vec<usize> = (0..grasps.len()).filter(|&i| i != probe).collect();
+    let (before, after) = others.split_at(30);
+    let wrong = grasps[before[0]].0;
+    assert_ne!(wrong, grasps[probe].0);
+    let order_a: Vec<(usize, &str)> = before
+        .iter()
+        .chain([&probe])
+        .chain(after)
+        .map(|&i| truth(i))
+        .collect();
+    // The probe labelled wrong, the later grasps in reverse order.
+    let mut order_b: Vec<(usize, &str)> = before.iter().map(|&i| truth(i)).collect();
+    order_b.push((probe, wrong));
+    order_b.extend(after.iter().rev().map(|&i| truth(i)));
     let (a, b) = (run(&order_a), run(&order_b));
-    assert!(a.len() > 2 && a == b);
+    assert!(a.posteriors.len() > 2);
+    assert_ne!(
+        a.registry_after, b.registry_after,
+        "the labels taught differ"
+    );
+    assert_eq!(a.posteriors, b.posteriors);
+    assert_eq!(a.novelty, b.novelty);
+    assert_eq!(
+        (a.inverse_temperature, a.new_object_prior),
+        (b.inverse_temperature, b.new_object_prior)
+    );
+
+    // What the grasps before the probe leave, from their records: an existing class's grasp its
+    // evidence and its expert's own score, a grasp that creates a class its evidence against
+    // "not yet taught".
+    let (mut evidence, mut own_scores, mut classes) = (Vec::new(), Vec::new(), Vec::<&str>::new());
+    for (label, record) in &a.earlier {
+        let scores = record
+            .scores
+            .iter()
+            .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
+        if classes.contains(&label.as_str()) {
+            let own = record.scores.iter().find(|s| s.class == *label).unwrap();
+            own_scores.push(own.mean_log_likelihood);
+            evidence.extend(Evidence::of_grasp(scores, label));
+        } else {
+            evidence.extend(Evidence::of_grasp(scores, NEW_OBJECT));
+            classes.push(label);
+        }
+    }
+    assert!(own_scores.len() >= 15 && evidence.len() >= own_scores.len());
+    let known = |c: &str| c == NEW_OBJECT || classes.contains(&c);
+    let dim = grasps[probe].1[0].len();
+    let beta = fit_inverse_temperature(evidence.iter(), known, dim);
+    assert!(
+        (a.inverse_temperature.ln() - beta.ln()).abs() < 1e-5,
+        "temperature at the probe {} against the fit to the earlier grasps {beta}",
+        a.inverse_temperature
+    );
+    let labels = a.earlier.len() as u64;
+    assert_eq!(a.new_object_prior, new_object_prior(labels, classes.len()));
+    let reference = NoveltyReference::of_scores(&own_scores, &mut Vec::new());
+    let novelty = &cfg.decision.params().novelty;
+    for (z, best) in a.novelty.iter().zip(&a.best_log_likelihood) {
+        let expected = best
+            .filter(|&(_, n)| n > 0)
+            .and_then(|(ll, n)| novelty_score(novelty, ll / f64::from(n), &reference));
+        assert_eq!(*z, expected);
+    }
+    assert!(a.novelty.iter().flatten().count() > 2);
 }
 
 #[test]
