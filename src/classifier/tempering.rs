@@ -204,20 +204,57 @@ mod tests {
 
     #[test]
     fn the_fit_minimises_the_penalised_log_loss() {
-        let ev: Vec<Evidence> = [-30.0, -80.0, 10.0, -50.0, -5.0, 40.0]
+        // Grasps of 1 to 6 checkpoints against 1 to 3 other classes: each grasp weighs 1 whatever
+        // its checkpoints (a sum over checkpoints instead of their mean gives beta near 0.096,
+        // not 0.063), and each checkpoint's loss sums over the classes. "gone" is forgotten.
+        let margins: [&[&[f64]]; 6] = [
+            &[&[-2.0, -9.0, -30.0, -61.0], &[3.0, -4.0, -18.0, -40.0]],
+            &[&[-1.0, -6.0], &[-5.0, -12.0], &[0.5, -2.0]],
+            &[&[4.0, 7.0, -3.0, -20.0, -55.0, -90.0]],
+            &[&[-8.0], &[-14.0]],
+            &[&[1.0, -3.0, -11.0], &[-2.0, 5.0, 9.0]],
+            &[
+                &[-20.0, -45.0, -80.0, -150.0, -300.0],
+                &[-6.0, -25.0, -60.0, -110.0, -240.0],
+                &[-3.0, -1.0, -70.0, -130.0, -260.0],
+            ],
+        ];
+        let mut ev: Vec<Evidence> = margins
             .iter()
-            .map(|&m| grasp(m))
+            .map(|classes| Evidence {
+                others: classes
+                    .iter()
+                    .enumerate()
+                    .map(|(c, d)| (format!("class{c}"), d.to_vec()))
+                    .collect(),
+            })
             .collect();
+        ev[0].others.push(("gone".into(), vec![500.0; 4]));
         let loss = |beta: f64| {
             let u = beta.ln();
-            0.5 * PRIOR_WEIGHT * (u + 34f64.ln()).powi(2)
-                + ev.iter()
-                    .map(|e| (1.0 + (beta * e.others[0].1[0]).exp()).ln())
-                    .sum::<f64>()
+            let data: f64 = margins
+                .iter()
+                .map(|classes| {
+                    let n = classes[0].len();
+                    let per_checkpoint = (0..n).map(|k| {
+                        (1.0 + classes.iter().map(|d| (beta * d[k]).exp()).sum::<f64>()).ln()
+                    });
+                    per_checkpoint.sum::<f64>() / n as f64
+                })
+                .sum();
+            0.5 * PRIOR_WEIGHT * (u + 34f64.ln()).powi(2) + data
         };
-        let beta = fit_inverse_temperature(ev.iter(), |_| true, 34);
-        for b in [beta * 0.9, beta * 1.1, 1e-6, 1.0] {
+        let beta = fit_inverse_temperature(ev.iter(), |c| c != "gone", 34);
+        for b in [beta * 0.99, beta * 1.01, 1e-6, 1.0] {
             assert!(loss(beta) <= loss(b) + 1e-9, "{beta} vs {b}");
         }
+        // The minimum of the loss on a grid of ln beta over [ln 1e-6, 0].
+        let lo = MIN_INVERSE_TEMPERATURE.ln();
+        let grid = (0..=100_000)
+            .map(|i| lo - lo * f64::from(i) / 1e5)
+            .min_by(|a, b| loss(a.exp()).total_cmp(&loss(b.exp())))
+            .unwrap();
+        assert!((beta.ln() - grid).abs() < 1e-3, "{beta} vs {}", grid.exp());
+        assert!((beta - 0.0634).abs() < 1e-3, "{beta}");
     }
 }
