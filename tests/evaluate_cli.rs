@@ -106,6 +106,8 @@ fn short_run_prints_and_writes_every_figure() {
     assert_eq!(v["confusion"]["classes"].as_array().unwrap().len(), 10);
     let counts = confusion_total(&v);
     assert_eq!(counts, 20, "10 classes x 3 trials, 2 per class in phase 2");
+    assert_eq!(v["hand"], "icub_right_hand", "{v}");
+    assert_eq!(v["observation_size"], 34, "{v}");
     for png in [
         "accuracy_by_block.png",
         "reliability.png",

@@ -152,6 +152,9 @@ fn evaluate_runs_the_three_finger_hand_on_icub_data() {
         .unwrap());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // The profile of --config made the observations: 6 joints and 3 patches of 5 moments.
+    assert_eq!(v["hand"], "three_finger", "{v}");
+    assert_eq!(v["observation_size"], 6 + 3 * 5, "{v}");
     let acc = v["accuracy_all"]["mean"].as_f64().unwrap();
     assert!(acc > 0.8 && acc <= 1.0, "accuracy {acc}");
 }

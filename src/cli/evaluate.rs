@@ -201,6 +201,9 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let mut report = Report::new(&results, &classes);
+    // Which hand profile made the observations, so a `--config` is seen to have taken effect.
+    report.json["hand"] = json!(settings.features.hand.name());
+    report.json["observation_size"] = json!(settings.features.hand.obs_dim());
     report.print(settings.features.differenced, &settings);
     if args.offline_baselines {
         let offline = super::offline::run(
