@@ -1,7 +1,7 @@
 //! The `stork evaluate` command: a short run writes every figure of the report (those of
 //! docs/benchmarks.md); bad input names the file and line, or the key.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn stork() -> Command {
@@ -32,10 +32,85 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// The expected calibration error (15 equal-width bins of the top posterior) and the mean Brier
+/// score of the phase-2 grasps of taught classes of a `--decisions` file, from each grasp's final
+/// posterior over the taught classes and "not yet taught" (its `posterior`, then its
+/// `new_probability`: the default configuration weighs that hypothesis), and the number of those
+/// grasps.
+fn calibration_of_decisions(text: &str) -> (f64, f64, usize) {
+    const BINS: usize = 15;
+    let (mut count, mut confidence, mut right) = ([0usize; BINS], [0.0; BINS], [0.0; BINS]);
+    let (mut brier, mut n) = (0.0, 0);
+    for line in text.lines() {
+        let g: serde_json::Value = serde_json::from_str(line).unwrap();
+        let classes: Vec<&str> = g["classes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_str().unwrap())
+            .collect();
+        let truth = classes
+            .iter()
+            .position(|c| *c == g["class"].as_str().unwrap());
+        let (Some(truth), true) = (truth, g["phase2"].as_bool().unwrap()) else {
+            continue;
+        };
+        let mut open: Vec<f64> = g["posterior"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p.as_f64().unwrap())
+            .collect();
+        open.push(g["new_probability"].as_f64().unwrap());
+        let (top, &p) = open
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .unwrap();
+        let b = ((p * BINS as f64) as usize).min(BINS - 1);
+        count[b] += 1;
+        confidence[b] += p;
+        right[b] += f64::from(u8::from(top == truth));
+        brier += open
+            .iter()
+            .enumerate()
+            .map(|(k, &q)| (q - f64::from(u8::from(k == truth))).powi(2))
+            .sum::<f64>();
+        n += 1;
+    }
+    let ece = (0..BINS)
+        .filter(|&b| count[b] > 0)
+        .map(|b| (right[b] - confidence[b]).abs())
+        .sum::<f64>()
+        / n as f64;
+    (ece, brier / n as f64, n)
+}
+
+/// The one repeat's ECE and Brier score in a report are those of the `grasps` phase-2 grasps of
+/// taught classes in its `--decisions` file.
+fn assert_calibration_of_decisions(v: &serde_json::Value, decisions: &Path, grasps: usize) {
+    let text = std::fs::read_to_string(decisions).unwrap();
+    let (ece, brier, scored) = calibration_of_decisions(&text);
+    assert_eq!(scored, grasps);
+    let json_ece = v["expected_calibration_error"]["mean"].as_f64().unwrap();
+    let json_brier = v["brier"]["mean"].as_f64().unwrap();
+    // Relative: the ECE of grasps decided right at nearly 1 is a small difference of sums.
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs() + 1e-13;
+    assert!(
+        close(json_ece, ece),
+        "ECE {json_ece}, from the decisions {ece}"
+    );
+    assert!(
+        close(json_brier, brier),
+        "Brier {json_brier}, from the decisions {brier}"
+    );
+}
+
 #[test]
 fn short_run_prints_and_writes_every_figure() {
     let json = tmp("eval.json");
     let plots = tmp("plots");
+    let decisions = tmp("eval.jsonl");
     let out = stork()
         .args([
             "evaluate",
@@ -48,6 +123,7 @@ fn short_run_prints_and_writes_every_figure() {
         ])
         .args(["--json", json.to_str().unwrap(), "--taxel-noise", "1"])
         .args(["--plot-dir", plots.to_str().unwrap()])
+        .args(["--decisions", decisions.to_str().unwrap()])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -99,9 +175,7 @@ fn short_run_prints_and_writes_every_figure() {
         stdout.contains("new objects flagged new (recall)"),
         "{stdout}"
     );
-    let ece = v["expected_calibration_error"]["mean"].as_f64().unwrap();
-    assert!(ece <= 1.0, "{ece}");
-    assert!(v["brier"]["mean"].as_f64().unwrap() <= 2.0);
+    assert_calibration_of_decisions(&v, &decisions, 20);
     assert!(stdout.contains("expected calibration error"), "{stdout}");
     assert_eq!(v["confusion"]["classes"].as_array().unwrap().len(), 10);
     let counts = confusion_total(&v);
@@ -276,6 +350,7 @@ fn soak_reports_flat_memory_once_experts_are_full() {
 #[test]
 fn teach_early_test_late_presents_the_test_trials_unlabelled() {
     let json = tmp("split.json");
+    let decisions = tmp("split.jsonl");
     let out = stork()
         .args(["evaluate", "--dataset", &dataset(), "--repeats", "1"])
         .args([
@@ -287,6 +362,7 @@ fn teach_early_test_late_presents_the_test_trials_unlabelled() {
             "4-5",
         ])
         .args(["--unknown-classes", "2", "--json", json.to_str().unwrap()])
+        .args(["--decisions", decisions.to_str().unwrap()])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -298,6 +374,7 @@ fn teach_early_test_late_presents_the_test_trials_unlabelled() {
     assert_eq!(counts, 16, "{v}");
     let recall = v["novelty_recall"]["mean"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&recall), "{v}");
+    assert_calibration_of_decisions(&v, &decisions, 16);
     for (teach, test, rule) in [
         ("1-3", "3-5", "must not overlap"),
         ("1-2", "6-8", "selects no grasp"),
