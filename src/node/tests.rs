@@ -455,7 +455,28 @@ fn the_journal_keeps_the_most_recent_grasps_and_a_failed_save_clears_the_label()
         .borrow()
         .values()
         .all(|g| g.labelling.is_none()));
-    assert!(core.label(3, "book").is_ok());
+    // Once the store works again the same label is learned: a new class of one grasp of 6
+    // observations (5 training steps), saved and journalled.
+    let r = core.label_response(3, "book");
+    assert!(r.success && r.created_class && r.num_classes == 1, "{r:?}");
+    let list = core.list();
+    assert_eq!(
+        (list.classes, list.grasps_learned),
+        (vec!["book".to_string()], vec![1])
+    );
+    let basis = list.basis_vectors[0];
+    assert!(basis > 0);
+    let message =
+        format!("grasp 3 learned as \"book\" (5 steps, {basis} basis vectors), new class");
+    assert_eq!(r.message, message);
+    assert_eq!(core.store().saved.borrow().get("book"), Some(&1));
+    let journal = core.store().journal.borrow();
+    let entry = journal.values().find(|g| g.id == 3).unwrap();
+    let labelling = entry.labelling.as_ref().unwrap();
+    assert_eq!(
+        (labelling.label.as_str(), labelling.learned_after),
+        ("book", 1)
+    );
 }
 
 #[test]
@@ -470,5 +491,20 @@ fn a_dropped_label_that_cannot_be_rewritten_holds_back_labels_until_it_is() {
     core.label(3, "book").unwrap();
     assert!(core.store().journal.borrow()[&seq].labelling.is_none());
     assert_eq!(core.list().grasps_learned, [2]);
-    assert!(core.label(2, "book").is_ok());
+    // Grasp 2's label, held back, is learned into the existing class as its third grasp.
+    let learned = core.label(2, "book").unwrap();
+    assert_eq!((learned.grasp, learned.label.as_str()), (2, "book"));
+    assert!(!learned.created && learned.num_classes == 1 && learned.steps == 5);
+    assert_eq!(core.list().classes, ["book"]);
+    assert_eq!(core.list().grasps_learned, [3]);
+    assert_eq!(core.list().basis_vectors, [learned.basis_vectors as u32]);
+    assert_eq!(core.store().saved.borrow().get("book"), Some(&3));
+    let labelling = core.store().journal.borrow()[&seq]
+        .labelling
+        .clone()
+        .unwrap();
+    assert_eq!(
+        (labelling.label.as_str(), labelling.learned_after),
+        ("book", 3)
+    );
 }
