@@ -40,9 +40,13 @@ features:
 # The STORK-GP expert every new class gets (input and output: the hand's observation; input_dim
 # and output_dim follow the hand and need not be written).
 # The paper's classifier settings (docs/algorithm.md §5) except the noise: rho follows the
-# paper's convention. The paper's sigma = 0.01 as a noise *variance* of 1e-4 makes every expert's
-# predictive variance ~300x smaller than its real one-step errors, and phase-2 accuracy falls to
-# 0.34; 0.1 gives the best accuracy of 0.01 / 0.1 / 1 (docs/benchmarks.md, "Noise variance").
+# paper's convention. noise_variance is each expert's observation noise variance; the paper's
+# sigma = 0.01 read as a variance of 1e-4 makes each expert's predictive variance far smaller
+# than its real one-step errors (docs/benchmarks.md, "Noise variance"). The value is chosen from
+# 0.01, 0.1 and 1 together with decision.tail_dof, by the log loss of the true class (normal and
+# differenced streams), on trials 1-10 and on trials 11-20 separately (seeds 1001-1030, the
+# new-object hypothesis disabled, novelty threshold 2), and both choose it; the figures are
+# reported on the other half (docs/benchmarks.md, "A fair protocol", has the commands).
 expert:
   tau: 5
   capacity: 500
@@ -52,8 +56,9 @@ expert:
   noise_variance: 0.1
   novelty_eps: 1.0e-4
   # The copy of each expert's model that predictions read: f32 (C and alpha rounded to single
-  # precision, every sum of more than four products in double: half the bytes, no decision
-  # changed on the shipped data, docs/benchmarks.md) or f64 (the reference's arithmetic).
+  # precision, every sum of more than four products in double: half the bytes; that no decision
+  # changes on the shipped data is checked by scripts/precision_proof.sh, docs/benchmarks.md,
+  # "Predictions in single precision") or f64 (the reference's arithmetic).
   # Training is in f64 either way.
   prediction_precision: f32
 
@@ -65,23 +70,24 @@ decision:
   # How each step's log-likelihoods weigh in the posterior (docs/algorithm.md §6.1):
   #   fitted: heavy-tailed outputs (tail_dof), scaled by an inverse temperature fitted to the log
   #           loss of the true labels of the grasps labelled so far (eq. 18 counts 34 correlated
-  #           outputs and every step as new evidence, so at full weight the posterior is 1.000
-  #           within two steps, right or wrong);
+  #           outputs and every step as new evidence, so at full weight every grasp ends at a
+  #           confidence of 1.000, right or wrong: docs/benchmarks.md, "Calibration");
   #   paper:  Gaussian outputs at full weight, eq. 17-18 as the paper.
   likelihood: fitted
   # With likelihood: fitted, each output's one-step error is Student's t with this many degrees
   # of freedom (scale: the expert's predictive variance), so one output a grasp throws far off
   # costs a few nats, not its squared error over the variance; in (0, 1e6], 1e6 all but the
-  # Gaussian of eq. 18.
+  # Gaussian of eq. 18. The value is chosen from 1, 2, 4, 8 and 1e6 together with
+  # expert.noise_variance, on the same two splits (docs/benchmarks.md, "A fair protocol").
   tail_dof: 1.0
   # Observations kept per grasp to learn from (60 s at 10 Hz).
   max_grasp_steps: 600
   # Eq. 18 with a variance per output: add to each expert's shared predictive variance its mean
   # squared one-step error per output on its own past grasps (scored before learning them),
   # estimated from calibration_prior_steps pseudo-steps of zero error plus the real ones.
-  # false: the shared variance alone, as the paper. On normal streams false is better (0.992 vs
-  # 0.987 over 30 shuffles), on differenced streams true (0.909 vs 0.886; docs/benchmarks.md):
-  # see stork_differenced.yaml.
+  # false: the shared variance alone, as the paper. It stays false because the two choosing
+  # splits of expert.noise_variance disagree on it: trials 11-20 would turn it on, trials 1-10
+  # not (docs/benchmarks.md, "A fair protocol").
   calibrated_variance: false
   calibration_prior_steps: 100.0
   # An object not yet taught is a hypothesis of the filter beside the taught classes
@@ -91,7 +97,9 @@ decision:
   # its mean squared one-step change over the labelled grasps). A grasp is novel (and passed)
   # when that hypothesis is at least as probable as the best class, or when the novelty z-score
   # below is above its threshold. enabled: false keeps the posterior over the taught classes
-  # only, as the paper.
+  # only, as the paper. spread is chosen on trials 1-10 and on trials 11-20 (seeds 1001-1030,
+  # normal streams): the highest recall of new objects with at most 3% of known grasps flagged
+  # on either (docs/benchmarks.md, "Choosing the spread and the threshold", has the commands).
   new_object:
     enabled: true
     spread: 50.0
@@ -99,7 +107,10 @@ decision:
   # (1.4826 MAD, at least min_sd nats per step) the best class's mean per-step log-likelihood
   # lies below the median of every class's own grasps scored before learning them
   # (docs/algorithm.md §6.2), once min_history of those exist; 0 before. A grasp above the
-  # threshold is flagged novel, and passed.
+  # threshold is flagged novel, and passed. The threshold is chosen after the spread, on the same
+  # splits: the highest recall of objects never taught (--unknown-classes 3) with at most 3% of
+  # known grasps flagged in every choosing run, with and without unknown classes
+  # (docs/benchmarks.md, "Choosing the spread and the threshold").
   novelty:
     min_history: 3
     min_sd: 1.0
