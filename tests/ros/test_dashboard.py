@@ -6,7 +6,12 @@ requests) are checked without a browser.
 
 The browser tests need /usr/bin/chromium, /usr/bin/chromedriver and selenium in the ROS venv
 (`bash scripts/setup_browser.sh`); without Chromium they are skipped, unless
-STORK_BROWSER_TESTS=1 (CI), which makes a missing browser a failure."""
+STORK_BROWSER_TESTS=1 (CI), which makes a missing browser a failure.
+
+The replay test takes a screenshot of the page with every section filled, into its temporary
+directory (the path is printed); STORK_REFRESH_DASHBOARD_PNG=1 writes it to docs/dashboard.png,
+the README's picture, instead:
+    STORK_REFRESH_DASHBOARD_PNG=1 bash tests/ros/run.sh -k replay_teach"""
 import http.client
 import json
 import os
@@ -25,7 +30,7 @@ CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 SMALL_BAG = ROOT / "bags/icub_small.mcap"
 CONFIG = ROOT / "config/stork.yaml"
-SCREENSHOT = ROOT / "docs/dashboard.png"
+DOCS_SCREENSHOT = ROOT / "docs/dashboard.png"
 URL_LINE = re.compile(rb"dashboard: (http://127\.0\.0\.1:(\d+)/#token=(\S+))")
 WAIT_S = 60  # this VM is slow; every wait on the page or the server is generous
 
@@ -244,8 +249,10 @@ def test_replay_teach_watch_and_forget_through_the_page(browser, tmp_path, model
             assert re.fullmatch(r"width: \d+(\.\d+)?%;", f.get_attribute("style")), f.get_attribute("style")
         assert len(page.css("#taxels .patch")) == 5
         assert re.fullmatch(r"\d+ of \d+ right", page.text("accuracy-figure")), page.text("accuracy-figure")
-        SCREENSHOT.parent.mkdir(exist_ok=True)
-        assert browser.save_screenshot(str(SCREENSHOT))
+        refresh = os.environ.get("STORK_REFRESH_DASHBOARD_PNG") == "1"
+        screenshot = DOCS_SCREENSHOT if refresh else tmp_path / "dashboard.png"
+        assert browser.save_screenshot(str(screenshot))
+        print(f"\ndashboard screenshot: {screenshot}")
         # Forget the first class taught: confirm, answer, file gone, row gone.
         victim = taught[next(iter(taught))]
         seq = browser.find_element(page.By.ID, "answer").get_attribute("data-seq")
