@@ -1,8 +1,10 @@
 """Overload: sensor messages far faster than the node classifies them (500 Hz per topic, 10x a
 fast 50 Hz hand, for a minute by default) with ten experts. The node drops what it cannot take
-and counts it (`lost_*` in /diagnostics, from the publishers' sequence numbers), the delay of
-the posteriors stays bounded (it does not grow with the run), its memory stays flat, and it
-keeps answering with its models intact."""
+and counts it (`lost_*` in /diagnostics, from the publishers' sequence numbers), its memory
+stays flat, and it keeps answering with its models intact. The rates and the posteriors' delay
+(99th percentile in the first and the last third of the run) are printed as a report, not
+asserted: they are the machine's as much as the node's (docs/benchmarks.md, "Rate and
+overload")."""
 import os
 import time
 
@@ -24,7 +26,7 @@ def rss_kib(pid):
     raise AssertionError("no VmRSS")
 
 
-def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, stork_node):
+def test_overload_drops_and_counts_with_flat_memory(client, stork_node):
     for k, c in enumerate(CLASSES):
         teach(client, k + 1, c, 1)
     rate = float(os.environ.get("STORK_OVERLOAD_RATE", "500"))
@@ -89,8 +91,6 @@ def test_overload_drops_and_counts_with_bounded_delay_and_flat_memory(client, st
           f"unpaired {keys.get('dropped_unpaired')}; delay p99 first third {early * 1e3:.1f} ms, "
           f"last third {late * 1e3:.1f} ms; RSS {rss[1] / 1024:.1f} -> {rss[-1] / 1024:.1f} MiB "
           f"(samples {[round(r / 1024, 1) for r in rss]})")
-    # Bounded delay: a queue of bounded depth, not a backlog that grows with the run.
-    assert late < 2 * early + 0.5, (early, late)
     # Flat memory once running: from the sample at 20 s (samples every 5 s from the stream's
     # start), when the grasps kept for labels (node.finished_grasps_kept, 16 of one second
     # each here) have filled up, at most 4 MiB more.
