@@ -1,4 +1,4 @@
-//! The memory figures of docs/benchmarks.md ("Why predict and 10 experts miss their targets"):
+//! The memory figures of docs/benchmarks.md ("How cost grows", its memory bandwidth):
 //! `cargo run --release --example memory_bound [BVS] [EXPERTS]`.
 //!
 //! 1. The streaming floor: one core summing a buffer of what one prediction of a 500-BV model

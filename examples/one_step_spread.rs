@@ -1,5 +1,5 @@
 //! How the cost of the one-step protocol's predictions spreads from one step to the next
-//! (docs/benchmarks.md, "Dropping the dead rows of the double-precision table"):
+//! (docs/benchmarks.md, "One model: predict and train", its long streams):
 //! `cargo run --release --example one_step_spread [BASIS_VECTORS [STEPS]]`.
 //!
 //! Fills a model of the shipped expert settings (D = P = 34, tau = 5) to its capacity with

@@ -18,7 +18,7 @@ const CHUNK: usize = 8;
 /// classifier's experts are: 10 of them read 18 MB per observation at 500 basis vectors) is
 /// streamed from L3 or memory, where the hardware prefetchers alone fall short; the training
 /// passes (which also write) measure slower with the hint, so they go without. Figures:
-/// docs/benchmarks.md, "Reference points".
+/// docs/benchmarks.md, "Design choices measured".
 const PREFETCH_AHEAD_BYTES: usize = 4096;
 
 /// Bytes of a cache line.
