@@ -9,6 +9,7 @@ pub mod esn;
 pub mod fit;
 pub mod lbfgs;
 pub mod models;
+pub mod problem;
 pub mod regression;
 pub mod series;
 

@@ -6,190 +6,46 @@
 //! Per grasp: [`StorkTc::start_grasp`], [`StorkTc::observe`] each observation (the posterior is
 //! available after every step), [`StorkTc::end_grasp`] for the decision and a [`GraspRecord`],
 //! then [`StorkTc::learn`] with the true label.
+//!
+//! The classifier's state and its steps through a grasp are here; what it returns is in
+//! `outcome`, learning from labels in `teaching`, the Bayes filter in [`filter`], the experts in
+//! [`registry`], the temperature in [`tempering`], novelty in [`novelty`] and the hypothesis of
+//! an object not yet taught in [`new_object`].
 
+mod expert;
 pub mod filter;
+mod label;
 pub mod new_object;
 pub mod novelty;
+mod outcome;
 pub mod params;
 mod pool;
 pub mod registry;
+mod teaching;
 pub mod tempering;
 
+pub use expert::{Expert, Residuals, EXPERT_FORMAT_VERSION, OWN_SCORES_KEPT};
 pub use filter::{
     gaussian_log_likelihood, gaussian_log_likelihood_per_output, ln_gamma, log_sum_exp,
     BayesFilter, OutputDensity,
 };
+pub use label::{validate_label, MAX_ESCAPED_BYTES, MAX_LABEL_BYTES};
 pub use new_object::{new_object_prior, ChangeScale, NewObjectParams, NEW_OBJECT};
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
+pub use outcome::{ClassScore, ClassifyError, Decision, GraspRecord, LearnOutcome, StepReport};
 pub use params::{DecisionConfig, DecisionParams, Likelihood, Settings, MAX_GRASP_STEPS};
-pub use registry::{validate_label, Expert, ExpertRegistry, RegistryError, Residuals};
+pub use registry::{ExpertRegistry, RegistryError};
+pub use teaching::one_step_changes;
 
-use crate::gp::{Precision, StorkConfig, TrainOutcome};
+use crate::gp::{Precision, StorkConfig};
 use crate::tactile::Observation;
-use tempering::{
-    checkpoint_slot, checkpoints_reached, fit_inverse_temperature, Evidence, CHECKPOINTS,
-};
-use thiserror::Error;
-
-/// A decision about one grasp.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Decision {
-    /// The most probable class (empty when no class is known).
-    pub label: String,
-    /// Its posterior probability.
-    pub confidence: f64,
-    /// Whether the confidence is below the threshold (the classifier passes).
-    pub passed: bool,
-    /// Whether this is an early decision (made before the grasp ended).
-    pub early: bool,
-    /// Whether the grasp looks like an object not yet taught: the new-object hypothesis has at
-    /// least the posterior of the best class (always with no class taught), or the novelty
-    /// z-score is above `decision.novelty.threshold`.
-    pub novel: bool,
-    /// The posterior probability that the grasp is of an object not yet taught (0 with the
-    /// hypothesis disabled).
-    pub new_probability: f64,
-    /// Novelty z-score of the best class (0 while there is not enough history to judge).
-    pub novelty: f64,
-    /// Observations seen when the decision was made.
-    pub steps: u32,
-}
-
-/// How well one class's expert explained a grasp.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ClassScore {
-    /// The class.
-    pub class: String,
-    /// Mean per-step log-likelihood (eq. 18).
-    pub mean_log_likelihood: f64,
-    /// Squared one-step errors per output, summed over the scored steps.
-    pub squared_errors: Vec<f64>,
-    /// Cumulative log-likelihood at each checkpoint reached (after 1, 2, 4, ... filter updates),
-    /// then at the grasp's end unless that is a checkpoint already.
-    pub checkpoints: Vec<f64>,
-}
-
-/// What a finished grasp leaves for learning: its observations and how well each class explained
-/// it.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct GraspRecord {
-    /// The grasp's observations (at most `max_grasp_steps`).
-    pub observations: Vec<Observation>,
-    /// Steps scored by the filter.
-    pub scored_steps: u32,
-    /// One score per class known during the grasp, then one of the new-object hypothesis named
-    /// [`NEW_OBJECT`] if it was weighed (none without scored steps).
-    pub scores: Vec<ClassScore>,
-}
-
-/// What one observation produced.
-#[derive(Clone, Debug, PartialEq)]
-pub struct StepReport {
-    /// Observations seen in this grasp, this one included.
-    pub step: u32,
-    /// The most probable class index and its probability (`None` without classes).
-    pub best: Option<(usize, f64)>,
-    /// The posterior probability of an object not yet taught.
-    pub new_probability: f64,
-    /// The early decision, at the one step where it is made.
-    pub early_decision: Option<Decision>,
-}
-
-/// The outcome of learning one labelled grasp.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LearnOutcome {
-    /// Whether the label was new and an expert was created for it.
-    pub created: bool,
-    /// The class index.
-    pub class: usize,
-    /// Training steps run (observations - 1).
-    pub steps: usize,
-    /// Steps whose update was refused as numerically unsafe (counted in the model's health).
-    pub refused: usize,
-    /// Basis vectors of the expert afterwards.
-    pub basis_vectors: usize,
-    /// Number of classes afterwards.
-    pub num_classes: usize,
-}
-
-/// A request the classifier cannot serve in its current state.
-#[derive(Debug, Error)]
-pub enum ClassifyError {
-    /// An observation arrived with no grasp in progress.
-    #[error("no grasp is in progress: start one before sending observations")]
-    NoGrasp,
-    /// A grasp was started while one is in progress.
-    #[error("a grasp is already in progress ({steps} observations): end it first")]
-    GraspInProgress {
-        /// Observations of the grasp in progress.
-        steps: u32,
-    },
-    /// An observation has a non-finite value.
-    #[error("observation value {index} is {value}: observations must be finite")]
-    NonFinite {
-        /// Index in the observation.
-        index: usize,
-        /// The value.
-        value: f64,
-    },
-    /// An observation of another size than the experts'.
-    #[error("an observation has {found} values, the experts take {expected}")]
-    Dimension {
-        /// The experts' dimension.
-        expected: usize,
-        /// Values given.
-        found: usize,
-    },
-    /// The registry refused.
-    #[error(transparent)]
-    Registry(#[from] RegistryError),
-}
+use tempering::{checkpoint_slot, checkpoints_reached, fit_inverse_temperature, CHECKPOINTS};
 
 /// Below this total work (sum over experts of basis vectors squared) the experts predict on the
 /// calling thread alone; above it, split over persistent worker threads (one fewer than the
 /// cores). Handing work to a waiting worker and back costs some microseconds; 10 experts of 200
 /// basis vectors take about 250 us on one thread.
 pub const PARALLEL_MIN_WORK: usize = 400_000;
-
-/// Records how well an expert explained its own grasp (scored before learning it), then trains
-/// it on the grasp. On an error the expert is left part-changed: it must be a copy.
-fn train_copy(
-    expert: &mut Expert,
-    record: &GraspRecord,
-) -> Result<Vec<TrainOutcome>, ClassifyError> {
-    let scores = record
-        .scores
-        .iter()
-        .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
-    if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
-        expert.record_own_score(score.mean_log_likelihood);
-        expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
-        if let Some(evidence) = Evidence::of_grasp(scores, expert.name()) {
-            expert.record_evidence(evidence);
-        }
-    } else if expert.grasps_learned() == 0 {
-        // The grasp that creates the class: its truth was "not yet taught".
-        if let Some(evidence) = Evidence::of_grasp(scores, NEW_OBJECT) {
-            expert.record_creation_evidence(evidence);
-        }
-    }
-    let (changes, steps) = one_step_changes(&record.observations);
-    expert.record_changes(&changes, steps);
-    Ok(expert.learn_grasp_unguarded(&record.observations)?)
-}
-
-/// The squared one-step changes `(o_t+1 - o_t)^2` of a grasp, summed per output, and the number
-/// of steps.
-pub fn one_step_changes(observations: &[Observation]) -> (Vec<f64>, u64) {
-    let dim = observations.first().map_or(0, Vec::len);
-    let mut sum = vec![0.0; dim];
-    for w in observations.windows(2) {
-        for ((s, a), b) in sum.iter_mut().zip(&w[1]).zip(&w[0]) {
-            *s += (a - b) * (a - b);
-        }
-    }
-    (sum, observations.len().saturating_sub(1) as u64)
-}
 
 #[derive(Clone, Debug, Default)]
 struct GraspState {
@@ -715,137 +571,5 @@ impl StorkTc {
                 )
             }
         }
-    }
-
-    /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
-    /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched,
-    /// and on an error nothing changes (the expert is trained as a copy, then put in place).
-    pub fn learn(
-        &mut self,
-        label: &str,
-        record: &GraspRecord,
-    ) -> Result<LearnOutcome, ClassifyError> {
-        let (expert, outcome) = self.learn_aside(label, record)?;
-        self.install(expert)?;
-        Ok(outcome)
-    }
-
-    /// Learns a labelled grasp aside: the label's expert (a copy, or a new one) trained on the
-    /// grasp, without changing the classifier. [`install`](Self::install) puts it in place, e.g.
-    /// once it is durably saved.
-    pub fn learn_aside(
-        &self,
-        label: &str,
-        record: &GraspRecord,
-    ) -> Result<(Expert, LearnOutcome), ClassifyError> {
-        self.check_learnable(label, record)?;
-        let (mut expert, class, created) = match self.registry.index_of(label) {
-            Some(i) => (self.registry.experts()[i].clone(), i, false),
-            None => {
-                let mut scratch = ExpertRegistry::new(self.registry.template().clone());
-                scratch.set_prediction_precision(self.registry.prediction_precision());
-                scratch.get_or_create(label)?;
-                let e = scratch.forget(label)?;
-                (e, self.registry.len(), true)
-            }
-        };
-        let outcomes = train_copy(&mut expert, record)?;
-        let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
-        outcome.num_classes = self.registry.len() + usize::from(created);
-        Ok((expert, outcome))
-    }
-
-    /// Puts an expert in place: it replaces the expert of the same label, or adds a class.
-    pub fn install(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
-        if let Some(g) = &self.grasp {
-            return Err(ClassifyError::GraspInProgress { steps: g.steps });
-        }
-        self.learned_stale = true;
-        match self.registry.index_of(expert.name()) {
-            Some(i) => {
-                self.registry.replace(i, expert);
-                Ok(i)
-            }
-            None => Ok(self.registry.insert(expert)?),
-        }
-    }
-
-    fn check_learnable(&self, label: &str, record: &GraspRecord) -> Result<(), ClassifyError> {
-        if let Some(g) = &self.grasp {
-            return Err(ClassifyError::GraspInProgress { steps: g.steps });
-        }
-        registry::validate_label(label)?;
-        if record.observations.len() < 2 {
-            return Err(RegistryError::GraspTooShort(record.observations.len()).into());
-        }
-        Ok(())
-    }
-
-    fn outcome(
-        &self,
-        created: bool,
-        class: usize,
-        outcomes: &[TrainOutcome],
-        basis_vectors: usize,
-    ) -> LearnOutcome {
-        LearnOutcome {
-            created,
-            class,
-            steps: outcomes.len(),
-            refused: outcomes
-                .iter()
-                .filter(|o| matches!(o, TrainOutcome::Refused(_)))
-                .count(),
-            basis_vectors,
-            num_classes: self.registry.len(),
-        }
-    }
-
-    /// Forgets a class and its expert.
-    pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
-        if let Some(g) = &self.grasp {
-            return Err(ClassifyError::GraspInProgress { steps: g.steps });
-        }
-        self.learned_stale = true;
-        Ok(self.registry.forget(label)?)
-    }
-
-    /// Adds a loaded expert (not during a grasp).
-    pub fn insert_expert(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
-        if let Some(g) = &self.grasp {
-            return Err(ClassifyError::GraspInProgress { steps: g.steps });
-        }
-        self.learned_stale = true;
-        Ok(self.registry.insert(expert)?)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::registry::tests::{overflowing_expert, OVERFLOWING_YAML};
-    use super::*;
-
-    #[test]
-    fn a_refused_learn_changes_nothing() {
-        let cfg = crate::config::Config::from_yaml(OVERFLOWING_YAML).unwrap();
-        let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
-        tc.install(overflowing_expert()).unwrap();
-        let before = tc.registry().to_bytes();
-        // Scores of the grasp, which a successful learn would add to book's history.
-        let record = GraspRecord {
-            observations: (0..4).map(|t| vec![t as f64; 34]).collect(),
-            scored_steps: 3,
-            scores: vec![ClassScore {
-                class: "book".into(),
-                mean_log_likelihood: -1.0,
-                squared_errors: vec![1.0; 34],
-                checkpoints: vec![-1.0, -3.0],
-            }],
-        };
-        let e = tc.learn("book", &record).unwrap_err().to_string();
-        assert!(e.contains("non-finite"), "{e}");
-        assert!(tc.learn_aside("book", &record).is_err());
-        assert_eq!(tc.registry().to_bytes(), before);
-        assert_eq!(tc.registry().experts()[0].history().count(), 0);
     }
 }

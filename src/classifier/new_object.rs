@@ -8,7 +8,7 @@
 //!   last one was, each output give or take `spread` times the mean squared one-step change of
 //!   the grasps labelled so far ([`ChangeScale`]), scored by the same density as the experts.
 
-use super::registry::Residuals;
+use super::expert::Residuals;
 use super::tempering::golden_section_min;
 use super::OutputDensity;
 use serde::{Deserialize, Serialize};

@@ -9,7 +9,7 @@
 //! observation allocates nothing, on any thread. Every expert's arithmetic is the same on any
 //! thread, so the results are identical whatever the split, and without threads.
 
-use super::registry::Expert;
+use super::expert::Expert;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 

@@ -12,231 +12,25 @@
 pub mod baseline;
 pub mod calibration;
 pub mod offline;
+mod results;
+mod settings;
 
-use crate::classifier::{ClassifyError, DecisionConfig, StorkTc};
+pub use results::{Accuracies, GraspOutcome, PosteriorTrace, RepeatResult};
+pub use settings::{EvalError, EvalSettings, Perturbation, TrialSplit};
+
+use crate::classifier::StorkTc;
 use crate::dataset::{Dataset, Grasp};
-use crate::gp::{Precision, StorkConfig};
 use crate::rng::SplitMix64;
 use crate::tactile::FeatureSettings;
-use crate::tactile::{FeatureError, Observation, RawSlice};
+use crate::tactile::{Observation, RawSlice};
 use baseline::{average_observation, NearestClassMean};
 use calibration::Scored;
 use std::time::Instant;
-use thiserror::Error;
 
 /// Fractions of each grasp used for the "first part of the grasp" accuracies.
 pub const FIRST_FRACTIONS: [f64; 3] = [0.2, 0.3, 0.5];
 /// Phase-2 trials per block of the accuracy-by-block curve.
 pub const BLOCK_TRIALS: usize = 10;
-
-/// Sensor perturbations applied to the raw streams (raw taxel units).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Perturbation {
-    /// Standard deviation of white noise added to every raw taxel reading.
-    pub taxel_noise_sd: f64,
-    /// Baseline drift of every raw taxel over the whole session, growing linearly with the
-    /// presentation index (negative: readings sink, i.e. apparent pressure rises).
-    pub taxel_drift: f64,
-}
-
-/// Settings of an evaluation.
-#[derive(Clone, Debug)]
-pub struct EvalSettings {
-    /// Repeats (shuffles).
-    pub repeats: usize,
-    /// Seed of the first repeat; repeat r uses `seed + r`.
-    pub seed: u64,
-    /// Feature settings (differenced mode among them).
-    pub features: FeatureSettings,
-    /// Configuration of every expert.
-    pub expert: StorkConfig,
-    /// The precision of the copy of each expert's model that its predictions read.
-    pub prediction_precision: Precision,
-    /// Decision settings.
-    pub decision: DecisionConfig,
-    /// Sensor perturbations.
-    pub perturbation: Perturbation,
-    /// Number of grasps whose posterior over time is kept from the first repeat.
-    pub traces: usize,
-    /// Classes never taught in each repeat (chosen at random per repeat).
-    pub unknown_classes: usize,
-    /// Teach early, test late: the protocol teaches only the grasps of `teach` trials, then
-    /// presents those of `test` trials, never labelled (`None`: the protocol of every trial).
-    pub split: Option<TrialSplit>,
-}
-
-/// The trials a teach-early, test-late repeat teaches and tests (inclusive ranges).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TrialSplit {
-    /// Trials taught, first and last.
-    pub teach: (u32, u32),
-    /// Trials tested (never labelled), first and last.
-    pub test: (u32, u32),
-}
-
-/// An evaluation that cannot run.
-#[derive(Debug, Error)]
-pub enum EvalError {
-    /// Fewer than two classes.
-    #[error("the dataset has {0} class(es): the protocol needs at least 2")]
-    TooFewClasses(usize),
-    /// Too many unknown classes: at least two must be taught.
-    #[error("{unknown} unknown classes of {classes}: at least 2 classes must be taught")]
-    TooManyUnknown {
-        /// Unknown classes asked for.
-        unknown: usize,
-        /// Classes in the dataset.
-        classes: usize,
-    },
-    /// A class has a single grasp: nothing is left for phase 2.
-    #[error("class {0:?} has one grasp: the protocol needs at least 2 per class")]
-    TooFewGrasps(String),
-    /// A slice gives no observation.
-    #[error("{class}_{trial}, slice {slice}: {source}")]
-    Feature {
-        /// Class of the grasp.
-        class: String,
-        /// Trial number.
-        trial: u32,
-        /// Slice index, 0-based.
-        slice: usize,
-        /// The feature error.
-        source: FeatureError,
-    },
-    /// The classifier refused a step.
-    #[error(transparent)]
-    Classify(#[from] ClassifyError),
-}
-
-/// One model's accuracy figures for one repeat.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Accuracies {
-    /// Accuracy over all of phase 2.
-    pub all: f64,
-    /// Accuracy over the final 20% of phase 2.
-    pub final20: f64,
-    /// Accuracy using only the first 20%, 30%, 50% of each grasp.
-    pub first: [f64; 3],
-    /// Accuracy per block of [`BLOCK_TRIALS`] phase-2 trials.
-    pub blocks: Vec<f64>,
-}
-
-/// The posterior over time of one grasp.
-#[derive(Clone, Debug, PartialEq)]
-pub struct PosteriorTrace {
-    /// True class.
-    pub class: String,
-    /// Trial number.
-    pub trial: u32,
-    /// The classes, in posterior order.
-    pub classes: Vec<String>,
-    /// Posterior after each observation.
-    pub posteriors: Vec<Vec<f64>>,
-}
-
-/// What the classifier decided on one grasp of a repeat (every grasp, both phases).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct GraspOutcome {
-    /// The grasp's true class.
-    pub class: String,
-    /// Its trial number.
-    pub trial: u32,
-    /// Presented in phase 2.
-    pub phase2: bool,
-    /// Its class is never taught in this repeat.
-    pub unknown: bool,
-    /// Its class had no expert when it was presented, and another class had one: an object not
-    /// yet taught (every grasp of a never-taught class, the first of each other class but the
-    /// first grasp of all).
-    pub new: bool,
-    /// The posterior probability the classifier gave to an object not yet taught.
-    pub new_probability: f64,
-    /// The decision at the end of the grasp.
-    pub label: String,
-    /// The posterior of `label` (over the taught classes and an object not yet taught).
-    pub confidence: f64,
-    /// Passed on (confidence below the threshold).
-    pub passed: bool,
-    /// Flagged as an unknown object.
-    pub novel: bool,
-    /// The novelty score.
-    pub novelty: f64,
-    /// The early decision, if one was made: its label and the observations seen.
-    pub early: Option<(String, u32)>,
-    /// The final posterior of the taught classes, in the order of `classes`.
-    pub posterior: Vec<f64>,
-    /// The classes known during the grasp.
-    pub classes: Vec<String>,
-}
-
-/// The results of one repeat.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RepeatResult {
-    /// STORK-TC.
-    pub stork: Accuracies,
-    /// The nearest-class-mean baseline on the same streams.
-    pub baseline: Accuracies,
-    /// STORK-TC accuracy over the grasps it did not pass on (confidence threshold).
-    pub accuracy_thresholded: f64,
-    /// Fraction of grasps not passed on.
-    pub coverage_thresholded: f64,
-    /// Accuracy of the early decisions made.
-    pub early_accuracy: f64,
-    /// Fraction of grasps with an early decision.
-    pub early_coverage: f64,
-    /// Mean fraction of the grasp seen when the early decision was made.
-    pub early_fraction: f64,
-    /// Fraction of phase-2 grasps of known classes flagged novel: false alarms.
-    pub novel_flag_rate: f64,
-    /// The fraction of the grasp seen at each early decision.
-    pub early_fractions: Vec<f64>,
-    /// The classes never taught in this repeat.
-    pub unknown: Vec<String>,
-    /// Fraction of the grasps of unknown classes flagged novel (NaN without unknown classes).
-    pub novelty_recall: f64,
-    /// Area under the ROC curve of the novelty score, unknown against known grasps (NaN without
-    /// unknown classes).
-    pub novelty_auroc: f64,
-    /// The true class's mean per-step log-likelihood on the known phase-2 grasps, scored before
-    /// learning them (the prequential fit of the experts: labels used, decisions not).
-    pub own_log_likelihood: f64,
-    /// The inverse temperature of the likelihood at the end of the repeat.
-    pub inverse_temperature: f64,
-    /// Each phase-2 grasp's final posterior, scored against its true class.
-    pub scored: Vec<Scored>,
-    /// Grasps of objects not yet taught (see [`GraspOutcome::new`]).
-    pub new_objects: usize,
-    /// Their fraction flagged novel.
-    pub new_object_recall: f64,
-    /// Their fraction claimed as a known class: at or above the threshold at the end, or named
-    /// by an early decision.
-    pub new_object_claimed: f64,
-    /// Every grasp presented with at least one class taught, its final posterior over the
-    /// taught classes and "not yet taught" scored against its truth (a class, or new).
-    pub open_scored: Vec<Scored>,
-    /// Expected calibration error of `open_scored`.
-    pub open_expected_calibration_error: f64,
-    /// Its mean Brier score.
-    pub open_brier: f64,
-    /// Its log loss.
-    pub open_log_loss: f64,
-    /// Every grasp's decision, in presentation order.
-    pub grasps: Vec<GraspOutcome>,
-    /// Expected calibration error of the phase-2 grasps' final confidences.
-    pub expected_calibration_error: f64,
-    /// Their mean Brier score.
-    pub brier: f64,
-    /// Their log loss.
-    pub log_loss: f64,
-    /// Confusion counts, `[true][predicted]`, classes sorted.
-    pub confusion: Vec<Vec<u32>>,
-    /// Mean seconds per observation (all experts: filter update and prediction).
-    pub seconds_per_observation: f64,
-    /// Mean seconds per single-expert training step.
-    pub seconds_per_train_step: f64,
-    /// Posterior traces (first repeat only).
-    pub traces: Vec<PosteriorTrace>,
-}
 
 /// The observations of a grasp after perturbation and feature extraction.
 fn grasp_observations(
@@ -645,63 +439,4 @@ pub fn mean_sd(values: &[f64]) -> (f64, f64) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::tactile::RawSlice;
-
-    fn toy(classes: usize, trials: u32) -> Dataset {
-        let mut grasps = Vec::new();
-        for c in 0..classes {
-            for trial in 1..=trials {
-                grasps.push(Grasp {
-                    class: format!("c{c}"),
-                    trial,
-                    slices: vec![
-                        RawSlice {
-                            encoders: vec![0.0; 9],
-                            taxels: vec![vec![240.0; 12]; 5]
-                        };
-                        3
-                    ],
-                });
-            }
-        }
-        Dataset::new(grasps)
-    }
-
-    #[test]
-    fn order_is_one_per_class_then_stratified_rounds() {
-        let d = toy(3, 4);
-        let (p1, p2) = presentation_order(&d, &mut SplitMix64::new(1));
-        let class = |i: &usize| d.grasps()[*i].class.clone();
-        let mut c1: Vec<String> = p1.iter().map(class).collect();
-        c1.sort();
-        assert_eq!(c1, ["c0", "c1", "c2"]);
-        assert_eq!(p2.len(), 9);
-        for round in p2.chunks(3) {
-            let mut c: Vec<String> = round.iter().map(class).collect();
-            c.sort();
-            assert_eq!(c, ["c0", "c1", "c2"]);
-        }
-        let mut all: Vec<usize> = p1.iter().chain(&p2).copied().collect();
-        all.sort();
-        assert_eq!(all, (0..12).collect::<Vec<_>>());
-    }
-
-    #[test]
-    fn accuracy_helpers() {
-        let hits = [
-            true, false, true, true, true, true, false, true, true, true, true,
-        ];
-        let a = accuracies(&hits, &[[true, false, true]; 11]);
-        assert!((a.all - 9.0 / 11.0).abs() < 1e-15);
-        assert_eq!(a.final20, 1.0); // last 3 trials
-        assert_eq!(a.first, [1.0, 0.0, 1.0]);
-        assert_eq!(a.blocks, [0.8, 1.0]);
-        assert_eq!(first_part_len(10, 0.2), 2);
-        assert_eq!(first_part_len(4, 0.2), 2);
-        assert_eq!(first_part_len(24, 0.3), 8);
-        assert_eq!(first_part_len(1, 0.3), 1);
-        assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
-    }
-}
+mod tests;

@@ -95,3 +95,12 @@ pub fn trained_model(params: StorkParams, steps: usize, seed: u64) -> StorkGp {
     }
     model
 }
+
+/// The pipeline's count of refusals under the diagnostics key `key` (e.g. `unpaired`).
+pub fn rejected(p: &stork::pipeline::Pipeline, key: &str) -> u64 {
+    let reason = stork::pipeline::RejectReason::ALL
+        .into_iter()
+        .find(|r| r.key() == key)
+        .unwrap_or_else(|| panic!("{key} is not a rejection key"));
+    p.counters().rejected.get(reason)
+}

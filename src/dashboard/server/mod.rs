@@ -14,8 +14,12 @@
 //! equal to `http://` + `Host`) with a JSON body of at most [`MAX_BODY`] bytes, and its label
 //! passes the rule the service applies before it reaches the node.
 
+mod access;
+
 use super::{Command, Station, Watchers};
 use crate::classifier::validate_label;
+pub use access::{check_token, parse_addr};
+use access::{generate_token, unauthorised};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Query, State};
@@ -44,7 +48,7 @@ pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(10);
 /// Characters a token may hold.
 const TOKEN_CHARS: &str = "A-Z, a-z, 0-9, '-', '_', '.' and '~'";
 
-const PAGE: &str = include_str!("page.html");
+const PAGE: &str = include_str!("../page.html");
 
 /// A dashboard that cannot start.
 #[derive(Debug, Error)]
@@ -66,56 +70,6 @@ pub enum DashboardError {
     /// The server's thread or runtime could not start.
     #[error("cannot start the dashboard's server: {0}")]
     Start(std::io::Error),
-}
-
-/// Parses `--dashboard`: `HOST:PORT`, or a port alone (on loopback, 127.0.0.1).
-pub fn parse_addr(text: &str) -> Result<SocketAddr, String> {
-    if let Ok(a) = text.parse::<SocketAddr>() {
-        return Ok(a);
-    }
-    text.parse::<u16>()
-        .map(|port| SocketAddr::from(([127, 0, 0, 1], port)))
-        .map_err(|_| format!("expected HOST:PORT or a port (e.g. 127.0.0.1:8080), got {text:?}"))
-}
-
-/// Checks a token given by the user (its value is never echoed).
-pub fn check_token(token: &str) -> Result<(), DashboardError> {
-    let ok = (16..=256).contains(&token.len())
-        && token
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"-_.~".contains(&b));
-    if ok {
-        Ok(())
-    } else {
-        Err(DashboardError::Token(format!(
-            "{} characters{}",
-            token.chars().count(),
-            if token.is_ascii() {
-                ""
-            } else {
-                ", some not ASCII"
-            }
-        )))
-    }
-}
-
-/// A new token: 128 random bits in hex.
-fn generate_token() -> Result<String, DashboardError> {
-    use std::io::Read;
-    let mut bytes = [0u8; 16];
-    std::fs::File::open("/dev/urandom")
-        .and_then(|mut f| f.read_exact(&mut bytes))
-        .map_err(DashboardError::Random)?;
-    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
-}
-
-/// Equal strings, in a time that does not depend on where they differ.
-fn same(a: &str, b: &str) -> bool {
-    a.len() == b.len()
-        && a.bytes()
-            .zip(b.bytes())
-            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
-            == 0
 }
 
 /// A running dashboard; dropping it stops the server.
@@ -282,76 +236,6 @@ struct TokenQuery {
 }
 
 impl App {
-    /// Whether the request names this server as it listens (on loopback, by its address or
-    /// `localhost`; elsewhere any name).
-    fn host_ok(&self, headers: &HeaderMap) -> bool {
-        let host = headers.get(header::HOST).and_then(|v| v.to_str().ok());
-        match (&self.loopback_hosts, host) {
-            (None, _) => true,
-            (Some(names), Some(h)) => names.iter().any(|n| n.eq_ignore_ascii_case(h)),
-            (Some(_), None) => false,
-        }
-    }
-
-    /// Whether the request carries the token (header, or `query` where a page cannot set one),
-    /// under a host name this server answers to.
-    fn authorised(&self, headers: &HeaderMap, query: Option<&str>) -> bool {
-        if !self.host_ok(headers) {
-            return false;
-        }
-        let bearer = headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        bearer.or(query).is_some_and(|t| same(t, &self.token))
-    }
-
-    /// The checks every teaching request passes: token, same origin, a JSON body.
-    fn check_teaching(&self, headers: &HeaderMap) -> Result<(), Response> {
-        if !self.authorised(headers, None) {
-            return Err(refuse(
-                StatusCode::UNAUTHORIZED,
-                "unauthorised",
-                "teaching needs the dashboard's token (Authorization: Bearer TOKEN)",
-            ));
-        }
-        let text = |name| {
-            headers
-                .get(name)
-                .and_then(|v: &HeaderValue| v.to_str().ok())
-        };
-        let same_origin = match (text(header::ORIGIN), text(header::HOST)) {
-            (Some(origin), Some(host)) => origin == format!("http://{host}"),
-            _ => false,
-        };
-        let fetch_site_ok = text(header::HeaderName::from_static("sec-fetch-site"))
-            .is_none_or(|s| s == "same-origin");
-        if !same_origin || !fetch_site_ok {
-            return Err(refuse(
-                StatusCode::FORBIDDEN,
-                "cross_origin",
-                format!(
-                    "teaching is taken from the dashboard's own page only (Origin {:?}, Host {:?})",
-                    text(header::ORIGIN).unwrap_or("none"),
-                    text(header::HOST).unwrap_or("none")
-                ),
-            ));
-        }
-        let json = text(header::CONTENT_TYPE).is_some_and(|c| {
-            c.split(';')
-                .next()
-                .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"))
-        });
-        if !json {
-            return Err(refuse(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "malformed",
-                "the body must be JSON (Content-Type: application/json)",
-            ));
-        }
-        Ok(())
-    }
-
     /// Sends a command to the owner and waits for its answer.
     async fn ask<T>(
         &self,
@@ -394,14 +278,6 @@ impl App {
         }
         serde_json::Value::Object(obj).to_string()
     }
-}
-
-fn unauthorised() -> Response {
-    refuse(
-        StatusCode::UNAUTHORIZED,
-        "unauthorised",
-        "this needs the dashboard's token: open the address stork printed at start",
-    )
 }
 
 async fn page(State(app): State<App>, headers: HeaderMap) -> Response {
@@ -631,45 +507,4 @@ async fn forget(
         },
     )
     .await
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn addresses_and_tokens_are_checked() {
-        assert_eq!(
-            parse_addr("8080"),
-            Ok(SocketAddr::from(([127, 0, 0, 1], 8080)))
-        );
-        assert_eq!(
-            parse_addr("0.0.0.0:9000"),
-            Ok(SocketAddr::from(([0, 0, 0, 0], 9000)))
-        );
-        assert!(parse_addr("localhost:80")
-            .unwrap_err()
-            .contains("HOST:PORT"));
-        assert!(check_token("abcdefghijklmnop").is_ok());
-        assert!(check_token("a-b_c.d~e0123456789").is_ok());
-        for bad in [
-            "short",
-            "sixteen chars ok",
-            "ünïcödé-tökens-here",
-            &"x".repeat(257),
-        ] {
-            let e = check_token(bad).unwrap_err().to_string();
-            assert!(e.contains("16 to 256 characters"), "{e}");
-            assert!(!e.contains(bad), "the token is echoed: {e}");
-        }
-        let t = generate_token().unwrap();
-        assert!(check_token(&t).is_ok() && t.len() == 32);
-        assert_ne!(t, generate_token().unwrap());
-    }
-
-    #[test]
-    fn tokens_compare_whole() {
-        assert!(same("abc", "abc"));
-        assert!(!same("abc", "abd") && !same("abc", "ab") && !same("", "a"));
-    }
 }

@@ -1,0 +1,184 @@
+//! Learning from labels: a labelled grasp trains its class's expert as a copy (created for a new
+//! label), which is put in place once the caller has it saved; forgetting and inserting experts.
+
+use super::tempering::Evidence;
+use super::{
+    validate_label, ClassifyError, Expert, ExpertRegistry, GraspRecord, LearnOutcome,
+    RegistryError, StorkTc, NEW_OBJECT,
+};
+use crate::gp::TrainOutcome;
+use crate::tactile::Observation;
+
+/// Records how well an expert explained its own grasp (scored before learning it), then trains
+/// it on the grasp. On an error the expert is left part-changed: it must be a copy.
+fn train_copy(
+    expert: &mut Expert,
+    record: &GraspRecord,
+) -> Result<Vec<TrainOutcome>, ClassifyError> {
+    let scores = record
+        .scores
+        .iter()
+        .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
+    if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
+        expert.record_own_score(score.mean_log_likelihood);
+        expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
+        if let Some(evidence) = Evidence::of_grasp(scores, expert.name()) {
+            expert.record_evidence(evidence);
+        }
+    } else if expert.grasps_learned() == 0 {
+        // The grasp that creates the class: its truth was "not yet taught".
+        if let Some(evidence) = Evidence::of_grasp(scores, NEW_OBJECT) {
+            expert.record_creation_evidence(evidence);
+        }
+    }
+    let (changes, steps) = one_step_changes(&record.observations);
+    expert.record_changes(&changes, steps);
+    Ok(expert.learn_grasp_unguarded(&record.observations)?)
+}
+
+/// The squared one-step changes `(o_t+1 - o_t)^2` of a grasp, summed per output, and the number
+/// of steps.
+pub fn one_step_changes(observations: &[Observation]) -> (Vec<f64>, u64) {
+    let dim = observations.first().map_or(0, Vec::len);
+    let mut sum = vec![0.0; dim];
+    for w in observations.windows(2) {
+        for ((s, a), b) in sum.iter_mut().zip(&w[1]).zip(&w[0]) {
+            *s += (a - b) * (a - b);
+        }
+    }
+    (sum, observations.len().saturating_sub(1) as u64)
+}
+
+impl StorkTc {
+    /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
+    /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched,
+    /// and on an error nothing changes (the expert is trained as a copy, then put in place).
+    pub fn learn(
+        &mut self,
+        label: &str,
+        record: &GraspRecord,
+    ) -> Result<LearnOutcome, ClassifyError> {
+        let (expert, outcome) = self.learn_aside(label, record)?;
+        self.install(expert)?;
+        Ok(outcome)
+    }
+
+    /// Learns a labelled grasp aside: the label's expert (a copy, or a new one) trained on the
+    /// grasp, without changing the classifier. [`install`](Self::install) puts it in place, e.g.
+    /// once it is durably saved.
+    pub fn learn_aside(
+        &self,
+        label: &str,
+        record: &GraspRecord,
+    ) -> Result<(Expert, LearnOutcome), ClassifyError> {
+        self.check_learnable(label, record)?;
+        let (mut expert, class, created) = match self.registry.index_of(label) {
+            Some(i) => (self.registry.experts()[i].clone(), i, false),
+            None => {
+                let mut scratch = ExpertRegistry::new(self.registry.template().clone());
+                scratch.set_prediction_precision(self.registry.prediction_precision());
+                scratch.get_or_create(label)?;
+                let e = scratch.forget(label)?;
+                (e, self.registry.len(), true)
+            }
+        };
+        let outcomes = train_copy(&mut expert, record)?;
+        let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
+        outcome.num_classes = self.registry.len() + usize::from(created);
+        Ok((expert, outcome))
+    }
+
+    /// Puts an expert in place: it replaces the expert of the same label, or adds a class.
+    pub fn install(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        self.learned_stale = true;
+        match self.registry.index_of(expert.name()) {
+            Some(i) => {
+                self.registry.replace(i, expert);
+                Ok(i)
+            }
+            None => Ok(self.registry.insert(expert)?),
+        }
+    }
+
+    fn check_learnable(&self, label: &str, record: &GraspRecord) -> Result<(), ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        validate_label(label)?;
+        if record.observations.len() < 2 {
+            return Err(RegistryError::GraspTooShort(record.observations.len()).into());
+        }
+        Ok(())
+    }
+
+    fn outcome(
+        &self,
+        created: bool,
+        class: usize,
+        outcomes: &[TrainOutcome],
+        basis_vectors: usize,
+    ) -> LearnOutcome {
+        LearnOutcome {
+            created,
+            class,
+            steps: outcomes.len(),
+            refused: outcomes
+                .iter()
+                .filter(|o| matches!(o, TrainOutcome::Refused(_)))
+                .count(),
+            basis_vectors,
+            num_classes: self.registry.len(),
+        }
+    }
+
+    /// Forgets a class and its expert.
+    pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        self.learned_stale = true;
+        Ok(self.registry.forget(label)?)
+    }
+
+    /// Adds a loaded expert (not during a grasp).
+    pub fn insert_expert(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        if let Some(g) = &self.grasp {
+            return Err(ClassifyError::GraspInProgress { steps: g.steps });
+        }
+        self.learned_stale = true;
+        Ok(self.registry.insert(expert)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::expert::tests::{overflowing_config, overflowing_expert};
+    use super::super::ClassScore;
+    use super::*;
+
+    #[test]
+    fn a_refused_learn_changes_nothing() {
+        let mut tc = StorkTc::new(overflowing_config(), Default::default());
+        tc.install(overflowing_expert()).unwrap();
+        let before = tc.registry().to_bytes();
+        // Scores of the grasp, which a successful learn would add to book's history.
+        let record = GraspRecord {
+            observations: (0..4).map(|t| vec![t as f64; 34]).collect(),
+            scored_steps: 3,
+            scores: vec![ClassScore {
+                class: "book".into(),
+                mean_log_likelihood: -1.0,
+                squared_errors: vec![1.0; 34],
+                checkpoints: vec![-1.0, -3.0],
+            }],
+        };
+        let e = tc.learn("book", &record).unwrap_err().to_string();
+        assert!(e.contains("non-finite"), "{e}");
+        assert!(tc.learn_aside("book", &record).is_err());
+        assert_eq!(tc.registry().to_bytes(), before);
+        assert_eq!(tc.registry().experts()[0].history().count(), 0);
+    }
+}
