@@ -4,7 +4,7 @@
 //! the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]), its
 //! configuration ([`config`]) and online evaluation ([`evaluation`]), the one-step-ahead
 //! protocol of online models ([`protocol`]), the regression benchmarks of Table I with their
-//! baselines and hyper-parameter fitting ([`bench`](mod@bench)), error metrics ([`metrics`]).
+//! baselines and hyper-parameter fitting ([`regression`]), error metrics ([`metrics`]).
 //!
 //! Around it: the iCub dataset's format and loader ([`dataset`]), rosbag2 MCAP bags of grasps
 //! ([`bag`]), the checked file formats of a saved expert ([`model_file`]) and of a finished grasp
@@ -20,7 +20,6 @@
 #![warn(missing_docs)]
 
 pub mod bag;
-pub mod bench;
 pub mod classifier;
 pub mod clock;
 pub mod config;
@@ -37,6 +36,7 @@ pub mod model_file;
 pub mod node;
 pub mod pipeline;
 pub mod protocol;
+pub mod regression;
 pub mod replay;
 pub mod rng;
 #[cfg(feature = "ros")]

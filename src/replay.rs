@@ -7,13 +7,20 @@
 //! can be recorded: the re-timed inputs, every posterior, decision and label request, each at the
 //! time of the input that produced it.
 
-use crate::bag::{BagError, BagMessage, BagWriter, Stamped};
-use crate::classifier::StorkTc;
-use crate::config::Config;
-use crate::interface::msg::{GraspDecision, GraspEvent, Header, StringMsg, Time};
-use crate::pipeline::{InputError, LabelError, Output, Pipeline};
+use crate::bag::{BagError, BagMessage, Stamped};
+use crate::interface::msg::{GraspDecision, GraspEvent, Header, Time};
+use crate::pipeline::{Input, InputError};
 use crate::rng::SplitMix64;
 use thiserror::Error;
+#[cfg(feature = "node")]
+use {
+    crate::bag::BagWriter,
+    crate::classifier::StorkTc,
+    crate::config::Config,
+    crate::interface::msg::StringMsg,
+    crate::node::{store::Discard, NodeCore},
+    crate::pipeline::Output,
+};
 
 /// A bag that cannot be replayed.
 #[derive(Debug, Error)]
@@ -56,6 +63,7 @@ pub enum ReplayError {
         first: String,
     },
     /// A recorded label could not be learned.
+    #[cfg(feature = "node")]
     #[error("grasp {grasp} ({class}): label not learned: {source}")]
     Label {
         /// Grasp number in replay order, 1-based.
@@ -63,7 +71,7 @@ pub enum ReplayError {
         /// Its class.
         class: String,
         /// The refusal.
-        source: LabelError,
+        source: crate::node::LabelRefused,
     },
     /// The recording could not be written.
     #[error("recording: {0}")]
@@ -161,20 +169,31 @@ fn shift(h: &mut Header, delta: f64) {
     h.stamp = Time::from_secs_f64(h.stamp.as_secs_f64() + delta);
 }
 
-/// Replays grasps in order through a fresh pipeline with `config` (no experts at start);
-/// `on_grasp` sees each result as it comes, and `record`, if given, gets every re-timed input
-/// and every posterior, decision and label request (a writer with [`BagTopic::ALL`](crate::bag::BagTopic)).
+/// The input a bag message is to the node's core (a recorded label is none: the replay
+/// teaches it as a request).
+pub fn input_of(message: &BagMessage) -> Option<Input<'_>> {
+    match message {
+        BagMessage::Joint(j) => Some(Input::JointState(j)),
+        BagMessage::Tactile(t) => Some(Input::Tactile(t)),
+        BagMessage::Event(e) => Some(Input::GraspEvent(e)),
+        BagMessage::Label(_) => None,
+    }
+}
+
+/// Replays grasps in order through a fresh node's core with `config` (no experts at start, a
+/// store that keeps nothing), as `stork node` takes them: each message through
+/// [`NodeCore::take`], each recorded label through [`NodeCore::serve`]. `on_grasp` sees each
+/// result as it comes, and `record`, if given, gets every re-timed input and every posterior,
+/// decision and label request (a writer with [`BagTopic::ALL`](crate::bag::BagTopic)).
 /// Returns every result and the final classifier.
+#[cfg(feature = "node")]
 pub fn replay(
     config: &Config,
     grasps: &[&RecordedGrasp],
     mut record: Option<&mut BagWriter>,
     mut on_grasp: impl FnMut(usize, &GraspResult),
 ) -> Result<(Vec<GraspResult>, StorkTc), ReplayError> {
-    let mut p = Pipeline::new(
-        config.pipeline(),
-        StorkTc::new(config.expert().clone(), config.decision()),
-    );
+    let (mut core, _) = NodeCore::new(config, Discard, Vec::new(), Vec::new());
     let mut out = Vec::new();
     let mut results = Vec::with_capacity(grasps.len());
     let mut clock = crate::bag::START_TIME;
@@ -188,21 +207,20 @@ pub fn replay(
         out.clear();
         // Tactile messages taken: the grasp's steps.
         let (mut refused, mut taken, mut first_refusal) = (0, 0, None);
-        let mut count = |r: Result<(), InputError>, tactile: bool| match r {
-            Ok(()) => taken += usize::from(tactile),
-            Err(e) => {
-                refused += 1;
-                first_refusal.get_or_insert_with(|| e.to_string());
-            }
-        };
         for (t, message) in &retimed.messages {
             let before = out.len();
-            match message {
-                // Refused sensor messages are skipped and counted, as the node does.
-                BagMessage::Joint(j) => count(p.on_joint_state(j, &mut out), false),
-                BagMessage::Tactile(m) => count(p.on_tactile(m, &mut out), true),
-                BagMessage::Event(e) => p.on_grasp_event(e, &mut out).map_err(input)?,
-                BagMessage::Label(_) => {}
+            if let Some(i) = input_of(message) {
+                match (core.take(i, &mut out), i) {
+                    // A refused event stops the replay; refused sensor messages are skipped and
+                    // counted, as the node does.
+                    (Err(e), Input::GraspEvent(_)) => return Err(input(e)),
+                    (Err(e), _) => {
+                        refused += 1;
+                        first_refusal.get_or_insert_with(|| e.to_string());
+                    }
+                    (Ok(()), Input::Tactile(_)) => taken += 1,
+                    (Ok(()), _) => {}
+                }
             }
             if let Some(w) = record.as_deref_mut() {
                 w.put_message(*t, message)?;
@@ -255,13 +273,11 @@ pub fn replay(
                 class: g.label.clone(),
             })?;
         let early = decisions.iter().find(|d| d.early).map(|d| (*d).clone());
-        let label = |source| ReplayError::Label {
+        let learned = core.label(0, &g.label).map_err(|e| ReplayError::Label {
             grasp: k + 1,
             class: g.label.clone(),
-            source,
-        };
-        let pending = p.prepare_label(0, &g.label).map_err(label)?;
-        let learned = p.commit_label(pending).map_err(label)?;
+            source: e,
+        })?;
         let r = GraspResult {
             truth: g.label.clone(),
             decision,
@@ -272,7 +288,7 @@ pub fn replay(
         on_grasp(k, &r);
         results.push(r);
     }
-    Ok((results, p.classifier().clone()))
+    Ok((results, core.pipeline().classifier().clone()))
 }
 
 /// A grasp's messages moved onto the replay's clock.

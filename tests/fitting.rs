@@ -3,13 +3,13 @@
 
 mod common;
 
-use stork::bench::fit::{
+use stork::gp::{StorkParams, Window};
+use stork::protocol::targets;
+use stork::regression::fit::{
     fit_marginal_likelihood, log_marginal_likelihood, ml_coordinates, ml_objective, ml_params,
     online_mnae, pattern_search, MlSettings, SearchSpace,
 };
-use stork::bench::models::ModelSpec;
-use stork::gp::{StorkParams, Window};
-use stork::protocol::targets;
+use stork::regression::models::ModelSpec;
 use stork::table::Table;
 
 /// Window states (tau slots of D columns) of the first `n` steps, and their targets.

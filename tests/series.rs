@@ -4,7 +4,7 @@
 
 mod common;
 
-use stork::bench::series::{self, sample_sd};
+use stork::regression::series::{self, sample_sd};
 
 fn column(name: &str, c: usize) -> Vec<f64> {
     let t = common::reference_table(name);

@@ -4,11 +4,11 @@ use super::plot::{line_chart, ChartSpec, Series};
 use super::progress;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
-use stork::bench::models::{ModelKind, ModelSpec};
-use stork::bench::regression::{
+use stork::regression::benchmark::{
     run_problem, BenchSettings, FitMethod, ModelRun, Problem, Progress,
 };
-use stork::bench::series::sample_sd;
+use stork::regression::models::{ModelKind, ModelSpec};
+use stork::regression::series::sample_sd;
 use stork::table::Table;
 
 /// Benchmarks.

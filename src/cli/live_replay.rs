@@ -4,7 +4,7 @@
 use anyhow::Result;
 use std::path::PathBuf;
 use stork::config::Config;
-use stork::dashboard::replay::{run_live, serve_until_signal, Ended, Teacher};
+use stork::dashboard::live::{run_live, serve_until_signal, Ended, Teacher};
 use stork::replay::RecordedGrasp;
 
 /// The arguments of `stork replay` for a replay with the labelling station.

@@ -9,17 +9,15 @@
 //! teaching to the owner as [`Command`]s, which [`serve_command`] carries out exactly as the
 //! node's services do.
 
-pub mod replay;
+pub mod live;
 #[cfg(feature = "dashboard")]
 pub mod server;
 
-use crate::interface::msg::{
-    ForgetClassResponse, JointState, LabelFeedbackResponse, ListClassesResponse, TactileState,
-};
+use crate::interface::msg::{ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse};
 use crate::node::store::ExpertStore;
-use crate::node::{LabelRefused, Learned, NodeCore};
-use crate::pipeline::Output;
-use crate::tactile::{HandProfile, TaxelConvention};
+use crate::node::{LabelRefused, Learned, NodeCore, Observer, Reply, Request};
+use crate::pipeline::{Output, Sensors};
+use crate::tactile::HandProfile;
 use serde::Serialize;
 use std::collections::VecDeque;
 use tokio::sync::{mpsc, oneshot, watch};
@@ -47,8 +45,7 @@ pub struct Early {
 pub struct PatchView {
     /// Patch name.
     pub name: String,
-    /// Pressures by the patch's convention (0 = untouched; a patch the profile does not name:
-    /// the raw readings).
+    /// Pressures by the patch's convention (0 = untouched).
     pub values: Vec<f32>,
 }
 
@@ -221,8 +218,10 @@ pub struct Feed {
     board: watch::Sender<Board>,
     /// Finished grasps the node keeps for a label (`node.finished_grasps_kept`).
     kept: usize,
-    /// Each patch's raw convention, by name.
-    conventions: Vec<(String, TaxelConvention)>,
+    /// The profile's joints, in order.
+    joint_names: Vec<String>,
+    /// The profile's patches, in order.
+    patch_names: Vec<String>,
 }
 
 impl Feed {
@@ -256,11 +255,8 @@ impl Feed {
                 live: live_tx,
                 board: board_tx,
                 kept,
-                conventions: hand
-                    .patches()
-                    .iter()
-                    .map(|p| (p.name.clone(), p.convention))
-                    .collect(),
+                joint_names: hand.joints().to_vec(),
+                patch_names: hand.patches().iter().map(|p| p.name.clone()).collect(),
             },
             Watchers {
                 live: live_rx,
@@ -274,43 +270,43 @@ impl Feed {
         (self.live.borrow().clone(), self.board.borrow().clone())
     }
 
-    /// A tactile message: its pressures become the latest (in place, no allocation once
+    /// The latest accepted sensor values (checked by the pipeline, in the profile's order, each
+    /// patch's pressures under its convention) become the latest (in place, no allocation once
     /// sized).
-    pub fn tactile(&self, m: &TactileState) {
-        self.live.send_modify(|l| {
-            l.sensor_messages += 1;
-            l.patches.resize_with(m.sensors.len(), PatchView::default);
-            for (p, s) in l.patches.iter_mut().zip(&m.sensors) {
-                if p.name != s.name {
-                    p.name.clone_from(&s.name);
-                }
-                let convention = self
-                    .conventions
-                    .iter()
-                    .find(|(n, _)| *n == s.name)
-                    .map_or(TaxelConvention::Compensated, |&(_, c)| c);
-                p.values.clear();
-                p.values.extend(
-                    s.values
-                        .iter()
-                        .map(|&raw| convention.pressure(f64::from(raw)) as f32),
-                );
+    pub fn sensors(&self, sensors: &Sensors) {
+        self.live.send_if_modified(|l| {
+            if l.sensor_messages == sensors.messages() {
+                return false;
             }
-        });
-    }
-
-    /// A joint state: its positions become the latest.
-    pub fn joints(&self, m: &JointState) {
-        self.live.send_modify(|l| {
-            l.sensor_messages += 1;
-            l.joints.resize_with(m.name.len(), JointView::default);
-            for (j, (name, &position)) in l.joints.iter_mut().zip(m.name.iter().zip(&m.position)) {
+            l.sensor_messages = sensors.messages();
+            l.joints
+                .resize_with(sensors.joints().len(), JointView::default);
+            for ((j, &position), name) in l
+                .joints
+                .iter_mut()
+                .zip(sensors.joints())
+                .zip(&self.joint_names)
+            {
                 if &j.name != name {
                     j.name.clone_from(name);
                 }
                 j.position = position;
             }
-            l.joints.truncate(m.position.len().min(m.name.len()));
+            l.patches
+                .resize_with(sensors.pressures().len(), PatchView::default);
+            for ((p, pressures), name) in l
+                .patches
+                .iter_mut()
+                .zip(sensors.pressures())
+                .zip(&self.patch_names)
+            {
+                if &p.name != name {
+                    p.name.clone_from(name);
+                }
+                p.values.clear();
+                p.values.extend(pressures.iter().map(|&v| v as f32));
+            }
+            true
         });
     }
 
@@ -509,25 +505,30 @@ pub fn serve_command<S: ExpertStore>(
     feed: &Feed,
     command: Command,
 ) -> Option<u64> {
+    let now = crate::clock::system_now();
     match command {
         Command::Label {
             grasp_id,
             label,
             reply,
         } => {
-            let result = core.label(grasp_id, &label);
-            let answer = core.label_answer(&result);
+            let Reply::Label(answer, learned) =
+                core.serve(Request::Label { grasp_id, label }, now, Some(feed))
+            else {
+                unreachable!("a label request is answered as a label")
+            };
             log_label(&answer);
-            feed.labelled(&result, &core.list(), crate::clock::system_now());
             // A page that went away needs no answer.
             let _ = reply.send(answer);
-            result.ok().map(|l| l.grasp)
+            learned
         }
         Command::Forget { label, reply } => {
-            let answer = core.forget_response(&label);
+            let Reply::Forget(answer) = core.serve(Request::Forget { label }, now, Some(feed))
+            else {
+                unreachable!("a forget request is answered as a forget")
+            };
             if answer.success {
                 log::info!("{}", answer.message);
-                feed.classes(&core.list());
             } else {
                 log::warn!("forget refused: {}", answer.message);
             }
@@ -537,12 +538,32 @@ pub fn serve_command<S: ExpertStore>(
     }
 }
 
-/// Logs a label's answer as the node's service does.
+/// Logs the answer to a label, as the node's service logs it.
 pub fn log_label(answer: &LabelFeedbackResponse) {
     if answer.success {
         log::info!("{}", answer.message);
     } else {
         log::warn!("label refused: {}", answer.message);
+    }
+}
+
+impl Observer for Feed {
+    fn taken(&self, sensors: &Sensors, out: &[Output]) {
+        self.sensors(sensors);
+        self.outputs(out);
+    }
+
+    fn labelled(
+        &self,
+        result: &Result<Learned, LabelRefused>,
+        classes: &ListClassesResponse,
+        now: f64,
+    ) {
+        Feed::labelled(self, result, classes, now);
+    }
+
+    fn forgot(&self, classes: &ListClassesResponse) {
+        self.classes(classes);
     }
 }
 

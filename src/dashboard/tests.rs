@@ -190,39 +190,67 @@ fn the_log_keeps_the_newest_decisions_and_a_replay_waits_for_its_label() {
 }
 
 #[test]
-fn sensor_messages_are_mirrored_in_place() {
+fn the_checked_sensor_values_are_mirrored_in_place() {
+    use crate::classifier::StorkTc;
+    use crate::config::Config;
+    use crate::interface::msg::{Header, JointState, TactileState, Time};
+    use crate::pipeline::{Input, Pipeline};
+    use crate::tactile::{ICUB_FINGERS, ICUB_JOINTS};
     let (f, w) = feed();
-    let tactile = |v: f32| TactileState {
-        sensors: ["thumb", "palm"]
+    let cfg = Config::from_yaml("").unwrap();
+    let tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
+    let mut p = Pipeline::new(cfg.pipeline(), tc);
+    let header = |t: f64| Header {
+        stamp: Time::from_secs_f64(t),
+        frame_id: String::new(),
+    };
+    let tactile = |t: f64, raw: f32, extra: Option<&str>| TactileState {
+        header: header(t),
+        sensors: ICUB_FINGERS
             .iter()
+            .copied()
+            .chain(extra)
             .map(|n| ChannelFloat32 {
                 name: n.to_string(),
-                values: vec![v; 12],
+                values: vec![raw; 12],
             })
             .collect(),
-        ..Default::default()
     };
-    f.tactile(&tactile(3.0));
-    f.tactile(&tactile(4.0));
+    // Joints by name, in any order, extras ignored: the view shows the profile's, in order.
+    let mut names: Vec<String> = ICUB_JOINTS.iter().rev().map(|n| n.to_string()).collect();
+    names.push("wrist".into());
     let joints = JointState {
-        name: vec!["a".into(), "b".into()],
-        position: vec![1.5, -2.0],
+        header: header(1.0),
+        position: (0..names.len()).rev().map(|k| k as f64).collect(),
+        name: names,
         ..Default::default()
     };
-    f.joints(&joints);
+    let mut out = Vec::new();
+    p.take(Input::JointState(&joints), &mut out).unwrap();
+    p.take(Input::Tactile(&tactile(1.01, 252.0, None)), &mut out)
+        .unwrap();
+    f.sensors(p.sensors());
+    // A refused message (a patch the profile does not name) changes nothing on the page.
+    assert!(p
+        .take(Input::Tactile(&tactile(1.02, 0.0, Some("palm"))), &mut out)
+        .is_err());
+    f.sensors(p.sensors());
     let live = w.live.borrow().clone();
-    assert_eq!(live.sensor_messages, 3);
-    assert_eq!(live.patches.len(), 2);
-    // A patch of the profile shows pressure (255 - raw here); one it does not name, the raw.
-    assert_eq!(live.patches[0].values, vec![251.0; 12]);
-    assert_eq!(live.patches[1].name, "palm");
-    assert_eq!(live.patches[1].values, vec![4.0; 12]);
+    assert_eq!(live.sensor_messages, 2);
+    assert_eq!(live.patches.len(), 5);
+    // Pressures under the profile's convention (255 - raw here).
+    assert_eq!(live.patches[0].name, "thumb");
+    assert_eq!(live.patches[4].values, vec![3.0; 12]);
     assert_eq!(
         live.joints
             .iter()
             .map(|j| (j.name.as_str(), j.position))
             .collect::<Vec<_>>(),
-        [("a", 1.5), ("b", -2.0)]
+        ICUB_JOINTS
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (*n, (k + 1) as f64))
+            .collect::<Vec<_>>()
     );
     f.threshold(0.9);
     assert_eq!(

@@ -14,16 +14,18 @@
 pub mod diagnostics;
 pub mod params;
 pub mod ros_args;
+mod serve;
 pub mod store;
+
+pub use serve::{Observer, Reply, Request};
 
 use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
 use crate::config::Config;
 use crate::grasp_journal::{JournalEntry, Labelling};
 use crate::interface::msg::{
-    ForgetClassResponse, GraspEvent, JointState, LabelFeedbackResponse, ListClassesResponse,
-    SaveModelsResponse, TactileState,
+    ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse, SaveModelsResponse,
 };
-use crate::pipeline::{InputError, LabelError, Output, Pipeline};
+use crate::pipeline::{LabelError, Pipeline};
 use std::collections::VecDeque;
 use store::{ExpertStore, StoreError};
 use thiserror::Error;
@@ -269,11 +271,13 @@ impl<S: ExpertStore> NodeCore<S> {
     }
 
     /// Journals the grasp that finished since the last call, if one did (a grasp it replaces,
-    /// restored under the same id, goes), and forgets the oldest beyond `keep`. Run it after
-    /// every input message, before its outputs are published: a client that saw a grasp's
-    /// decision can then label it after a crash. Its disk writes delay only the decision at a
-    /// grasp's end (not the per-step latency the diagnostics measure).
-    pub fn journal_finished(&mut self) {
+    /// restored under the same id, goes), and forgets the oldest beyond `keep`. [`take`]
+    /// runs it after every input message, before its outputs are published: a client that saw
+    /// a grasp's decision can then label it after a crash. Its disk writes come only at a
+    /// grasp's end.
+    ///
+    /// [`take`]: Self::take
+    fn journal_finished(&mut self) {
         let finished = self.pipeline.grasps_finished();
         if finished == self.finished_seen {
             return;
@@ -353,35 +357,6 @@ impl<S: ExpertStore> NodeCore<S> {
     /// The store.
     pub fn store(&self) -> &S {
         &self.store
-    }
-
-    /// A joint state (see [`Pipeline::on_joint_state`]).
-    pub fn on_joint_state(
-        &mut self,
-        m: &JointState,
-        out: &mut Vec<Output>,
-    ) -> Result<(), InputError> {
-        self.pipeline.on_joint_state(m, out)
-    }
-
-    /// A tactile message (see [`Pipeline::on_tactile`]).
-    pub fn on_tactile(
-        &mut self,
-        m: &TactileState,
-        out: &mut Vec<Output>,
-    ) -> Result<(), InputError> {
-        self.pipeline.on_tactile(m, out)
-    }
-
-    /// A grasp event (see [`Pipeline::on_grasp_event`]). A grasp it ends is journalled by
-    /// [`journal_finished`](Self::journal_finished), which the caller runs before it publishes
-    /// the outputs (a label runs it first in any case).
-    pub fn on_grasp_event(
-        &mut self,
-        m: &GraspEvent,
-        out: &mut Vec<Output>,
-    ) -> Result<(), InputError> {
-        self.pipeline.on_grasp_event(m, out)
     }
 
     /// Sets the node's clock (see [`Pipeline::set_clock`]).

@@ -76,6 +76,29 @@ pub trait ExpertStore {
     fn location(&self) -> String;
 }
 
+/// A store that keeps nothing: a node's core run where nothing must outlive the run (`stork
+/// replay`), every save and journal write accepted and dropped.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Discard;
+
+impl ExpertStore for Discard {
+    fn save(&self, _: &Expert) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn remove(&self, _: &str) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn journal(&self, _: &JournalEntry) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn unjournal(&self, _: u64) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn location(&self) -> String {
+        "nowhere (nothing is kept)".to_string()
+    }
+}
+
 /// The default model directory: `$XDG_DATA_HOME/stork/models`, else
 /// `$HOME/.local/share/stork/models`, else `./stork-models`.
 pub fn default_dir() -> PathBuf {

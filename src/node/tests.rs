@@ -3,7 +3,8 @@
 
 use super::store::{ExpertStore, StoreError};
 use super::*;
-use crate::interface::msg::{ChannelFloat32, Header, Time};
+use crate::interface::msg::{ChannelFloat32, GraspEvent, Header, JointState, TactileState, Time};
+use crate::pipeline::{Input, InputError, Output};
 use crate::tactile::{ICUB_FINGERS, ICUB_JOINTS};
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
@@ -88,7 +89,7 @@ fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Outp
         event,
         grasp_id: id,
     };
-    core.on_grasp_event(&event(t0, GraspEvent::START), &mut out)
+    core.take(Input::GraspEvent(&event(t0, GraspEvent::START)), &mut out)
         .unwrap();
     for s in 0..6 {
         let t = t0 + 0.1 * (s + 1) as f64;
@@ -98,7 +99,7 @@ fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Outp
             position: (0..9).map(|j| k * 3.0 + (j + s) as f64).collect(),
             ..Default::default()
         };
-        core.on_joint_state(&joints, &mut out).unwrap();
+        core.take(Input::JointState(&joints), &mut out).unwrap();
         let tactile = TactileState {
             header: header(t),
             sensors: ICUB_FINGERS
@@ -112,11 +113,13 @@ fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Outp
                 })
                 .collect(),
         };
-        core.on_tactile(&tactile, &mut out).unwrap();
+        core.take(Input::Tactile(&tactile), &mut out).unwrap();
     }
-    core.on_grasp_event(&event(t0 + 1.0, GraspEvent::END), &mut out)
-        .unwrap();
-    core.journal_finished();
+    core.take(
+        Input::GraspEvent(&event(t0 + 1.0, GraspEvent::END)),
+        &mut out,
+    )
+    .unwrap();
     out
 }
 
@@ -179,7 +182,7 @@ fn every_label_refusal_names_its_reason() {
         event: GraspEvent::START,
         grasp_id: 2,
     };
-    core.on_grasp_event(&start, &mut out).unwrap();
+    core.take(Input::GraspEvent(&start), &mut out).unwrap();
     let r = core.label_response(2, "book");
     assert_eq!(r.reason, "grasp_in_progress", "{r:?}");
     let r = core.label_response(1, "book");
@@ -230,7 +233,7 @@ fn nothing_is_forgotten_during_a_grasp() {
         event: GraspEvent::START,
         grasp_id: 0,
     };
-    core.on_grasp_event(&start, &mut out).unwrap();
+    core.take(Input::GraspEvent(&start), &mut out).unwrap();
     let e = core.forget("book").unwrap_err();
     assert_eq!(e.code(), "grasp_in_progress");
     assert!(core.store().saved.borrow().contains_key("book"));
@@ -270,7 +273,7 @@ fn diagnostics_report_counters_by_reason() {
         event: GraspEvent::END,
         grasp_id: 7,
     };
-    assert!(core.on_grasp_event(&end, &mut out).is_err());
+    assert!(core.take(Input::GraspEvent(&end), &mut out).is_err());
     let mut d = diagnostics::Diagnostics::<u8>::default();
     let r = d.report(&core, 5.0);
     let status = &r.message.status[0];
@@ -395,7 +398,7 @@ fn a_label_after_a_restart_trains_and_a_repeated_one_is_recognised() {
         grasp_id: 1,
     };
     assert!(matches!(
-        core.on_grasp_event(&start, &mut out),
+        core.take(Input::GraspEvent(&start), &mut out),
         Err(InputError::ReusedId(1))
     ));
 }

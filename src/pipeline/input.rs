@@ -4,7 +4,7 @@
 
 use super::counters::RejectReason;
 use crate::classifier::ClassifyError;
-use crate::interface::msg::{Header, JointState, TactileState};
+use crate::interface::msg::{GraspEvent, Header, JointState, TactileState};
 use crate::tactile::{FeatureError, HandProfile};
 use thiserror::Error;
 
@@ -204,6 +204,34 @@ impl InputError {
             Self::WrongEnd { .. } => RejectReason::WrongEnd,
             Self::ReusedId(_) => RejectReason::ReusedGraspId,
             Self::Features(_) | Self::Classifier(_) => RejectReason::Classifier,
+        }
+    }
+}
+
+/// One input message of the node, from whichever shell received it (DDS, a bag, a replay):
+/// every shell hands its messages to [`Pipeline::take`](super::Pipeline::take) as these.
+#[derive(Clone, Copy, Debug)]
+pub enum Input<'a> {
+    /// A `joint_states` message.
+    JointState(&'a JointState),
+    /// A `tactile_states` message.
+    Tactile(&'a TactileState),
+    /// A `stork/grasp_event` message.
+    GraspEvent(&'a GraspEvent),
+}
+
+impl super::Pipeline {
+    /// Takes one input message: [`on_joint_state`](Self::on_joint_state),
+    /// [`on_tactile`](Self::on_tactile) or [`on_grasp_event`](Self::on_grasp_event).
+    pub fn take(
+        &mut self,
+        input: Input<'_>,
+        out: &mut Vec<super::Output>,
+    ) -> Result<(), InputError> {
+        match input {
+            Input::JointState(m) => self.on_joint_state(m, out),
+            Input::Tactile(m) => self.on_tactile(m, out),
+            Input::GraspEvent(m) => self.on_grasp_event(m, out),
         }
     }
 }

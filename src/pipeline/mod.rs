@@ -15,14 +15,16 @@ pub mod grasps;
 pub mod input;
 pub mod pairing;
 pub mod segmentation;
+pub mod sensors;
 pub mod settings;
 pub mod stamps;
 
 pub use counters::{Counters, RejectReason, Rejections};
 pub use grasps::{LabelError, PendingLabel};
-pub use input::InputError;
+pub use input::{Input, InputError};
 pub use pairing::{EARLY_KEPT, HELD_KEPT, JOINT_HISTORY};
 pub use segmentation::AutoGrasp;
+pub use sensors::Sensors;
 pub use settings::{Handling, Settings};
 pub use stamps::StampRules;
 
@@ -79,6 +81,7 @@ pub struct Pipeline {
     segmenter: Segmenter,
     grasps: Grasps,
     counters: Counters,
+    sensors: Sensors,
     rules: StampRules,
     /// The node's clock, seconds, when it has one.
     now: Option<f64>,
@@ -99,6 +102,7 @@ impl Pipeline {
             segmenter: Segmenter::new(settings.auto_grasp()),
             grasps: Grasps::new(settings.finished_grasps_kept()),
             counters: Counters::default(),
+            sensors: Sensors::default(),
             rules: settings.stamp_rules(),
             now: None,
             joint_stamps: StampTrack::default(),
@@ -139,6 +143,11 @@ impl Pipeline {
     /// The counters.
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// The latest sensor values accepted, for a view of the hand.
+    pub fn sensors(&self) -> &Sensors {
+        &self.sensors
     }
 
     /// The grasp in progress, if any.
@@ -186,6 +195,7 @@ impl Pipeline {
             self.reanchored(JOINTS, from, t, &msg.header, out);
         }
         self.joint_stamps.accept(t);
+        self.sensors.joints_accepted(&values);
         self.pairing.push_joints(t, values);
         self.counters.joint_states += 1;
         self.release_held(false, out);
@@ -260,6 +270,8 @@ impl Pipeline {
             self.reanchored(TACTILE, from, t, &msg.header, out);
         }
         self.tactile_stamps.accept(t);
+        self.sensors
+            .taxels_accepted(self.features.profile(), &taxels);
         self.counters.tactile += 1;
         let paired = self.pairing.pair(t);
         // An unpaired message cannot start or end a grasp (nothing is half-applied).

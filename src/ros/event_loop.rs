@@ -14,9 +14,8 @@ use crate::node::diagnostics::Diagnostics;
 use crate::node::params::{changed, declared, ParamValue};
 use crate::node::ros_args::USE_SIM_TIME;
 use crate::node::store::ModelStore;
-use crate::node::NodeCore;
-use crate::pipeline::Output;
-use crate::pipeline::RejectReason;
+use crate::node::{NodeCore, Observer, Reply, Request};
+use crate::pipeline::{Input, Output, RejectReason};
 use futures::StreamExt;
 use ros2_client::{Gid, Node, NodeName, NodeOptions, ParameterValue};
 use std::path::PathBuf;
@@ -254,6 +253,65 @@ impl NodeClock {
     }
 }
 
+/// Publishes one input's outputs (and logs its refusals and re-anchorings), emptying `out`.
+async fn publish(en: &Entities, node: &Node, out: &mut Vec<Output>) {
+    for o in out.drain(..) {
+        let sent = match o {
+            Output::Posterior(m) => en
+                .posterior_pub
+                .async_publish(m)
+                .await
+                .map_err(|e| format!("{e:?}")),
+            Output::Refused(e) => {
+                say!(node, Warn, "tactile state refused: {e}");
+                Ok(())
+            }
+            Output::Reanchored {
+                topic,
+                from,
+                to,
+                ended,
+            } => {
+                let ended = ended
+                    .map(|g| format!("; grasp {g}, begun before, ended there"))
+                    .unwrap_or_default();
+                say!(node, Warn, "{topic} stamps jumped back from {from:.6} s to {to:.6} s: following the new time base{ended}");
+                Ok(())
+            }
+            Output::Decision(d) => {
+                say!(
+                    node,
+                    Info,
+                    "grasp {}: {:?} ({:.3}{}{}{})",
+                    d.grasp_id,
+                    d.label,
+                    d.confidence,
+                    if d.early { ", early" } else { "" },
+                    if d.passed { ", pass" } else { "" },
+                    if d.novel { ", novel" } else { "" }
+                );
+                en.decision_pub
+                    .async_publish(d)
+                    .await
+                    .map_err(|e| format!("{e:?}"))
+            }
+            Output::LabelRequest(r) => en
+                .label_request_pub
+                .async_publish(r)
+                .await
+                .map_err(|e| format!("{e:?}")),
+        };
+        if let Err(e) = sent {
+            say!(node, Warn, "not published: {e}");
+        }
+    }
+}
+
+/// The station's feed as the core's observer.
+fn observer(feed: Option<&Feed>) -> Option<&dyn Observer> {
+    feed.map(|f| f as &dyn Observer)
+}
+
 /// Sensor messages the loop takes in a row before every other input that is ready gets its
 /// turn: both topic queues' worth, so a grasp event or a service request waits for the sensor
 /// messages queued before it, but not for a stream that never pauses (a node that falls behind
@@ -325,8 +383,7 @@ async fn run_loop(
                     took_sensor = true;
                     diag.lost.joints.observe(info.publisher_gid(), info.sequence_number());
                     core.set_clock(clock.now());
-                    if let Some(f) = feed { f.joints(&m) }
-                    if let Err(e) = core.on_joint_state(&m, &mut out) { say!(node, Warn, "joint state refused: {e}") }
+                    if let Err(e) = core.take(Input::JointState(&m), &mut out) { say!(node, Warn, "joint state refused: {e}") }
                 }
                 Err(e) => {
                     core.count_unreadable(RejectReason::MalformedJointState);
@@ -340,14 +397,12 @@ async fn run_loop(
                     if let Some(t) = info.source_timestamp() { diag.latency.add_delay(t.to_nanos(), system_now()) }
                     let t0 = Instant::now();
                     core.set_clock(clock.now());
-                    if let Some(f) = feed { f.tactile(&m) }
-                    match core.on_tactile(&m, &mut out) {
-                        Ok(()) => if !out.is_empty() {
-                            // The dashboard's share of a step is timed with it.
-                            if let Some(f) = feed { f.outputs(&out) }
-                            fed = true;
-                            diag.latency.add(t0.elapsed().as_secs_f64())
-                        },
+                    let taken = core.take(Input::Tactile(&m), &mut out);
+                    // The dashboard's share of a step is timed with it.
+                    if let Some(f) = feed { f.taken(core.pipeline().sensors(), &out) }
+                    fed = true;
+                    match taken {
+                        Ok(()) => if !out.is_empty() { diag.latency.add(t0.elapsed().as_secs_f64()) },
                         Err(e) => say!(node, Warn, "tactile state refused: {e}"),
                     }
                 }
@@ -359,7 +414,7 @@ async fn run_loop(
             Some(r) = event_stream.next() => match r {
                 Ok((m, _)) => {
                     core.set_clock(clock.now());
-                    if let Err(e) = core.on_grasp_event(&m, &mut out) { say!(node, Warn, "grasp event refused: {e}") }
+                    if let Err(e) = core.take(Input::GraspEvent(&m), &mut out) { say!(node, Warn, "grasp event refused: {e}") }
                 }
                 Err(e) => {
                     core.count_unreadable(RejectReason::MalformedGraspEvent);
@@ -368,28 +423,32 @@ async fn run_loop(
             },
             Some(r) = label_stream.next() => match r {
                 Ok((id, req)) => {
-                    let result = core.label(req.grasp_id, &req.label);
-                    let resp = core.label_answer(&result);
-                    if let Some(f) = feed { f.labelled(&result, &core.list(), system_now()) }
+                    let request = Request::Label { grasp_id: req.grasp_id, label: req.label };
+                    let Reply::Label(resp, _) = core.serve(request, system_now(), observer(feed)) else { unreachable!("a label request is answered as a label") };
                     if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
                     if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
                 }
                 Err(e) => say!(node, Warn, "label request unreadable: {e:?}"),
             },
             Some(r) = list_stream.next() => match r {
-                Ok((id, _)) => if let Err(e) = en.list_srv.async_send_response(id, core.list()).await { say!(node, Warn, "list response not sent: {e:?}") },
+                Ok((id, _)) => {
+                    let Reply::List(resp) = core.serve(Request::List, system_now(), None) else { unreachable!("a list request is answered as a list") };
+                    if let Err(e) = en.list_srv.async_send_response(id, resp).await { say!(node, Warn, "list response not sent: {e:?}") }
+                }
                 Err(e) => say!(node, Warn, "list request unreadable: {e:?}"),
             },
             Some(r) = forget_stream.next() => match r {
                 Ok((id, req)) => {
-                    let resp = core.forget_response(&req.label);
-                    if let (Some(f), true) = (feed, resp.success) { f.classes(&core.list()) }
+                    let Reply::Forget(resp) = core.serve(Request::Forget { label: req.label }, system_now(), observer(feed)) else { unreachable!("a forget request is answered as a forget") };
                     if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
                 }
                 Err(e) => say!(node, Warn, "forget request unreadable: {e:?}"),
             },
             Some(r) = save_stream.next() => match r {
-                Ok((id, _)) => if let Err(e) = en.save_srv.async_send_response(id, core.save_response()).await { say!(node, Warn, "save response not sent: {e:?}") },
+                Ok((id, _)) => {
+                    let Reply::Save(resp) = core.serve(Request::Save, system_now(), None) else { unreachable!("a save request is answered as a save") };
+                    if let Err(e) = en.save_srv.async_send_response(id, resp).await { say!(node, Warn, "save response not sent: {e:?}") }
+                }
                 Err(e) => say!(node, Warn, "save request unreadable: {e:?}"),
             },
             _ = tick.tick() => report = !clock.refresh(node),
@@ -414,62 +473,12 @@ async fn run_loop(
                 say!(node, Warn, "diagnostics not published: {e:?}")
             }
         }
-        // A grasp that just ended is journalled before its decision goes out: a client that saw
-        // the decision can label the grasp after a crash.
-        core.journal_finished();
+        // A grasp that just ended was journalled when its input was taken, before its decision
+        // goes out: a client that saw the decision can label the grasp after a crash.
         if let (Some(f), false) = (feed, fed) {
-            f.outputs(&out);
+            f.taken(core.pipeline().sensors(), &out);
         }
-        for o in out.drain(..) {
-            let sent = match o {
-                Output::Posterior(m) => en
-                    .posterior_pub
-                    .async_publish(m)
-                    .await
-                    .map_err(|e| format!("{e:?}")),
-                Output::Refused(e) => {
-                    say!(node, Warn, "tactile state refused: {e}");
-                    Ok(())
-                }
-                Output::Reanchored {
-                    topic,
-                    from,
-                    to,
-                    ended,
-                } => {
-                    let ended = ended
-                        .map(|g| format!("; grasp {g}, begun before, ended there"))
-                        .unwrap_or_default();
-                    say!(node, Warn, "{topic} stamps jumped back from {from:.6} s to {to:.6} s: following the new time base{ended}");
-                    Ok(())
-                }
-                Output::Decision(d) => {
-                    say!(
-                        node,
-                        Info,
-                        "grasp {}: {:?} ({:.3}{}{}{})",
-                        d.grasp_id,
-                        d.label,
-                        d.confidence,
-                        if d.early { ", early" } else { "" },
-                        if d.passed { ", pass" } else { "" },
-                        if d.novel { ", novel" } else { "" }
-                    );
-                    en.decision_pub
-                        .async_publish(d)
-                        .await
-                        .map_err(|e| format!("{e:?}"))
-                }
-                Output::LabelRequest(r) => en
-                    .label_request_pub
-                    .async_publish(r)
-                    .await
-                    .map_err(|e| format!("{e:?}")),
-            };
-            if let Err(e) = sent {
-                say!(node, Warn, "not published: {e}");
-            }
-        }
+        publish(en, node, &mut out).await;
     }
     say!(node, Info, "shutting down");
     Ok(())

@@ -3,10 +3,9 @@
 //! the recorded labels taught, or each grasp's label awaited from a page.
 
 use super::{serve_command, Station};
-use crate::bag::BagMessage;
 use crate::node::store::ExpertStore;
-use crate::node::NodeCore;
-use crate::replay::{retime, RecordedGrasp};
+use crate::node::{NodeCore, Observer, Reply, Request};
+use crate::replay::{input_of, retime, RecordedGrasp};
 use std::time::Duration;
 use tokio::time::Instant;
 
@@ -135,23 +134,11 @@ pub async fn run_live<S: ExpertStore>(
                 return Ok(Ended::Stopped);
             }
             out.clear();
-            let r = match m {
-                BagMessage::Joint(j) => {
-                    station.feed.joints(j);
-                    core.on_joint_state(j, &mut out)
-                }
-                BagMessage::Tactile(t) => {
-                    station.feed.tactile(t);
-                    core.on_tactile(t, &mut out)
-                }
-                BagMessage::Event(e) => core.on_grasp_event(e, &mut out),
-                BagMessage::Label(_) => Ok(()),
-            };
-            if let Err(e) = r {
+            let Some(input) = input_of(m) else { continue };
+            if let Err(e) = core.take(input, &mut out) {
                 log::warn!("grasp {} ({}): message refused: {e}", k + 1, g.label);
             }
-            core.journal_finished();
-            station.feed.outputs(&out);
+            station.feed.taken(core.pipeline().sensors(), &out);
         }
         // A grasp whose every message was refused gives no decision and waits for no label.
         if core.pipeline().grasps_finished() == finished {
@@ -180,11 +167,14 @@ fn after_grasp<S: ExpertStore>(
     match teacher {
         Teacher::Page => Some(id),
         Teacher::Recorded => {
-            let result = core.label(id, &g.label);
-            super::log_label(&core.label_answer(&result));
-            station
-                .feed
-                .labelled(&result, &core.list(), crate::clock::system_now());
+            let request = Request::Label {
+                grasp_id: id,
+                label: g.label.clone(),
+            };
+            let now = crate::clock::system_now();
+            if let Reply::Label(answer, _) = core.serve(request, now, Some(&station.feed)) {
+                super::log_label(&answer);
+            }
             None
         }
     }

@@ -1,16 +1,16 @@
 //! The regression benchmarks of the paper's Table I (docs/algorithm.md §4): the series and their
 //! generators ([`series`]), the baselines ([`esn`], [`models`]), hyper-parameter fitting
-//! ([`fit`], [`lbfgs`]), and the benchmark itself ([`regression`]).
+//! ([`fit`], [`lbfgs`]), the six problems ([`problem`]) and the benchmark itself ([`benchmark`]).
 //!
 //! Pure computation: the binary (`stork bench regression`) reads the shipped series, prints,
 //! plots and writes files.
 
+pub mod benchmark;
 pub mod esn;
 pub mod fit;
 pub mod lbfgs;
 pub mod models;
 pub mod problem;
-pub mod regression;
 pub mod series;
 
 use crate::gp::HyperParamError;
