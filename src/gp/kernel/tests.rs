@@ -287,6 +287,13 @@ fn exact_distinct_vector_is_bit_identical_through_basis_changes() {
             }
         }
     }
+    // The stream at capacity fell back to the basis (after the table was rebuilt) and each
+    // time read the table again within `tau` steps: no rebuild falls inside such a run here,
+    // which would allow twice that.
+    assert!(
+        (1..=tau).contains(&longest),
+        "{longest} steps in a row from the basis at capacity"
+    );
     // Both the table and the fallback ran.
     assert!(
         jumps >= 5 && cleared >= 2 && overflowed >= 4,
