@@ -46,6 +46,8 @@ use precision::Predictor;
 mod health;
 mod precision;
 mod state;
+#[cfg(test)]
+mod tests;
 mod update;
 
 pub use health::{Health, Refusal, TrainOutcome};
