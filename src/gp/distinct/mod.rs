@@ -410,9 +410,10 @@ impl DistinctInputs {
     /// an entry of its own, its distances left to compute ([`next_pending`](Self::next_pending)),
     /// if the window slides on from the last one refused (its second input is that one's
     /// newest) and no kept entry holds the input. A stream whose inputs are all new to the
-    /// table (after a rebuild, or a jump) so fills the window's entries one step at a time, and
-    /// within `tau + 1` steps only its newest input is new; states that do not slide cost
-    /// nothing more.
+    /// table (after a rebuild, or a jump) so fills the window's entries one step at a time: its
+    /// first window refused keeps nothing, each after it keeps its newest input, and `tau` steps
+    /// after the first only its newest input is new. States that do not slide cost nothing
+    /// more.
     pub(crate) fn keep_newest(&mut self, x: &[f64]) {
         let d = self.dim;
         if self.tau < 2 {
