@@ -4,7 +4,7 @@
 //! `x[j * D .. (j + 1) * D]`. The recursion runs from the oldest slot to the newest.
 //!
 //! This module holds the kernel's type, its scalar formulas and the API of its kernel vectors;
-//! [`lanes`] holds the bodies that carry blocks of basis vectors through the recursion at once.
+//! `lanes.rs` holds the bodies that carry blocks of basis vectors through the recursion at once.
 
 use super::basis::{BasisSet, LANES};
 use super::distinct::DistinctInputs;

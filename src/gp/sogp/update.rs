@@ -95,8 +95,8 @@ impl SparseOnlineGp {
     /// which for `S` reads `S <- [S 0; 0 0] + r w w^T - r (w e+^T + e+ w^T) + c e+ e+^T` with
     /// `w = [v; 0]` and `c = 1/gamma + r = (k^T S k + noise) / (gamma (s2 + noise))`.
     ///
-    /// The deletion (see [`SparseOnlineGp::delete_terms`]) needs only the diagonal and one column
-    /// of the updated `S` and `Q`, which are computed first (entry by entry as the update computes
+    /// The deletion (docs/algorithm.md §2, *Capacity*) needs only the diagonal and one column of
+    /// the updated `S` and `Q`, which are computed first (entry by entry as the update computes
     /// them), so the update and the deletion's rank-one terms go through `S` and `Q` in one
     /// pass, each entry written once.
     fn full_update(&mut self, x: &[f64], lat: Latent, denom: f64, keep: bool) -> Option<usize> {
