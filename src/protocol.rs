@@ -1,6 +1,6 @@
 //! The one-step-ahead protocol of the reference trajectories (`reference/otl/README.md`), for
 //! every online model ([`OnlineModel`]): STORK-GP here, the baselines of the regression
-//! benchmarks in [`crate::regression`].
+//! benchmarks (`regression`).
 //!
 //! For t = 0..steps: push the first D columns of row t, predict (mean and variance), train on
 //! the first P columns of row t + 1, record the number of basis vectors.

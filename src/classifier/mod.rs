@@ -33,7 +33,7 @@ pub use label::{validate_label, MAX_ESCAPED_BYTES, MAX_LABEL_BYTES};
 pub use new_object::{new_object_prior, ChangeScale, NewObjectParams, NEW_OBJECT};
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
 pub use outcome::{ClassScore, ClassifyError, Decision, GraspRecord, LearnOutcome, StepReport};
-pub use params::{DecisionConfig, DecisionParams, Likelihood, Settings, MAX_GRASP_STEPS};
+pub use params::{ClassifierSettings, DecisionConfig, DecisionParams, Likelihood, MAX_GRASP_STEPS};
 pub use registry::{ExpertRegistry, RegistryError};
 pub use teaching::one_step_changes;
 

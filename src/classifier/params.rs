@@ -134,13 +134,13 @@ impl Default for DecisionConfig {
 /// decision settings, and the precision of the copy of each expert's model its predictions
 /// read.
 #[derive(Clone, Debug)]
-pub struct Settings {
+pub struct ClassifierSettings {
     expert: StorkConfig,
     decision: DecisionConfig,
     prediction_precision: Precision,
 }
 
-impl Settings {
+impl ClassifierSettings {
     /// The settings, each part already checked.
     pub fn new(
         expert: StorkConfig,

@@ -194,7 +194,7 @@ impl RawConfig {
             .validate()
             .map_err(|e| ConfigError::section("decision", e))?;
         let classifier =
-            classifier::Settings::new(expert, decision, self.expert.prediction_precision);
+            classifier::ClassifierSettings::new(expert, decision, self.expert.prediction_precision);
         let (node, pipeline) = self.node.validate(features, classifier)?;
         Ok(Config { pipeline, node })
     }
@@ -212,7 +212,7 @@ impl Config {
     }
 
     /// The classifier's settings.
-    pub fn classifier(&self) -> &classifier::Settings {
+    pub fn classifier(&self) -> &classifier::ClassifierSettings {
         self.pipeline.classifier()
     }
 

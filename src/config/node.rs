@@ -128,7 +128,7 @@ impl RawNode {
     pub(super) fn validate(
         &self,
         features: FeatureSettings,
-        classifier: classifier::Settings,
+        classifier: classifier::ClassifierSettings,
     ) -> Result<(NodeConfig, pipeline::Settings), ConfigError> {
         let n = self;
         let at_node = |e| ConfigError::section("node", e);

@@ -142,7 +142,7 @@ pub struct ClassView {
 
 /// A labelled grasp of a known class, for the accuracy chart.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct Scored {
+pub struct ScoredGrasp {
     /// The grasp.
     pub grasp_id: u64,
     /// Whether its decision was right.
@@ -165,7 +165,7 @@ pub struct Board {
     /// The classes.
     pub classes: Vec<ClassView>,
     /// The last labelled grasps of known classes, oldest first (at most [`ACCURACY_KEPT`]).
-    pub accuracy: VecDeque<Scored>,
+    pub accuracy: VecDeque<ScoredGrasp>,
     /// A replay paused until this grasp is labelled.
     pub waiting_for_label: Option<u64>,
     /// A replay has played every grasp (the page keeps serving).
@@ -415,7 +415,7 @@ impl Feed {
                 if !l.created {
                     let correct = e.label == l.label;
                     e.correct = Some(correct);
-                    b.accuracy.push_back(Scored {
+                    b.accuracy.push_back(ScoredGrasp {
                         grasp_id: l.grasp,
                         correct,
                     });

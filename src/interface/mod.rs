@@ -3,7 +3,7 @@
 //! serde mirrors of the messages ([`msg`]). It depends on no other module of the crate.
 //!
 //! The constants are used by the pipeline, the node, the bag writer, the DDS side
-//! ([`crate::ros`]) and the interface checks, so a name or a type is spelled once.
+//! (`ros`, a floor above) and the interface checks, so a name or a type is spelled once.
 
 pub mod msg;
 

@@ -7,7 +7,7 @@
 //! `node.finished_grasps_kept`), so a label sent after a restart still trains it, and a label
 //! repeated after a restart is still recognised.
 //!
-//! The ROS event loop ([`crate::ros::node`]) only translates messages and calls it; its
+//! The DDS event loop (`ros::event_loop`) only translates messages and calls it; its
 //! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
 //! here too, so everything the node decides can be tested without DDS.
 

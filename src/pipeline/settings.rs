@@ -1,6 +1,6 @@
 //! The pipeline's checked settings: the features, the classifier's settings, and the node's
 //! settings the pipeline applies itself (pairing, finished grasps kept, stamp rules, automatic
-//! grasp boundaries). The configuration ([`crate::config`]) builds them from the YAML; each part
+//! grasp boundaries). The configuration (`config`, a floor above) builds them from the YAML; each part
 //! checks its own rules.
 
 use super::segmentation::AutoGrasp;
@@ -14,7 +14,7 @@ use crate::tactile::FeatureSettings;
 #[derive(Clone, Debug)]
 pub struct Settings {
     features: FeatureSettings,
-    classifier: classifier::Settings,
+    classifier: classifier::ClassifierSettings,
     sync_tolerance: f64,
     finished_grasps_kept: usize,
     stamp_rules: StampRules,
@@ -39,7 +39,7 @@ impl Settings {
     /// grasp is kept and the automatic boundaries pass their checks (keys under `node.`).
     pub fn new(
         features: FeatureSettings,
-        classifier: classifier::Settings,
+        classifier: classifier::ClassifierSettings,
         handling: Handling,
     ) -> Result<Self, Invalid> {
         let Handling {
@@ -75,7 +75,7 @@ impl Settings {
     }
 
     /// The classifier's settings.
-    pub fn classifier(&self) -> &classifier::Settings {
+    pub fn classifier(&self) -> &classifier::ClassifierSettings {
         &self.classifier
     }
 
