@@ -1,21 +1,23 @@
 //! stork: online tactile object classification with spatio-temporal Gaussian process experts.
 //!
-//! The mathematics has no ROS, no async runtime and no file I/O: the STORK-GP model ([`gp`]),
-//! the tactile features ([`tactile`]), the STORK-TC classifier ([`classifier`]), its
-//! configuration ([`config`]) and online evaluation ([`evaluation`]), the one-step-ahead
-//! protocol of online models ([`protocol`]), the regression benchmarks of Table I with their
-//! baselines and hyper-parameter fitting ([`regression`]), error metrics ([`metrics`]).
+//! Built in floors, each module using only the floors below it (docs/architecture.md):
 //!
-//! Around it: the iCub dataset's format and loader ([`dataset`]), rosbag2 MCAP bags of grasps
-//! ([`bag`]), the checked file formats of a saved expert ([`model_file`]) and of a finished grasp
-//! waiting for its label ([`grasp_journal`]), the node's logic on
-//! messages ([`pipeline`]) and its replay of bags ([`replay`]), a CSV parser ([`table`]) and a
-//! seeded random generator ([`rng`]). The node's interface, topics, services, types and QoS,
-//! is [`ros`]; with the `node` feature, [`node`] is the node's core without ROS (labels,
-//! forgetting, saving, the model directory, parameters, diagnostics); with `ros`, [`ros`] also
-//! holds the DDS event loop and the Rust clients, and [`dashboard`] what a labelling station in
-//! the browser shows and teaches (its HTTP server with the `dashboard` feature). The `stork`
-//! binary (features `ros` and `cli`) is a thin shell around it.
+//! - the ground: the node's interface, its topics, services and message mirrors
+//!   ([`interface`]), the rules a setting can break ([`rule`]), the system clock ([`clock`]), a
+//!   seeded generator ([`rng`]), CSV tables ([`table`]), error metrics ([`metrics`]);
+//! - the mathematics, with no ROS, no async runtime and no file I/O: observations from the hand
+//!   ([`tactile`]), STORK-GP ([`gp`]), the STORK-TC classifier ([`classifier`]), the one-step
+//!   protocol of online models ([`protocol`]), the regression benchmarks of Table I
+//!   ([`regression`]), the iCub dataset ([`dataset`]);
+//! - the node's logic on messages, without ROS ([`pipeline`]), the checked files of a saved
+//!   expert ([`model_file`]) and of a finished grasp ([`grasp_journal`]), rosbag2 MCAP bags
+//!   ([`bag`]); the configuration ([`config`]); the online evaluation ([`evaluation`]);
+//! - with the `node` feature, the node's core (`node`: one way in for inputs and requests, the
+//!   model directory, parameters, diagnostics) and `stork replay`'s replay of bags ([`replay`]);
+//! - with `dashboard` (or `ros`), the labelling station in the browser (`dashboard`); with
+//!   `ros`, DDS: the event loop of `stork node` and the Rust clients (`ros`).
+//!
+//! The `stork` binary (feature `cli`) is a thin shell around it.
 
 #![warn(missing_docs)]
 
