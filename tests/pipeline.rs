@@ -5,7 +5,7 @@
 mod common;
 
 use common::messages::{event, joint_state, tactile};
-use common::{grasp, rejected};
+use common::{grasp, pipeline, rejected, teach};
 use stork::classifier::StorkTc;
 use stork::config::Config;
 use stork::dataset::Grasp;
@@ -21,18 +21,6 @@ struct Run {
 /// Sends one grasp (START, joint + tactile per slice, END) from time `t0`.
 fn send(p: &mut Pipeline, g: &Grasp, id: u64, t0: f64) -> Run {
     send_with_late_start(p, g, id, t0, 0)
-}
-
-fn pipeline() -> (Config, Pipeline) {
-    let cfg = Config::from_yaml("expert: {capacity: 80}").unwrap();
-    let tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
-    let p = Pipeline::new(cfg.pipeline(), tc);
-    (cfg, p)
-}
-
-fn teach(p: &mut Pipeline, label: &str) {
-    let pending = p.prepare_label(0, label).unwrap();
-    p.commit_label(pending).unwrap();
 }
 
 #[test]

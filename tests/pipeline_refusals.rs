@@ -4,23 +4,9 @@
 mod common;
 
 use common::messages::{event, joint_state, tactile};
-use common::{grasp, rejected};
-use stork::classifier::StorkTc;
-use stork::config::Config;
+use common::{grasp, pipeline, rejected, teach};
 use stork::interface::msg::*;
-use stork::pipeline::{InputError, LabelError, Output, Pipeline};
-
-fn pipeline() -> (Config, Pipeline) {
-    let cfg = Config::from_yaml("expert: {capacity: 80}").unwrap();
-    let tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
-    let p = Pipeline::new(cfg.pipeline(), tc);
-    (cfg, p)
-}
-
-fn teach(p: &mut Pipeline, label: &str) {
-    let pending = p.prepare_label(0, label).unwrap();
-    p.commit_label(pending).unwrap();
-}
+use stork::pipeline::{InputError, LabelError, Output};
 
 #[test]
 fn bad_input_is_refused_named_and_counted() {

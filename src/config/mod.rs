@@ -64,14 +64,6 @@ impl ConfigError {
         Self::invalid(&format!("{section}.{}", e.key), e.rule)
     }
 
-    /// The rule broken, when it is one of [`Rule`]'s.
-    pub fn rule(&self) -> Option<&Rule> {
-        match self {
-            Self::Invalid { rule, .. } => Some(rule),
-            _ => None,
-        }
-    }
-
     /// The dotted key of the setting that breaks a rule (none for a YAML error).
     pub fn key(&self) -> Option<&str> {
         match self {

@@ -4,7 +4,7 @@
 
 use super::{serve_command, Station};
 use crate::node::store::ExpertStore;
-use crate::node::{NodeCore, Observer, Reply, Request};
+use crate::node::{NodeCore, Observer};
 use crate::replay::{input_of, retime, RecordedGrasp};
 use std::time::Duration;
 use tokio::time::Instant;
@@ -167,14 +167,9 @@ fn after_grasp<S: ExpertStore>(
     match teacher {
         Teacher::Page => Some(id),
         Teacher::Recorded => {
-            let request = Request::Label {
-                grasp_id: id,
-                label: g.label.clone(),
-            };
             let now = crate::clock::system_now();
-            if let Reply::Label(answer, _) = core.serve(request, now, Some(&station.feed)) {
-                super::log_label(&answer);
-            }
+            let (answer, _) = core.serve_label(id, &g.label, now, Some(&station.feed));
+            super::log_label(&answer);
             None
         }
     }

@@ -15,7 +15,7 @@ pub mod server;
 
 use crate::interface::msg::{ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse};
 use crate::node::store::ExpertStore;
-use crate::node::{LabelRefused, Learned, NodeCore, Observer, Reply, Request};
+use crate::node::{LabelRefused, Learned, NodeCore, Observer};
 use crate::pipeline::{Output, Sensors};
 use crate::tactile::HandProfile;
 use serde::Serialize;
@@ -505,28 +505,21 @@ pub fn serve_command<S: ExpertStore>(
     feed: &Feed,
     command: Command,
 ) -> Option<u64> {
-    let now = crate::clock::system_now();
     match command {
         Command::Label {
             grasp_id,
             label,
             reply,
         } => {
-            let Reply::Label(answer, learned) =
-                core.serve(Request::Label { grasp_id, label }, now, Some(feed))
-            else {
-                unreachable!("a label request is answered as a label")
-            };
+            let now = crate::clock::system_now();
+            let (answer, learned) = core.serve_label(grasp_id, &label, now, Some(feed));
             log_label(&answer);
             // A page that went away needs no answer.
             let _ = reply.send(answer);
             learned
         }
         Command::Forget { label, reply } => {
-            let Reply::Forget(answer) = core.serve(Request::Forget { label }, now, Some(feed))
-            else {
-                unreachable!("a forget request is answered as a forget")
-            };
+            let answer = core.serve_forget(&label, Some(feed));
             if answer.success {
                 log::info!("{}", answer.message);
             } else {

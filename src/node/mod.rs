@@ -17,7 +17,7 @@ pub mod ros_args;
 mod serve;
 pub mod store;
 
-pub use serve::{Observer, Reply, Request};
+pub use serve::Observer;
 
 use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
 use crate::config::Config;

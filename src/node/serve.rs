@@ -1,48 +1,13 @@
 //! The one way into the node's core. Every shell (the DDS event loop, the labelling station,
-//! the live replay, `stork replay`) hands its input messages to [`NodeCore::take`] and its
-//! requests (label, forget, save, list) to [`NodeCore::serve`]; an [`Observer`] (the station)
-//! is shown what each did, from the core's checked values, never from the raw messages.
+//! the live replay, `stork replay`) hands its input messages to [`NodeCore::take`], labels to
+//! [`NodeCore::serve_label`] and forgets to [`NodeCore::serve_forget`] (saving and listing are
+//! [`NodeCore::save_response`] and [`NodeCore::list`]); an [`Observer`] (the station) is shown
+//! what each did, from the core's checked values, never from the raw messages.
 
 use super::store::ExpertStore;
 use super::{LabelRefused, Learned, NodeCore};
-use crate::interface::msg::{
-    ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse, SaveModelsResponse,
-};
+use crate::interface::msg::{ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse};
 use crate::pipeline::{Input, InputError, Output, Sensors};
-
-/// A request to the node's core: what its services and the labelling station ask.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Request {
-    /// Learn a finished grasp's true label (`stork/label`; grasp 0 = the most recent).
-    Label {
-        /// The grasp.
-        grasp_id: u64,
-        /// Its true label.
-        label: String,
-    },
-    /// Forget a class and its model (`stork/forget_class`).
-    Forget {
-        /// The class.
-        label: String,
-    },
-    /// Save every model now (`stork/save_models`).
-    Save,
-    /// List the known classes (`stork/list_classes`).
-    List,
-}
-
-/// The answer to a [`Request`], as the service of the same name answers it.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Reply {
-    /// To [`Request::Label`]; with the grasp learned, if it was.
-    Label(LabelFeedbackResponse, Option<u64>),
-    /// To [`Request::Forget`].
-    Forget(ForgetClassResponse),
-    /// To [`Request::Save`].
-    Save(SaveModelsResponse),
-    /// To [`Request::List`].
-    List(ListClassesResponse),
-}
 
 /// What is shown the core's work (the labelling station's feed).
 pub trait Observer {
@@ -70,27 +35,35 @@ impl<S: ExpertStore> NodeCore<S> {
         taken
     }
 
-    /// Serves one request at `now` (seconds since the epoch, for the observer), as the
-    /// node's services answer it; `observer` is shown what it changed.
-    pub fn serve(&mut self, request: Request, now: f64, observer: Option<&dyn Observer>) -> Reply {
-        match request {
-            Request::Label { grasp_id, label } => {
-                let result = self.label(grasp_id, &label);
-                let answer = self.label_answer(&result);
-                if let Some(o) = observer {
-                    o.labelled(&result, &self.list(), now);
-                }
-                Reply::Label(answer, result.ok().map(|l| l.grasp))
-            }
-            Request::Forget { label } => {
-                let answer = self.forget_response(&label);
-                if let (Some(o), true) = (observer, answer.success) {
-                    o.forgot(&self.list());
-                }
-                Reply::Forget(answer)
-            }
-            Request::Save => Reply::Save(self.save_response()),
-            Request::List => Reply::List(self.list()),
+    /// Learns a finished grasp's true label as `stork/label` does (grasp 0 = the most recent)
+    /// and answers as it answers; `observer` is shown the result at `now` (seconds since the
+    /// epoch). Returns the answer and the grasp learned, if it was.
+    pub fn serve_label(
+        &mut self,
+        grasp_id: u64,
+        label: &str,
+        now: f64,
+        observer: Option<&dyn Observer>,
+    ) -> (LabelFeedbackResponse, Option<u64>) {
+        let result = self.label(grasp_id, label);
+        let answer = self.label_answer(&result);
+        if let Some(o) = observer {
+            o.labelled(&result, &self.list(), now);
         }
+        (answer, result.ok().map(|l| l.grasp))
+    }
+
+    /// Forgets a class as `stork/forget_class` does and answers as it answers; `observer` is
+    /// shown the classes left.
+    pub fn serve_forget(
+        &mut self,
+        label: &str,
+        observer: Option<&dyn Observer>,
+    ) -> ForgetClassResponse {
+        let answer = self.forget_response(label);
+        if let (Some(o), true) = (observer, answer.success) {
+            o.forgot(&self.list());
+        }
+        answer
     }
 }

@@ -35,19 +35,19 @@ impl Default for AutoGrasp {
 }
 
 impl AutoGrasp {
-    /// Checks the thresholds and times (keys under `node.auto_grasp.`).
+    /// Checks the thresholds and times (keys under `node.`).
     pub fn validate(self) -> Result<Self, Invalid> {
         for (key, v) in [
-            ("contact_threshold", self.contact_threshold),
-            ("release_threshold", self.release_threshold),
-            ("still_time", self.still_time),
-            ("still_tolerance", self.still_tolerance),
+            ("auto_grasp.contact_threshold", self.contact_threshold),
+            ("auto_grasp.release_threshold", self.release_threshold),
+            ("auto_grasp.still_time", self.still_time),
+            ("auto_grasp.still_tolerance", self.still_tolerance),
         ] {
             Rule::non_negative(v).at(key)?;
         }
         if self.release_threshold > self.contact_threshold {
             return Err(Invalid::new(
-                "release_threshold",
+                "auto_grasp.release_threshold",
                 Rule::NotAbove {
                     other: "contact_threshold",
                     limit: self.contact_threshold,

@@ -55,10 +55,7 @@ impl Settings {
                 Rule::AtLeast { min: 1, got: 0 },
             ));
         }
-        let auto_grasp = auto_grasp.validate().map_err(|e| Invalid {
-            key: auto_grasp_key(e.key),
-            rule: e.rule,
-        })?;
+        let auto_grasp = auto_grasp.validate()?;
         Ok(Self {
             features,
             classifier,
@@ -97,16 +94,5 @@ impl Settings {
     /// Automatic grasp boundaries.
     pub fn auto_grasp(&self) -> AutoGrasp {
         self.auto_grasp
-    }
-}
-
-/// A key of `node.auto_grasp.` under `node.`.
-fn auto_grasp_key(key: &'static str) -> &'static str {
-    match key {
-        "contact_threshold" => "auto_grasp.contact_threshold",
-        "release_threshold" => "auto_grasp.release_threshold",
-        "still_time" => "auto_grasp.still_time",
-        "still_tolerance" => "auto_grasp.still_tolerance",
-        _ => "auto_grasp",
     }
 }

@@ -14,7 +14,7 @@ use crate::node::diagnostics::Diagnostics;
 use crate::node::params::{changed, declared, ParamValue};
 use crate::node::ros_args::USE_SIM_TIME;
 use crate::node::store::ModelStore;
-use crate::node::{NodeCore, Observer, Reply, Request};
+use crate::node::{NodeCore, Observer};
 use crate::pipeline::{Input, Output, RejectReason};
 use futures::StreamExt;
 use ros2_client::{Gid, Node, NodeName, NodeOptions, ParameterValue};
@@ -423,32 +423,25 @@ async fn run_loop(
             },
             Some(r) = label_stream.next() => match r {
                 Ok((id, req)) => {
-                    let request = Request::Label { grasp_id: req.grasp_id, label: req.label };
-                    let Reply::Label(resp, _) = core.serve(request, system_now(), observer(feed)) else { unreachable!("a label request is answered as a label") };
+                    let (resp, _) = core.serve_label(req.grasp_id, &req.label, system_now(), observer(feed));
                     if resp.success { say!(node, Info, "{}", resp.message) } else { say!(node, Warn, "label refused: {}", resp.message) }
                     if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(node, Warn, "label response not sent: {e:?}") }
                 }
                 Err(e) => say!(node, Warn, "label request unreadable: {e:?}"),
             },
             Some(r) = list_stream.next() => match r {
-                Ok((id, _)) => {
-                    let Reply::List(resp) = core.serve(Request::List, system_now(), None) else { unreachable!("a list request is answered as a list") };
-                    if let Err(e) = en.list_srv.async_send_response(id, resp).await { say!(node, Warn, "list response not sent: {e:?}") }
-                }
+                Ok((id, _)) => if let Err(e) = en.list_srv.async_send_response(id, core.list()).await { say!(node, Warn, "list response not sent: {e:?}") },
                 Err(e) => say!(node, Warn, "list request unreadable: {e:?}"),
             },
             Some(r) = forget_stream.next() => match r {
                 Ok((id, req)) => {
-                    let Reply::Forget(resp) = core.serve(Request::Forget { label: req.label }, system_now(), observer(feed)) else { unreachable!("a forget request is answered as a forget") };
+                    let resp = core.serve_forget(&req.label, observer(feed));
                     if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(node, Warn, "forget response not sent: {e:?}") }
                 }
                 Err(e) => say!(node, Warn, "forget request unreadable: {e:?}"),
             },
             Some(r) = save_stream.next() => match r {
-                Ok((id, _)) => {
-                    let Reply::Save(resp) = core.serve(Request::Save, system_now(), None) else { unreachable!("a save request is answered as a save") };
-                    if let Err(e) = en.save_srv.async_send_response(id, resp).await { say!(node, Warn, "save response not sent: {e:?}") }
-                }
+                Ok((id, _)) => if let Err(e) = en.save_srv.async_send_response(id, core.save_response()).await { say!(node, Warn, "save response not sent: {e:?}") },
                 Err(e) => say!(node, Warn, "save request unreadable: {e:?}"),
             },
             _ = tick.tick() => report = !clock.refresh(node),

@@ -104,3 +104,17 @@ pub fn rejected(p: &stork::pipeline::Pipeline, key: &str) -> u64 {
         .unwrap_or_else(|| panic!("{key} is not a rejection key"));
     p.counters().rejected.get(reason)
 }
+
+/// A pipeline with the default configuration and experts of 80 basis vectors, no class taught.
+pub fn pipeline() -> (stork::config::Config, stork::pipeline::Pipeline) {
+    let cfg = stork::config::Config::from_yaml("expert: {capacity: 80}").unwrap();
+    let tc = stork::classifier::StorkTc::new(cfg.expert().clone(), cfg.decision());
+    let p = stork::pipeline::Pipeline::new(cfg.pipeline(), tc);
+    (cfg, p)
+}
+
+/// Teaches the most recent finished grasp `label`.
+pub fn teach(p: &mut stork::pipeline::Pipeline, label: &str) {
+    let pending = p.prepare_label(0, label).unwrap();
+    p.commit_label(pending).unwrap();
+}
