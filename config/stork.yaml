@@ -130,6 +130,13 @@ node:
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled
   diagnostics_period: 1.0   # s
+  # A managed node (lifecycle_msgs): it starts unconfigured and is configured, activated,
+  # deactivated, cleaned up and shut down through stork/change_state, as a lifecycle manager
+  # drives it. false: it opens its model directory and takes input from the start.
+  lifecycle: false
+  # Frame of the text marker (best class, confidence, new object) on stork/markers; taxel
+  # markers are drawn in each patch's frame, named after the patch.
+  marker_frame: base_link
   # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
   # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
   # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it

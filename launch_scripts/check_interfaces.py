@@ -18,6 +18,10 @@ def idl_type(ros):
 
 def generated_class(name):
     package, typ = name.split("/")
+    for part in ("Goal", "Result", "Feedback"):
+        if typ.endswith("_" + part):
+            action = typ[: -len(part) - 1]
+            return getattr(getattr(importlib.import_module(f"{package}.action"), action), part)
     if typ.endswith("_Request") or typ.endswith("_Response"):
         service, part = typ.rsplit("_", 1)
         return getattr(getattr(importlib.import_module(f"{package}.srv"), service), part)

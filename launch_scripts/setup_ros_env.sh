@@ -23,14 +23,15 @@ find_python312() {
 }
 
 PACKAGES=(ros-kilted-rclpy ros-kilted-rmw-fastrtps-cpp ros-kilted-std-msgs ros-kilted-sensor-msgs
-  ros-kilted-std-srvs ros-kilted-diagnostic-msgs ros-kilted-rosidl-default-generators
+  ros-kilted-std-srvs ros-kilted-diagnostic-msgs ros-kilted-lifecycle-msgs ros-kilted-action-msgs
+  ros-kilted-visualization-msgs ros-kilted-rosidl-default-generators
   ros-kilted-ament-cmake ros-kilted-ament-package ros-kilted-ament-cmake-include-directories
   ros-kilted-rosidl-core-generators ros-kilted-ament-cmake-ros-core colcon-common-extensions
   cmake rosbags pytest)
 
 [ -x "$VENV/bin/python" ] || "$(find_python312)" -m venv "$VENV"
 PY="$VENV/bin/python"
-if ! "$PY" -c 'import rclpy, rosbags, colcon_core, pytest' >/dev/null 2>&1 || [ ! -x "$VENV/bin/cmake" ]; then
+if ! "$PY" -c 'import rclpy, rosbags, colcon_core, pytest, visualization_msgs, lifecycle_msgs, rclpy.action' >/dev/null 2>&1 || [ ! -x "$VENV/bin/cmake" ]; then
   echo "installing ROS 2 Kilted wheels into $VENV"
   "$PY" -m pip install --quiet --disable-pip-version-check "${PACKAGES[@]}"
 fi
@@ -47,7 +48,7 @@ done
 # Build stork_msgs and the fixture when they changed since the last build.
 STAMP="$BUILD/.msg-stamp"
 FIXTURE=tests/ros/fixtures/tactile_msgs
-HASH=$(cat msg/package.xml msg/CMakeLists.txt msg/msg/*.msg msg/srv/*.srv \
+HASH=$(cat msg/package.xml msg/CMakeLists.txt msg/msg/*.msg msg/srv/*.srv msg/action/*.action \
   $FIXTURE/package.xml $FIXTURE/CMakeLists.txt $FIXTURE/msg/*.msg | sha256sum | cut -d' ' -f1)
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$HASH" ] || [ ! -f "$BUILD/install/setup.bash" ]; then
   echo "building stork_msgs and the tactile_msgs fixture with colcon into $BUILD"

@@ -1,6 +1,9 @@
 """ROS 2 launch file for the stork node: `ros2 launch stork stork.launch.py` from a colcon
 workspace, or `ros2 launch launch_scripts/stork.launch.py` from the repository;
-`[config:=CONFIG] [model_dir:=DIR] [namespace:=/NS]`.
+`[config:=CONFIG] [model_dir:=DIR] [namespace:=/NS] [lifecycle:=true]`.
+
+With `lifecycle:=true` the node is a managed node (`node.lifecycle`): it starts unconfigured and a
+lifecycle manager (or `ros2 lifecycle set`) configures and activates it.
 
 The node is a plain executable (Rust), started through ExecuteProcess: `$STORK_BIN` if set, else
 the workspace's installed `lib/stork/stork` when this file is installed (`share/stork/`), else
@@ -42,10 +45,12 @@ def generate_launch_description():
         DeclareLaunchArgument("config", default_value=os.path.join(ROOT, "config", "stork.yaml")),
         DeclareLaunchArgument("model_dir", default_value=""),
         DeclareLaunchArgument("namespace", default_value="/"),
+        DeclareLaunchArgument("lifecycle", default_value="false"),
     ]
     cmd = [stork, "node", "--config", LaunchConfiguration("config"),
            "--ros-args", "-r", ["__ns:=", LaunchConfiguration("namespace")],
-           "-p", ["node.model_dir:=", LaunchConfiguration("model_dir")]]
+           "-p", ["node.model_dir:=", LaunchConfiguration("model_dir")],
+           "-p", ["node.lifecycle:=", LaunchConfiguration("lifecycle")]]
     return LaunchDescription(args + [
         ExecuteProcess(cmd=cmd, output="screen", name="stork",
                        additional_env={"ROS_DISTRO": "kilted"},

@@ -5,6 +5,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TactileState.msg"
@@ -16,7 +17,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ListClasses.srv"
   "srv/ForgetClass.srv"
   "srv/SaveModels.srv"
-  DEPENDENCIES std_msgs sensor_msgs
+  "action/ClassifyGrasp.action"
+  DEPENDENCIES std_msgs sensor_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

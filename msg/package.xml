@@ -3,7 +3,7 @@
 <package format="3">
   <name>stork_msgs</name>
   <version>0.1.0</version>
-  <description>Messages and services of the stork online tactile object classifier (STORK-TC).</description>
+  <description>Messages, services and the action of the stork online tactile object classifier (STORK-TC).</description>
   <maintainer email="stork@example.org">stork developers</maintainer>
   <license>MIT</license>
 
@@ -12,6 +12,7 @@
 
   <depend>std_msgs</depend>
   <depend>sensor_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

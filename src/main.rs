@@ -42,10 +42,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    env_logger::Builder::from_env(
-        env_logger::Env::default().default_filter_or("warn,rustdds::network::udp_sender=error"),
-    )
-    .init();
+    cli::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Predict(args) => cli::predict::run(args),

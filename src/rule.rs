@@ -69,6 +69,8 @@ pub enum Rule {
     },
     /// A ROS namespace: empty, or starting with `/`.
     Namespace(String),
+    /// A tf2 frame id: not empty, no leading `/`, no spaces.
+    FrameId(String),
 }
 
 impl fmt::Display for Rule {
@@ -103,6 +105,10 @@ impl fmt::Display for Rule {
                 "must be {size}, the size of an observation of hand {hand} (or left out), got {got}"
             ),
             Self::Namespace(ns) => write!(f, "must be empty or start with '/', got {ns:?}"),
+            Self::FrameId(id) => write!(
+                f,
+                "must be a frame id (not empty, no leading '/', no spaces), got {id:?}"
+            ),
         }
     }
 }

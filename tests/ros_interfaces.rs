@@ -4,6 +4,12 @@
 
 use serde_json::{json, Map, Value};
 use std::process::Command;
+use stork::interface::action::{
+    CancelGoalRequest, ClassifyGraspFeedback, ClassifyGraspGoal, ClassifyGraspResult, GoalInfo,
+    Uuid,
+};
+use stork::interface::lifecycle::*;
+use stork::interface::markers::*;
 use stork::interface::msg::*;
 
 fn entry<T: RosType + RosFields>(map: &mut Map<String, Value>) {
@@ -47,6 +53,36 @@ fn mirrors_match_the_generated_python_classes() {
     entry::<Time>(&mut map);
     entry::<StringMsg>(&mut map);
     entry::<Clock>(&mut map);
+    entry::<ClassifyGraspGoal>(&mut map);
+    entry::<ClassifyGraspResult>(&mut map);
+    entry::<ClassifyGraspFeedback>(&mut map);
+    entry::<Uuid>(&mut map);
+    entry::<GoalInfo>(&mut map);
+    entry::<CancelGoalRequest>(&mut map);
+    entry::<State>(&mut map);
+    entry::<Transition>(&mut map);
+    entry::<TransitionDescription>(&mut map);
+    entry::<TransitionEvent>(&mut map);
+    entry::<ChangeStateRequest>(&mut map);
+    entry::<ChangeStateResponse>(&mut map);
+    entry::<GetStateRequest>(&mut map);
+    entry::<GetStateResponse>(&mut map);
+    entry::<GetAvailableStatesRequest>(&mut map);
+    entry::<GetAvailableStatesResponse>(&mut map);
+    entry::<GetAvailableTransitionsRequest>(&mut map);
+    entry::<GetAvailableTransitionsResponse>(&mut map);
+    entry::<Marker>(&mut map);
+    entry::<MarkerArray>(&mut map);
+    entry::<Pose>(&mut map);
+    entry::<Point>(&mut map);
+    entry::<Quaternion>(&mut map);
+    entry::<Vector3>(&mut map);
+    entry::<ColorRgba>(&mut map);
+    entry::<Duration>(&mut map);
+    entry::<CompressedImage>(&mut map);
+    entry::<UvCoordinate>(&mut map);
+    entry::<MeshFile>(&mut map);
+    let checked = map.len();
     let input = tmp_file(&Value::Object(map).to_string());
     let script = format!(
         "set +u; source '{venv}/bin/activate'; source '{setup}'; set -u; \
@@ -62,7 +98,7 @@ fn mirrors_match_the_generated_python_classes() {
     );
     assert_eq!(
         stdout.lines().filter(|l| l.starts_with("ok ")).count(),
-        22,
+        checked,
         "{stdout}"
     );
 }

@@ -16,6 +16,7 @@ pub mod evaluate;
 pub mod evaluate_plots;
 #[cfg(feature = "dashboard")]
 pub mod live_replay;
+pub mod logging;
 #[cfg(any(feature = "ros", feature = "dashboard"))]
 pub mod model_dir;
 #[cfg(feature = "ros")]

@@ -1,12 +1,13 @@
 //! `stork node`: loads the configuration, applies the ROS arguments, opens the model directory
-//! and runs the node ([`stork::ros::event_loop::serve`] around a [`stork::node::NodeCore`]).
+//! (at configure, for a managed node) and runs the node ([`stork::ros::event_loop::serve`]
+//! around a [`stork::node::NodeCore`]).
 
 use super::config::load_raw_config;
 use super::ros::SecurityArgs;
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
 use stork::config::Config;
-use stork::node::ros_args::{apply_ros_args, RosArgs};
+use stork::node::ros_args::{apply_ros_args, node_log_level, RosArgs};
 use stork::node::store::default_dir;
 
 /// Arguments of `stork node`.
@@ -63,14 +64,27 @@ pub fn run(args: NodeArgs) -> Result<()> {
                 .then(|| PathBuf::from(&config.node().model_dir()))
         })
         .unwrap_or_else(default_dir);
-    let (core, journalled) = super::model_dir::open_core(&config, &dir)?;
-    log::info!(
-        "hand profile {}; {} classes loaded from {}, {journalled} finished grasps kept for a \
-         label",
-        config.features().hand().layout(),
-        core.num_classes(),
-        core.store().dir().display()
-    );
+    let open_at = dir.clone();
+    let open = move |config: &Config| {
+        let (core, journalled) = super::model_dir::open_core(config, &open_at)?;
+        log::info!(
+            "hand profile {}; {} classes loaded from {}, {journalled} finished grasps kept for a \
+             label",
+            config.features().hand().layout(),
+            core.num_classes(),
+            core.store().dir().display()
+        );
+        Ok::<_, anyhow::Error>(core)
+    };
+    let mut open_boxed: stork::ros::event_loop::Opener =
+        Box::new(move |c: &Config| open(c).map_err(|e| format!("{e:#}")));
+    // A plain node opens its model directory now, so that a directory that cannot be used
+    // stops it before it joins the network; a managed node opens it at configure.
+    let core = match config.node().lifecycle() {
+        true => None,
+        false => Some(open_boxed(&config).map_err(anyhow::Error::msg)?),
+    };
+    let classes = core.as_ref().map(|c| c.list()).unwrap_or_default();
     #[cfg(feature = "dashboard")]
     let (station, server) = args
         .dashboard
@@ -79,22 +93,26 @@ pub fn run(args: NodeArgs) -> Result<()> {
             config.features().hand(),
             config.pipeline().finished_grasps_kept(),
             config.decision().params().confidence_threshold,
-            core.store().dir().display().to_string(),
-            &core.list(),
+            dir.display().to_string(),
+            &classes,
         )?
         .unzip();
     #[cfg(not(feature = "dashboard"))]
-    let station = None;
+    let station = {
+        let _ = classes;
+        None
+    };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(stork::ros::event_loop::serve(
-        raw,
-        config,
-        core,
+    let options = stork::ros::event_loop::ServeOptions {
         enclave,
         use_sim_time,
         station,
+        rosout: node_log_level(&args.ros_args)?,
+    };
+    runtime.block_on(stork::ros::event_loop::serve(
+        raw, config, core, open_boxed, options,
     ))?;
     #[cfg(feature = "dashboard")]
     drop(server);

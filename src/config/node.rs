@@ -65,6 +65,10 @@ pub struct RawNode {
     pub stamp_reanchor_after: u32,
     /// Automatic grasp boundaries.
     pub auto_grasp: AutoGrasp,
+    /// A managed (lifecycle) node: it starts unconfigured and follows `change_state`.
+    pub lifecycle: bool,
+    /// Frame of the text marker on `stork/markers`.
+    pub marker_frame: String,
 }
 
 impl Default for RawNode {
@@ -80,6 +84,8 @@ impl Default for RawNode {
             future_stamp_tolerance: 1.0,
             stamp_reanchor_after: 3,
             auto_grasp: AutoGrasp::default(),
+            lifecycle: false,
+            marker_frame: "base_link".to_string(),
         }
     }
 }
@@ -93,6 +99,8 @@ pub struct NodeConfig {
     tactile_type: TactileType,
     model_dir: String,
     diagnostics_period: f64,
+    lifecycle: bool,
+    marker_frame: String,
 }
 
 impl NodeConfig {
@@ -119,6 +127,16 @@ impl NodeConfig {
     /// Period of `/diagnostics`, seconds.
     pub fn diagnostics_period(&self) -> f64 {
         self.diagnostics_period
+    }
+
+    /// Whether the node is a managed (lifecycle) node.
+    pub fn lifecycle(&self) -> bool {
+        self.lifecycle
+    }
+
+    /// Frame of the text marker.
+    pub fn marker_frame(&self) -> &str {
+        &self.marker_frame
     }
 }
 
@@ -150,12 +168,22 @@ impl RawNode {
                 Rule::Namespace(n.namespace.clone()),
             ));
         }
+        let frame = &n.marker_frame;
+        if frame.trim().is_empty() || frame.starts_with('/') || frame.contains(char::is_whitespace)
+        {
+            return Err(ConfigError::invalid(
+                "node.marker_frame",
+                Rule::FrameId(frame.clone()),
+            ));
+        }
         let node = NodeConfig {
             namespace: n.namespace.clone(),
             sensor_qos: n.sensor_qos,
             tactile_type: n.tactile_type,
             model_dir: n.model_dir.clone(),
             diagnostics_period: n.diagnostics_period,
+            lifecycle: n.lifecycle,
+            marker_frame: n.marker_frame.clone(),
         };
         Ok((node, settings))
     }

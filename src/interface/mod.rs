@@ -1,12 +1,50 @@
 //! The node's interface in one place, at the ground floor of the crate: every topic and service
 //! with its type and QoS as typed constants (names relative to the node's namespace), and the
-//! serde mirrors of the messages ([`msg`]). It depends on no other module of the crate.
+//! serde mirrors of the messages ([`msg`]; the managed-node interface in [`lifecycle`], the
+//! classify action in [`action`], RViz markers in [`markers`]). It depends on no other module of
+//! the crate.
 //!
 //! The constants are used by the pipeline, the node, the bag writer, the DDS side
 //! (`ros`, a floor above) and the interface checks, so a name or a type is spelled once.
 
+/// A mirror of a ROS message: a serde struct in `.msg` field order, its ROS type name, its
+/// fields with their ROS types, and (with the `ros` feature) a `ros2_client::Message`.
+macro_rules! ros_struct {
+    ($(#[$doc:meta])* $name:ident as $ros:literal { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+        pub struct $name {
+            $($(#[$fdoc])* pub $field: $ty,)*
+        }
+
+        impl $crate::interface::msg::RosType for $name {
+            fn ros_name() -> String {
+                $ros.to_string()
+            }
+        }
+
+        #[cfg(feature = "ros")]
+        impl ros2_client::Message for $name {}
+
+        impl $crate::interface::msg::RosFields for $name {
+            fn ros_fields() -> Vec<(&'static str, String)> {
+                vec![$((stringify!($field).trim_start_matches("r#"), <$ty as $crate::interface::msg::RosType>::ros_name())),*]
+            }
+        }
+    };
+}
+
+pub mod action;
+pub mod lifecycle;
+pub mod markers;
 pub mod msg;
 
+use lifecycle::{
+    ChangeStateRequest, ChangeStateResponse, GetAvailableStatesRequest, GetAvailableStatesResponse,
+    GetAvailableTransitionsRequest, GetAvailableTransitionsResponse, GetStateRequest,
+    GetStateResponse, TransitionEvent,
+};
+use markers::MarkerArray;
 use msg::{
     ClassPosterior, Clock, DiagnosticArray, ForgetClassRequest, ForgetClassResponse, GraspDecision,
     GraspEvent, JointState, LabelFeedbackRequest, LabelFeedbackResponse, LabelRequest,
@@ -140,6 +178,35 @@ pub const CLOCK: Topic<Clock> = Topic::new("/clock", Qos::Latest);
 /// [`LABEL`], not from this topic).
 pub const TRUE_LABEL: Topic<StringMsg> = Topic::new("stork/true_label", Qos::Reliable);
 
+/// Text and taxel markers for RViz after each observation, out.
+pub const MARKERS: Topic<MarkerArray> = Topic::new("stork/markers", Qos::Reliable);
+/// Every change of lifecycle state, out (with `node.lifecycle`).
+pub const TRANSITION_EVENT: Topic<TransitionEvent> =
+    Topic::new("stork/transition_event", Qos::Reliable);
+
+/// The classify action: its name under the namespace, and its type's package and name.
+pub const CLASSIFY_GRASP: (&str, &str, &str) =
+    ("stork/classify_grasp", "stork_msgs", "ClassifyGrasp");
+
+/// Requests a lifecycle transition (with `node.lifecycle`).
+pub const CHANGE_STATE: Service<ChangeStateRequest, ChangeStateResponse> =
+    Service::new("stork/change_state");
+/// The lifecycle state.
+pub const GET_STATE: Service<GetStateRequest, GetStateResponse> = Service::new("stork/get_state");
+/// Every lifecycle state.
+pub const GET_AVAILABLE_STATES: Service<GetAvailableStatesRequest, GetAvailableStatesResponse> =
+    Service::new("stork/get_available_states");
+/// The lifecycle transitions from the current state.
+pub const GET_AVAILABLE_TRANSITIONS: Service<
+    GetAvailableTransitionsRequest,
+    GetAvailableTransitionsResponse,
+> = Service::new("stork/get_available_transitions");
+/// Every lifecycle transition.
+pub const GET_TRANSITION_GRAPH: Service<
+    GetAvailableTransitionsRequest,
+    GetAvailableTransitionsResponse,
+> = Service::new("stork/get_transition_graph");
+
 /// Teaches the true label of a finished grasp.
 pub const LABEL: Service<LabelFeedbackRequest, LabelFeedbackResponse> = Service::new("stork/label");
 /// Lists the known classes.
@@ -193,5 +260,15 @@ mod tests {
         assert_eq!(CLOCK.type_name(), "rosgraph_msgs/msg/Clock");
         assert_eq!(LABEL_REQUEST.full_name(""), "/stork/label_request");
         assert_eq!(LABEL_REQUEST.type_name(), "stork_msgs/msg/LabelRequest");
+        assert_eq!(CHANGE_STATE.type_name(), "lifecycle_msgs/srv/ChangeState");
+        assert_eq!(
+            GET_TRANSITION_GRAPH.type_name(),
+            "lifecycle_msgs/srv/GetAvailableTransitions"
+        );
+        assert_eq!(MARKERS.type_name(), "visualization_msgs/msg/MarkerArray");
+        assert_eq!(
+            TRANSITION_EVENT.full_name("/h"),
+            "/h/stork/transition_event"
+        );
     }
 }

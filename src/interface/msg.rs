@@ -4,8 +4,6 @@
 //! their ROS types ([`RosFields`]) so tests can check it against the `.msg` files. With the `ros`
 //! feature (on by default) each mirror is also a `ros2_client::Message`.
 
-use serde::{Deserialize, Serialize};
-
 /// The ROS type name of a Rust field type, e.g. `float64[]` for `Vec<f64>`.
 pub trait RosType {
     /// The name as a `.msg` file writes it.
@@ -32,35 +30,16 @@ impl<T: RosType> RosType for Vec<T> {
     }
 }
 
+impl RosType for [u8; 16] {
+    fn ros_name() -> String {
+        "uint8[16]".to_string()
+    }
+}
+
 /// A message or service part that can list its fields: `(name, ROS type)` in order.
 pub trait RosFields {
     /// The fields, in `.msg` order.
     fn ros_fields() -> Vec<(&'static str, String)>;
-}
-
-macro_rules! ros_struct {
-    ($(#[$doc:meta])* $name:ident as $ros:literal { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
-        $(#[$doc])*
-        #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-        pub struct $name {
-            $($(#[$fdoc])* pub $field: $ty,)*
-        }
-
-        impl RosType for $name {
-            fn ros_name() -> String {
-                $ros.to_string()
-            }
-        }
-
-        #[cfg(feature = "ros")]
-        impl ros2_client::Message for $name {}
-
-        impl RosFields for $name {
-            fn ros_fields() -> Vec<(&'static str, String)> {
-                vec![$((stringify!($field), <$ty as RosType>::ros_name())),*]
-            }
-        }
-    };
 }
 
 ros_struct!(

@@ -11,7 +11,10 @@
 //! parameters ([`params`]), ROS arguments ([`ros_args`]) and diagnostics ([`diagnostics`]) are
 //! here too, so everything the node decides can be tested without DDS.
 
+pub mod classify;
 pub mod diagnostics;
+pub mod lifecycle;
+pub mod markers;
 pub mod params;
 pub mod ros_args;
 mod serve;
@@ -352,6 +355,11 @@ impl<S: ExpertStore> NodeCore<S> {
     /// The pipeline.
     pub fn pipeline(&self) -> &Pipeline {
         &self.pipeline
+    }
+
+    /// Abandons the grasp in progress (see [`Pipeline::abandon_grasp`]); returns its id.
+    pub fn abandon_grasp(&mut self) -> Option<u64> {
+        self.pipeline.abandon_grasp()
     }
 
     /// The store.

@@ -1,5 +1,6 @@
 //! The ROS arguments of `stork node` (`--ros-args -p KEY:=VALUE --params-file FILE
-//! -r __ns:=/NS --enclave /NAME`), applied to the configuration.
+//! -r __ns:=/NS --enclave /NAME --log-level [NAME:=]LEVEL`), applied to the configuration, and
+//! the log filter `--log-level` gives.
 
 use super::params::{flatten, set_key, ParamError};
 use crate::config::RawConfig;
@@ -32,7 +33,10 @@ pub enum RosArgsError {
         rule: &'static str,
     },
     /// A flag stork does not support.
-    #[error("unsupported ROS argument {0:?} (supported: -p, --params-file, -r __ns:=, --enclave)")]
+    #[error(
+        "unsupported ROS argument {0:?} (supported: -p, --params-file, -r __ns:=, --enclave, \
+         --log-level)"
+    )]
     Unsupported(String),
     /// A parameters file that cannot be read.
     #[error("cannot read --params-file {}", path.display())]
@@ -185,6 +189,12 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
                 }
                 enclave = Some(e.clone());
             }
+            "--log-level" => {
+                let l = it
+                    .next()
+                    .ok_or(missing("--log-level", "LEVEL or NAME:=LEVEL"))?;
+                log_directive(l)?;
+            }
             "-r" | "--remap" => {
                 let r = it.next().ok_or(missing("-r", "FROM:=TO"))?;
                 match r.split_once(":=") {
@@ -217,9 +227,133 @@ pub fn apply_ros_args(raw: &RawConfig, args: &[String]) -> Result<RosArgs, RosAr
     })
 }
 
+/// One `--log-level` value as a `log` filter directive: `LEVEL` (every logger) or
+/// `NAME:=LEVEL`. The node's logger is `stork` (or `NAMESPACE.stork`, as rcl names it); any other
+/// name is a Rust module path with `.` for `::` (`rustdds`, `ros2_client.service`). Levels are
+/// rcl's: debug, info, warn, error, fatal (as error), in any case.
+fn log_directive(value: &str) -> Result<String, RosArgsError> {
+    let malformed = |rule| RosArgsError::Malformed {
+        flag: "--log-level",
+        value: value.to_string(),
+        rule,
+    };
+    let (name, level) = match value.split_once(":=") {
+        Some((n, l)) => (Some(n.trim()), l),
+        None => (None, value),
+    };
+    let level = match level.trim().to_ascii_lowercase().as_str() {
+        "debug" => "debug",
+        "info" => "info",
+        "warn" | "warning" => "warn",
+        "error" | "fatal" => "error",
+        _ => return Err(malformed("a level is debug, info, warn, error or fatal")),
+    };
+    match name {
+        None => Ok(level.to_string()),
+        Some("") => Err(malformed("a logger name is not empty")),
+        Some(n) if n == "stork" || n.ends_with(".stork") => Ok(format!("stork={level}")),
+        Some(n) => Ok(format!("{}={level}", n.replace('.', "::"))),
+    }
+}
+
+/// The log filter (`env_logger` syntax) the `--log-level` flags of `args` (from `--ros-args`
+/// on) give, `None` without one: a bare level sets every logger, named levels add to it (warn
+/// when no bare level is given), the last flag for a name wins.
+pub fn log_filter(args: &[String]) -> Result<Option<String>, RosArgsError> {
+    let mut base = None;
+    let mut named = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if a != "--log-level" {
+            continue;
+        }
+        let Some(v) = it.next() else { break };
+        let d = log_directive(v)?;
+        if d.contains('=') {
+            named.push(d);
+        } else {
+            base = Some(d);
+        }
+    }
+    if base.is_none() && named.is_empty() {
+        return Ok(None);
+    }
+    let mut spec = vec![base.unwrap_or_else(|| "warn".to_string())];
+    spec.extend(named);
+    Ok(Some(spec.join(",")))
+}
+
+/// The lowest level the node logs to `/rosout`: info, as rclcpp's default, or what
+/// `--log-level` sets for every logger or for the node's (`stork`).
+pub fn node_log_level(args: &[String]) -> Result<log::Level, RosArgsError> {
+    let mut level = log::Level::Info;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if a != "--log-level" {
+            continue;
+        }
+        let Some(v) = it.next() else { break };
+        let d = log_directive(v)?;
+        let (target, l) = match d.split_once('=') {
+            Some((t, l)) => (Some(t), l),
+            None => (None, d.as_str()),
+        };
+        if target.is_none_or(|t| t == "stork") {
+            level = l.parse().unwrap_or(log::Level::Info);
+        }
+    }
+    Ok(level)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_levels_as_rcl_takes_them() {
+        let f = |a: &[&str]| log_filter(&args(a));
+        assert_eq!(f(&["--ros-args"]).unwrap(), None);
+        assert_eq!(
+            f(&["--ros-args", "--log-level", "DEBUG"]).unwrap().unwrap(),
+            "debug"
+        );
+        assert_eq!(
+            f(&[
+                "--ros-args",
+                "--log-level",
+                "right_hand.stork:=info",
+                "--log-level",
+                "rustdds.discovery:=fatal"
+            ])
+            .unwrap()
+            .unwrap(),
+            "warn,stork=info,rustdds::discovery=error"
+        );
+        let e = f(&["--ros-args", "--log-level", "loud"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--log-level loud: a level is debug"), "{e}");
+        let raw = RawConfig::default();
+        assert!(apply_ros_args(&raw, &args(&["--ros-args", "--log-level", "info"])).is_ok());
+        let e = apply_ros_args(&raw, &args(&["--ros-args", "--log-level", ":=info"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("logger name"), "{e}");
+        let level = |a: &[&str]| node_log_level(&args(a)).unwrap();
+        assert_eq!(level(&["--ros-args"]), log::Level::Info);
+        assert_eq!(
+            level(&["--ros-args", "--log-level", "stork:=error"]),
+            log::Level::Error
+        );
+        assert_eq!(
+            level(&["--ros-args", "--log-level", "rustdds:=debug"]),
+            log::Level::Info
+        );
+        assert_eq!(
+            level(&["--ros-args", "--log-level", "warn"]),
+            log::Level::Warn
+        );
+    }
 
     fn args(a: &[&str]) -> Vec<String> {
         a.iter().map(|s| s.to_string()).collect()

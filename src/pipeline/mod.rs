@@ -155,6 +155,17 @@ impl Pipeline {
         self.grasps.active.as_ref().map(|a| a.id)
     }
 
+    /// Abandons the grasp in progress, as a node that stops does: no decision, nothing kept for
+    /// a label, its held messages dropped. Returns its id.
+    pub fn abandon_grasp(&mut self) -> Option<u64> {
+        let id = self.grasps.active.take()?.id;
+        self.pairing.take_held_after(f64::NEG_INFINITY);
+        self.pairing.clear_early();
+        self.segmenter.ended();
+        self.tc.abort_grasp();
+        Some(id)
+    }
+
     /// Counts a refusal and returns it.
     fn count(&mut self, e: InputError) -> InputError {
         self.counters.rejected.add(e.reason());

@@ -94,14 +94,16 @@ pub fn name(ns: &str, rel: &str) -> Result<Name, RosError> {
     })
 }
 
-/// The DDS topic of `t` under `ns` (its type in `package` when one is given).
+/// The DDS topic of `t` under `ns` (its type named `as_type`, package and name, when given).
 macro_rules! dds_topic {
     ($node:expr, $ns:expr, $t:expr, $qos:expr) => {
-        dds_topic!($node, $ns, $t, $qos, None::<&str>)
+        dds_topic!($node, $ns, $t, $qos, None::<(&str, &str)>)
     };
-    ($node:expr, $ns:expr, $t:expr, $qos:expr, $package:expr) => {{
-        let (own, ty) = $t.type_parts();
-        let package = $package.map_or(own, str::to_string);
+    ($node:expr, $ns:expr, $t:expr, $qos:expr, $as_type:expr) => {{
+        let (package, ty) = match $as_type {
+            Some((p, n)) => (p.to_string(), n.to_string()),
+            None => $t.type_parts(),
+        };
         $node
             .create_topic(
                 &name($ns, $t.name)?,
@@ -124,16 +126,16 @@ pub fn subscribe<M: 'static + DeserializeOwned + RosType>(
         .map_err(dds(format!("subscribe to {}", t.name)))
 }
 
-/// A subscription to `t` under `ns` whose type is named in `package` instead of the mirror's
-/// own: the same layout under another interface package's name.
-pub fn subscribe_in_package<M: 'static + DeserializeOwned + RosType>(
+/// A subscription to `t` under `ns` whose type is named `as_type` (package, name) instead of
+/// the mirror's own: the same layout under another interface's name.
+pub fn subscribe_as<M: 'static + DeserializeOwned + RosType>(
     node: &mut Node,
     ns: &str,
     t: &Topic<M>,
     qos: &QosProfile,
-    package: &str,
+    as_type: (&str, &str),
 ) -> Result<ros2_client::Subscription<M>, RosError> {
-    let topic = dds_topic!(node, ns, t, qos, Some(package));
+    let topic = dds_topic!(node, ns, t, qos, Some(as_type));
     node.create_subscription::<M>(&topic, None)
         .map_err(dds(format!("subscribe to {}", t.name)))
 }
