@@ -130,6 +130,9 @@ node:
   model_dir: ""
   finished_grasps_kept: 16  # finished grasps that can still be labelled
   diagnostics_period: 1.0   # s
+  # /diagnostics reports ERROR when no sensor message (joint or tactile state) has arrived for
+  # this long (s, > 0; counted from the node's start until the first one).
+  sensor_timeout: 5.0
   # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
   # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
   # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it

@@ -1,18 +1,26 @@
 //! The on-disk format of one finished grasp waiting for its label, so that a label arriving after
-//! the node restarted still trains: the grasp's id, its record (observations and class scores)
-//! and, while a label is being learned, that label and the grasp count its expert will have
-//! once it is saved. Framed like an expert file (magic tag, layout version, payload length,
-//! CRC-32), so that a file cut short or bit-flipped is refused. Writing files is the caller's job.
+//! the node restarted still trains: the hand profile's layout the grasp was observed with
+//! ([`HandLayout`], as an expert file records it), the grasp's id, its record (observations and
+//! class scores) and, while a label is being learned, that label and the grasp count its expert
+//! will have once it is saved. Framed like an expert file (magic tag, layout version, payload
+//! length, CRC-32), so that a file cut short or bit-flipped is refused. A grasp of another hand
+//! than the configured one is refused naming both, so that a label never trains one hand's
+//! expert on another hand's values. Files of layout version 1 record no hand: they are refused
+//! too ([`JournalError::NoHand`]), as nothing tells whose values they hold, and a grasp waiting
+//! for its label is little to lose. Writing files is the caller's job.
 
 use crate::classifier::{ClassScore, GraspRecord};
 use crate::model_file::crc32;
+use crate::tactile::HandLayout;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// First bytes of every grasp file.
 pub const MAGIC: &[u8; 8] = b"STORKGRS";
-/// Version of the layout.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the layout: 2, whose payload starts with the hand layout.
+pub const FORMAT_VERSION: u32 = 2;
+/// The layout version that records no hand.
+const VERSION_WITHOUT_HAND: u32 = 1;
 /// File name extension of grasp files.
 pub const EXTENSION: &str = "grasp";
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
@@ -73,11 +81,34 @@ pub enum JournalError {
     /// The payload does not decode, or an observation has the wrong length.
     #[error("grasp file payload does not load: {0}")]
     Payload(String),
+    /// A file of the layout that records no hand profile.
+    #[error(
+        "grasp file layout version 1 records no hand profile, so its grasp may be of another hand \
+         than {configured}: it is not loaded (this build reads version {expected}, which records it)"
+    )]
+    NoHand {
+        /// The configured hand.
+        configured: Box<HandLayout>,
+        /// Version read.
+        expected: u32,
+    },
+    /// The grasp was observed with another hand than the configured one.
+    #[error(
+        "grasp journalled with hand profile {saved}, the configuration's hand profile is \
+         {configured}"
+    )]
+    Hand {
+        /// The journalled grasp's hand.
+        saved: Box<HandLayout>,
+        /// The configured hand.
+        configured: Box<HandLayout>,
+    },
 }
 
-/// The payload as stored (observations as plain vectors).
+/// The payload as stored (observations as plain vectors), the hand layout first.
 #[derive(Serialize, Deserialize)]
 struct Stored {
+    hand: HandLayout,
     seq: u64,
     id: u64,
     observations: Vec<Vec<f64>>,
@@ -94,28 +125,25 @@ struct StoredScore {
     checkpoints: Vec<f64>,
 }
 
-impl JournalEntry {
-    /// Values per observation of the grasp (0 for a grasp without observations).
-    pub fn dim(&self) -> usize {
-        self.record.observations.first().map_or(0, Vec::len)
-    }
-}
-
-/// Checks that every observation and every class's squared errors have `dim` values.
-fn same_sizes(s: &Stored, dim: usize) -> Result<(), JournalError> {
+/// Checks that every observation and every class's squared errors have the values of an
+/// observation of `hand`.
+fn same_sizes(s: &Stored, hand: &HandLayout) -> Result<(), JournalError> {
+    let dim = hand.obs_dim();
     let sizes = s.observations.iter().map(Vec::len);
     let errors = s.scores.iter().map(|c| c.squared_errors.len());
     match sizes.chain(errors).find(|&n| n != dim) {
         Some(n) => Err(JournalError::Payload(format!(
-            "the grasp mixes observations of {dim} and {n} values"
+            "the grasp holds a row of {n} values, an observation of hand profile {} has {dim}",
+            hand.name
         ))),
         None => Ok(()),
     }
 }
 
-/// The bytes of a grasp file.
-pub fn encode(e: &JournalEntry) -> Vec<u8> {
+/// The bytes of a grasp file of a grasp observed with `hand`.
+pub fn encode(e: &JournalEntry, hand: &HandLayout) -> Vec<u8> {
     let stored = Stored {
+        hand: hand.clone(),
         seq: e.seq,
         id: e.id,
         observations: e.record.observations.clone(),
@@ -143,8 +171,8 @@ pub fn encode(e: &JournalEntry) -> Vec<u8> {
     out
 }
 
-/// Checks and decodes a grasp file.
-pub fn decode(bytes: &[u8]) -> Result<JournalEntry, JournalError> {
+/// Checks and decodes a grasp file, refusing a grasp observed with another hand than `hand`.
+pub fn decode(bytes: &[u8], hand: &HandLayout) -> Result<JournalEntry, JournalError> {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         return Err(JournalError::Magic);
     }
@@ -155,6 +183,12 @@ pub fn decode(bytes: &[u8]) -> Result<JournalEntry, JournalError> {
         });
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version == VERSION_WITHOUT_HAND {
+        return Err(JournalError::NoHand {
+            configured: Box::new(hand.clone()),
+            expected: FORMAT_VERSION,
+        });
+    }
     if version != FORMAT_VERSION {
         return Err(JournalError::Version {
             found: version,
@@ -178,7 +212,13 @@ pub fn decode(bytes: &[u8]) -> Result<JournalEntry, JournalError> {
         });
     }
     let s: Stored = postcard::from_bytes(body).map_err(|e| JournalError::Payload(e.to_string()))?;
-    same_sizes(&s, s.observations.first().map_or(0, Vec::len))?;
+    if s.hand != *hand {
+        return Err(JournalError::Hand {
+            saved: Box::new(s.hand),
+            configured: Box::new(hand.clone()),
+        });
+    }
+    same_sizes(&s, hand)?;
     let observations = s.observations;
     let scores = s
         .scores
@@ -233,10 +273,21 @@ mod tests {
         }
     }
 
+    /// A hand of the iCub's size under other names.
+    fn other_hand() -> HandLayout {
+        let mut other = HandLayout::icub();
+        other.name = "shadow_lite".into();
+        other.joints = (0..9).map(|j| format!("j{j}")).collect();
+        other.patches = (0..5).map(|p| (format!("pad{p}"), 16)).collect();
+        other
+    }
+
     #[test]
     fn entries_round_trip_and_damage_is_refused() {
+        let icub = HandLayout::icub();
+        let decode = |b: &[u8]| super::decode(b, &icub);
         let e = entry();
-        let bytes = encode(&e);
+        let bytes = encode(&e, &icub);
         assert_eq!(decode(&bytes).unwrap(), e);
         let mut flipped = bytes.clone();
         let n = flipped.len();
@@ -256,12 +307,49 @@ mod tests {
         assert!(msg.contains("version 9"), "{msg}");
         let mut mixed = entry();
         mixed.record.scores[0].squared_errors.pop();
-        let msg = decode(&encode(&mixed)).unwrap_err().to_string();
+        let msg = decode(&encode(&mixed, &icub)).unwrap_err().to_string();
         assert!(
-            msg.contains("mixes observations of 34 and 33 values"),
+            msg.contains(
+                "a row of 33 values, an observation of hand profile icub_right_hand has 34"
+            ),
             "{msg}"
         );
-        assert_eq!(e.dim(), 34);
+    }
+
+    #[test]
+    fn a_grasp_of_another_hand_is_refused_naming_both() {
+        let icub = HandLayout::icub();
+        let other = other_hand();
+        assert_eq!(other.obs_dim(), icub.obs_dim(), "the same number of values");
+        let err = decode(&encode(&entry(), &other), &icub).unwrap_err();
+        assert!(matches!(err, JournalError::Hand { .. }), "{err}");
+        assert_eq!(
+            err.to_string(),
+            "grasp journalled with hand profile shadow_lite (9 joints, 34 values; patches pad0 \
+             16, pad1 16, pad2 16, pad3 16, pad4 16), the configuration's hand profile is \
+             icub_right_hand (9 joints, 34 values; patches thumb 12, index 12, middle 12, ring \
+             12, little 12)"
+        );
+        assert_eq!(decode(&encode(&entry(), &other), &other).unwrap(), entry());
+    }
+
+    #[test]
+    fn a_file_of_the_layout_without_a_hand_is_refused() {
+        let icub = HandLayout::icub();
+        let mut v1 = encode(&entry(), &icub);
+        v1[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let err = decode(&v1, &icub).unwrap_err().to_string();
+        assert!(
+            err.starts_with(
+                "grasp file layout version 1 records no hand profile, so its grasp may be of \
+                 another hand than icub_right_hand (9 joints"
+            ),
+            "{err}"
+        );
+        assert!(
+            err.ends_with("this build reads version 2, which records it)"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -137,6 +137,8 @@ fn write_model_seeds() {
 fn write_grasp_seeds() {
     use stork::classifier::{ClassScore, GraspRecord};
     use stork::grasp_journal::{encode, JournalEntry, Labelling};
+    use stork::tactile::HandLayout;
+    let icub = HandLayout::icub();
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/grasp_journal");
     std::fs::create_dir_all(&dir).unwrap();
     let observations = (0..4)
@@ -161,10 +163,10 @@ fn write_grasp_seeds() {
         },
         labelling: None,
     };
-    std::fs::write(dir.join("unlabelled.grasp"), encode(&entry)).unwrap();
+    std::fs::write(dir.join("unlabelled.grasp"), encode(&entry, &icub)).unwrap();
     entry.labelling = Some(Labelling {
         label: "blue bear".into(),
         learned_after: 2,
     });
-    std::fs::write(dir.join("labelling.grasp"), encode(&entry)).unwrap();
+    std::fs::write(dir.join("labelling.grasp"), encode(&entry, &icub)).unwrap();
 }

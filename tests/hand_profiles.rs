@@ -1,6 +1,7 @@
 //! A hand other than the iCub: the three-finger profile of `config/three_finger.yaml`, its data
 //! derived from the iCub recordings, through `stork evaluate`, `stork dataset-to-bag` and
-//! `stork replay`; messages of another hand refused with the profile's expectation.
+//! `stork replay`; messages of a bigger hand taken (what the profile does not name ignored),
+//! those of a smaller one refused with the profile's expectation.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -107,21 +108,19 @@ fn a_three_finger_bag_has_its_joints_and_patches_and_replays() {
 }
 
 #[test]
-fn a_bag_of_another_hand_is_refused_with_the_profiles_expectation() {
+fn a_bag_of_a_bigger_hand_replays_and_one_of_a_smaller_hand_is_refused() {
+    // The iCub's joints and fingertips include the three-finger hand's: the others are ignored.
     let icub = bag("icub.mcap", "config/stork.yaml");
-    let err = fails(
-        stork()
-            .args(["replay", icub.to_str().unwrap(), "--config", &path(THREE)])
-            .output()
-            .unwrap(),
-    );
-    assert!(
-        err.contains(
-            "every sensor message was refused, the first: tactile state has an unknown patch \
-             \"ring\": hand profile three_finger has [\"thumb\", \"index\", \"middle\"]"
-        ),
-        "{err}"
-    );
+    let out = ok(stork()
+        .args(["replay", icub.to_str().unwrap(), "--config", &path(THREE)])
+        .output()
+        .unwrap());
+    assert_eq!(out.lines().filter(|l| l.starts_with("grasp ")).count(), 20);
+    let refused = out
+        .lines()
+        .find(|l| l.starts_with("sensor messages refused (skipped)"))
+        .and_then(|l| l.split_whitespace().last());
+    assert_eq!(refused, Some("0"), "{out}");
     let three = bag("three_for_icub.mcap", THREE);
     let err = fails(
         stork()

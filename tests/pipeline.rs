@@ -238,6 +238,60 @@ fn messages_that_overtake_their_start_are_adopted_by_it() {
 }
 
 #[test]
+fn patches_the_profile_does_not_name_are_ignored_and_counted() {
+    let (mut plain, mut driver) = twins(&["book", "lotion"]);
+    let g = grasp("lotion", 2);
+    let a = send(&mut plain, &g, 3, 30.0);
+    // The driver of a bigger hand publishes its palm and phalanges too, among the fingertips
+    // the profile names, and one of them with as many taxels as a fingertip.
+    let mut out = Vec::new();
+    driver
+        .on_grasp_event(&event(30.0, GraspEvent::START, 3), &mut out)
+        .unwrap();
+    for (k, sl) in g.slices.iter().enumerate() {
+        let t = 30.0 + 0.1 * (k + 1) as f64;
+        driver
+            .on_joint_state(&joint_state(t - 0.01, &sl.encoders), &mut out)
+            .unwrap();
+        let mut m = tactile(t, &sl.taxels);
+        let extra = |name: &str, n: usize| ChannelFloat32 {
+            name: name.into(),
+            values: vec![3.0; n],
+        };
+        m.sensors.insert(0, extra("palm", 48));
+        m.sensors.insert(3, extra("index_proximal", 12));
+        m.sensors.push(extra("index_proximal", 12));
+        driver.on_tactile(&m, &mut out).unwrap();
+    }
+    let end = 30.0 + 0.1 * (g.slices.len() + 1) as f64;
+    driver
+        .on_grasp_event(&event(end, GraspEvent::END, 3), &mut out)
+        .unwrap();
+    let (posteriors, decisions, _, refused) = split(out);
+    assert!(refused.is_empty(), "{refused:?}");
+    assert_eq!(posteriors, a.posteriors, "the extra patches change nothing");
+    assert_eq!(decisions, a.decisions);
+    assert_eq!(driver.counters().ignored_patches, 3 * g.slices.len() as u64);
+    assert_eq!(plain.counters().ignored_patches, 0);
+    assert_eq!(driver.counters().rejected_total(), 0);
+
+    // A patch the profile names is still needed.
+    let mut m = tactile(end + 1.0, &g.slices[0].taxels);
+    m.sensors[2].name = "palm".into();
+    let e = driver.on_tactile(&m, &mut Vec::new()).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("tactile state has no patch \"middle\": hand profile icub_right_hand has"),
+        "{e}"
+    );
+    assert_eq!(
+        driver.counters().ignored_patches,
+        3 * g.slices.len() as u64,
+        "a refused message's patches are not counted"
+    );
+}
+
+#[test]
 fn a_start_without_a_stamp_adopts_nothing() {
     let (_, mut p) = pipeline();
     let g = grasp("book", 1);

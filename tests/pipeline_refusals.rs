@@ -71,11 +71,13 @@ fn bad_input_is_refused_named_and_counted() {
     );
 
     // Tactile states.
+    // A patch the profile does not name is ignored: standing in for one it names, that one
+    // is missing.
     let mut ts = tactile(2.0, &s.taxels);
     ts.sensors[1].name = "pinkie".into();
     let e = p.on_tactile(&ts, &mut out).unwrap_err();
     assert!(
-        matches!(&e, InputError::UnknownFinger { patch: f, .. } if f == "pinkie"),
+        matches!(&e, InputError::MissingFinger { patch: f, .. } if f == "index"),
         "{e}"
     );
     let mut ts = tactile(2.0, &s.taxels);
@@ -109,7 +111,15 @@ fn bad_input_is_refused_named_and_counted() {
     assert!(out.is_empty(), "nothing published for refused input");
     // A joint state 1 s old is too old: the message waits for a newer one, and is refused
     // when one comes stamped beyond its tolerance.
-    p.on_tactile(&tactile(3.0, &s.taxels), &mut out).unwrap();
+    let mut held = tactile(3.0, &s.taxels);
+    held.sensors.insert(
+        0,
+        ChannelFloat32 {
+            name: "palm".into(),
+            values: vec![1.0; 48],
+        },
+    );
+    p.on_tactile(&held, &mut out).unwrap();
     assert!(out.is_empty(), "held while its joint state may come");
 
     // A label while the grasp is in progress, then for unknown or labelled grasps.
@@ -177,14 +187,18 @@ fn bad_input_is_refused_named_and_counted() {
         ("end_without_start", 1),
         ("unknown_event", 1),
         ("nested_start", 1),
-        ("unknown_finger", 1),
         ("taxel_count", 1),
-        ("missing_finger", 1),
+        ("missing_finger", 2),
         ("duplicate_finger", 1),
         ("unpaired", 1),
         ("reused_grasp_id", 1),
     ] {
         assert_eq!(rejected(&p, key), n, "{key}");
     }
+    assert_eq!(
+        p.counters().ignored_patches,
+        1,
+        "patches of refused messages are not counted, only the one of the message at 3 s"
+    );
     assert_eq!(p.list_classes().classes, ["book"]);
 }

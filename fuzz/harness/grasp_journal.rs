@@ -1,19 +1,21 @@
 //! Fuzz body: the loader of a journalled finished grasp (`stork::grasp_journal`: header, length,
-//! CRC-32, payload). Each input is tried as a whole file and, so that mutations reach the
+//! CRC-32, payload with its hand layout), under the iCub hand. Each input is tried as a whole file and, so that mutations reach the
 //! payload decoder, with its payload re-framed under a valid checksum. Whatever loads must
 //! encode back to the same entry, and its grasp must be one the node can restore and learn.
 
 use stork::classifier::ExpertRegistry;
 use stork::config::Config;
-use stork::grasp_journal::{decode, encode, JournalEntry, MAGIC};
+use stork::grasp_journal::{decode, encode, JournalEntry, FORMAT_VERSION, MAGIC};
 use stork::model_file::crc32;
+use stork::tactile::HandLayout;
 
 /// Header bytes of a grasp file: magic, version, length, CRC-32.
 const HEADER_LEN: usize = 24;
 
 /// Runs one input; panics only if the library breaks a rule it promises.
 pub fn run(data: &[u8]) {
-    if let Ok(entry) = decode(data) {
+    let icub = HandLayout::icub();
+    if let Ok(entry) = decode(data, &icub) {
         use_entry(entry);
     }
     let payload = if data.starts_with(MAGIC) && data.len() >= HEADER_LEN {
@@ -23,18 +25,25 @@ pub fn run(data: &[u8]) {
     };
     let mut framed = Vec::with_capacity(HEADER_LEN + payload.len());
     framed.extend_from_slice(MAGIC);
-    framed.extend_from_slice(&1u32.to_le_bytes());
+    framed.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     framed.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     framed.extend_from_slice(&crc32(payload).to_le_bytes());
     framed.extend_from_slice(payload);
-    match decode(&framed) {
+    match decode(&framed, &icub) {
         Ok(entry) => use_entry(entry),
-        Err(e) => assert!(e.to_string().contains("payload"), "framed: {e}"),
+        Err(e) => {
+            let e = e.to_string();
+            assert!(
+                e.contains("payload") || e.contains("hand profile"),
+                "framed: {e}"
+            )
+        }
     }
 }
 
 fn use_entry(entry: JournalEntry) {
-    let again = decode(&encode(&entry)).expect("an encoded entry loads");
+    let icub = HandLayout::icub();
+    let again = decode(&encode(&entry, &icub), &icub).expect("an encoded entry loads");
     assert_eq!(again.seq, entry.seq);
     assert_eq!(again.id, entry.id);
     assert_eq!(again.labelling, entry.labelling);

@@ -59,6 +59,8 @@ pub struct RawNode {
     pub finished_grasps_kept: usize,
     /// Period of `/diagnostics`, seconds.
     pub diagnostics_period: f64,
+    /// Seconds without any sensor message after which `/diagnostics` reports ERROR.
+    pub sensor_timeout: f64,
     /// Seconds a sensor or event stamp may be ahead of the node's clock.
     pub future_stamp_tolerance: f64,
     /// Messages in order behind a topic's last stamp that move it to their time base.
@@ -77,6 +79,7 @@ impl Default for RawNode {
             model_dir: String::new(),
             finished_grasps_kept: 16,
             diagnostics_period: 1.0,
+            sensor_timeout: 5.0,
             future_stamp_tolerance: 1.0,
             stamp_reanchor_after: 3,
             auto_grasp: AutoGrasp::default(),
@@ -93,6 +96,7 @@ pub struct NodeConfig {
     tactile_type: TactileType,
     model_dir: String,
     diagnostics_period: f64,
+    sensor_timeout: f64,
 }
 
 impl NodeConfig {
@@ -120,6 +124,12 @@ impl NodeConfig {
     pub fn diagnostics_period(&self) -> f64 {
         self.diagnostics_period
     }
+
+    /// Seconds without a sensor message (joint or tactile state) after which `/diagnostics`
+    /// reports ERROR, counted from the node's start until the first one.
+    pub fn sensor_timeout(&self) -> f64 {
+        self.sensor_timeout
+    }
 }
 
 impl RawNode {
@@ -144,6 +154,9 @@ impl RawNode {
         Rule::within(n.diagnostics_period, 0.001, false, 86_400.0, " s")
             .at("diagnostics_period")
             .map_err(at_node)?;
+        Rule::positive(n.sensor_timeout)
+            .at("sensor_timeout")
+            .map_err(at_node)?;
         if !(n.namespace.is_empty() || n.namespace.starts_with('/')) {
             return Err(ConfigError::invalid(
                 "node.namespace",
@@ -156,6 +169,7 @@ impl RawNode {
             tactile_type: n.tactile_type,
             model_dir: n.model_dir.clone(),
             diagnostics_period: n.diagnostics_period,
+            sensor_timeout: n.sensor_timeout,
         };
         Ok((node, settings))
     }

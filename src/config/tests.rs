@@ -166,6 +166,16 @@ fn each_node_setting_is_checked_by_its_owner() {
             },
         ),
         (
+            "node: {sensor_timeout: 0}",
+            "node.sensor_timeout",
+            Rule::Positive(0.0),
+        ),
+        (
+            "node: {sensor_timeout: -2.5}",
+            "node.sensor_timeout",
+            Rule::Positive(-2.5),
+        ),
+        (
             "node: {namespace: robot}",
             "node.namespace",
             Rule::Namespace("robot".into()),

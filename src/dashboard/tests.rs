@@ -227,13 +227,17 @@ fn the_checked_sensor_values_are_mirrored_in_place() {
     };
     let mut out = Vec::new();
     p.take(Input::JointState(&joints), &mut out).unwrap();
-    p.take(Input::Tactile(&tactile(1.01, 252.0, None)), &mut out)
-        .unwrap();
+    // Patches the profile does not name are ignored too.
+    p.take(
+        Input::Tactile(&tactile(1.01, 252.0, Some("palm"))),
+        &mut out,
+    )
+    .unwrap();
     f.sensors(p.sensors());
-    // A refused message (a patch the profile does not name) changes nothing on the page.
-    assert!(p
-        .take(Input::Tactile(&tactile(1.02, 0.0, Some("palm"))), &mut out)
-        .is_err());
+    // A refused message (a patch the profile names is missing) changes nothing on the page.
+    let mut missing = tactile(1.02, 0.0, None);
+    missing.sensors.pop();
+    assert!(p.take(Input::Tactile(&missing), &mut out).is_err());
     f.sensors(p.sensors());
     let live = w.live.borrow().clone();
     assert_eq!(live.sensor_messages, 2);

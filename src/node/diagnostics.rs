@@ -1,6 +1,20 @@
 //! The node's `/diagnostics`: counters of the pipeline, latency percentiles of the tactile
 //! handler, and sensor messages lost in transport (from the publishers' sequence numbers).
 //! Everything on the hot path is sized once and does not allocate.
+//!
+//! The status's `hardware_id` is the hand profile's name, and its level follows conditions
+//! (the message names each one that holds, the worst first):
+//! - ERROR when the latest write to the model directory failed (an expert, a journalled grasp,
+//!   a removal; until a write succeeds), or when no sensor message (a joint or tactile state
+//!   that could be read, refused or not) has arrived for `node.sensor_timeout` seconds. Until the first one,
+//!   silence counts from the node's start: a node started before the robot reports OK for a
+//!   timeout's length, then ERROR until the robot publishes.
+//! - WARN when sensor messages were lost in transport, or inputs refused, since the previous
+//!   report.
+//! - OK otherwise.
+//!
+//! Silence is measured on the caller's monotonic clock (seconds since the node started), not
+//! on the node's clock: a stopped simulation whose sensors fall silent is reported too.
 
 use super::store::ExpertStore;
 use super::NodeCore;
@@ -153,6 +167,17 @@ impl<K> Default for Lost<K> {
     }
 }
 
+/// Status levels of `diagnostic_msgs/DiagnosticStatus`.
+pub mod level {
+    /// All is well.
+    pub const OK: u8 = 0;
+    /// Something was lost or refused since the previous report.
+    pub const WARN: u8 = 1;
+    /// The node cannot do its work: its model directory cannot be written, or its sensors are
+    /// silent.
+    pub const ERROR: u8 = 2;
+}
+
 /// What the diagnostics remember between reports.
 #[derive(Debug)]
 pub struct Diagnostics<K> {
@@ -162,23 +187,39 @@ pub struct Diagnostics<K> {
     pub lost: Lost<K>,
     rejected_at_last_report: u64,
     lost_at_last_report: u64,
+    /// `node.sensor_timeout`, seconds.
+    sensor_timeout: f64,
+    /// When the latest sensor message arrived, seconds since the node started.
+    last_sensor: Option<f64>,
 }
 
-impl<K> Default for Diagnostics<K> {
-    fn default() -> Self {
+impl<K> Diagnostics<K> {
+    /// Diagnostics of a node that started at time 0 (seconds of the monotonic clock that
+    /// [`sensor_arrived`](Self::sensor_arrived) and [`report`](Self::report) read) and reports
+    /// ERROR after `sensor_timeout` seconds without a sensor message.
+    pub fn new(sensor_timeout: f64) -> Self {
         Self {
             latency: Latency::default(),
             lost: Lost::default(),
             rejected_at_last_report: 0,
             lost_at_last_report: 0,
+            sensor_timeout,
+            last_sensor: None,
         }
+    }
+
+    /// Notes that a sensor message (joint or tactile state, accepted or refused) arrived at
+    /// `since_start` seconds.
+    pub fn sensor_arrived(&mut self, since_start: f64) {
+        self.last_sensor = Some(since_start);
     }
 }
 
 /// One report: the message, and how many sensor messages were lost since the previous one.
 #[derive(Debug)]
 pub struct Report {
-    /// The `/diagnostics` message (WARN when input was refused since the previous report).
+    /// The `/diagnostics` message (its level and message follow the conditions in the
+    /// [module's documentation](self)).
     pub message: DiagnosticArray,
     /// Sensor messages lost in transport since the previous report.
     pub newly_lost: u64,
@@ -187,8 +228,15 @@ pub struct Report {
 }
 
 impl<K: PartialEq> Diagnostics<K> {
-    /// The report on `core` now, stamped `now` (seconds).
-    pub fn report<S: ExpertStore>(&mut self, core: &NodeCore<S>, now: f64) -> Report {
+    /// The report on `core` now, stamped `now` (seconds, the node's clock), `since_start`
+    /// seconds after the node started (the monotonic clock of
+    /// [`sensor_arrived`](Self::sensor_arrived)).
+    pub fn report<S: ExpertStore>(
+        &mut self,
+        core: &NodeCore<S>,
+        now: f64,
+        since_start: f64,
+    ) -> Report {
         let p = core.pipeline();
         let c = p.counters();
         let tc = p.classifier();
@@ -205,6 +253,8 @@ impl<K: PartialEq> Diagnostics<K> {
             .saturating_sub(c.rejected.get(RejectReason::MalformedJointState));
         let lost_tactile = (self.lost.tactile.lost())
             .saturating_sub(c.rejected.get(RejectReason::MalformedTactile));
+        // Seconds since the latest sensor message, or since the start before the first.
+        let silence = (since_start - self.last_sensor.unwrap_or(0.0)).max(0.0);
         let lat = &mut self.latency;
         let mut values = vec![
             ("classes".to_string(), tc.registry().len().to_string()),
@@ -213,6 +263,7 @@ impl<K: PartialEq> Diagnostics<K> {
             ("grasps".into(), c.grasps.to_string()),
             ("labels".into(), c.labels.to_string()),
             ("outside_grasp".into(), c.outside_grasp.to_string()),
+            ("ignored_patches".into(), c.ignored_patches.to_string()),
             ("adopted_early".into(), c.adopted.to_string()),
             ("lost_joint_states".into(), lost_joints.to_string()),
             ("lost_tactile".into(), lost_tactile.to_string()),
@@ -250,17 +301,74 @@ impl<K: PartialEq> Diagnostics<K> {
                 format!("{:.3}", lat.delay.p99() * 1e3),
             ),
             ("model_dir".into(), core.store().location()),
+            (
+                "store_write_failures".into(),
+                core.store_health().failures().to_string(),
+            ),
+            ("sensor_silence_s".into(), format!("{silence:.3}")),
         ];
         values.extend(
             c.rejected
                 .nonzero()
                 .map(|(r, n)| (format!("rejected_{}", r.key()), n.to_string())),
         );
-        let level = u8::from(c.rejected_total() > self.rejected_at_last_report);
+        let newly_rejected = c
+            .rejected_total()
+            .saturating_sub(self.rejected_at_last_report);
         self.rejected_at_last_report = c.rejected_total();
         let lost = lost_joints + lost_tactile;
         let newly_lost = lost.saturating_sub(self.lost_at_last_report);
         self.lost_at_last_report = lost;
+        // The conditions that hold, the worst first.
+        let mut conditions: Vec<(u8, String)> = Vec::new();
+        if let Some(e) = core.store_health().failing() {
+            conditions.push((
+                level::ERROR,
+                format!("the model directory cannot be written: {e}"),
+            ));
+        }
+        if silence >= self.sensor_timeout {
+            let since = match self.last_sensor {
+                Some(_) => "",
+                None => " since the node started",
+            };
+            conditions.push((
+                level::ERROR,
+                format!(
+                    "no sensor message for {silence:.1} s{since} (node.sensor_timeout {} s)",
+                    self.sensor_timeout
+                ),
+            ));
+        }
+        if newly_lost > 0 {
+            conditions.push((
+                level::WARN,
+                format!("{newly_lost} sensor messages lost in transport since the last report"),
+            ));
+        }
+        if newly_rejected > 0 {
+            conditions.push((
+                level::WARN,
+                format!("{newly_rejected} inputs refused since the last report"),
+            ));
+        }
+        let level = conditions
+            .iter()
+            .map(|(l, _)| *l)
+            .max()
+            .unwrap_or(level::OK);
+        let summary = format!(
+            "{} classes, {} observations, {} rejected",
+            tc.registry().len(),
+            c.observations,
+            c.rejected_total()
+        );
+        let text = if conditions.is_empty() {
+            summary
+        } else {
+            let named: Vec<String> = conditions.into_iter().map(|(_, m)| m).collect();
+            format!("{} ({summary})", named.join("; "))
+        };
         let message = DiagnosticArray {
             header: Header {
                 stamp: Time::from_secs_f64(now),
@@ -269,13 +377,8 @@ impl<K: PartialEq> Diagnostics<K> {
             status: vec![DiagnosticStatus {
                 level,
                 name: "stork: classifier".into(),
-                message: format!(
-                    "{} classes, {} observations, {} rejected",
-                    tc.registry().len(),
-                    c.observations,
-                    c.rejected_total()
-                ),
-                hardware_id: String::new(),
+                message: text,
+                hardware_id: p.hand().name().to_string(),
                 values: values
                     .into_iter()
                     .map(|(key, value)| KeyValue { key, value })

@@ -27,7 +27,7 @@ use crate::interface::msg::{
 };
 use crate::pipeline::{LabelError, Pipeline};
 use std::collections::VecDeque;
-use store::{ExpertStore, StoreError};
+use store::{ExpertStore, StoreError, StoreHealth};
 use thiserror::Error;
 
 /// An error and its causes, as one line: `outer: cause: its cause`.
@@ -188,6 +188,8 @@ pub struct LeftOut {
 pub struct NodeCore<S> {
     pipeline: Pipeline,
     store: S,
+    /// How the writes to `store` went.
+    writes: StoreHealth,
     /// The finished grasps journalled, oldest first (at most `keep`).
     journal: VecDeque<JournalEntry>,
     /// Sequence numbers of entries whose file still holds a label this node dropped (the
@@ -225,6 +227,7 @@ impl<S: ExpertStore> NodeCore<S> {
         let mut core = Self {
             pipeline: Pipeline::new(config.pipeline(), tc),
             store,
+            writes: StoreHealth::default(),
             journal: VecDeque::new(),
             keep: config.pipeline().finished_grasps_kept(),
             stale: Vec::new(),
@@ -309,8 +312,8 @@ impl<S: ExpertStore> NodeCore<S> {
 
     /// Writes a journal entry; a failure is logged (the grasp stays labellable while the node
     /// runs, only not after a restart).
-    fn write_journal(&self, entry: &JournalEntry) {
-        if let Err(e) = self.store.journal(entry) {
+    fn write_journal(&mut self, entry: &JournalEntry) {
+        if let Err(e) = self.writes.note(self.store.journal(entry)) {
             log::warn!(
                 "grasp {} not journalled, so a label after a restart would not find it: {}",
                 entry.id,
@@ -323,7 +326,7 @@ impl<S: ExpertStore> NodeCore<S> {
     /// stale, so that no label is learned before its file is right (a later save of the same
     /// class could otherwise make a restart read the dropped label as learned).
     fn clear_label(&mut self, entry: &JournalEntry) {
-        if self.store.journal(entry).is_err() {
+        if self.writes.note(self.store.journal(entry)).is_err() {
             log::warn!(
                 "grasp {}: its journal file still holds a label that was not learned; labels wait until it is rewritten",
                 entry.id
@@ -336,15 +339,15 @@ impl<S: ExpertStore> NodeCore<S> {
     fn rewrite_stale(&mut self) -> Result<(), StoreError> {
         while let Some(&seq) = self.stale.last() {
             if let Some(e) = self.journal.iter().find(|g| g.seq == seq) {
-                self.store.journal(e)?;
+                self.writes.note(self.store.journal(e))?;
             }
             self.stale.pop();
         }
         Ok(())
     }
 
-    fn forget_journalled(&self, seq: u64) {
-        if let Err(e) = self.store.unjournal(seq) {
+    fn forget_journalled(&mut self, seq: u64) {
+        if let Err(e) = self.writes.note(self.store.unjournal(seq)) {
             log::warn!("journalled grasp {seq} not removed: {}", error_chain(&e));
         }
     }
@@ -357,6 +360,11 @@ impl<S: ExpertStore> NodeCore<S> {
     /// The store.
     pub fn store(&self) -> &S {
         &self.store
+    }
+
+    /// How the writes to the store went (a failing one makes `/diagnostics` report ERROR).
+    pub fn store_health(&self) -> &StoreHealth {
+        &self.writes
     }
 
     /// Sets the node's clock (see [`Pipeline::set_clock`]).
@@ -390,10 +398,12 @@ impl<S: ExpertStore> NodeCore<S> {
                 label: label.to_string(),
                 learned_after: pending.expert().grasps_learned(),
             });
-            self.store.journal(&entry).map_err(LabelRefused::NotSaved)?;
+            self.writes
+                .note(self.store.journal(&entry))
+                .map_err(LabelRefused::NotSaved)?;
             self.journal[i] = entry;
         }
-        if let Err(e) = self.store.save(pending.expert()) {
+        if let Err(e) = self.writes.note(self.store.save(pending.expert())) {
             if let Some(i) = at {
                 self.journal[i].labelling = None;
                 let entry = self.journal[i].clone();
@@ -420,18 +430,18 @@ impl<S: ExpertStore> NodeCore<S> {
         if let Some(g) = self.pipeline.active_grasp() {
             return Err(ForgetRefused::InProgress(g));
         }
-        self.store
-            .remove(label)
+        self.writes
+            .note(self.store.remove(label))
             .map_err(ForgetRefused::NotRemoved)?;
         self.pipeline.forget(label)?;
         Ok(())
     }
 
     /// Saves every expert; returns how many. Stops at the first that cannot be saved.
-    pub fn save(&self) -> Result<usize, StoreError> {
+    pub fn save(&mut self) -> Result<usize, StoreError> {
         let experts = self.pipeline.classifier().registry().experts();
         for e in experts {
-            self.store.save(e)?;
+            self.writes.note(self.store.save(e))?;
         }
         Ok(experts.len())
     }
@@ -496,7 +506,7 @@ impl<S: ExpertStore> NodeCore<S> {
     }
 
     /// [`save`](Self::save) as the `stork/save_models` service answers it.
-    pub fn save_response(&self) -> SaveModelsResponse {
+    pub fn save_response(&mut self) -> SaveModelsResponse {
         let (success, message) = match self.save() {
             Ok(n) => (true, format!("{n} experts saved")),
             Err(e) => (false, error_chain(&e)),

@@ -41,7 +41,7 @@ pub const SETTABLE: [&str; 27] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 17] = [
+pub const FIXED: [&str; 18] = [
     "hand.name",
     "hand.joints",
     "hand.patches",
@@ -59,6 +59,7 @@ pub const FIXED: [&str; 17] = [
     "node.model_dir",
     "node.finished_grasps_kept",
     "node.diagnostics_period",
+    "node.sensor_timeout",
 ];
 
 /// A parameter's value, as ROS 2 types them.

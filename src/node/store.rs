@@ -3,12 +3,14 @@
 //! file, fsync, rename, fsync of the directory) so that a crash or kill never leaves a
 //! half-written expert where a good one was. The finished grasps waiting for a label are
 //! journalled the same way in its `grasps/` folder, one file per grasp
-//! ([`crate::grasp_journal`]). Files that do not load are reported and moved aside; the others
-//! load. A directory holding experts or grasps of another hand profile than the configured one
-//! is refused whole, and nothing in it is touched.
+//! ([`crate::grasp_journal`]). Expert and grasp files both record the hand profile's layout
+//! they were made with. Files that do not load are reported and moved aside; the others load.
+//! A directory holding experts or grasps of another hand profile than the configured one
+//! (experts only, grasps only, or both) is refused whole, naming both profiles, and nothing in
+//! it is touched.
 
 use crate::classifier::Expert;
-use crate::grasp_journal::{self, JournalEntry};
+use crate::grasp_journal::{self, JournalEntry, JournalError};
 use crate::model_file::{decode, encode, file_name, label_of, ModelFileError, EXTENSION};
 use crate::tactile::HandLayout;
 use std::fs::{self, File};
@@ -59,6 +61,38 @@ pub enum StoreError {
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> StoreError {
     let path = path.to_path_buf();
     move |source| StoreError::Io { what, path, source }
+}
+
+/// How the writes to a store went: each failed write (of an expert or a journalled grasp, a
+/// removal) is counted and kept as the store's failure until a later write succeeds.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct StoreHealth {
+    failures: u64,
+    failing: Option<String>,
+}
+
+impl StoreHealth {
+    /// Notes the outcome of one write and hands it on.
+    pub fn note<T>(&mut self, result: Result<T, StoreError>) -> Result<T, StoreError> {
+        match &result {
+            Ok(_) => self.failing = None,
+            Err(e) => {
+                self.failures += 1;
+                self.failing = Some(super::error_chain(e));
+            }
+        }
+        result
+    }
+
+    /// Writes that failed so far.
+    pub fn failures(&self) -> u64 {
+        self.failures
+    }
+
+    /// The error of the latest write, when it failed (`None` once a write succeeds again).
+    pub fn failing(&self) -> Option<&str> {
+        self.failing.as_deref()
+    }
 }
 
 /// Where experts are saved durably: when `save` or `remove` returns `Ok`, the change survives a
@@ -290,17 +324,14 @@ impl ModelStore {
             if path.extension().and_then(|e| e.to_str()) != Some(grasp_journal::EXTENSION) {
                 continue;
             }
-            let loaded = match fs::read(&path).map(|b| grasp_journal::decode(&b)) {
+            let loaded = match fs::read(&path).map(|b| grasp_journal::decode(&b, hand)) {
                 Err(e) => Err(e.to_string()),
-                Ok(Err(e)) => Err(e.to_string()),
-                Ok(Ok(g)) if g.dim() != hand.obs_dim() && g.dim() != 0 => {
-                    let reason = format!(
-                        "the grasp's observations have {} values, those of hand profile {hand} {}",
-                        g.dim(),
-                        hand.obs_dim()
-                    );
+                Ok(Err(e @ JournalError::Hand { .. })) => {
+                    let reason = e.to_string();
                     return Err(StoreError::OtherHand { path, reason });
                 }
+                // A grasp file that records no hand is moved aside as a file that does not load.
+                Ok(Err(e)) => Err(e.to_string()),
                 Ok(Ok(g)) if grasp_journal::file_name(g.seq) == name => Ok(g),
                 Ok(Ok(g)) => Err(format!(
                     "holds grasp {} of sequence {}, whose file would be {}",
@@ -367,7 +398,7 @@ impl ExpertStore for ModelStore {
 
     fn journal(&self, entry: &JournalEntry) -> Result<(), StoreError> {
         let dir = self.dir.join(GRASPS_DIR);
-        let bytes = grasp_journal::encode(entry);
+        let bytes = grasp_journal::encode(entry, &self.hand);
         write_durably(&dir, &grasp_journal::file_name(entry.seq), &bytes).map(|_| ())
     }
 
@@ -506,6 +537,141 @@ mod tests {
             experts, rejected, ..
         } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
         assert_eq!((experts.len(), rejected.len()), (1, 1));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A hand of the iCub's size (34 values) under other names.
+    fn same_size_hand() -> HandLayout {
+        HandLayout {
+            name: "shadow_lite".into(),
+            joints: (0..9).map(|j| format!("j{j}")).collect(),
+            patches: (0..5).map(|p| (format!("pad{p}"), 16)).collect(),
+        }
+    }
+
+    fn journalled(seq: u64) -> JournalEntry {
+        JournalEntry {
+            seq,
+            id: 100 + seq,
+            record: crate::classifier::GraspRecord {
+                observations: vec![vec![seq as f64; 34]; 3],
+                ..Default::default()
+            },
+            labelling: None,
+        }
+    }
+
+    /// Every file under `dir`, with its bytes.
+    fn contents(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+        let mut files = Vec::new();
+        for sub in [dir.to_path_buf(), dir.join(GRASPS_DIR)] {
+            for p in listing(&sub).unwrap().into_iter().filter(|p| p.is_file()) {
+                let bytes = fs::read(&p).unwrap();
+                files.push((p, bytes));
+            }
+        }
+        files
+    }
+
+    #[test]
+    fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
+        let other = same_size_hand();
+        assert_eq!(other.obs_dim(), HandLayout::icub().obs_dim());
+        for (case, experts, grasps) in [
+            ("experts", true, false),
+            ("journal", false, true),
+            ("both", true, true),
+        ] {
+            let dir = tmpdir(&format!("other-hand-{case}"));
+            let Opened { store, .. } = ModelStore::open(&dir, &other, NOW).unwrap();
+            if experts {
+                store.save(&expert("book")).unwrap();
+            }
+            if grasps {
+                store.journal(&journalled(3)).unwrap();
+            }
+            drop(store);
+            let before = contents(&dir);
+            let err = ModelStore::open(&dir, &HandLayout::icub(), NOW)
+                .err()
+                .unwrap_or_else(|| panic!("{case}: opened"))
+                .to_string();
+            for words in [
+                "with hand profile shadow_lite (9 joints, 34 values; patches pad0 16",
+                "the configuration's hand profile is icub_right_hand (9 joints, 34 values",
+                "give this hand its own model directory",
+            ] {
+                assert!(err.contains(words), "{case}: {err}");
+            }
+            let file = if experts { "book.expert" } else { "grasp-" };
+            assert!(err.contains(file), "{case}: {err}");
+            assert_eq!(contents(&dir), before, "{case}: nothing is touched");
+            let Opened {
+                experts: e,
+                grasps: g,
+                rejected,
+                ..
+            } = ModelStore::open(&dir, &other, NOW).unwrap();
+            assert_eq!(
+                (e.len(), g.len(), rejected.len()),
+                (usize::from(experts), usize::from(grasps), 0),
+                "{case}: its own hand opens it"
+            );
+            fs::remove_dir_all(&dir).unwrap();
+        }
+
+        // Experts of this hand do not vouch for a grasp of another one beside them (written
+        // here by hand, as the experts keep a node of the other hand from opening it).
+        let dir = tmpdir("other-hand-grasp-beside");
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+        store.save(&expert("book")).unwrap();
+        store.journal(&journalled(3)).unwrap();
+        drop(store);
+        let foreign = dir.join(GRASPS_DIR).join(grasp_journal::file_name(4));
+        fs::write(&foreign, grasp_journal::encode(&journalled(4), &other)).unwrap();
+        let before = contents(&dir);
+        let err = ModelStore::open(&dir, &HandLayout::icub(), NOW)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(
+            err.contains(
+                "grasp-00000000000000000004.grasp: grasp journalled with hand profile shadow_lite"
+            ),
+            "{err}"
+        );
+        assert!(
+            err.contains("the configuration's hand profile is icub_right_hand"),
+            "{err}"
+        );
+        assert_eq!(contents(&dir), before);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_grasp_file_that_records_no_hand_is_moved_aside() {
+        let dir = tmpdir("journal-v1");
+        let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+        store.journal(&journalled(2)).unwrap();
+        store.journal(&journalled(5)).unwrap();
+        drop(store);
+        let old = dir.join(GRASPS_DIR).join(grasp_journal::file_name(2));
+        let mut bytes = fs::read(&old).unwrap();
+        bytes[8..12].copy_from_slice(&1u32.to_le_bytes());
+        fs::write(&old, bytes).unwrap();
+        let Opened {
+            grasps, rejected, ..
+        } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+        assert_eq!(grasps, vec![journalled(5)]);
+        assert_eq!(rejected.len(), 1);
+        assert_eq!(rejected[0].path, old);
+        assert!(
+            rejected[0]
+                .reason
+                .contains("layout version 1 records no hand profile"),
+            "{rejected:?}"
+        );
+        assert!(rejected[0].moved_to.exists() && !old.exists());
         fs::remove_dir_all(&dir).unwrap();
     }
 

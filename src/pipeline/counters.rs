@@ -20,8 +20,6 @@ pub enum RejectReason {
     MalformedStamp,
     /// A stamp further ahead of the node's clock than the tolerance.
     FutureStamp,
-    /// A fingertip name that is not configured.
-    UnknownFinger,
     /// A configured fingertip is missing.
     MissingFinger,
     /// A fingertip appears twice.
@@ -52,7 +50,7 @@ pub enum RejectReason {
 
 impl RejectReason {
     /// Every reason, in counter order.
-    pub const ALL: [RejectReason; 22] = [
+    pub const ALL: [RejectReason; 21] = [
         Self::MissingJoint,
         Self::JointLengths,
         Self::DuplicateJoint,
@@ -61,7 +59,6 @@ impl RejectReason {
         Self::DuplicateStamp,
         Self::MalformedStamp,
         Self::FutureStamp,
-        Self::UnknownFinger,
         Self::MissingFinger,
         Self::DuplicateFinger,
         Self::TaxelCount,
@@ -88,7 +85,6 @@ impl RejectReason {
             Self::DuplicateStamp => "duplicate_stamp",
             Self::MalformedStamp => "malformed_stamp",
             Self::FutureStamp => "future_stamp",
-            Self::UnknownFinger => "unknown_finger",
             Self::MissingFinger => "missing_finger",
             Self::DuplicateFinger => "duplicate_finger",
             Self::TaxelCount => "taxel_count",
@@ -144,6 +140,9 @@ pub struct Counters {
     pub tactile: u64,
     /// Observations classified (tactile messages inside a grasp).
     pub observations: u64,
+    /// Patches of accepted tactile messages that the hand profile does not name (ignored; a
+    /// message lacking a patch the profile names is refused).
+    pub ignored_patches: u64,
     /// Tactile messages outside any grasp (ignored).
     pub outside_grasp: u64,
     /// Tactile messages that arrived before their grasp's START but are stamped at or after

@@ -101,18 +101,6 @@ pub enum InputError {
         /// The stamp.
         stamp: f64,
     },
-    /// A patch name the profile does not have.
-    #[error(
-        "tactile state has an unknown patch {patch:?}: hand profile {profile} has {expected:?}"
-    )]
-    UnknownFinger {
-        /// The patch named.
-        patch: String,
-        /// The profile's name.
-        profile: String,
-        /// The profile's patches.
-        expected: Vec<String>,
-    },
     /// A patch of the profile is missing.
     #[error("tactile state has no patch {patch:?}: hand profile {profile} has {expected:?}")]
     MissingFinger {
@@ -193,7 +181,6 @@ impl InputError {
             Self::MalformedStamp { .. } => RejectReason::MalformedStamp,
             Self::FutureStamp { .. } => RejectReason::FutureStamp,
             Self::DuplicateStamp { .. } => RejectReason::DuplicateStamp,
-            Self::UnknownFinger { .. } => RejectReason::UnknownFinger,
             Self::MissingFinger { .. } => RejectReason::MissingFinger,
             Self::DuplicateFinger(_) => RejectReason::DuplicateFinger,
             Self::TaxelCount { .. } => RejectReason::TaxelCount,
@@ -292,20 +279,18 @@ impl InputChecks {
         Ok(values)
     }
 
-    /// The profile's patches' taxels of a tactile message, in order.
-    pub(super) fn taxels(&mut self, msg: &TactileState) -> Result<Taxels, InputError> {
+    /// The profile's patches' taxels of a tactile message, in order, and how many of the
+    /// message's patches the profile does not name (ignored, as joints it does not name are: a
+    /// driver publishes every patch its hand has).
+    pub(super) fn taxels(&mut self, msg: &TactileState) -> Result<(Taxels, u64), InputError> {
         let mut taxels: Taxels = self.taxels.iter().map(|&n| vec![0.0; n]).collect();
         self.seen.fill(false);
+        let mut ignored = 0;
         for s in &msg.sensors {
-            let f = self
-                .patch_names
-                .iter()
-                .position(|n| *n == s.name)
-                .ok_or_else(|| InputError::UnknownFinger {
-                    patch: s.name.clone(),
-                    profile: self.profile.clone(),
-                    expected: self.patch_names.clone(),
-                })?;
+            let Some(f) = self.patch_names.iter().position(|n| *n == s.name) else {
+                ignored += 1;
+                continue;
+            };
             if std::mem::replace(&mut self.seen[f], true) {
                 return Err(InputError::DuplicateFinger(s.name.clone()));
             }
@@ -334,6 +319,54 @@ impl InputChecks {
                 expected: self.patch_names.clone(),
             });
         }
-        Ok(taxels)
+        Ok((taxels, ignored))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::interface::msg::ChannelFloat32;
+    use crate::tactile::TaxelConvention;
+
+    fn patch(name: &str, value: f32, n: usize) -> ChannelFloat32 {
+        ChannelFloat32 {
+            name: name.into(),
+            values: vec![value; n],
+        }
+    }
+
+    #[test]
+    fn patches_the_profile_does_not_name_are_ignored_and_counted() {
+        let hand = HandProfile::icub(TaxelConvention::DATASET);
+        let mut checks = InputChecks::new(&hand);
+        let named = ["little", "ring", "middle", "index", "thumb"];
+        let mut msg = TactileState::default();
+        msg.sensors.push(patch("palm", 9.0, 48));
+        for (k, n) in named.iter().enumerate() {
+            msg.sensors.push(patch(n, k as f32, 12));
+        }
+        msg.sensors.push(patch("palm", 9.0, 3));
+        let (taxels, ignored) = checks.taxels(&msg).unwrap();
+        assert_eq!(ignored, 2, "each patch not named counts, repeated or not");
+        // In the profile's order, whatever the message's.
+        assert_eq!(
+            taxels,
+            (0..5).rev().map(|k| vec![k as f64; 12]).collect::<Vec<_>>()
+        );
+
+        msg.sensors.retain(|s| s.name != "ring");
+        let e = checks.taxels(&msg).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "tactile state has no patch \"ring\": hand profile icub_right_hand has \
+             [\"thumb\", \"index\", \"middle\", \"ring\", \"little\"]"
+        );
+        msg.sensors.push(patch("thumb", 1.0, 12));
+        msg.sensors.push(patch("ring", 1.0, 12));
+        assert!(matches!(
+            checks.taxels(&msg),
+            Err(InputError::DuplicateFinger(p)) if p == "thumb"
+        ));
     }
 }

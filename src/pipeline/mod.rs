@@ -140,6 +140,11 @@ impl Pipeline {
         &self.tc
     }
 
+    /// The hand profile whose messages it takes.
+    pub fn hand(&self) -> &crate::tactile::HandProfile {
+        self.features.profile()
+    }
+
     /// The counters.
     pub fn counters(&self) -> &Counters {
         &self.counters
@@ -257,11 +262,11 @@ impl Pipeline {
         let checked = self
             .checked_stamp(TACTILE, &msg.header)
             .and_then(|t| Ok((t, self.input.taxels(msg)?)))
-            .and_then(|(t, taxels)| {
+            .and_then(|(t, (taxels, ignored))| {
                 let order = self.tactile_stamps.order(TACTILE, t, true, &self.rules)?;
-                Ok((t, taxels, order))
+                Ok((t, taxels, ignored, order))
             });
-        let (t, taxels, order) = match checked {
+        let (t, taxels, ignored, order) = match checked {
             Ok(x) => x,
             Err(e) => return self.reject(e),
         };
@@ -273,6 +278,7 @@ impl Pipeline {
         self.sensors
             .taxels_accepted(self.features.profile(), &taxels);
         self.counters.tactile += 1;
+        self.counters.ignored_patches += ignored;
         let paired = self.pairing.pair(t);
         // An unpaired message cannot start or end a grasp (nothing is half-applied).
         if self.segmenter.enabled() && paired.is_some() && self.auto_boundary(msg, &taxels, out) {

@@ -345,7 +345,9 @@ async fn run_loop(
     let mut term = signal(tokio::signal::unix::SignalKind::terminate())?;
     let mut interrupt = signal(tokio::signal::unix::SignalKind::interrupt())?;
     let mut out = Vec::new();
-    let mut diag = Diagnostics::<Gid>::default();
+    let mut diag = Diagnostics::<Gid>::new(config.node().sensor_timeout());
+    // The diagnostics' monotonic clock: seconds since the loop started.
+    let started = Instant::now();
     let mut clock = NodeClock::default();
     clock.refresh(node);
     let period = config.node().diagnostics_period();
@@ -456,9 +458,16 @@ async fn run_loop(
             _ = std::future::ready(()), if others_turn => others_turn = false,
         }
         sensor_run = if took_sensor { sensor_run + 1 } else { 0 };
+        if took_sensor {
+            diag.sensor_arrived(started.elapsed().as_secs_f64());
+        }
         if report {
             // Stamped by the node's clock (simulated: the latest /clock, 0 before one).
-            let r = diag.report(core, clock.now().unwrap_or(0.0));
+            let r = diag.report(
+                core,
+                clock.now().unwrap_or(0.0),
+                started.elapsed().as_secs_f64(),
+            );
             if r.newly_lost > 0 {
                 say!(node, Warn, "{} sensor messages lost in transport since the last report ({} in all): the node falls behind the publishers, or the network drops them", r.newly_lost, r.lost);
             }

@@ -99,9 +99,9 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     nan = client.tactile_msg(client.clock_t, taxels)
     nan.sensors[0].values[3] = float("nan")
     client.tactile.publish(nan)
-    unknown = client.tactile_msg(client.clock_t, taxels)
-    unknown.sensors[2].name = "pinkie"
-    client.tactile.publish(unknown)
+    renamed = client.tactile_msg(client.clock_t, taxels)
+    renamed.sensors[2].name = "pinkie"  # ignored: "middle" is missing
+    client.tactile.publish(renamed)
     missing = client.joint_msg(client.clock_t, enc)
     missing.name = missing.name[:-1]
     missing.position = missing.position[:-1]
@@ -132,8 +132,7 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     keys = {}
     assert client.spin_until(lambda: keys.update(client.diagnostics_values())
                              or int(keys.get("rejected", 0)) >= 10, 5.0), keys
-    for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_unknown_finger",
-              "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",
+    for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",
               "rejected_backwards_stamp", "rejected_missing_finger", "rejected_duplicate_stamp",
               "dropped_unpaired"]:
         assert int(keys.get(k, 0)) >= 1, (k, keys)
@@ -319,9 +318,9 @@ THREE_JOINTS = ["r_thumb_proximal", "r_thumb_distal", "r_index_proximal", "r_ind
 
 def test_a_three_finger_hand_is_classified_and_other_hands_are_refused(ros, model_dir):
     """The node started with config/three_finger.yaml takes 6 joints and 3 fingertips, learns
-    and classifies grasps of that hand (derived from the iCub recordings), refuses a message of
-    the iCub's five fingertips naming its profile, and refuses at start a model directory of
-    another hand, naming both."""
+    and classifies grasps of that hand (derived from the iCub recordings), takes a message of
+    the iCub's five fingertips ignoring (and counting) the two it does not name, and refuses at
+    start a model directory of another hand, naming both."""
     node = NodeProcess(model_dir, config="config/three_finger.yaml").start()
     c = Client(joints=THREE_JOINTS, fingers=["thumb", "index", "middle"])
     try:
@@ -340,12 +339,12 @@ def test_a_three_finger_hand_is_classified_and_other_hands_are_refused(ros, mode
         c.tactile.publish(five)
         c.spin_for(0.3)
         c.event(1, 4)  # END
+        assert c.spin_until(lambda: any(p.grasp_id == 4 and p.step == 1 for p in c.posteriors), 5.0), \
+            "the five fingertips' message is classified from the three the profile names"
         keys = {}
         assert c.spin_until(lambda: keys.update(c.diagnostics_values())
-                            or int(keys.get("rejected_unknown_finger", 0)) >= 1, 5.0), keys
-        assert c.spin_until(lambda: any(
-            'unknown patch "ring": hand profile three_finger' in m.msg for m in c.rosout), 5.0), \
-            [m.msg for m in c.rosout][-5:]
+                            or int(keys.get("ignored_patches", 0)) >= 2, 5.0), keys
+        assert "rejected_missing_finger" not in keys, keys
     finally:
         c.destroy_node()
         assert node.stop() == 0
