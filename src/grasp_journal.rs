@@ -83,8 +83,9 @@ pub enum JournalError {
     Payload(String),
     /// A file of the layout that records no hand profile.
     #[error(
-        "grasp file layout version 1 records no hand profile, so its grasp may be of another hand \
-         than {configured}: it is not loaded (this build reads version {expected}, which records it)"
+        "grasp file layout version 1 records no hand profile, so its grasp may be of another \
+         hand than {configured}: it is not loaded (this build reads version {expected}, which \
+         records it)"
     )]
     NoHand {
         /// The configured hand.

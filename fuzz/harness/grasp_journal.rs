@@ -1,7 +1,8 @@
 //! Fuzz body: the loader of a journalled finished grasp (`stork::grasp_journal`: header, length,
-//! CRC-32, payload with its hand layout), under the iCub hand. Each input is tried as a whole file and, so that mutations reach the
-//! payload decoder, with its payload re-framed under a valid checksum. Whatever loads must
-//! encode back to the same entry, and its grasp must be one the node can restore and learn.
+//! CRC-32, payload with its hand layout), under the iCub hand. Each input is tried as a whole
+//! file and, so that mutations reach the payload decoder, with its payload re-framed under a
+//! valid checksum. Whatever loads must encode back to the same entry, and its grasp must be one
+//! the node can restore and learn.
 
 use stork::classifier::ExpertRegistry;
 use stork::config::Config;

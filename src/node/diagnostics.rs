@@ -6,11 +6,11 @@
 //! (the message names each one that holds, the worst first):
 //! - ERROR when the latest write to the model directory failed (an expert, a journalled grasp,
 //!   a removal; until a write succeeds), or when no sensor message (a joint or tactile state
-//!   that could be read, refused or not) has arrived for `node.sensor_timeout` seconds. Until the first one,
-//!   silence counts from the node's start: a node started before the robot reports OK for a
-//!   timeout's length, then ERROR until the robot publishes.
-//! - WARN when sensor messages were lost in transport, or inputs refused, since the previous
-//!   report.
+//!   that could be read, refused or not) has arrived for `node.sensor_timeout` seconds. Until
+//!   the first one, silence counts from the node's start: a node started before the robot
+//!   reports OK for a timeout's length, then ERROR until the robot publishes.
+//! - WARN when sensor messages were lost in transport, or inputs (sensor messages, grasp
+//!   events; unreadable ones too) refused, since the previous report.
 //! - OK otherwise.
 //!
 //! Silence is measured on the caller's monotonic clock (seconds since the node started), not
@@ -208,8 +208,8 @@ impl<K> Diagnostics<K> {
         }
     }
 
-    /// Notes that a sensor message (joint or tactile state, accepted or refused) arrived at
-    /// `since_start` seconds.
+    /// Notes that a sensor message (a joint or tactile state that could be read, accepted or
+    /// refused) arrived at `since_start` seconds.
     pub fn sensor_arrived(&mut self, since_start: f64) {
         self.last_sensor = Some(since_start);
     }

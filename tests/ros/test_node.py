@@ -132,7 +132,8 @@ def test_bad_input_is_refused_and_the_node_keeps_answering(client, stork_node):
     keys = {}
     assert client.spin_until(lambda: keys.update(client.diagnostics_values())
                              or int(keys.get("rejected", 0)) >= 10, 5.0), keys
-    for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_missing_joint", "rejected_nested_start", "rejected_end_without_start",
+    for k in ["rejected_taxel_count", "rejected_non_finite", "rejected_missing_joint",
+              "rejected_nested_start", "rejected_end_without_start",
               "rejected_backwards_stamp", "rejected_missing_finger", "rejected_duplicate_stamp",
               "dropped_unpaired"]:
         assert int(keys.get(k, 0)) >= 1, (k, keys)
