@@ -137,6 +137,9 @@ node:
   # Frame of the text marker (best class, confidence, new object) on stork/markers; taxel
   # markers are drawn in each patch's frame, named after the patch.
   marker_frame: base_link
+  # /diagnostics reports ERROR when no sensor message (joint or tactile state) has arrived for
+  # this long (s, > 0; counted from the node's start until the first one).
+  sensor_timeout: 5.0
   # Stamps: one further ahead of the node's clock than future_stamp_tolerance (s) is refused.
   # A topic whose stamps jump back (a clock stepped back, a driver restarted its time base)
   # follows the new time base at the stamp_reanchor_after-th message in a row that agrees on it

@@ -41,7 +41,7 @@ pub const SETTABLE: [&str; 27] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 19] = [
+pub const FIXED: [&str; 20] = [
     "hand.name",
     "hand.joints",
     "hand.patches",
@@ -61,6 +61,7 @@ pub const FIXED: [&str; 19] = [
     "node.diagnostics_period",
     "node.lifecycle",
     "node.marker_frame",
+    "node.sensor_timeout",
 ];
 
 /// A parameter's value, as ROS 2 types them.

@@ -284,6 +284,7 @@ pub async fn serve(
         Some(s) => (Some(s.feed), Some(s.commands)),
         None => (None, None),
     };
+    let shell_config_timeout = config.node().sensor_timeout();
     let mut shell = Shell {
         node: &mut node,
         config,
@@ -295,7 +296,8 @@ pub async fn serve(
         open,
         current,
         rosout: options.rosout,
-        diag: Diagnostics::default(),
+        diag: Diagnostics::new(shell_config_timeout),
+        started: Instant::now(),
         clock: NodeClock::default(),
         out: Vec::new(),
     };
@@ -337,6 +339,8 @@ struct Shell<'a> {
     current: Arc<Mutex<RawConfig>>,
     rosout: log::Level,
     diag: Diagnostics<Gid>,
+    /// The diagnostics' monotonic clock: seconds since the loop started.
+    started: Instant,
     clock: NodeClock,
     out: Vec<Output>,
 }
@@ -678,10 +682,17 @@ impl Shell<'_> {
                     }
                 }
             }
-            (_, _, State::Activating) if self.active.is_some() => Outcome::Success,
+            (_, _, State::Activating) if self.active.is_some() => {
+                self.diag
+                    .sensor_arrived(self.started.elapsed().as_secs_f64());
+                Outcome::Success
+            }
             (_, _, State::Activating) => match Active::new(self.node, &self.config) {
                 Ok(a) => {
                     self.active = Some(a);
+                    // Sensor silence counts from activation.
+                    self.diag
+                        .sensor_arrived(self.started.elapsed().as_secs_f64());
                     Outcome::Success
                 }
                 Err(e) => {
@@ -996,10 +1007,15 @@ async fn run_loop(
             _ = std::future::ready(()), if others_turn => others_turn = false,
         }
         sensor_run = if took_sensor { sensor_run + 1 } else { 0 };
-        if report {
+        if took_sensor {
+            sh.diag.sensor_arrived(sh.started.elapsed().as_secs_f64());
+        }
+        // Reported while the node takes input (a managed node: while active).
+        if report && sh.state() == State::Active {
             if let Some(core) = sh.core.as_ref() {
                 // Stamped by the node's clock (simulated: the latest /clock, 0 before one).
-                let r = sh.diag.report(core, sh.clock.now().unwrap_or(0.0));
+                let elapsed = sh.started.elapsed().as_secs_f64();
+                let r = sh.diag.report(core, sh.clock.now().unwrap_or(0.0), elapsed);
                 if r.newly_lost > 0 {
                     say!(sh, Warn, "{} sensor messages lost in transport since the last report ({} in all): the node falls behind the publishers, or the network drops them", r.newly_lost, r.lost);
                 }
