@@ -20,6 +20,23 @@ hand:
   # Raw-taxel convention of each patch (inverted or compensated, as features.taxel_convention):
   # [] = features.taxel_convention for every patch, or one value for all, or one per patch.
   conventions: []
+  # For the labelling station only (no part of the observation or of a saved model's profile;
+  # set in the file, not as ROS parameters):
+  # The pressures each patch's heat map spans, [low, high]: [] = 0 to the highest pressure seen
+  # so far on that patch, or one range for all, or one per patch (e.g. [[0.0, 40.0]]).
+  pressure_ranges: []
+  # Where each patch's taxels sit, one [x, y, z] per taxel in metres in the patch's frame (the
+  # station draws them there, seen along the axis they spread least on): [] = a grid, or one
+  # list for all, or one per patch. The iCub fingertip: the taxel centres IIT publishes for its
+  # FTx2 fingertip (github.com/icub-tech-iit/electronics-boards-public, sensor-boards/ftx2;
+  # about 0.5 mm), in taxel order; origin on the rotation axis of the fingertip's support, x
+  # along the finger (the tip at -20.9 mm), y out of the pad, z across it.
+  taxel_positions:
+    - [[-0.0103, 0.0022, -0.0038], [-0.0103, 0.0044, 0.0], [-0.0103, 0.0022, 0.0038],
+       [-0.0125, -0.0014, 0.0044], [-0.0125, -0.0014, -0.0044],
+       [-0.0141, 0.0022, 0.0038], [-0.0141, 0.0044, 0.0], [-0.0141, 0.0022, -0.0038],
+       [-0.0187, 0.0016, -0.0025], [-0.0187, 0.00315, 0.0], [-0.0187, 0.0016, 0.0025],
+       [-0.0209, 0.0, 0.0]]
 
 features:
   # How a raw taxel reading maps to pressure:

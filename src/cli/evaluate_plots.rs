@@ -2,32 +2,45 @@
 //! Fig. 7), the posterior over time of a few grasps (Fig. 1), and how far the confidences can be
 //! trusted: the reliability diagram and accuracy against coverage.
 
-use super::plot::{line_chart, ChartSpec, Series};
+use super::plot::{bar_chart, line_chart, Bar, ChartSpec, Series};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use stork::evaluation::calibration::{reliability, risk_coverage, Scored, CALIBRATION_BINS};
 use stork::evaluation::{mean_sd, Accuracies, RepeatResult, BLOCK_TRIALS};
 
-/// Writes `reliability.png` (accuracy against mean confidence per bin, every repeat's grasps
-/// pooled, beside the diagonal of perfect calibration) and `risk_coverage.png` (accuracy
-/// against the fraction of grasps kept as the threshold moves).
-fn calibration_plots(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<PathBuf>> {
-    let scored: Vec<Scored> = results.iter().flat_map(|r| r.scored.clone()).collect();
-    let bins: Vec<(f64, f64)> = reliability(&scored, CALIBRATION_BINS)
+/// The bars of the reliability diagram: one per confidence bin that holds a grasp (of
+/// [`CALIBRATION_BINS`] equal-width bins over [0, 1]), spanning the bin, as high as the
+/// accuracy of its grasps, labelled with how many they are; empty bins have none.
+pub fn reliability_bars(scored: &[Scored]) -> Vec<Bar> {
+    reliability(scored, CALIBRATION_BINS)
         .iter()
         .filter(|b| b.count > 0)
-        .map(|b| (b.confidence, b.accuracy))
-        .collect();
+        .map(|b| Bar {
+            lo: b.lo,
+            hi: b.hi,
+            value: b.accuracy,
+            label: b.count.to_string(),
+        })
+        .collect()
+}
+
+/// Writes `reliability.png` (a bar per confidence bin holding grasps, as high as their
+/// accuracy and labelled with their count, every repeat's grasps pooled, beside the diagonal
+/// of perfect calibration) and `risk_coverage.png` (accuracy against the fraction of grasps
+/// kept as the threshold moves).
+fn calibration_plots(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<PathBuf>> {
+    let scored: Vec<Scored> = results.iter().flat_map(|r| r.scored.clone()).collect();
     let reliability_path = dir.join("reliability.png");
     let spec = ChartSpec {
-        y_range: Some((0.0, 1.0)),
+        // Room above a bar at 1 for its count.
+        y_range: Some((0.0, 1.08)),
         ..ChartSpec::new(
             &format!(
                 "Reliability, {streams} streams, {} grasps of {} shuffles, {CALIBRATION_BINS} bins",
                 scored.len(),
                 results.len()
             ),
-            "mean final confidence in the bin",
+            "final confidence (bins; the number above a bar: its grasps)",
             "accuracy in the bin",
         )
     };
@@ -35,10 +48,13 @@ fn calibration_plots(dir: &Path, results: &[RepeatResult], streams: &str) -> Res
         dashed: true,
         ..Series::line("perfect calibration", vec![(0.0, 0.0), (1.0, 1.0)])
     };
-    line_chart(
+    bar_chart(
         &reliability_path,
         &spec,
-        &[Series::line("STORK-TC", bins), diagonal],
+        "STORK-TC: accuracy per bin",
+        &reliability_bars(&scored),
+        &[diagonal],
+        (0.0, 1.0),
     )?;
     let coverage_path = dir.join("risk_coverage.png");
     let points: Vec<(f64, f64)> = risk_coverage(&scored)
@@ -137,4 +153,60 @@ pub fn write(dir: &Path, results: &[RepeatResult], streams: &str) -> Result<Vec<
     }
     written.extend(calibration_plots(dir, results, streams)?);
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reliability_bars_are_the_bins_holding_grasps_with_their_counts() {
+        let w = 1.0 / CALIBRATION_BINS as f64;
+        // Three grasps in the first bin (one right), two in the bin of 0.5, four at 1 (in the
+        // last bin, three right); every other bin empty.
+        let grasps: Vec<Scored> = [(0.01, true), (0.02, false), (0.03, false)]
+            .into_iter()
+            .chain([(0.5, true), (0.5 + w / 4.0, true)])
+            .chain([(1.0, true), (1.0, true), (0.999, true), (1.0, false)])
+            .map(|(c, r)| Scored::of_decision(c, r))
+            .collect();
+        let bars = reliability_bars(&grasps);
+        let middle = (0.5 * CALIBRATION_BINS as f64) as usize;
+        let last = CALIBRATION_BINS - 1;
+        let expected: Vec<(f64, f64, f64, &str)> =
+            [(0, 1.0 / 3.0, "3"), (middle, 1.0, "2"), (last, 0.75, "4")]
+                .into_iter()
+                .map(|(b, acc, n)| (b as f64 * w, (b + 1) as f64 * w, acc, n))
+                .collect();
+        let got: Vec<(f64, f64, f64, &str)> = bars
+            .iter()
+            .map(|b| (b.lo, b.hi, b.value, b.label.as_str()))
+            .collect();
+        assert_eq!(got.len(), expected.len(), "{got:?}");
+        for (g, e) in got.iter().zip(&expected) {
+            assert!(
+                (g.0 - e.0).abs() < 1e-12
+                    && (g.1 - e.1).abs() < 1e-12
+                    && (g.2 - e.2).abs() < 1e-12
+                    && g.3 == e.3,
+                "{got:?} is not {expected:?}"
+            );
+        }
+        assert!(reliability_bars(&[]).is_empty());
+        // The chart draws from them.
+        let dir = std::env::temp_dir().join(format!("stork-reliability-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("reliability.png");
+        bar_chart(
+            &path,
+            &ChartSpec::new("r", "x", "y"),
+            "bars",
+            &bars,
+            &[],
+            (0.0, 1.0),
+        )
+        .unwrap();
+        assert_eq!(&std::fs::read(&path).unwrap()[1..4], b"PNG");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

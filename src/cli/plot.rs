@@ -1,13 +1,15 @@
 //! Line charts as PNG files (plotters, bitmap backend), with the font shipped in
 //! `assets/fonts` so that no system font is needed.
 //!
-//! One generic entry point, [`line_chart`]: any number of named series of (x, y) points, solid
-//! or dashed, optionally with vertical error bars, on linear or logarithmic axes.
+//! Two entry points: [`line_chart`], any number of named series of (x, y) points, solid or
+//! dashed, optionally with vertical error bars, on linear or logarithmic axes; and
+//! [`bar_chart`], labelled bars each spanning an x interval, with lines over them.
 
 use anyhow::{anyhow, Context, Result};
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 use std::sync::Once;
 
@@ -92,6 +94,20 @@ impl Series {
             dashed: false,
         }
     }
+}
+
+/// One bar of a [`bar_chart`]: spans `lo..hi` on x and rises from 0 to `value`, with `label`
+/// written above it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    /// Left edge.
+    pub lo: f64,
+    /// Right edge.
+    pub hi: f64,
+    /// Height.
+    pub value: f64,
+    /// Written above the bar (e.g. how many samples it holds).
+    pub label: String,
 }
 
 fn register_font() {
@@ -229,6 +245,31 @@ where
     X::CoordDescType: ValueFormatter<f64>,
     Y::CoordDescType: ValueFormatter<f64>,
 {
+    let mut chart = axes(root, spec, x, y)?;
+    draw_lines(&mut chart, spec, series, 0)?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+/// A chart drawn on `DB` with the axes `X` and `Y`.
+type Chart<'a, DB, X, Y> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<<X as AsRangedCoord>::CoordDescType, <Y as AsRangedCoord>::CoordDescType>,
+>;
+
+/// The chart's axes with their ticks, grid and labels, and the title above.
+fn axes<'a, DB: DrawingBackend, X, Y>(
+    root: &'a DrawingArea<DB, Shift>,
+    spec: &ChartSpec,
+    x: X,
+    y: Y,
+) -> Result<Chart<'a, DB, X, Y>>
+where
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
     let err = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
     let mut chart = ChartBuilder::on(root)
         .caption(&spec.title, (FAMILY, 24))
@@ -248,11 +289,42 @@ where
         .y_label_formatter(&tick_label)
         .draw()
         .map_err(err)?;
+    Ok(chart)
+}
+
+/// The legend box, at `position`.
+fn legend<'a, DB: DrawingBackend + 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    position: SeriesLabelPosition,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))
+}
+
+/// Draws `series` (colours from `first_colour` on in [`PALETTE`]) with their error bars and
+/// legend entries.
+fn draw_lines<'a, DB: DrawingBackend + 'a, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    spec: &ChartSpec,
+    series: &[Series],
+    first_colour: usize,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let err = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
     let visible = |&(x, y): &(f64, f64)| {
         x.is_finite() && y.is_finite() && (!spec.log_x || x > 0.0) && (!spec.log_y || y > 0.0)
     };
     for (i, s) in series.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
+        let color = PALETTE[(first_colour + i) % PALETTE.len()];
         let style = ShapeStyle::from(&color).stroke_width(2);
         let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(visible).collect();
         let anno = if s.dashed {
@@ -283,15 +355,78 @@ where
             chart.draw_series(bars).map_err(err)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(err)?;
     Ok(())
+}
+
+/// Draws `bars` (named `name` in the legend, each labelled above) and `lines` over them as a
+/// chart on linear axes into the PNG file `path`; x spans `x_range`, y `spec.y_range` or one
+/// fitted to the bars and lines.
+pub fn bar_chart(
+    path: &Path,
+    spec: &ChartSpec,
+    name: &str,
+    bars: &[Bar],
+    lines: &[Series],
+    x_range: (f64, f64),
+) -> Result<()> {
+    register_font();
+    let ys = bars
+        .iter()
+        .flat_map(|b| [0.0, b.value])
+        .chain(lines.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
+    let (y0, y1) = match spec.y_range {
+        Some((lo, hi)) if lo < hi => (lo, hi),
+        Some((lo, hi)) => {
+            return Err(anyhow!(
+                "chart `{}`: y range {lo}..{hi} must be increasing",
+                spec.title
+            ))
+        }
+        None => axis_range(ys, false).unwrap_or((0.0, 1.0)),
+    };
+    let (x0, x1) = x_range;
+    let root = BitMapBackend::new(path, spec.size).into_drawing_area();
+    let drawn =
+        (|| {
+            let err = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
+            root.fill(&WHITE).map_err(err)?;
+            let mut chart = axes(&root, spec, x0..x1, y0..y1)?;
+            let colour = PALETTE[0];
+            let fill = colour.mix(0.55).filled();
+            let shown: Vec<&Bar> = bars
+                .iter()
+                .filter(|b| b.lo.is_finite() && b.hi.is_finite() && b.value.is_finite())
+                .collect();
+            chart
+                .draw_series(
+                    shown
+                        .iter()
+                        .map(|b| Rectangle::new([(b.lo, 0.0), (b.hi, b.value)], fill)),
+                )
+                .map_err(err)?
+                .label(name)
+                .legend(move |(lx, ly)| Rectangle::new([(lx, ly - 6), (lx + 20, ly + 6)], fill));
+            chart
+                .draw_series(shown.iter().map(|b| {
+                    Rectangle::new([(b.lo, 0.0), (b.hi, b.value)], colour.stroke_width(1))
+                }))
+                .map_err(err)?;
+            let above =
+                TextStyle::from((FAMILY, 13).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom));
+            chart
+                .draw_series(shown.iter().map(|b| {
+                    Text::new(
+                        b.label.clone(),
+                        ((b.lo + b.hi) / 2.0, b.value),
+                        above.clone(),
+                    )
+                }))
+                .map_err(err)?;
+            draw_lines(&mut chart, spec, lines, 1)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+            root.present().map_err(err)
+        })();
+    drawn.with_context(|| format!("cannot draw the chart {}", path.display()))
 }
 
 #[cfg(test)]

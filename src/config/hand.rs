@@ -5,7 +5,7 @@ use super::ConfigError;
 use crate::rule::Rule;
 use crate::tactile::{
     FeatureSettings, HandProfile, Normalisation, Patch, ProfileError, TaxelConvention,
-    ICUB_FINGERS, ICUB_JOINTS, ICUB_PROFILE, ICUB_TAXELS,
+    ICUB_FINGERS, ICUB_JOINTS, ICUB_PROFILE, ICUB_TAXELS, ICUB_TAXEL_POSITIONS,
 };
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +35,15 @@ pub struct RawHand {
     /// Raw-taxel convention of each patch: empty for `features.taxel_convention` everywhere,
     /// one value for every patch, or one per patch.
     pub conventions: Vec<RawTaxelConvention>,
+    /// The pressures each patch's heat map spans on the station, `[low, high]`: empty for 0 to
+    /// the highest pressure seen, one range for every patch, or one per patch.
+    pub pressure_ranges: Vec<[f64; 2]>,
+    /// Where each patch's taxels sit, one `[x, y, z]` per taxel in metres in the patch's frame
+    /// (the station draws them there): empty for none (a grid), one list for every patch, or
+    /// one per patch. Left out of a `hand:` section, none (the iCub's belong to the iCub
+    /// profile, the default without a `hand:` section).
+    #[serde(default)]
+    pub taxel_positions: Vec<Vec<[f64; 3]>>,
 }
 
 impl Default for RawHand {
@@ -46,6 +55,8 @@ impl Default for RawHand {
             patches: ICUB_FINGERS.map(String::from).to_vec(),
             taxels: vec![ICUB_TAXELS as u32],
             conventions: Vec::new(),
+            pressure_ranges: Vec::new(),
+            taxel_positions: vec![ICUB_TAXEL_POSITIONS.to_vec()],
         }
     }
 }
@@ -86,15 +97,30 @@ impl RawHand {
                 })
                 .collect(),
         };
+        let ranges = match self.pressure_ranges.as_slice() {
+            [] => vec![None; n],
+            given => per_patch("hand.pressure_ranges", given, n)?
+                .into_iter()
+                .map(|[low, high]| Some((low, high)))
+                .collect(),
+        };
+        let positions = match self.taxel_positions.as_slice() {
+            [] => vec![None; n],
+            given => per_patch("hand.taxel_positions", given, n)?
+                .into_iter()
+                .map(Some)
+                .collect(),
+        };
         let patches = self
             .patches
             .iter()
             .zip(taxels)
             .zip(conventions)
-            .map(|((name, taxels), convention)| Patch {
-                name: name.clone(),
-                taxels: taxels as usize,
-                convention,
+            .zip(ranges.into_iter().zip(positions))
+            .map(|(((name, taxels), convention), (range, positions))| Patch {
+                positions,
+                pressure_range: range,
+                ..Patch::new(name, taxels as usize, convention)
             })
             .collect();
         HandProfile::new(&self.name, self.joints.clone(), patches).map_err(|e| {
@@ -104,6 +130,10 @@ impl RawHand {
                 ProfileError::Names { list: "joint", .. } => "hand.joints",
                 ProfileError::Names { .. } => "hand.patches",
                 ProfileError::NoTaxels(_) => "hand.taxels",
+                ProfileError::PositionCount { .. } | ProfileError::PositionNotFinite { .. } => {
+                    "hand.taxel_positions"
+                }
+                ProfileError::PressureRange { .. } => "hand.pressure_ranges",
             };
             ConfigError::Hand { key, source: e }
         })

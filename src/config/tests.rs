@@ -281,3 +281,84 @@ fn unknown_keys_and_types_are_refused_with_a_location() {
         .to_string();
     assert!(e.contains("line 2") || e.contains("2:"), "{e}");
 }
+
+#[test]
+fn taxel_positions_and_pressure_ranges_are_checked_per_patch() {
+    use crate::tactile::{HandLayout, ICUB_TAXEL_POSITIONS};
+    // The shipped profile: every iCub fingertip laid out as published, its layout unchanged.
+    let c = Config::from_yaml("").unwrap();
+    let h = c.features().hand();
+    assert!(h
+        .patches()
+        .iter()
+        .all(|p| p.positions.as_deref() == Some(&ICUB_TAXEL_POSITIONS[..])));
+    assert_eq!(h.layout(), HandLayout::icub());
+    assert!(h.patches().iter().all(|p| p.pressure_range.is_none()));
+    // Positions and ranges are no part of what a saved model records.
+    let bare: Vec<_> = h
+        .patches()
+        .iter()
+        .map(|p| crate::tactile::Patch::new(&p.name, p.taxels, p.convention))
+        .collect();
+    let bare = crate::tactile::HandProfile::new(h.name(), h.joints().to_vec(), bare).unwrap();
+    assert_eq!(bare.layout(), h.layout());
+    // A hand section without positions: none; one range for all, or one per patch.
+    let c = Config::from_yaml(
+        "hand: {name: pads, joints: [], patches: [l, r], taxels: [2], \
+         pressure_ranges: [[0, 40]], taxel_positions: [[[0, 0, 0], [0.01, 0, 0]], [[0, 0, 0], [0, 0.01, 0]]]}",
+    )
+    .unwrap();
+    let h = c.features().hand();
+    assert_eq!(
+        h.patches()[1].positions,
+        Some(vec![[0.0; 3], [0.0, 0.01, 0.0]])
+    );
+    assert_eq!(h.patches()[1].pressure_range, Some((0.0, 40.0)));
+    let c =
+        Config::from_yaml("hand: {name: pads, joints: [], patches: [l, r], taxels: [2]}").unwrap();
+    assert!(c
+        .features()
+        .hand()
+        .patches()
+        .iter()
+        .all(|p| p.positions.is_none()));
+    let refused = |yaml: &str| match refusal(yaml) {
+        ConfigError::Hand { key, source } => (key, source),
+        e => panic!("{yaml}: {e:?}"),
+    };
+    let (key, e) = refused(
+        "hand: {patches: [a, b], taxels: [3, 2], taxel_positions: [[[0, 0, 0], [1, 0, 0]]]}",
+    );
+    assert_eq!(key, "hand.taxel_positions");
+    assert_eq!(
+        e,
+        ProfileError::PositionCount {
+            patch: "a".into(),
+            taxels: 3,
+            positions: 2
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "patch \"a\" has 3 taxels but 2 taxel positions: one per taxel"
+    );
+    let (key, e) = refused("hand: {patches: [a], taxels: [1], taxel_positions: [[[0, .nan, 0]]]}");
+    assert_eq!(key, "hand.taxel_positions");
+    assert!(
+        matches!(e, ProfileError::PositionNotFinite { taxel: 0, .. }),
+        "{e:?}"
+    );
+    let (key, e) = refused("hand: {patches: [a, b], pressure_ranges: [[0, 10], [5, 5]]}");
+    assert_eq!(key, "hand.pressure_ranges");
+    assert_eq!(
+        e.to_string(),
+        "patch \"b\": pressure range [5, 5] must be finite with low < high"
+    );
+    assert_eq!(
+        broken("hand: {patches: [a, b, c], pressure_ranges: [[0, 1], [0, 1]]}"),
+        (
+            "hand.pressure_ranges".to_string(),
+            Rule::OnePerPatch { patches: 3, got: 2 }
+        )
+    );
+}

@@ -47,6 +47,54 @@ pub struct PatchView {
     pub name: String,
     /// Pressures by the patch's convention (0 = untouched).
     pub values: Vec<f32>,
+    /// The pressures its heat map spans, `[low, high]`: the profile's pressure range, else 0 to
+    /// the highest pressure seen on the patch so far.
+    pub scale: [f32; 2],
+}
+
+/// How the page lays out one patch's taxels, fixed for a run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PatchLayout {
+    /// Patch name.
+    pub name: String,
+    /// Where each taxel is drawn, `[across, down]`, the taxel positions of the profile seen along
+    /// the axis they spread least on, scaled so that the wider side spans 0 to 1 (`None`: the
+    /// profile gives no positions, the page draws a grid).
+    pub positions: Option<Vec<[f64; 2]>>,
+}
+
+/// Positions in 3-D seen along the axis they spread least on (the last such axis on a tie):
+/// the other two axes in order, the first across and the second up, as `[across, down]`
+/// scaled so that the wider side spans 0 to 1 (every point at 0 when they all coincide).
+pub fn project(positions: &[[f64; 3]]) -> Vec<[f64; 2]> {
+    let range = |k: usize| {
+        let (lo, hi) = positions
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p[k]), hi.max(p[k]))
+            });
+        (lo, hi)
+    };
+    let spread = |k: usize| {
+        let (lo, hi) = range(k);
+        hi - lo
+    };
+    let drop = (0..3)
+        .rev()
+        .min_by(|&a, &b| spread(a).total_cmp(&spread(b)))
+        .unwrap_or(2);
+    let [a, b] = match drop {
+        0 => [1, 2],
+        1 => [0, 2],
+        _ => [0, 1],
+    };
+    let ((a0, _), (_, b1)) = (range(a), range(b));
+    let span = spread(a).max(spread(b));
+    let scale = if span > 0.0 { 1.0 / span } else { 0.0 };
+    positions
+        .iter()
+        .map(|p| [(p[a] - a0) * scale, (b1 - p[b]) * scale])
+        .collect()
 }
 
 /// One joint's latest position.
@@ -156,6 +204,8 @@ pub struct Board {
     pub source: &'static str,
     /// The hand profile.
     pub hand: String,
+    /// How each patch's taxels are laid out, in the profile's order.
+    pub patches: Vec<PatchLayout>,
     /// The confidence a decision needs.
     pub threshold: f64,
     /// Where the experts are saved.
@@ -222,6 +272,8 @@ pub struct Feed {
     joint_names: Vec<String>,
     /// The profile's patches, in order.
     patch_names: Vec<String>,
+    /// Each patch's pressure range, if the profile gives one.
+    pressure_ranges: Vec<Option<(f64, f64)>>,
 }
 
 impl Feed {
@@ -243,6 +295,14 @@ impl Feed {
         let mut board = Board {
             source,
             hand: hand.layout().to_string(),
+            patches: hand
+                .patches()
+                .iter()
+                .map(|p| PatchLayout {
+                    name: p.name.clone(),
+                    positions: p.positions.as_deref().map(project),
+                })
+                .collect(),
             threshold,
             model_dir,
             ..Board::default()
@@ -257,6 +317,7 @@ impl Feed {
                 kept,
                 joint_names: hand.joints().to_vec(),
                 patch_names: hand.patches().iter().map(|p| p.name.clone()).collect(),
+                pressure_ranges: hand.patches().iter().map(|p| p.pressure_range).collect(),
             },
             Watchers {
                 live: live_rx,
@@ -274,37 +335,40 @@ impl Feed {
     /// patch's pressures under its convention) become the latest (in place, no allocation once
     /// sized).
     pub fn sensors(&self, sensors: &Sensors) {
+        self.show(sensors.messages(), sensors.joints(), sensors.pressures());
+    }
+
+    /// The sensor values after `messages` accepted messages become the latest.
+    fn show(&self, messages: u64, joints: &[f64], pressures: &[Vec<f64>]) {
         self.live.send_if_modified(|l| {
-            if l.sensor_messages == sensors.messages() {
+            if l.sensor_messages == messages {
                 return false;
             }
-            l.sensor_messages = sensors.messages();
-            l.joints
-                .resize_with(sensors.joints().len(), JointView::default);
-            for ((j, &position), name) in l
-                .joints
-                .iter_mut()
-                .zip(sensors.joints())
-                .zip(&self.joint_names)
-            {
+            l.sensor_messages = messages;
+            l.joints.resize_with(joints.len(), JointView::default);
+            for ((j, &position), name) in l.joints.iter_mut().zip(joints).zip(&self.joint_names) {
                 if &j.name != name {
                     j.name.clone_from(name);
                 }
                 j.position = position;
             }
-            l.patches
-                .resize_with(sensors.pressures().len(), PatchView::default);
-            for ((p, pressures), name) in l
+            l.patches.resize_with(pressures.len(), PatchView::default);
+            for (((p, pressures), name), range) in l
                 .patches
                 .iter_mut()
-                .zip(sensors.pressures())
+                .zip(pressures)
                 .zip(&self.patch_names)
+                .zip(&self.pressure_ranges)
             {
                 if &p.name != name {
                     p.name.clone_from(name);
                 }
                 p.values.clear();
                 p.values.extend(pressures.iter().map(|&v| v as f32));
+                p.scale = match *range {
+                    Some((low, high)) => [low as f32, high as f32],
+                    None => [0.0, p.values.iter().fold(p.scale[1], |m, &v| m.max(v))],
+                };
             }
             true
         });

@@ -318,3 +318,100 @@ fn the_new_object_bar_follows_the_posterior_and_needs_label_follows_the_label_re
     let e = e.expect("grasp 6 is in the log");
     assert!(!e.labellable && !e.needs_label, "{e:?}");
 }
+
+#[test]
+fn each_patch_is_scaled_by_its_range_or_the_highest_pressure_seen() {
+    use crate::tactile::Patch;
+    let c = TaxelConvention::Compensated;
+    let hand = HandProfile::new(
+        "pads",
+        vec![],
+        vec![
+            Patch::new("left", 3, c),
+            Patch {
+                pressure_range: Some((5.0, 40.0)),
+                ..Patch::new("right", 2, c)
+            },
+        ],
+    )
+    .unwrap();
+    let (f, w) = Feed::new(
+        "node",
+        &hand,
+        16,
+        0.99,
+        String::new(),
+        &ListClassesResponse::default(),
+    );
+    let mut scales = Vec::new();
+    let messages = [
+        ([1.0, 13.0, 2.0], [7.0, 9.0]),
+        ([0.0, 4.0, 38.0], [50.0, 0.0]),
+        ([3.0, 1.0, 0.0], [1.0, 1.0]),
+    ];
+    for (k, (left, right)) in messages.into_iter().enumerate() {
+        f.show(k as u64 + 1, &[], &[left.to_vec(), right.to_vec()]);
+        let live = w.live.borrow().clone();
+        scales.push((live.patches[0].scale, live.patches[1].scale));
+    }
+    // The left patch follows the highest pressure seen so far, the right keeps its range.
+    assert_eq!(
+        scales,
+        [
+            ([0.0, 13.0], [5.0, 40.0]),
+            ([0.0, 38.0], [5.0, 40.0]),
+            ([0.0, 38.0], [5.0, 40.0])
+        ]
+    );
+}
+
+#[test]
+fn taxel_positions_are_laid_out_as_seen_along_their_thinnest_axis() {
+    use crate::tactile::ICUB_TAXEL_POSITIONS;
+    let (_, w) = feed();
+    let board = w.board.borrow().clone();
+    assert_eq!(board.patches.len(), 5);
+    let at = board.patches[1].positions.clone().expect("iCub positions");
+    assert_eq!(board.patches[1].name, "index");
+    assert_eq!(at, project(&ICUB_TAXEL_POSITIONS));
+    // The iCub fingertip spreads least along y (out of the pad): seen along it, x across
+    // (the tip, taxel 11, at the left end; the first row, taxels 0-2, at the right end) and z up.
+    assert_eq!(at[11][0], 0.0);
+    for (k, p) in at.iter().enumerate().take(3) {
+        assert!((p[0] - 1.0).abs() < 1e-12, "{k}: {p:?}");
+    }
+    assert!(at[3][1] < at[1][1] && at[1][1] < at[4][1], "{at:?}");
+    for (i, p) in at.iter().enumerate() {
+        assert!(
+            (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]),
+            "{p:?}"
+        );
+        for q in &at[..i] {
+            assert!(
+                (p[0] - q[0]).hypot(p[1] - q[1]) > 0.1,
+                "{i}: {p:?} near {q:?}"
+            );
+        }
+    }
+    // A flat patch in its x-y plane is seen from above; coinciding points all sit at 0.
+    assert_eq!(
+        project(&[[0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [0.0, 1.0, 1.0]]),
+        [[0.0, 0.5], [1.0, 0.5], [0.0, 0.0]]
+    );
+    assert_eq!(project(&[[1.0, 1.0, 1.0]; 2]), [[0.0, 0.0]; 2]);
+    // A profile without positions: a grid.
+    let (f, _) = Feed::new(
+        "node",
+        &HandProfile::new(
+            "pads",
+            vec![],
+            vec![crate::tactile::Patch::new("p", 4, TaxelConvention::DATASET)],
+        )
+        .unwrap(),
+        16,
+        0.99,
+        String::new(),
+        &ListClassesResponse::default(),
+    );
+    assert_eq!(f.snapshot().1.patches[0].positions, None);
+}

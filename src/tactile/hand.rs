@@ -42,6 +42,26 @@ pub struct Patch {
     pub taxels: usize,
     /// How its raw readings map to pressure.
     pub convention: TaxelConvention,
+    /// Where its taxels sit: one `[x, y, z]` per taxel, in taxel order, in metres in the
+    /// patch's own frame (`None`: not known). For drawing only: it is no part of the
+    /// [`HandLayout`] a saved model records.
+    pub positions: Option<Vec<[f64; 3]>>,
+    /// The pressures (under its convention) its heat map spans, `(low, high)` with
+    /// `low < high` (`None`: 0 to the highest pressure seen). For drawing only.
+    pub pressure_range: Option<(f64, f64)>,
+}
+
+impl Patch {
+    /// A patch of `taxels` taxels under `convention`, without positions or pressure range.
+    pub fn new(name: &str, taxels: usize, convention: TaxelConvention) -> Self {
+        Self {
+            name: name.to_string(),
+            taxels,
+            convention,
+            positions: None,
+            pressure_range: None,
+        }
+    }
 }
 
 /// What a saved model records of the hand it learned from: the profile's name, its joints and
@@ -110,6 +130,36 @@ pub enum ProfileError {
     /// A patch with no taxels.
     #[error("patch {0:?} has 0 taxels, a patch has at least 1")]
     NoTaxels(String),
+    /// Taxel positions that are not one per taxel.
+    #[error("patch {patch:?} has {taxels} taxels but {positions} taxel positions: one per taxel")]
+    PositionCount {
+        /// The patch.
+        patch: String,
+        /// Its taxels.
+        taxels: usize,
+        /// The positions given.
+        positions: usize,
+    },
+    /// A taxel position with a coordinate that is not finite.
+    #[error("patch {patch:?}: taxel {taxel} is at {position:?}, coordinates must be finite")]
+    PositionNotFinite {
+        /// The patch.
+        patch: String,
+        /// The taxel (0-based).
+        taxel: usize,
+        /// Its position as given.
+        position: [f64; 3],
+    },
+    /// A pressure range that is not finite and increasing.
+    #[error("patch {patch:?}: pressure range [{low}, {high}] must be finite with low < high")]
+    PressureRange {
+        /// The patch.
+        patch: String,
+        /// Its low end.
+        low: f64,
+        /// Its high end.
+        high: f64,
+    },
 }
 
 /// Checks a list of names: each non-empty, none twice.
@@ -123,6 +173,41 @@ fn distinct(list: &'static str, names: &[String]) -> Result<(), ProfileError> {
             continue;
         };
         return Err(ProfileError::Names { list, rule });
+    }
+    Ok(())
+}
+
+/// Checks a patch's taxel positions (one per taxel, finite) and pressure range (finite,
+/// increasing).
+fn check_drawing(p: &Patch) -> Result<(), ProfileError> {
+    if let Some(positions) = &p.positions {
+        if positions.len() != p.taxels {
+            return Err(ProfileError::PositionCount {
+                patch: p.name.clone(),
+                taxels: p.taxels,
+                positions: positions.len(),
+            });
+        }
+        if let Some((taxel, &position)) = positions
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !x.iter().all(|c| c.is_finite()))
+        {
+            return Err(ProfileError::PositionNotFinite {
+                patch: p.name.clone(),
+                taxel,
+                position,
+            });
+        }
+    }
+    if let Some((low, high)) = p.pressure_range {
+        if !(low.is_finite() && high.is_finite() && low < high) {
+            return Err(ProfileError::PressureRange {
+                patch: p.name.clone(),
+                low,
+                high,
+            });
+        }
     }
     Ok(())
 }
@@ -151,6 +236,9 @@ impl HandProfile {
         if let Some(p) = patches.iter().find(|p| p.taxels == 0) {
             return Err(ProfileError::NoTaxels(p.name.clone()));
         }
+        for p in &patches {
+            check_drawing(p)?;
+        }
         Ok(Self {
             name: name.to_string(),
             joints,
@@ -158,14 +246,14 @@ impl HandProfile {
         })
     }
 
-    /// The iCub right hand: joints 7-15 and five fingertips of 12 taxels, all in `convention`.
+    /// The iCub right hand: joints 7-15 and five fingertips of 12 taxels, all in `convention`,
+    /// each with the taxel positions [`ICUB_TAXEL_POSITIONS`].
     pub fn icub(convention: TaxelConvention) -> Self {
         let patches = ICUB_FINGERS
             .iter()
             .map(|f| Patch {
-                name: f.to_string(),
-                taxels: ICUB_TAXELS,
-                convention,
+                positions: Some(ICUB_TAXEL_POSITIONS.to_vec()),
+                ..Patch::new(f, ICUB_TAXELS, convention)
             })
             .collect();
         Self::new(
@@ -186,7 +274,8 @@ impl HandProfile {
         &self.joints
     }
 
-    /// Patches, in observation order.
+    /// Patches, in observation order, each with its taxel positions and pressure range when
+    /// the profile gives them.
     pub fn patches(&self) -> &[Patch] {
         &self.patches
     }

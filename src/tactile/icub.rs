@@ -21,6 +21,26 @@ pub const ICUB_JOINTS: [&str; 9] = [
 pub const ICUB_FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
 /// Taxels per iCub fingertip.
 pub const ICUB_TAXELS: usize = 12;
+/// Where the 12 taxels of an iCub fingertip sit, in taxel order, in metres: the taxel centres
+/// IIT publishes for the iCub FTx2 fingertip (`icub-tech-iit/electronics-boards-public`,
+/// `sensor-boards/ftx2`, precise to about 0.5 mm), in its root frame: origin on the rotation
+/// axis of the fingertip's support, x along the finger (the tip at x = -20.9 mm), y out of the
+/// pad (the pad faces +y), z across the finger. Taxels 0-2 and 5-7 are two rows across the pad,
+/// 3 and 4 on its sides, 8-10 where it curves round to the tip, 11 at the tip.
+pub const ICUB_TAXEL_POSITIONS: [[f64; 3]; ICUB_TAXELS] = [
+    [-0.0103, 0.0022, -0.0038],
+    [-0.0103, 0.0044, 0.0],
+    [-0.0103, 0.0022, 0.0038],
+    [-0.0125, -0.0014, 0.0044],
+    [-0.0125, -0.0014, -0.0044],
+    [-0.0141, 0.0022, 0.0038],
+    [-0.0141, 0.0044, 0.0],
+    [-0.0141, 0.0022, -0.0038],
+    [-0.0187, 0.0016, -0.0025],
+    [-0.0187, 0.00315, 0.0],
+    [-0.0187, 0.0016, 0.0025],
+    [-0.0209, 0.0, 0.0],
+];
 /// Values per observation of the iCub right hand: 9 joints + 5 x 5 moments.
 pub const ICUB_OBS_DIM: usize = ICUB_JOINTS.len() + ICUB_FINGERS.len() * MOMENTS_PER_PATCH;
 /// Name of the default profile.

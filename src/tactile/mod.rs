@@ -17,6 +17,7 @@ pub use features::{moments, FeatureError, FeatureExtractor, FeatureSettings, Nor
 pub use hand::{HandLayout, HandProfile, Patch, ProfileError, TaxelConvention};
 pub use icub::{
     IcubSelection, NotIcub, ICUB_FINGERS, ICUB_JOINTS, ICUB_OBS_DIM, ICUB_PROFILE, ICUB_TAXELS,
+    ICUB_TAXEL_POSITIONS,
 };
 
 /// Moments per patch: mean, std, skewness, max, min.

@@ -96,11 +96,7 @@ fn normalisation_maps_ranges() {
 }
 
 fn patch(name: &str, taxels: usize, convention: TaxelConvention) -> Patch {
-    Patch {
-        name: name.into(),
-        taxels,
-        convention,
-    }
+    Patch::new(name, taxels, convention)
 }
 
 #[test]

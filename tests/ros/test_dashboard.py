@@ -24,7 +24,7 @@ import urllib.parse
 import pytest
 
 from conftest import DATASET, ROOT, NodeProcess, stork_binary
-from helpers import Client, read_grasp
+from helpers import FINGERS, JOINTS, Client, read_grasp
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
@@ -298,7 +298,7 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
         badge = page.row(1).find_element(page.By.CSS_SELECTOR, ".badge.needs")
         assert "new object" in badge.get_attribute("title"), badge.get_attribute("title")
         _, answer = page.teach(1, "book")
-        assert "new class" in answer, answer
+        assert answer.count("new class") == 1, answer
         wait_for(lambda: expert_file(model_dir, "book").exists(), what="book's model file")
         assert list(client.list_classes().classes) == ["book"]
         page.until(lambda d: page.css('#classes tr[data-class="book"]'), "book listed")
@@ -326,9 +326,74 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
         assert asked == (decision.passed or decision.novel), (decision, client.label_requests)
         page.until(lambda d: ("needs-label" in page.row(2).get_attribute("class")) == asked,
                    "grasp 2's row marked as the label request says")
+        check_joint_names(page)
+        # A third grasp ends on the slice of grasps 1-2 with the highest pressure: each patch's
+        # heat map spans 0 to the highest pressure it has seen, that taxel at the hot end.
+        sent = read_grasp(DATASET / "book_1.txt") + slices
+        highest = {f: max([0.0] + [255.0 - v for _, taxels in sent for v in taxels[k]]) for k, f in enumerate(FINGERS)}
+        hottest = max(FINGERS, key=highest.get)
+        k = FINGERS.index(hottest)
+        peak = max(range(len(sent)), key=lambda i: max(255.0 - v for v in sent[i][1][k]))
+        third = sent[:peak + 1][-12:]
+        client.send_grasp(third, 3, period=0.1)
+        page.until(lambda d: page.text("grasp") == "3" and page.text("step") == str(len(third)),
+                   "grasp 3's last step shown")
+        check_heat_map(page, highest, hottest, [255.0 - v for v in third[-1][1][k]])
         assert not page.console_errors(), page.console_errors()
     finally:
         client.destroy_node()
+
+
+HOT = "rgb(127, 29, 29)"  # the hot end of the page's colour map
+
+
+def scale_text(x):
+    """A scale's end as the page's legend writes it: at most one decimal."""
+    return f"{round(x, 1):g}"
+
+
+def check_heat_map(page, highest, hottest, last):
+    """Each patch's legend reads 0 to the highest pressure it has seen; its taxels sit where the
+    iCub profile puts them; on `hottest`, showing pressures `last`, a taxel at its highest is
+    drawn at the hot end of the colour map and a taxel below half of it is not."""
+    patches = page.d.execute_script("""
+        return [...document.querySelectorAll('#taxels .patch')].map((p) => ({
+            name: p.dataset.name, scale: p.querySelector('.range').textContent,
+            field: !!p.querySelector('.field'),
+            cells: [...p.querySelectorAll('.cell')].map((c) => {
+                const r = c.getBoundingClientRect();
+                return {value: Number(c.dataset.value), colour: getComputedStyle(c).backgroundColor,
+                        x: r.left, y: r.top, w: r.width};
+            })}));""")
+    assert [p["name"] for p in patches] == FINGERS, patches
+    for p in patches:
+        assert p["scale"] == f"0–{scale_text(highest[p['name']])}", (p["name"], p["scale"], highest)
+        # Laid out as on the fingertip: 12 round taxels, none over another, the tip (taxel 11)
+        # leftmost.
+        cells = p["cells"]
+        assert p["field"] and len(cells) == 12, p
+        for i, a in enumerate(cells):
+            for b in cells[:i]:
+                assert ((a["x"] - b["x"]) ** 2 + (a["y"] - b["y"]) ** 2) ** 0.5 >= a["w"], (p["name"], a, b)
+        assert min(c["x"] for c in cells) == cells[11]["x"], cells
+    cells = next(p for p in patches if p["name"] == hottest)["cells"]
+    assert [c["value"] for c in cells] == last, (cells, last)
+    top = highest[hottest]
+    assert max(last) == top > 0, (last, top)
+    for c in cells:
+        if c["value"] == top:
+            assert c["colour"] == HOT, c
+        elif c["value"] < top / 2:
+            assert c["colour"] != HOT, c
+
+
+def check_joint_names(page):
+    """Every joint's name is shown whole."""
+    names = page.d.execute_script("""
+        return [...document.querySelectorAll('#joints .jn')].map((n) => ({
+            text: n.textContent, whole: n.scrollWidth <= n.clientWidth && n.getBoundingClientRect().width > 0}));""")
+    assert [n["text"] for n in names] == JOINTS, names
+    assert all(n["whole"] for n in names), names
 
 
 def request(port, method, path, body=b"", headers=None):
@@ -405,7 +470,9 @@ def test_api_refuses_requests_without_token_from_other_origins_and_malformed(tmp
              json.dumps({"grasp_id": grasp, "label": "a/b"}).encode(), dict(auth, Origin=same), 400, "invalid_label"),
             # DNS rebinding: another name resolving to loopback, its own origin, the right token.
             ("another host name", "/api/label", good,
-             dict(auth, Host=f"evil.example:{port}", Origin=f"http://evil.example:{port}"), 401, None),
+             dict(auth, Host=f"evil.example:{port}", Origin=f"http://evil.example:{port}"), 421, "wrong_host"),
+            ("cross-site, Origin and Host alike", "/api/label", good,
+             dict(auth, Origin=same, **{"Sec-Fetch-Site": "cross-site"}), 403, "cross_origin"),
             ("body over 64 KiB", "/api/label",
              json.dumps({"grasp_id": grasp, "label": "y" * (100 << 10)}).encode(), dict(auth, Origin=same), 413, None),
         ]
@@ -419,7 +486,8 @@ def test_api_refuses_requests_without_token_from_other_origins_and_malformed(tmp
             status, _ = request(port, "GET", path)
             assert status == 401, (what, status)
         rebound = {"Host": f"evil.example:{port}"}
-        assert request(port, "GET", f"/api/state?token={token}", headers=rebound)[0] == 401
+        status, answer = request(port, "GET", f"/api/state?token={token}", headers=rebound)
+        assert (status, answer and answer.get("reason")) == (421, "wrong_host"), (status, answer)
         assert request(port, "GET", "/", headers=rebound)[0] == 421
         assert request(port, "GET", f"/api/state?token={token}", headers={"Host": f"localhost:{port}"})[0] == 200
         assert not list(model_dir.glob("*.expert")), sorted(os.listdir(model_dir))

@@ -9,17 +9,19 @@
 //!   `{"label": "..."}`: teaching, answered as the `stork/label` and `stork/forget_class`
 //!   services answer.
 //!
-//! Every route but the page needs the access token (`Authorization: Bearer T`, or `?token=T`
-//! where a browser cannot set a header); teaching also needs a same-origin request (an `Origin`
-//! equal to `http://` + `Host`) with a JSON body of at most [`MAX_BODY`] bytes, and its label
-//! passes the rule the service applies before it reaches the node.
+//! On a loopback address every route answers only requests naming it by its address or
+//! `localhost` in `Host` (421 `wrong_host` otherwise). Every route but the page needs the
+//! access token (`Authorization: Bearer T`, or `?token=T` where a browser cannot set a header);
+//! teaching also needs a same-origin request (an `Origin` equal to `http://` + `Host`) with a
+//! JSON body of at most [`MAX_BODY`] bytes, and its label passes the rule the service applies
+//! before it reaches the node.
 
 mod access;
 
 use super::{Command, Station, Watchers};
 use crate::classifier::validate_label;
+use access::generate_token;
 pub use access::{check_token, parse_addr};
-use access::{generate_token, unauthorised};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Query, State};
@@ -281,12 +283,8 @@ impl App {
 }
 
 async fn page(State(app): State<App>, headers: HeaderMap) -> Response {
-    if !app.host_ok(&headers) {
-        return refuse(
-            StatusCode::MISDIRECTED_REQUEST,
-            "wrong_host",
-            "this server listens on loopback: open it by its address or localhost",
-        );
+    if let Err(r) = app.check_host(&headers) {
+        return r.response();
     }
     let headers = [
         (header::CONTENT_TYPE, "text/html; charset=utf-8"),
@@ -309,8 +307,8 @@ async fn state(
     headers: HeaderMap,
     Query(q): Query<TokenQuery>,
 ) -> Response {
-    if !app.authorised(&headers, q.token.as_deref()) {
-        return unauthorised();
+    if let Err(r) = app.authorised(&headers, q.token.as_deref()) {
+        return r.response();
     }
     let body = app.state_json(true, true);
     (
@@ -355,8 +353,8 @@ async fn events(
     headers: HeaderMap,
     Query(q): Query<TokenQuery>,
 ) -> Response {
-    if !app.authorised(&headers, q.token.as_deref()) {
-        return unauthorised();
+    if let Err(r) = app.authorised(&headers, q.token.as_deref()) {
+        return r.response();
     }
     let Some(slot) = PageSlot::take(&app.pages) else {
         return refuse(
@@ -458,7 +456,7 @@ where
     T: serde::Serialize,
 {
     let run = async {
-        app.check_teaching(headers)?;
+        app.check_teaching(headers).map_err(|r| r.response())?;
         let body = read_body(body)?;
         let b: B = body_of(&body, shape)?;
         checked_label(label_of(&b))?;
