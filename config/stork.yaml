@@ -20,10 +20,10 @@ hand:
   # Raw-taxel convention of each patch (inverted or compensated, as features.taxel_convention):
   # [] = features.taxel_convention for every patch, or one value for all, or one per patch.
   conventions: []
-  # For the labelling station only (no part of the observation or of a saved model's profile;
-  # set in the file, not as ROS parameters):
-  # The pressures each patch's heat map spans, [low, high]: [] = 0 to the highest pressure seen
-  # so far on that patch, or one range for all, or one per patch (e.g. [[0.0, 40.0]]).
+  # For the labelling station and the RViz markers only (no part of the observation or of a
+  # saved model's profile; set in the file, not as ROS parameters):
+  # The pressures each patch's heat map spans, [low, high]: [] = the lowest to the highest
+  # pressure seen so far on that patch, or one range for all, or one per patch (e.g. [[0.0, 40.0]]).
   pressure_ranges: []
   # Where each patch's taxels sit, one [x, y, z] per taxel in metres in the patch's frame (the
   # station draws them there, seen along the axis they spread least on): [] = a grid, or one

@@ -47,9 +47,13 @@ pub struct PatchView {
     pub name: String,
     /// Pressures by the patch's convention (0 = untouched).
     pub values: Vec<f32>,
-    /// The pressures its heat map spans, `[low, high]`: the profile's pressure range, else 0 to
-    /// the highest pressure seen on the patch so far.
+    /// The pressures its heat map spans, `[low, high]`: the profile's pressure range, else the
+    /// lowest to the highest pressure seen on the patch so far (so a fingertip at rest, whose
+    /// taxels read a little above 0, is drawn cold and a press hot).
     pub scale: [f32; 2],
+    /// Whether a message has set the running scale.
+    #[serde(skip)]
+    seen: bool,
 }
 
 /// How the page lays out one patch's taxels, fixed for a run.
@@ -367,7 +371,18 @@ impl Feed {
                 p.values.extend(pressures.iter().map(|&v| v as f32));
                 p.scale = match *range {
                     Some((low, high)) => [low as f32, high as f32],
-                    None => [0.0, p.values.iter().fold(p.scale[1], |m, &v| m.max(v))],
+                    None if p.values.is_empty() => p.scale,
+                    None => {
+                        let [mut low, mut high] = p.scale;
+                        if !p.seen {
+                            (low, high) = (f32::INFINITY, f32::NEG_INFINITY);
+                            p.seen = true;
+                        }
+                        for &v in &p.values {
+                            (low, high) = (low.min(v), high.max(v));
+                        }
+                        [low, high]
+                    }
                 };
             }
             true

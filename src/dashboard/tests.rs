@@ -358,11 +358,12 @@ fn each_patch_is_scaled_by_its_range_or_the_highest_pressure_seen() {
         let live = w.live.borrow().clone();
         scales.push((live.patches[0].scale, live.patches[1].scale));
     }
-    // The left patch follows the highest pressure seen so far, the right keeps its range.
+    // The left patch follows the lowest and highest pressures seen so far, the right keeps
+    // its range.
     assert_eq!(
         scales,
         [
-            ([0.0, 13.0], [5.0, 40.0]),
+            ([1.0, 13.0], [5.0, 40.0]),
             ([0.0, 38.0], [5.0, 40.0]),
             ([0.0, 38.0], [5.0, 40.0])
         ]

@@ -143,10 +143,11 @@ impl<R> Goals<R> {
     }
 
     /// A decision: the one at the end of the open goal's grasp ends the goal (succeeded, or
-    /// canceled when a cancel ended it); the replies to its waiting result requests.
-    pub fn decision(&mut self, d: &GraspDecision) -> Vec<Reply<R>> {
+    /// canceled when a cancel ended it); the replies to its waiting result requests (`None`:
+    /// no goal ended).
+    pub fn decision(&mut self, d: &GraspDecision) -> Option<Vec<Reply<R>>> {
         if d.early || self.open_grasp() != Some(d.grasp_id) {
-            return Vec::new();
+            return None;
         }
         let o = self.open.take().expect("open");
         let status = if o.canceling {
@@ -154,7 +155,7 @@ impl<R> Goals<R> {
         } else {
             status::SUCCEEDED
         };
-        self.end(o, status, d.clone())
+        Some(self.end(o, status, d.clone()))
     }
 
     /// The open goal's grasp ended without a decision (the node was deactivated, or shut
@@ -305,8 +306,8 @@ mod tests {
         assert!(g.posterior(&posterior(7, 3)).unwrap().limit_reached);
         // A result request before the end waits; an early decision does not end the goal.
         assert!(g.result_request([2; 16], 10).is_none());
-        assert!(g.decision(&decision(7, true)).is_empty());
-        let replies = g.decision(&decision(7, false));
+        assert!(g.decision(&decision(7, true)).is_none());
+        let replies = g.decision(&decision(7, false)).unwrap();
         assert_eq!(replies.len(), 1);
         let (req, st, result) = &replies[0];
         assert_eq!((*req, *st), (10, status::SUCCEEDED));
@@ -345,7 +346,7 @@ mod tests {
         assert!(!g
             .posterior(&posterior(1, 99))
             .is_none_or(|p| p.limit_reached));
-        let r = g.decision(&decision(1, false));
+        let r = g.decision(&decision(1, false)).unwrap();
         assert!(r.is_empty(), "no request waited");
         assert_eq!(g.result_request([3; 16], 1).unwrap().1, status::CANCELED);
         assert_eq!(g.cancel(&req([3; 16], 0)).0, cancel::GOAL_TERMINATED);

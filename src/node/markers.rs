@@ -1,7 +1,8 @@
 //! The node's RViz markers (`stork/markers`): a text marker with the best class, its confidence
 //! and whether the grasp looks new, in `node.marker_frame`; and, for each patch whose taxel
-//! positions the hand profile gives, its taxels as spheres coloured by pressure, in the patch's
-//! frame (named after the patch).
+//! positions the hand profile gives, its taxels as spheres coloured by pressure (over the
+//! patch's configured range, else from the lowest to the highest pressure of the message), in
+//! the patch's frame (named after the patch).
 
 use crate::interface::markers::{ColorRgba, Marker, MarkerArray, Point, Pose, Quaternion, Vector3};
 use crate::interface::msg::{ClassPosterior, Header, Time};
@@ -23,8 +24,8 @@ pub struct PatchView<'a> {
     pub positions: &'a [[f64; 3]],
     /// Its latest pressures (as many as positions; missing ones are drawn as 0).
     pub pressures: &'a [f64],
-    /// The pressure drawn at the hot end of the colour scale.
-    pub full_scale: f64,
+    /// The pressures drawn at the cold and the hot end of the colour scale.
+    pub span: (f64, f64),
 }
 
 /// The text of the decision marker: `book 0.93`, or `new object 0.81 (best book 0.12)`.
@@ -41,10 +42,10 @@ pub fn decision_text(p: &ClassPosterior) -> String {
     format!("{} {:.2}", p.best_class, p.confidence)
 }
 
-/// A pressure as a colour: dark blue (none) through red to yellow (`full_scale` or more).
-pub fn heat(pressure: f64, full_scale: f64) -> ColorRgba {
-    let x = if full_scale > 0.0 {
-        (pressure / full_scale).clamp(0.0, 1.0)
+/// A pressure as a colour: dark blue (`low` or less) through red to yellow (`high` or more).
+pub fn heat(pressure: f64, (low, high): (f64, f64)) -> ColorRgba {
+    let x = if high > low {
+        ((pressure - low) / (high - low)).clamp(0.0, 1.0)
     } else {
         0.0
     } as f32;
@@ -122,7 +123,7 @@ pub fn markers(frame: &str, p: &ClassPosterior, patches: &[PatchView<'_>]) -> Ma
                 z: q[2],
             });
             let pressure = patch.pressures.get(k).copied().unwrap_or(0.0);
-            m.colors.push(heat(pressure, patch.full_scale));
+            m.colors.push(heat(pressure, patch.span));
         }
         out.push(m);
     }
@@ -159,7 +160,7 @@ mod tests {
             name: "index",
             positions: &positions,
             pressures: &[0.0, 40.0],
-            full_scale: 20.0,
+            span: (0.0, 20.0),
         }];
         let a = markers("r_hand", &posterior("book", 0.9, 0.05), &patches);
         assert_eq!(a.markers.len(), 2);
@@ -175,7 +176,7 @@ mod tests {
         );
         assert_eq!(taxels.points.len(), 2);
         assert_eq!(taxels.points[1].y, 0.005);
-        assert_eq!(taxels.colors[0], heat(0.0, 20.0));
+        assert_eq!(taxels.colors[0], heat(0.0, (0.0, 20.0)));
         assert_eq!(
             taxels.colors[1],
             ColorRgba {

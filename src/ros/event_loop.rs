@@ -345,11 +345,6 @@ struct Shell<'a> {
     out: Vec<Output>,
 }
 
-/// The taxel positions of a patch, where the hand profile gives them.
-fn taxel_positions(_patch: &crate::tactile::Patch) -> Option<&[[f64; 3]]> {
-    None
-}
-
 /// Why the node's services refuse while it is not active.
 fn not_active(state: State) -> String {
     format!("the node is {state}: it serves this only while active (stork/change_state)")
@@ -407,12 +402,20 @@ impl Shell<'_> {
             .iter()
             .zip(pressures)
             .filter_map(|(patch, pressures)| {
-                let positions = taxel_positions(patch)?;
+                let positions = patch.positions.as_deref()?;
+                // The configured range, else the message's lowest to highest pressure.
+                let span = patch.pressure_range.unwrap_or_else(|| {
+                    pressures
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &p| {
+                            (lo.min(p), hi.max(p))
+                        })
+                });
                 Some(PatchView {
                     name: &patch.name,
                     positions,
                     pressures,
-                    full_scale: pressures.iter().copied().fold(1.0, f64::max),
+                    span,
                 })
             })
             .collect();
@@ -503,7 +506,7 @@ impl Shell<'_> {
                     .async_publish(d.clone())
                     .await
                     .map_err(|e| format!("{e:?}"));
-                if !d.early && self.action.goals.statuses().iter().any(|_| true) {
+                if let Some(replies) = replies {
                     let r = self
                         .action
                         .send(replies)

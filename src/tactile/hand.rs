@@ -47,7 +47,7 @@ pub struct Patch {
     /// [`HandLayout`] a saved model records.
     pub positions: Option<Vec<[f64; 3]>>,
     /// The pressures (under its convention) its heat map spans, `(low, high)` with
-    /// `low < high` (`None`: 0 to the highest pressure seen). For drawing only.
+    /// `low < high` (`None`: the lowest to the highest pressure seen). For drawing only.
     pub pressure_range: Option<(f64, f64)>,
 }
 

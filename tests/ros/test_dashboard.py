@@ -328,9 +328,11 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
                    "grasp 2's row marked as the label request says")
         check_joint_names(page)
         # A third grasp ends on the slice of grasps 1-2 with the highest pressure: each patch's
-        # heat map spans 0 to the highest pressure it has seen, that taxel at the hot end.
+        # heat map spans the lowest to the highest pressure it has seen, that taxel at the hot
+        # end.
         sent = read_grasp(DATASET / "book_1.txt") + slices
         highest = {f: max([0.0] + [255.0 - v for _, taxels in sent for v in taxels[k]]) for k, f in enumerate(FINGERS)}
+        lowest = {f: min(255.0 - v for _, taxels in sent for v in taxels[k]) for k, f in enumerate(FINGERS)}
         hottest = max(FINGERS, key=highest.get)
         k = FINGERS.index(hottest)
         peak = max(range(len(sent)), key=lambda i: max(255.0 - v for v in sent[i][1][k]))
@@ -338,7 +340,7 @@ def test_node_grasps_appear_and_are_taught_through_the_page(ros, browser, model_
         client.send_grasp(third, 3, period=0.1)
         page.until(lambda d: page.text("grasp") == "3" and page.text("step") == str(len(third)),
                    "grasp 3's last step shown")
-        check_heat_map(page, highest, hottest, [255.0 - v for v in third[-1][1][k]])
+        check_heat_map(page, lowest, highest, hottest, [255.0 - v for v in third[-1][1][k]])
         assert not page.console_errors(), page.console_errors()
     finally:
         client.destroy_node()
@@ -352,8 +354,8 @@ def scale_text(x):
     return f"{round(x, 1):g}"
 
 
-def check_heat_map(page, highest, hottest, last):
-    """Each patch's legend reads 0 to the highest pressure it has seen; its taxels sit where the
+def check_heat_map(page, lowest, highest, hottest, last):
+    """Each patch's legend reads the lowest to the highest pressure it has seen; its taxels sit where the
     iCub profile puts them; on `hottest`, showing pressures `last`, a taxel at its highest is
     drawn at the hot end of the colour map and a taxel below half of it is not."""
     patches = page.d.execute_script("""
@@ -367,7 +369,8 @@ def check_heat_map(page, highest, hottest, last):
             })}));""")
     assert [p["name"] for p in patches] == FINGERS, patches
     for p in patches:
-        assert p["scale"] == f"0–{scale_text(highest[p['name']])}", (p["name"], p["scale"], highest)
+        want = f"{scale_text(lowest[p['name']])}–{scale_text(highest[p['name']])}"
+        assert p["scale"] == want, (p["name"], p["scale"], lowest, highest)
         # Laid out as on the fingertip: 12 round taxels, none over another, the tip (taxel 11)
         # leftmost.
         cells = p["cells"]
@@ -383,7 +386,7 @@ def check_heat_map(page, highest, hottest, last):
     for c in cells:
         if c["value"] == top:
             assert c["colour"] == HOT, c
-        elif c["value"] < top / 2:
+        elif c["value"] < (lowest[hottest] + top) / 2:
             assert c["colour"] != HOT, c
 
 

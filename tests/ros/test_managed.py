@@ -282,6 +282,15 @@ def test_markers_name_the_best_class_in_the_marker_frame(ros, model_dir):
         t = text[0]
         assert t.type == Marker.TEXT_VIEW_FACING and t.header.frame_id == "r_hand"
         assert t.text == "new object 1.00", t.text
+        # The iCub profile gives its fingertips' taxel positions: one sphere list per patch, in
+        # the patch's frame, a sphere per taxel coloured by pressure.
+        spheres = [k for k in m.markers[-1].markers if k.ns == "stork/taxels"]
+        assert [k.header.frame_id for k in spheres] == ["thumb", "index", "middle", "ring", "little"]
+        for k in spheres:
+            assert k.type == Marker.SPHERE_LIST and len(k.points) == 12 and len(k.colors) == 12
+            assert all(max(abs(p.x), abs(p.y), abs(p.z)) < 0.03 for p in k.points), "within a fingertip"
+        # Somewhere a taxel is pressed harder than another: the colours differ.
+        assert any(len({(c.r, c.g, c.b) for c in k.colors}) > 1 for k in spheres)
         assert m.label(1, "book").success
         m.markers.clear()
         m.send_grasp(BOOK2, 2)
