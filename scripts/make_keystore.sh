@@ -83,6 +83,7 @@ role_topics() { # role_topics ROLE publish|subscribe
   case "$1:$2" in
     node:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" \
+        "rt/${P}stork/markers" "rt/${P}stork/transition_event" "rt/${P}stork/classify_grasp/_action/*" \
         "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
     node:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
         "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
@@ -90,11 +91,13 @@ role_topics() { # role_topics ROLE publish|subscribe
         "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
     labeller:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
         "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" \
+        "rt/${P}stork/markers" "rt/${P}stork/transition_event" "rt/${P}stork/classify_grasp/_action/*" \
         "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
     observer:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rq/${P}stork/list_classesRequest" ;;
     observer:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
         "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" "rt/${P}diagnostics" \
+        "rt/${P}stork/markers" "rt/${P}stork/transition_event" "rt/${P}stork/classify_grasp/_action/*" \
         "rr/${P}stork/list_classesReply" ;;
     *) echo "error: unknown role ${1} (node, labeller, observer)" >&2; exit 2 ;;
   esac
