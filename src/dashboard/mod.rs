@@ -9,18 +9,21 @@
 //! teaching to the owner as [`Command`]s, which [`serve_command`] carries out exactly as the
 //! node's services do.
 
+mod commands;
+mod layout;
 pub mod live;
 #[cfg(feature = "dashboard")]
 pub mod server;
 
-use crate::interface::msg::{ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse};
-use crate::node::store::ExpertStore;
-use crate::node::{LabelRefused, Learned, NodeCore, Observer};
+use crate::interface::msg::ListClassesResponse;
+use crate::node::{LabelRefused, Learned, Observer};
 use crate::pipeline::{Output, Sensors};
 use crate::tactile::HandProfile;
+pub use commands::{log_label, next_command, serve_command, Command};
+pub use layout::{project, PatchLayout};
 use serde::Serialize;
 use std::collections::VecDeque;
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{mpsc, watch};
 
 /// Decisions the board keeps, newest first.
 pub const LOG_KEPT: usize = 100;
@@ -54,51 +57,6 @@ pub struct PatchView {
     /// Whether a message has set the running scale.
     #[serde(skip)]
     seen: bool,
-}
-
-/// How the page lays out one patch's taxels, fixed for a run.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct PatchLayout {
-    /// Patch name.
-    pub name: String,
-    /// Where each taxel is drawn, `[across, down]`, the taxel positions of the profile seen along
-    /// the axis they spread least on, scaled so that the wider side spans 0 to 1 (`None`: the
-    /// profile gives no positions, the page draws a grid).
-    pub positions: Option<Vec<[f64; 2]>>,
-}
-
-/// Positions in 3-D seen along the axis they spread least on (the last such axis on a tie):
-/// the other two axes in order, the first across and the second up, as `[across, down]`
-/// scaled so that the wider side spans 0 to 1 (every point at 0 when they all coincide).
-pub fn project(positions: &[[f64; 3]]) -> Vec<[f64; 2]> {
-    let range = |k: usize| {
-        let (lo, hi) = positions
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p[k]), hi.max(p[k]))
-            });
-        (lo, hi)
-    };
-    let spread = |k: usize| {
-        let (lo, hi) = range(k);
-        hi - lo
-    };
-    let drop = (0..3)
-        .rev()
-        .min_by(|&a, &b| spread(a).total_cmp(&spread(b)))
-        .unwrap_or(2);
-    let [a, b] = match drop {
-        0 => [1, 2],
-        1 => [0, 2],
-        _ => [0, 1],
-    };
-    let ((a0, _), (_, b1)) = (range(a), range(b));
-    let span = spread(a).max(spread(b));
-    let scale = if span > 0.0 { 1.0 / span } else { 0.0 };
-    positions
-        .iter()
-        .map(|p| [(p[a] - a0) * scale, (b1 - p[b]) * scale])
-        .collect()
 }
 
 /// One joint's latest position.
@@ -224,27 +182,6 @@ pub struct Board {
     pub waiting_for_label: Option<u64>,
     /// A replay has played every grasp (the page keeps serving).
     pub finished: bool,
-}
-
-/// Teaching sent by a page, carried out by the task that owns the node's state.
-#[derive(Debug)]
-pub enum Command {
-    /// Learn a finished grasp's label, as `stork/label` does.
-    Label {
-        /// The grasp (0 = the most recent).
-        grasp_id: u64,
-        /// Its true label.
-        label: String,
-        /// Where the answer goes.
-        reply: oneshot::Sender<LabelFeedbackResponse>,
-    },
-    /// Forget a class, as `stork/forget_class` does.
-    Forget {
-        /// The class.
-        label: String,
-        /// Where the answer goes.
-        reply: oneshot::Sender<ForgetClassResponse>,
-    },
 }
 
 /// The reading ends of a [`Feed`], for the server.
@@ -577,48 +514,6 @@ fn class_views(
         .collect()
 }
 
-/// Carries out a page's command on the node's state, as the node's services do, and writes
-/// the outcome to the feed; returns the grasp a label was learned for.
-pub fn serve_command<S: ExpertStore>(
-    core: &mut NodeCore<S>,
-    feed: &Feed,
-    command: Command,
-) -> Option<u64> {
-    match command {
-        Command::Label {
-            grasp_id,
-            label,
-            reply,
-        } => {
-            let now = crate::clock::system_now();
-            let (answer, learned) = core.serve_label(grasp_id, &label, now, Some(feed));
-            log_label(&answer);
-            // A page that went away needs no answer.
-            let _ = reply.send(answer);
-            learned
-        }
-        Command::Forget { label, reply } => {
-            let answer = core.serve_forget(&label, Some(feed));
-            if answer.success {
-                log::info!("{}", answer.message);
-            } else {
-                log::warn!("forget refused: {}", answer.message);
-            }
-            let _ = reply.send(answer);
-            None
-        }
-    }
-}
-
-/// Logs the answer to a label, as the node's service logs it.
-pub fn log_label(answer: &LabelFeedbackResponse) {
-    if answer.success {
-        log::info!("{}", answer.message);
-    } else {
-        log::warn!("label refused: {}", answer.message);
-    }
-}
-
 impl Observer for Feed {
     fn taken(&self, sensors: &Sensors, out: &[Output]) {
         self.sensors(sensors);
@@ -636,14 +531,6 @@ impl Observer for Feed {
 
     fn forgot(&self, classes: &ListClassesResponse) {
         self.classes(classes);
-    }
-}
-
-/// The next command, or (without a station) a future that never completes.
-pub async fn next_command(commands: &mut Option<mpsc::Receiver<Command>>) -> Option<Command> {
-    match commands {
-        Some(c) => c.recv().await,
-        None => std::future::pending().await,
     }
 }
 

@@ -256,44 +256,42 @@ fn log_directive(value: &str) -> Result<String, RosArgsError> {
     }
 }
 
-/// The log filter (`env_logger` syntax) the `--log-level` flags of `args` (from `--ros-args`
-/// on) give, `None` without one: a bare level sets every logger, named levels add to it (warn
-/// when no bare level is given), the last flag for a name wins.
-pub fn log_filter(args: &[String]) -> Result<Option<String>, RosArgsError> {
-    let mut base = None;
-    let mut named = Vec::new();
+/// The `--log-level` flags of `args` (from `--ros-args` on), in order, as directives: `LEVEL`
+/// or `TARGET=LEVEL` (see [`log_directive`]).
+fn log_directives(args: &[String]) -> Result<Vec<String>, RosArgsError> {
+    let mut out = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         if a != "--log-level" {
             continue;
         }
         let Some(v) = it.next() else { break };
-        let d = log_directive(v)?;
-        if d.contains('=') {
-            named.push(d);
-        } else {
-            base = Some(d);
-        }
+        out.push(log_directive(v)?);
     }
-    if base.is_none() && named.is_empty() {
+    Ok(out)
+}
+
+/// The log filter (`env_logger` syntax) the `--log-level` flags of `args` (from `--ros-args`
+/// on) give, `None` without one: a bare level sets every logger, named levels add to it (warn
+/// when no bare level is given), the last flag for a name wins.
+pub fn log_filter(args: &[String]) -> Result<Option<String>, RosArgsError> {
+    let directives = log_directives(args)?;
+    if directives.is_empty() {
         return Ok(None);
     }
-    let mut spec = vec![base.unwrap_or_else(|| "warn".to_string())];
+    let (named, bare): (Vec<String>, Vec<String>) =
+        directives.into_iter().partition(|d| d.contains('='));
+    let base = bare.last().cloned().unwrap_or_else(|| "warn".to_string());
+    let mut spec = vec![base];
     spec.extend(named);
     Ok(Some(spec.join(",")))
 }
 
 /// The lowest level the node logs to `/rosout`: info, as rclcpp's default, or what
-/// `--log-level` sets for every logger or for the node's (`stork`).
+/// `--log-level` sets for every logger or for the node's (`stork`), the last flag winning.
 pub fn node_log_level(args: &[String]) -> Result<log::Level, RosArgsError> {
     let mut level = log::Level::Info;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        if a != "--log-level" {
-            continue;
-        }
-        let Some(v) = it.next() else { break };
-        let d = log_directive(v)?;
+    for d in log_directives(args)? {
         let (target, l) = match d.split_once('=') {
             Some((t, l)) => (Some(t), l),
             None => (None, d.as_str()),

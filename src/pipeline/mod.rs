@@ -11,6 +11,7 @@
 //! in place.
 
 pub mod counters;
+mod decisions;
 pub mod grasps;
 pub mod input;
 pub mod pairing;
@@ -28,12 +29,13 @@ pub use sensors::Sensors;
 pub use settings::{Handling, Settings};
 pub use stamps::StampRules;
 
-use crate::classifier::{ClassifyError, Decision, Expert, GraspRecord, LearnOutcome, StorkTc};
+use crate::classifier::{ClassifyError, Expert, GraspRecord, LearnOutcome, StorkTc};
 use crate::interface::msg::{
     ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
     ListClassesResponse, TactileState,
 };
 use crate::tactile::{FeatureExtractor, RawSlice};
+use decisions::{decision_msg, label_request};
 use grasps::Grasps;
 use input::{stamp_of, Encoders, InputChecks, Taxels};
 use pairing::{Pairing, Released};
@@ -569,37 +571,4 @@ impl Pipeline {
     pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
         self.tc.forget(label)
     }
-}
-
-fn decision_msg(header: &Header, grasp_id: u64, d: &Decision) -> GraspDecision {
-    GraspDecision {
-        header: header.clone(),
-        grasp_id,
-        label: d.label.clone(),
-        confidence: d.confidence,
-        passed: d.passed,
-        early: d.early,
-        novel: d.novel,
-        new_probability: d.new_probability,
-        steps: d.steps,
-    }
-}
-
-/// The label request of an end decision that is passed or novel.
-fn label_request(header: &Header, grasp_id: u64, d: &Decision) -> Option<LabelRequest> {
-    (d.passed || d.novel).then(|| LabelRequest {
-        header: header.clone(),
-        grasp_id,
-        best_class: d.label.clone(),
-        confidence: d.confidence,
-        new_probability: d.new_probability,
-        novel: d.novel,
-        passed: d.passed,
-        reason: if d.novel {
-            LabelRequest::NEW_OBJECT
-        } else {
-            LabelRequest::BELOW_THRESHOLD
-        }
-        .to_string(),
-    })
 }

@@ -10,127 +10,32 @@
 //! the model directory, shutdown does what is needed of these and finalizes. The node's services
 //! and the classify action exist throughout and refuse, saying why, unless it is active.
 
-use super::action::{ClassifyServer, GoalRequest};
-use super::dds::{context, dds, publisher, qos, server, subscribe, subscribe_as, RosError};
+use super::action::ClassifyServer;
+use super::dds::{context, dds, publisher, qos, server, subscribe, RosError};
 use super::lifecycle::{all_states, graph, state_of, transitions_of, LifecycleEntities};
+use super::params::declare;
+use super::shell::{forget_refused, label_refused, Active, NodeClock, Shell};
 use crate::clock::system_now;
 use crate::config::{Config, RawConfig};
-use crate::dashboard::{next_command, serve_command, Command, Feed, Station};
-use crate::interface::lifecycle::ChangeStateResponse;
-use crate::interface::msg::{
-    ForgetClassResponse, GraspEvent, Header, LabelFeedbackResponse, ListClassesResponse,
-    SaveModelsResponse, Time,
-};
+use crate::dashboard::{next_command, Command, Feed, Station};
+use crate::interface::msg::{ListClassesResponse, SaveModelsResponse};
 use crate::interface::{
-    node_namespace, CLOCK, DECISION, DIAGNOSTICS, FORGET_CLASS, GRASP_EVENT, JOINT_STATES, LABEL,
-    LABEL_REQUEST, LIST_CLASSES, MARKERS, NODE_NAME, POSTERIOR, SAVE_MODELS, TACTILE_STATES,
+    node_namespace, CLOCK, DIAGNOSTICS, FORGET_CLASS, LABEL, LIST_CLASSES, NODE_NAME, SAVE_MODELS,
 };
 use crate::node::diagnostics::Diagnostics;
-use crate::node::lifecycle::{Lifecycle, Outcome, State, Transition};
-use crate::node::markers::{markers, PatchView};
-use crate::node::params::{changed, declared, ParamValue};
+use crate::node::lifecycle::{Lifecycle, State};
 use crate::node::ros_args::USE_SIM_TIME;
 use crate::node::store::ModelStore;
 use crate::node::{NodeCore, Observer};
-use crate::pipeline::{Input, Output, RejectReason};
+use crate::pipeline::{Input, RejectReason};
 use ros2_client::{
-    Gid, MessageInfo, Node, NodeName, NodeOptions, ParameterValue, Publisher, RmwRequestId, Server,
+    MessageInfo, Node, NodeName, NodeOptions, ParameterValue, Publisher, RmwRequestId, Server,
     Subscription,
 };
 use serde::de::DeserializeOwned;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tokio::sync::mpsc::UnboundedSender;
-
-/// Logs to stderr (the `log` crate) and, at or above the node's `/rosout` level, to `/rosout`.
-macro_rules! say {
-    ($shell:expr, $level:ident, $($arg:tt)+) => {{
-        let level = ros2_client::ros2::LogLevel::$level;
-        let rust = match level {
-            ros2_client::ros2::LogLevel::Fatal | ros2_client::ros2::LogLevel::Error => log::Level::Error,
-            ros2_client::ros2::LogLevel::Warn => log::Level::Warn,
-            ros2_client::ros2::LogLevel::Info => log::Level::Info,
-            ros2_client::ros2::LogLevel::Debug => log::Level::Debug,
-        };
-        let to_rosout = rust <= $shell.rosout;
-        if to_rosout || log::log_enabled!(rust) {
-            let msg = format!($($arg)+);
-            log::log!(rust, "{msg}");
-            if to_rosout {
-                ros2_client::rosout!(*$shell.node, level, "{}", msg);
-            }
-        }
-    }};
-}
-
-fn to_ros(v: ParamValue) -> ParameterValue {
-    match v {
-        ParamValue::NotSet => ParameterValue::NotSet,
-        ParamValue::Bool(b) => ParameterValue::Boolean(b),
-        ParamValue::Integer(i) => ParameterValue::Integer(i),
-        ParamValue::Double(d) => ParameterValue::Double(d),
-        ParamValue::String(s) => ParameterValue::String(s),
-        ParamValue::ByteArray(a) => ParameterValue::ByteArray(a),
-        ParamValue::BoolArray(a) => ParameterValue::BooleanArray(a),
-        ParamValue::IntegerArray(a) => ParameterValue::IntegerArray(a),
-        ParamValue::DoubleArray(a) => ParameterValue::DoubleArray(a),
-        ParamValue::StringArray(a) => ParameterValue::StringArray(a),
-    }
-}
-
-fn from_ros(v: &ParameterValue) -> ParamValue {
-    match v.clone() {
-        ParameterValue::NotSet => ParamValue::NotSet,
-        ParameterValue::Boolean(b) => ParamValue::Bool(b),
-        ParameterValue::Integer(i) => ParamValue::Integer(i),
-        ParameterValue::Double(d) => ParamValue::Double(d),
-        ParameterValue::String(s) => ParamValue::String(s),
-        ParameterValue::ByteArray(a) => ParamValue::ByteArray(a),
-        ParameterValue::BooleanArray(a) => ParamValue::BoolArray(a),
-        ParameterValue::IntegerArray(a) => ParamValue::IntegerArray(a),
-        ParameterValue::DoubleArray(a) => ParamValue::DoubleArray(a),
-        ParameterValue::StringArray(a) => ParamValue::StringArray(a),
-    }
-}
-
-/// Declares every parameter on `options`; accepted changes go to `changes`.
-fn declare(
-    options: NodeOptions,
-    raw: &RawConfig,
-    current: Arc<Mutex<RawConfig>>,
-    changes: UnboundedSender<Config>,
-) -> NodeOptions {
-    let mut options = options;
-    for (key, value) in declared(raw) {
-        options = options.declare_parameter(key, to_ros(value));
-    }
-    let for_validator = Arc::clone(&current);
-    // Every set reaches the validator (ros2-client's own type rule would refuse a wrong type
-    // without naming the value), which refuses names that are not parameters of the node.
-    options
-        .allow_undeclared_parameters(true)
-        .parameter_validator(Box::new(move |name, value| {
-            let cur = for_validator
-                .lock()
-                .map_err(|_| "parameter state poisoned".to_string())?;
-            changed(&cur, name, &from_ros(value))
-                .map(|_| ())
-                .map_err(|e| e.to_string())
-        }))
-        .parameter_set_action(Box::new(move |name, value| {
-            let mut cur = current
-                .lock()
-                .map_err(|_| "parameter state poisoned".to_string())?;
-            let (raw, config) = changed(&cur, name, &from_ros(value)).map_err(|e| e.to_string())?;
-            *cur = raw;
-            changes
-                .send(config)
-                .map_err(|_| "the node is shutting down".to_string())?;
-            log::info!("parameter {name} set to {value:?}");
-            Ok(())
-        }))
-}
 
 /// Entities the node has whatever its state.
 struct Entities {
@@ -163,45 +68,6 @@ impl Entities {
             list_srv: server(node, ns, &LIST_CLASSES)?,
             forget_srv: server(node, ns, &FORGET_CLASS)?,
             save_srv: server(node, ns, &SAVE_MODELS)?,
-        })
-    }
-}
-
-/// Entities of an active node: the inputs, and the outputs.
-struct Active {
-    joints: Subscription<crate::interface::msg::JointState>,
-    tactile: Subscription<crate::interface::msg::TactileState>,
-    events: Subscription<crate::interface::msg::GraspEvent>,
-    posterior_pub: Publisher<crate::interface::msg::ClassPosterior>,
-    decision_pub: Publisher<crate::interface::msg::GraspDecision>,
-    label_request_pub: Publisher<crate::interface::msg::LabelRequest>,
-    markers_pub: Publisher<crate::interface::markers::MarkerArray>,
-}
-
-impl Active {
-    fn new(node: &mut Node, config: &Config) -> Result<Self, RosError> {
-        let ns = config.node().namespace();
-        let sensor = config.node().sensor_qos();
-        let tactile = (config.node().tactile_type().package(), "TactileState");
-        Ok(Self {
-            joints: subscribe(node, ns, &JOINT_STATES, &qos(JOINT_STATES.qos, sensor))?,
-            tactile: subscribe_as(
-                node,
-                ns,
-                &TACTILE_STATES,
-                &qos(TACTILE_STATES.qos, sensor),
-                tactile,
-            )?,
-            events: subscribe(node, ns, &GRASP_EVENT, &qos(GRASP_EVENT.qos, sensor))?,
-            posterior_pub: publisher(node, ns, &POSTERIOR, &qos(POSTERIOR.qos, sensor))?,
-            decision_pub: publisher(node, ns, &DECISION, &qos(DECISION.qos, sensor))?,
-            label_request_pub: publisher(
-                node,
-                ns,
-                &LABEL_REQUEST,
-                &qos(LABEL_REQUEST.qos, sensor),
-            )?,
-            markers_pub: publisher(node, ns, &MARKERS, &qos(MARKERS.qos, sensor))?,
         })
     }
 }
@@ -324,496 +190,6 @@ pub async fn serve(
     result
 }
 
-/// The loop's state: the node, its core (once configured), its entities of the active state,
-/// its lifecycle (when managed), the action's goals and what the loop keeps between turns.
-struct Shell<'a> {
-    node: &'a mut Node,
-    config: Config,
-    core: Option<NodeCore<ModelStore>>,
-    active: Option<Active>,
-    life: Option<Lifecycle>,
-    action: ClassifyServer,
-    feed: Option<&'a Feed>,
-    open: Opener,
-    /// The configuration as written, with the parameters set since.
-    current: Arc<Mutex<RawConfig>>,
-    rosout: log::Level,
-    diag: Diagnostics<Gid>,
-    /// The diagnostics' monotonic clock: seconds since the loop started.
-    started: Instant,
-    clock: NodeClock,
-    out: Vec<Output>,
-}
-
-/// Why the node's services refuse while it is not active.
-fn not_active(state: State) -> String {
-    format!("the node is {state}: it serves this only while active (stork/change_state)")
-}
-
-impl Shell<'_> {
-    /// The lifecycle state (active for a plain node).
-    fn state(&self) -> State {
-        self.life.as_ref().map_or(State::Active, Lifecycle::state)
-    }
-
-    /// The core, while the node is active.
-    fn serving(&mut self) -> Result<&mut NodeCore<ModelStore>, String> {
-        let state = self.state();
-        match (&mut self.core, state) {
-            (Some(core), State::Active) => Ok(core),
-            _ => Err(not_active(state)),
-        }
-    }
-
-    fn now(&self) -> Option<f64> {
-        self.clock.now()
-    }
-
-    /// A sensor or grasp-event input taken by the core (refusals logged as `what`); dropped
-    /// while the node is not active.
-    fn take(&mut self, input: Input<'_>, what: &str) -> bool {
-        let now = self.clock.now();
-        if self.state() != State::Active {
-            return false;
-        }
-        let Some(core) = self.core.as_mut() else {
-            return false;
-        };
-        core.set_clock(now);
-        match core.take(input, &mut self.out) {
-            Ok(()) => true,
-            Err(e) => {
-                say!(self, Warn, "{what} refused: {e}");
-                false
-            }
-        }
-    }
-
-    /// The markers of the posterior `p`.
-    fn markers_of(
-        &self,
-        p: &crate::interface::msg::ClassPosterior,
-    ) -> Option<crate::interface::markers::MarkerArray> {
-        let core = self.core.as_ref()?;
-        let pressures = core.pipeline().sensors().pressures();
-        let hand = self.config.features().hand();
-        let views: Vec<PatchView<'_>> = hand
-            .patches()
-            .iter()
-            .zip(pressures)
-            .filter_map(|(patch, pressures)| {
-                let positions = patch.positions.as_deref()?;
-                // The configured range, else the message's lowest to highest pressure.
-                let span = patch.pressure_range.unwrap_or_else(|| {
-                    pressures
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &p| {
-                            (lo.min(p), hi.max(p))
-                        })
-                });
-                Some(PatchView {
-                    name: &patch.name,
-                    positions,
-                    pressures,
-                    span,
-                })
-            })
-            .collect();
-        Some(markers(self.config.node().marker_frame(), p, &views))
-    }
-
-    /// Publishes the outputs taken (and logs the refusals and re-anchorings among them), feeds
-    /// the action its goal's posteriors and decision, and ends the goal's grasp at its step
-    /// limit or a cancel.
-    async fn publish(&mut self) {
-        loop {
-            let mut end_grasp = None;
-            let out = std::mem::take(&mut self.out);
-            for o in &out {
-                self.publish_one(o, &mut end_grasp).await;
-            }
-            self.out = out;
-            self.out.clear();
-            let Some(grasp) = end_grasp else { break };
-            let end = GraspEvent {
-                header: self.header(),
-                event: GraspEvent::END,
-                grasp_id: grasp,
-            };
-            self.take(Input::GraspEvent(&end), "the classify goal's END");
-            if let (Some(f), Some(core)) = (self.feed, self.core.as_ref()) {
-                f.taken(core.pipeline().sensors(), &self.out);
-            }
-        }
-    }
-
-    async fn publish_one(&mut self, o: &Output, end_grasp: &mut Option<u64>) {
-        let Some(active) = self.active.as_ref() else {
-            return;
-        };
-        let sent = match o {
-            Output::Posterior(m) => {
-                if let Some(p) = self.action.goals.posterior(m) {
-                    if let Err(e) = self.action.feedback(p.goal, m) {
-                        say!(self, Warn, "{e}");
-                    }
-                    if p.limit_reached {
-                        *end_grasp = Some(m.grasp_id);
-                    }
-                }
-                if let Some(markers) = self.markers_of(m) {
-                    if let Err(e) = active.markers_pub.async_publish(markers).await {
-                        say!(self, Warn, "markers not published: {e:?}");
-                    }
-                }
-                active
-                    .posterior_pub
-                    .async_publish(m.clone())
-                    .await
-                    .map_err(|e| format!("{e:?}"))
-            }
-            Output::Refused(e) => {
-                say!(self, Warn, "tactile state refused: {e}");
-                Ok(())
-            }
-            Output::Reanchored {
-                topic,
-                from,
-                to,
-                ended,
-            } => {
-                let ended = ended
-                    .map(|g| format!("; grasp {g}, begun before, ended there"))
-                    .unwrap_or_default();
-                say!(self, Warn, "{topic} stamps jumped back from {from:.6} s to {to:.6} s: following the new time base{ended}");
-                Ok(())
-            }
-            Output::Decision(d) => {
-                say!(
-                    self,
-                    Info,
-                    "grasp {}: {:?} ({:.3}{}{}{})",
-                    d.grasp_id,
-                    d.label,
-                    d.confidence,
-                    if d.early { ", early" } else { "" },
-                    if d.passed { ", pass" } else { "" },
-                    if d.novel { ", novel" } else { "" }
-                );
-                let replies = self.action.goals.decision(d);
-                let sent = active
-                    .decision_pub
-                    .async_publish(d.clone())
-                    .await
-                    .map_err(|e| format!("{e:?}"));
-                if let Some(replies) = replies {
-                    let r = self
-                        .action
-                        .send(replies)
-                        .and_then(|()| self.action.publish_statuses());
-                    if let Err(e) = r {
-                        say!(self, Warn, "{e}");
-                    }
-                }
-                sent
-            }
-            Output::LabelRequest(r) => active
-                .label_request_pub
-                .async_publish(r.clone())
-                .await
-                .map_err(|e| format!("{e:?}")),
-        };
-        if let Err(e) = sent {
-            say!(self, Warn, "not published: {e}");
-        }
-    }
-
-    /// A header stamped by the node's clock (0 with simulated time before the first `/clock`).
-    fn header(&self) -> Header {
-        Header {
-            stamp: Time::from_secs_f64(self.now().unwrap_or(0.0)),
-            frame_id: String::new(),
-        }
-    }
-
-    /// A goal request: accepted and its grasp opened, or rejected with the reason logged.
-    fn offer(&mut self, g: &GoalRequest) {
-        let in_progress = self.core.as_ref().and_then(|c| c.pipeline().active_grasp());
-        let state = self.state();
-        let checked = self
-            .action
-            .goals
-            .check(
-                state == State::Active && self.core.is_some(),
-                state.label(),
-                in_progress,
-            )
-            .and_then(|()| {
-                let start = GraspEvent {
-                    header: self.header(),
-                    event: GraspEvent::START,
-                    grasp_id: 0,
-                };
-                let core = self.core.as_mut().expect("active");
-                core.set_clock(self.clock.now());
-                core.take(Input::GraspEvent(&start), &mut self.out)
-                    .map_err(|e| crate::node::classify::GoalRefused::Start(e.to_string()))?;
-                Ok(core.pipeline().active_grasp().expect("a grasp started"))
-            });
-        let accepted_at = Time::from_secs_f64(self.now().unwrap_or_else(system_now));
-        let hex = crate::node::classify::hex(&g.id);
-        match checked {
-            Ok(grasp) => {
-                self.action
-                    .goals
-                    .open(g.id, grasp, g.goal.max_steps, accepted_at.clone());
-                let r = self
-                    .action
-                    .answer_goal(g, true, &accepted_at)
-                    .and_then(|()| self.action.publish_statuses());
-                if let Err(e) = r {
-                    say!(self, Warn, "{e}");
-                }
-                say!(self, Info, "classify goal {hex} accepted: grasp {grasp}");
-            }
-            Err(reason) => {
-                // The action protocol's answer has no reason: it goes to the log and /rosout.
-                say!(self, Info, "classify goal {hex} rejected: {reason}");
-                if let Err(e) = self.action.answer_goal(g, false, &accepted_at) {
-                    say!(self, Warn, "{e}");
-                }
-            }
-        }
-    }
-
-    /// Aborts the open goal (its grasp was abandoned).
-    fn abort_goal(&mut self) {
-        let replies = self.action.goals.abandoned();
-        let r = self
-            .action
-            .send(replies)
-            .and_then(|()| self.action.publish_statuses());
-        if let Err(e) = r {
-            log::warn!("{e}");
-        }
-    }
-
-    /// Takes the action's goal, cancel and result requests that have arrived.
-    async fn serve_action(&mut self) {
-        loop {
-            match self.action.take_goal() {
-                Ok(Some(g)) => self.offer(&g),
-                Ok(None) => break,
-                Err(e) => {
-                    say!(self, Warn, "{e}");
-                    break;
-                }
-            }
-        }
-        match self.action.serve_cancels() {
-            Ok(true) => {
-                if let Some(grasp) = self.action.goals.open_grasp() {
-                    let end = GraspEvent {
-                        header: self.header(),
-                        event: GraspEvent::END,
-                        grasp_id: grasp,
-                    };
-                    self.take(Input::GraspEvent(&end), "the canceled goal's END");
-                }
-            }
-            Ok(false) => {}
-            Err(e) => say!(self, Warn, "{e}"),
-        }
-        if let Err(e) = self.action.serve_results() {
-            say!(self, Warn, "{e}");
-        }
-        if let (Some(f), Some(core)) = (self.feed, self.core.as_ref()) {
-            if !self.out.is_empty() {
-                f.taken(core.pipeline().sensors(), &self.out);
-            }
-        }
-        self.publish().await;
-    }
-
-    /// Abandons the grasp in progress and its goal (input is dropped from now on, as the node
-    /// is not active).
-    fn stop_taking_input(&mut self) {
-        if let Some(id) = self.core.as_mut().and_then(NodeCore::abandon_grasp) {
-            say!(
-                self,
-                Info,
-                "grasp {id} abandoned: the node is no longer active"
-            );
-        }
-        self.abort_goal();
-    }
-
-    /// The work of the transition `t` (the node is in its transition state).
-    fn work(&mut self, t: &Transition) -> Outcome {
-        match (t.start, t.goal, self.state()) {
-            (_, _, State::Configuring) => {
-                let raw = match self.current.lock() {
-                    Ok(r) => r.clone(),
-                    Err(_) => return Outcome::Error,
-                };
-                let config = match raw.validate() {
-                    Ok(c) => c,
-                    Err(e) => {
-                        say!(self, Warn, "configure failed: {e}");
-                        return Outcome::Failure;
-                    }
-                };
-                match (self.open)(&config) {
-                    Ok(core) => {
-                        if let Some(f) = self.feed {
-                            f.classes(&core.list());
-                        }
-                        say!(
-                            self,
-                            Info,
-                            "configured: {} classes in {}",
-                            core.num_classes(),
-                            core.store().dir().display()
-                        );
-                        self.core = Some(core);
-                        self.config = config;
-                        Outcome::Success
-                    }
-                    Err(e) => {
-                        say!(self, Warn, "configure failed: {e}");
-                        Outcome::Failure
-                    }
-                }
-            }
-            (_, _, State::Activating) if self.active.is_some() => {
-                self.diag
-                    .sensor_arrived(self.started.elapsed().as_secs_f64());
-                Outcome::Success
-            }
-            (_, _, State::Activating) => match Active::new(self.node, &self.config) {
-                Ok(a) => {
-                    self.active = Some(a);
-                    // Sensor silence counts from activation.
-                    self.diag
-                        .sensor_arrived(self.started.elapsed().as_secs_f64());
-                    Outcome::Success
-                }
-                Err(e) => {
-                    say!(self, Warn, "activate failed: {e}");
-                    Outcome::Error
-                }
-            },
-            (_, _, State::Deactivating) => {
-                self.stop_taking_input();
-                Outcome::Success
-            }
-            (_, _, State::CleaningUp | State::ShuttingDown | State::ErrorProcessing) => {
-                self.stop_taking_input();
-                self.core = None;
-                if let Some(f) = self.feed {
-                    f.classes(&ListClassesResponse::default());
-                }
-                Outcome::Success
-            }
-            _ => Outcome::Error,
-        }
-    }
-
-    /// Serves a `change_state` request.
-    fn change_state(
-        &mut self,
-        id: u8,
-        label: &str,
-        events: &LifecycleEntities,
-    ) -> ChangeStateResponse {
-        let Some(life) = self.life.as_mut() else {
-            return ChangeStateResponse { success: false };
-        };
-        let request = match life.find(id, label) {
-            Ok(t) => t,
-            Err(e) => {
-                say!(self, Warn, "change_state refused: {e}");
-                return ChangeStateResponse { success: false };
-            }
-        };
-        let from = life.state();
-        let mut state = life.begin(request);
-        self.announce(events, request, from, state);
-        let mut outcome = self.work(request);
-        let mut success = outcome == Outcome::Success;
-        loop {
-            let life = self.life.as_mut().expect("managed");
-            let edge = life.end(outcome);
-            let next = life.state();
-            self.announce(events, edge, state, next);
-            state = next;
-            if state != State::ErrorProcessing {
-                break;
-            }
-            outcome = self.work(edge);
-            success = false;
-        }
-        say!(
-            self,
-            Info,
-            "lifecycle: {} -> {} ({})",
-            from,
-            state,
-            request.label
-        );
-        if state == State::Finalized {
-            say!(
-                self,
-                Info,
-                "finalized: only the lifecycle services answer; stop the process to exit"
-            );
-        }
-        ChangeStateResponse { success }
-    }
-
-    fn announce(&self, events: &LifecycleEntities, via: &Transition, from: State, to: State) {
-        let now = (self.now().unwrap_or_else(system_now) * 1e9) as u64;
-        if let Err(e) = events.announce(via, from, to, now) {
-            say!(self, Warn, "{e}");
-        }
-    }
-
-    /// Answers a dashboard command, or refuses it while the node is not active.
-    fn command(&mut self, c: Command) {
-        let Some(feed) = self.feed else { return };
-        match self.serving() {
-            Ok(core) => {
-                serve_command(core, feed, c);
-            }
-            Err(why) => match c {
-                Command::Label { reply, .. } => {
-                    let _ = reply.send(label_refused(&why));
-                }
-                Command::Forget { reply, .. } => {
-                    let _ = reply.send(forget_refused(&why));
-                }
-            },
-        }
-    }
-}
-
-fn label_refused(why: &str) -> LabelFeedbackResponse {
-    LabelFeedbackResponse {
-        success: false,
-        message: why.to_string(),
-        reason: "inactive".into(),
-        ..Default::default()
-    }
-}
-
-fn forget_refused(why: &str) -> ForgetClassResponse {
-    ForgetClassResponse {
-        success: false,
-        message: why.to_string(),
-        reason: "inactive".into(),
-    }
-}
-
 /// The next message of `s`, or (without it) a future that never completes.
 async fn take<M: 'static + DeserializeOwned>(
     s: Option<&Subscription<M>>,
@@ -821,6 +197,17 @@ async fn take<M: 'static + DeserializeOwned>(
     match s {
         Some(s) => s.async_take().await,
         None => std::future::pending().await,
+    }
+}
+
+/// Sends `resp` to the request `id` of `srv`; a failure is logged, naming the service `what`.
+async fn respond<Q, P>(sh: &Shell<'_>, srv: &Server<Q, P>, id: RmwRequestId, resp: P, what: &str)
+where
+    Q: ros2_client::Message + 'static,
+    P: ros2_client::Message + 'static,
+{
+    if let Err(e) = srv.async_send_response(id, resp).await {
+        say!(sh, Warn, "{what} response not sent: {e:?}");
     }
 }
 
@@ -935,23 +322,23 @@ async fn run_loop(
             r = request(managed.map(|l| &l.change)) => match r {
                 Ok((id, req)) => {
                     let resp = sh.change_state(req.transition.id, &req.transition.label, lc.expect("managed"));
-                    if let Err(e) = lc.expect("managed").change.async_send_response(id, resp).await { say!(sh, Warn, "change_state response not sent: {e:?}") }
+                    respond(sh, &lc.expect("managed").change, id, resp, "change_state").await;
                 }
                 Err(e) => say!(sh, Warn, "change_state request unreadable: {e:?}"),
             },
             r = request(managed.map(|l| &l.get_state)) => if let Ok((id, _)) = r {
                 let resp = state_of(sh.life.as_ref().expect("managed"));
-                if let Err(e) = lc.expect("managed").get_state.async_send_response(id, resp).await { say!(sh, Warn, "get_state response not sent: {e:?}") }
+                respond(sh, &lc.expect("managed").get_state, id, resp, "get_state").await;
             },
             r = request(managed.map(|l| &l.states)) => if let Ok((id, _)) = r {
-                if let Err(e) = lc.expect("managed").states.async_send_response(id, all_states()).await { say!(sh, Warn, "get_available_states response not sent: {e:?}") }
+                respond(sh, &lc.expect("managed").states, id, all_states(), "get_available_states").await;
             },
             r = request(managed.map(|l| &l.transitions)) => if let Ok((id, _)) = r {
                 let resp = transitions_of(sh.life.as_ref().expect("managed"));
-                if let Err(e) = lc.expect("managed").transitions.async_send_response(id, resp).await { say!(sh, Warn, "get_available_transitions response not sent: {e:?}") }
+                respond(sh, &lc.expect("managed").transitions, id, resp, "get_available_transitions").await;
             },
             r = request(managed.map(|l| &l.graph)) => if let Ok((id, _)) = r {
-                if let Err(e) = lc.expect("managed").graph.async_send_response(id, graph()).await { say!(sh, Warn, "get_transition_graph response not sent: {e:?}") }
+                respond(sh, &lc.expect("managed").graph, id, graph(), "get_transition_graph").await;
             },
             r = request(Some(&en.label_srv)) => match r {
                 Ok((id, req)) => {
@@ -961,7 +348,7 @@ async fn run_loop(
                         Err(why) => label_refused(&why),
                     };
                     if resp.success { say!(sh, Info, "{}", resp.message) } else { say!(sh, Warn, "label refused: {}", resp.message) }
-                    if let Err(e) = en.label_srv.async_send_response(id, resp).await { say!(sh, Warn, "label response not sent: {e:?}") }
+                    respond(sh, &en.label_srv, id, resp, "label").await;
                 }
                 Err(e) => say!(sh, Warn, "label request unreadable: {e:?}"),
             },
@@ -971,7 +358,7 @@ async fn run_loop(
                         Ok(core) => core.list(),
                         Err(why) => ListClassesResponse { success: false, message: why, ..Default::default() },
                     };
-                    if let Err(e) = en.list_srv.async_send_response(id, resp).await { say!(sh, Warn, "list response not sent: {e:?}") }
+                    respond(sh, &en.list_srv, id, resp, "list").await;
                 }
                 Err(e) => say!(sh, Warn, "list request unreadable: {e:?}"),
             },
@@ -982,7 +369,7 @@ async fn run_loop(
                         Ok(core) => core.serve_forget(&req.label, observer(feed)),
                         Err(why) => forget_refused(&why),
                     };
-                    if let Err(e) = en.forget_srv.async_send_response(id, resp).await { say!(sh, Warn, "forget response not sent: {e:?}") }
+                    respond(sh, &en.forget_srv, id, resp, "forget").await;
                 }
                 Err(e) => say!(sh, Warn, "forget request unreadable: {e:?}"),
             },
@@ -992,7 +379,7 @@ async fn run_loop(
                         Ok(core) => core.save_response(),
                         Err(why) => SaveModelsResponse { success: false, message: why, ..Default::default() },
                     };
-                    if let Err(e) = en.save_srv.async_send_response(id, resp).await { say!(sh, Warn, "save response not sent: {e:?}") }
+                    respond(sh, &en.save_srv, id, resp, "save").await;
                 }
                 Err(e) => say!(sh, Warn, "save request unreadable: {e:?}"),
             },
@@ -1039,38 +426,6 @@ async fn run_loop(
     say!(sh, Info, "shutting down");
     Ok(())
 }
-/// The node's clock: the system clock, or with `use_sim_time` the latest `/clock` (none until
-/// one arrives), as rclcpp and rclpy nodes keep it. `use_sim_time` is read at every `/clock`
-/// message and every diagnostics period, so a change applies within one period.
-#[derive(Default)]
-struct NodeClock {
-    /// Whether the node runs on simulated time.
-    simulated: bool,
-    /// The latest simulated time.
-    sim: Option<f64>,
-    /// Simulated time of the latest diagnostics report.
-    sim_reported: Option<f64>,
-}
-
-impl NodeClock {
-    /// Reads `use_sim_time`; returns it.
-    fn refresh(&mut self, node: &Node) -> bool {
-        self.simulated = matches!(
-            node.get_parameter(USE_SIM_TIME),
-            Some(ParameterValue::Boolean(true))
-        );
-        self.simulated
-    }
-
-    fn now(&self) -> Option<f64> {
-        if self.simulated {
-            self.sim
-        } else {
-            Some(system_now())
-        }
-    }
-}
-
 /// The station's feed as the core's observer.
 fn observer(feed: Option<&Feed>) -> Option<&dyn Observer> {
     feed.map(|f| f as &dyn Observer)

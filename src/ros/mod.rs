@@ -6,8 +6,31 @@
 //!
 //! The names and types it speaks are [`crate::interface`]'s.
 
+/// Logs to stderr (the `log` crate) and, at or above the node's `/rosout` level, to `/rosout`.
+macro_rules! say {
+    ($shell:expr, $level:ident, $($arg:tt)+) => {{
+        let level = ros2_client::ros2::LogLevel::$level;
+        let rust = match level {
+            ros2_client::ros2::LogLevel::Fatal | ros2_client::ros2::LogLevel::Error => log::Level::Error,
+            ros2_client::ros2::LogLevel::Warn => log::Level::Warn,
+            ros2_client::ros2::LogLevel::Info => log::Level::Info,
+            ros2_client::ros2::LogLevel::Debug => log::Level::Debug,
+        };
+        let to_rosout = rust <= $shell.rosout;
+        if to_rosout || log::log_enabled!(rust) {
+            let msg = format!($($arg)+);
+            log::log!(rust, "{msg}");
+            if to_rosout {
+                ros2_client::rosout!(*$shell.node, level, "{}", msg);
+            }
+        }
+    }};
+}
+
 pub mod action;
 pub mod client;
 pub mod dds;
 pub mod event_loop;
 pub mod lifecycle;
+mod params;
+mod shell;
