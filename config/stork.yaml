@@ -174,3 +174,20 @@ node:
     release_threshold: 15.0
     still_time: 0.5
     still_tolerance: 0.5
+
+# A fleet of nodes with the same hand that learn as one (docs/fleet.md): every label and forget
+# of any node is a record on /stork_fleet/<name>/records (reliable, transient local), journalled
+# and learned by every node, which writes it again for nodes that join later. Each class's
+# expert is then the same, bit for bit, on every node holding the same records. The nodes must
+# share the hand profile and the expert and feature settings.
+fleet:
+  enabled: false
+  name: default            # one token: letters, digits, '_'
+  # The name this node's records carry: "" = the node's fully qualified name (e.g.
+  # /robot_a/stork). Each node of a fleet needs its own.
+  origin: ""
+  # Records each node's writer keeps for nodes that join later (at most 8192); beyond it, the
+  # summaries bring what a node lacks.
+  history_depth: 1000
+  # Seconds between the summaries of what each node holds (0: none).
+  summary_period: 5.0

@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ClassPosterior.msg"
   "msg/GraspDecision.msg"
   "msg/LabelRequest.msg"
+  "msg/FleetRecord.msg"
+  "msg/FleetSummary.msg"
   "srv/LabelFeedback.srv"
   "srv/ListClasses.srv"
   "srv/ForgetClass.srv"

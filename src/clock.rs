@@ -12,6 +12,13 @@ pub fn system_now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+/// The system clock now, in whole nanoseconds since the Unix epoch (0 before it).
+pub fn system_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

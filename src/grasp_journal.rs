@@ -118,12 +118,42 @@ struct Stored {
     labelling: Option<Labelling>,
 }
 
+/// A class's score of a grasp as grasp and record files store it.
 #[derive(Serialize, Deserialize)]
-struct StoredScore {
+pub(crate) struct StoredScore {
     class: String,
     mean_log_likelihood: f64,
     squared_errors: Vec<f64>,
     checkpoints: Vec<f64>,
+}
+
+impl From<&ClassScore> for StoredScore {
+    fn from(s: &ClassScore) -> Self {
+        Self {
+            class: s.class.clone(),
+            mean_log_likelihood: s.mean_log_likelihood,
+            squared_errors: s.squared_errors.clone(),
+            checkpoints: s.checkpoints.clone(),
+        }
+    }
+}
+
+impl From<StoredScore> for ClassScore {
+    fn from(c: StoredScore) -> Self {
+        Self {
+            class: c.class,
+            mean_log_likelihood: c.mean_log_likelihood,
+            squared_errors: c.squared_errors,
+            checkpoints: c.checkpoints,
+        }
+    }
+}
+
+impl StoredScore {
+    /// Values of the squared errors.
+    pub(crate) fn errors_len(&self) -> usize {
+        self.squared_errors.len()
+    }
 }
 
 /// Checks that every observation and every class's squared errors have the values of an
@@ -149,17 +179,7 @@ pub fn encode(e: &JournalEntry, hand: &HandLayout) -> Vec<u8> {
         id: e.id,
         observations: e.record.observations.clone(),
         scored_steps: e.record.scored_steps,
-        scores: e
-            .record
-            .scores
-            .iter()
-            .map(|s| StoredScore {
-                class: s.class.clone(),
-                mean_log_likelihood: s.mean_log_likelihood,
-                squared_errors: s.squared_errors.clone(),
-                checkpoints: s.checkpoints.clone(),
-            })
-            .collect(),
+        scores: e.record.scores.iter().map(StoredScore::from).collect(),
         labelling: e.labelling.clone(),
     };
     let payload = postcard::to_stdvec(&stored).expect("serialising to memory cannot fail");
@@ -221,16 +241,7 @@ pub fn decode(bytes: &[u8], hand: &HandLayout) -> Result<JournalEntry, JournalEr
     }
     same_sizes(&s, hand)?;
     let observations = s.observations;
-    let scores = s
-        .scores
-        .into_iter()
-        .map(|c| ClassScore {
-            class: c.class,
-            mean_log_likelihood: c.mean_log_likelihood,
-            squared_errors: c.squared_errors,
-            checkpoints: c.checkpoints,
-        })
-        .collect();
+    let scores = s.scores.into_iter().map(ClassScore::from).collect();
     Ok(JournalEntry {
         seq: s.seq,
         id: s.id,

@@ -29,6 +29,7 @@ pub mod config;
 pub mod dashboard;
 pub mod dataset;
 pub mod evaluation;
+pub mod fleet;
 pub mod gp;
 pub mod grasp_journal;
 pub mod interface;

@@ -71,6 +71,8 @@ pub enum Rule {
     Namespace(String),
     /// A tf2 frame id: not empty, no leading `/`, no spaces.
     FrameId(String),
+    /// One token of a ROS name: a letter, then letters, digits and `_`.
+    RosToken(String),
 }
 
 impl fmt::Display for Rule {
@@ -108,6 +110,10 @@ impl fmt::Display for Rule {
             Self::FrameId(id) => write!(
                 f,
                 "must be a frame id (not empty, no leading '/', no spaces), got {id:?}"
+            ),
+            Self::RosToken(t) => write!(
+                f,
+                "must be one token of a ROS name (a letter, then letters, digits and '_'), got {t:?}"
             ),
         }
     }

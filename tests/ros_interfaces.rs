@@ -8,6 +8,7 @@ use stork::interface::action::{
     CancelGoalRequest, ClassifyGraspFeedback, ClassifyGraspGoal, ClassifyGraspResult, GoalInfo,
     Uuid,
 };
+use stork::interface::fleet::{FleetRecord, FleetSummary};
 use stork::interface::lifecycle::*;
 use stork::interface::markers::*;
 use stork::interface::msg::*;
@@ -36,6 +37,8 @@ fn mirrors_match_the_generated_python_classes() {
     entry::<ClassPosterior>(&mut map);
     entry::<GraspDecision>(&mut map);
     entry::<LabelRequest>(&mut map);
+    entry::<FleetRecord>(&mut map);
+    entry::<FleetSummary>(&mut map);
     entry::<LabelFeedbackRequest>(&mut map);
     entry::<LabelFeedbackResponse>(&mut map);
     entry::<ListClassesRequest>(&mut map);

@@ -323,6 +323,8 @@ impl Expert {
     }
 
     /// Serialises the expert (label, counts, history and model) with a leading format version.
+    /// The model's window is written at rest: every grasp starts with it reset, so the bytes
+    /// are what the expert learned, the same on every node that learned the same grasps.
     pub fn to_bytes(&self) -> Vec<u8> {
         postcard::to_stdvec(&ExpertRecord {
             version: EXPERT_FORMAT_VERSION,
@@ -334,7 +336,7 @@ impl Expert {
             evidence: self.evidence.clone(),
             changes: self.changes.clone(),
             creation_evidence: self.creation_evidence.clone(),
-            model: self.model.to_bytes(),
+            model: self.model.to_bytes_at_rest(),
         })
         .expect("serialising to memory cannot fail")
     }

@@ -24,6 +24,8 @@ pub mod registry;
 mod teaching;
 pub mod tempering;
 
+#[cfg(test)]
+pub(crate) use expert::tests::small_config;
 pub use expert::{Expert, Residuals, EXPERT_FORMAT_VERSION, OWN_SCORES_KEPT};
 pub use filter::{
     gaussian_log_likelihood, gaussian_log_likelihood_per_output, ln_gamma, log_sum_exp,

@@ -74,18 +74,55 @@ impl StorkTc {
         self.check_learnable(label, record)?;
         let (mut expert, class, created) = match self.registry.index_of(label) {
             Some(i) => (self.registry.experts()[i].clone(), i, false),
-            None => {
-                let mut scratch = ExpertRegistry::new(self.registry.template().clone());
-                scratch.set_prediction_precision(self.registry.prediction_precision());
-                scratch.get_or_create(label)?;
-                let e = scratch.forget(label)?;
-                (e, self.registry.len(), true)
-            }
+            None => (self.fresh_expert(label)?, self.registry.len(), true),
         };
         let outcomes = train_copy(&mut expert, record)?;
         let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
         outcome.num_classes = self.registry.len() + usize::from(created);
         Ok((expert, outcome))
+    }
+
+    /// A new expert of `label` with the registry's settings, aside.
+    fn fresh_expert(&self, label: &str) -> Result<Expert, ClassifyError> {
+        let mut scratch = ExpertRegistry::new(self.registry.template().clone());
+        scratch.set_prediction_precision(self.registry.prediction_precision());
+        scratch.get_or_create(label)?;
+        Ok(scratch.forget(label)?)
+    }
+
+    /// Learns labelled grasps of `label` one after another, aside: onto `base` (`None`: a new
+    /// expert with the registry's settings), each grasp as [`learn_aside`](Self::learn_aside)
+    /// learns it. A grasp that cannot be learned (too short, or it would make the expert
+    /// non-finite) is skipped, the expert left as before it. Returns the expert (`None` if no
+    /// grasp was learned onto no base) and, per grasp, its training steps or why it was
+    /// skipped. The same base and grasps always give the same expert, bit for bit.
+    pub fn learn_sequence<'a>(
+        &self,
+        label: &str,
+        base: Option<Expert>,
+        grasps: impl IntoIterator<Item = &'a GraspRecord>,
+    ) -> (Option<Expert>, Vec<Result<usize, ClassifyError>>) {
+        let mut expert = base;
+        let mut outcomes = Vec::new();
+        for record in grasps {
+            let step = || -> Result<(Expert, usize), ClassifyError> {
+                validate_label(label)?;
+                if record.observations.len() < 2 {
+                    return Err(RegistryError::GraspTooShort(record.observations.len()).into());
+                }
+                let mut next = match &expert {
+                    Some(e) => e.clone(),
+                    None => self.fresh_expert(label)?,
+                };
+                let steps = train_copy(&mut next, record)?.len();
+                Ok((next, steps))
+            };
+            outcomes.push(step().map(|(next, steps)| {
+                expert = Some(next);
+                steps
+            }));
+        }
+        (expert, outcomes)
     }
 
     /// Puts an expert in place: it replaces the expert of the same label, or adds a class.

@@ -4,9 +4,11 @@
 //! the expert's hyper-parameters, the classifier's decisions, the pipeline's settings); errors
 //! name the key and the rule broken, or the YAML line and column.
 
+pub mod fleet;
 pub mod hand;
 pub mod node;
 
+pub use fleet::{FleetConfig, RawFleet};
 pub use hand::{RawFeatures, RawHand, RawTaxelConvention};
 pub use node::{NodeConfig, RawNode, SensorQos, TactileType};
 
@@ -88,6 +90,8 @@ pub struct RawConfig {
     pub decision: DecisionParams,
     /// The ROS 2 node.
     pub node: RawNode,
+    /// Teaching shared with a fleet.
+    pub fleet: RawFleet,
 }
 
 impl Default for RawConfig {
@@ -106,6 +110,7 @@ impl Default for RawConfig {
             },
             decision: DecisionParams::default(),
             node: RawNode::default(),
+            fleet: RawFleet::default(),
         }
     }
 }
@@ -166,6 +171,7 @@ impl RawExpert {
 pub struct Config {
     pipeline: pipeline::Settings,
     node: NodeConfig,
+    fleet: FleetConfig,
 }
 
 impl RawConfig {
@@ -188,7 +194,12 @@ impl RawConfig {
         let classifier =
             classifier::ClassifierSettings::new(expert, decision, self.expert.prediction_precision);
         let (node, pipeline) = self.node.validate(features, classifier)?;
-        Ok(Config { pipeline, node })
+        let fleet = self.fleet.validate()?;
+        Ok(Config {
+            pipeline,
+            node,
+            fleet,
+        })
     }
 }
 
@@ -231,6 +242,11 @@ impl Config {
     /// The node's settings the DDS side applies.
     pub fn node(&self) -> &NodeConfig {
         &self.node
+    }
+
+    /// The fleet settings.
+    pub fn fleet(&self) -> &FleetConfig {
+        &self.fleet
     }
 }
 

@@ -223,6 +223,21 @@ impl StorkGp {
         postcard::to_stdvec(&snap).expect("serialising plain numbers cannot fail")
     }
 
+    /// [`to_bytes`](Self::to_bytes) with the window at rest (zeros, as [`reset_window`]
+    /// leaves it): the learned model alone, which is all a sequence started afresh reads, so
+    /// two models that learned the same are the same bytes whatever they predicted since.
+    ///
+    /// [`reset_window`]: Self::reset_window
+    pub fn to_bytes_at_rest(&self) -> Vec<u8> {
+        let snap = Snapshot {
+            format_version: SNAPSHOT_FORMAT_VERSION,
+            params: self.cfg.params().clone(),
+            window: vec![0.0; self.window.state().len()],
+            gp: self.gp.export(),
+        };
+        postcard::to_stdvec(&snap).expect("serialising plain numbers cannot fail")
+    }
+
     /// Restores a model written by [`StorkGp::to_bytes`]; it predicts bit-identically.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
         // The version leads the snapshot, so it can be read before the rest is decoded.

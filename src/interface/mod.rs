@@ -35,6 +35,7 @@ macro_rules! ros_struct {
 }
 
 pub mod action;
+pub mod fleet;
 pub mod lifecycle;
 pub mod markers;
 pub mod msg;
@@ -74,6 +75,9 @@ pub enum Qos {
     /// Best effort, volatile, keep last 1: the latest only (`/clock`), which matches any
     /// publisher.
     Latest,
+    /// Reliable, transient local, keep last `fleet.history_depth`: the fleet's records, which
+    /// a node that joins later receives from every writer that holds them.
+    Durable,
 }
 
 /// A topic: its name under the node's namespace, its message type `M`, its QoS.

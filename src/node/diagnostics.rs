@@ -307,6 +307,26 @@ impl<K: PartialEq> Diagnostics<K> {
             ),
             ("sensor_silence_s".into(), format!("{silence:.3}")),
         ];
+        if core.fleet_enabled() {
+            let f = core.fleet_counters();
+            values.extend([
+                (
+                    "fleet_records".to_string(),
+                    core.fleet_records().to_string(),
+                ),
+                ("fleet_received".into(), f.received.to_string()),
+                ("fleet_duplicates".into(), f.duplicates.to_string()),
+                ("fleet_taken".into(), f.taken.to_string()),
+                ("fleet_refused_other_hand".into(), f.other_hand.to_string()),
+                ("fleet_refused_malformed".into(), f.malformed.to_string()),
+                ("fleet_not_journalled".into(), f.not_kept.to_string()),
+                ("fleet_rebuilt".into(), f.rebuilt.to_string()),
+                (
+                    "fleet_classes_waiting".into(),
+                    core.fleet_waiting().to_string(),
+                ),
+            ]);
+        }
         values.extend(
             c.rejected
                 .nonzero()

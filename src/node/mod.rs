@@ -13,6 +13,7 @@
 
 pub mod classify;
 pub mod diagnostics;
+pub mod fleet;
 pub mod lifecycle;
 pub mod markers;
 pub mod params;
@@ -202,6 +203,8 @@ pub struct NodeCore<S> {
     next_seq: u64,
     /// [`Pipeline::grasps_finished`] when the journal last caught up.
     finished_seen: u64,
+    /// The fleet side, when teaching is shared.
+    fleet: Option<fleet::FleetState>,
 }
 
 impl<S: ExpertStore> NodeCore<S> {
@@ -214,6 +217,19 @@ impl<S: ExpertStore> NodeCore<S> {
         store: S,
         experts: Vec<Expert>,
         grasps: Vec<JournalEntry>,
+    ) -> (Self, Vec<LeftOut>) {
+        Self::with_fleet(config, store, experts, grasps, None)
+    }
+
+    /// [`new`](Self::new), sharing its teaching with a fleet when `fleet` is given: the
+    /// classes of its records are brought up to date before the node takes any input
+    /// (docs/fleet.md).
+    pub fn with_fleet(
+        config: &Config,
+        store: S,
+        experts: Vec<Expert>,
+        grasps: Vec<JournalEntry>,
+        fleet: Option<fleet::FleetInit>,
     ) -> (Self, Vec<LeftOut>) {
         let mut registry = ExpertRegistry::new(config.expert().clone());
         let mut left_out = Vec::new();
@@ -236,7 +252,9 @@ impl<S: ExpertStore> NodeCore<S> {
             stale: Vec::new(),
             next_seq: grasps.iter().map(|g| g.seq + 1).max().unwrap_or(0),
             finished_seen: 0,
+            fleet: fleet.map(|f| fleet::FleetState::new(f, config.features().hand().layout())),
         };
+        core.start_fleet();
         core.restore(grasps);
         (core, left_out)
     }
@@ -252,9 +270,12 @@ impl<S: ExpertStore> NodeCore<S> {
             }
             let learned = g.labelling.as_ref().map(|l| {
                 let experts = self.pipeline.classifier().registry();
-                let done = experts
-                    .index_of(&l.label)
-                    .is_some_and(|i| experts.experts()[i].grasps_learned() >= l.learned_after);
+                let done = match &self.fleet {
+                    Some(f) => f.taught(g.id, &l.label),
+                    None => experts
+                        .index_of(&l.label)
+                        .is_some_and(|i| experts.experts()[i].grasps_learned() >= l.learned_after),
+                };
                 (l.label.clone(), done)
             });
             let label = match learned {
@@ -394,29 +415,17 @@ impl<S: ExpertStore> NodeCore<S> {
     /// aside, saves it durably, then puts it in place. Refused, nothing changes.
     pub fn label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
         self.journal_finished();
+        if self.fleet.is_some() {
+            return self.label_fleet(grasp_id, label);
+        }
         let pending = self.pipeline.prepare_label(grasp_id, label)?;
         self.rewrite_stale().map_err(LabelRefused::NotSaved)?;
         let grasp = pending.grasp();
         // The label goes into the grasp's journal entry before the expert is saved: after a
         // crash, the expert's grasp count tells whether the save happened.
-        let at = self.journal.iter().position(|g| g.id == grasp);
-        if let Some(i) = at {
-            let mut entry = self.journal[i].clone();
-            entry.labelling = Some(Labelling {
-                label: label.to_string(),
-                learned_after: pending.expert().grasps_learned(),
-            });
-            self.writes
-                .note(self.store.journal(&entry))
-                .map_err(LabelRefused::NotSaved)?;
-            self.journal[i] = entry;
-        }
+        let at = self.note_labelling(grasp, label, pending.expert().grasps_learned())?;
         if let Err(e) = self.writes.note(self.store.save(pending.expert())) {
-            if let Some(i) = at {
-                self.journal[i].labelling = None;
-                let entry = self.journal[i].clone();
-                self.clear_label(&entry);
-            }
+            self.drop_labelling(at);
             return Err(LabelRefused::NotSaved(e));
         }
         let o = self.pipeline.commit_label(pending)?;
@@ -430,6 +439,39 @@ impl<S: ExpertStore> NodeCore<S> {
         })
     }
 
+    /// Writes the label being learned into grasp `grasp`'s journal entry (if it is journalled),
+    /// its expert to have learned `learned_after` grasps once saved; returns the entry's place.
+    fn note_labelling(
+        &mut self,
+        grasp: u64,
+        label: &str,
+        learned_after: u32,
+    ) -> Result<Option<usize>, LabelRefused> {
+        let at = self.journal.iter().position(|g| g.id == grasp);
+        if let Some(i) = at {
+            let mut entry = self.journal[i].clone();
+            entry.labelling = Some(Labelling {
+                label: label.to_string(),
+                learned_after,
+            });
+            self.writes
+                .note(self.store.journal(&entry))
+                .map_err(LabelRefused::NotSaved)?;
+            self.journal[i] = entry;
+        }
+        Ok(at)
+    }
+
+    /// Takes back a label written by [`note_labelling`](Self::note_labelling) that was not
+    /// learned.
+    fn drop_labelling(&mut self, at: Option<usize>) {
+        if let Some(i) = at {
+            self.journal[i].labelling = None;
+            let entry = self.journal[i].clone();
+            self.clear_label(&entry);
+        }
+    }
+
     /// Forgets a class: removes its file durably, then its expert. Not during a grasp.
     pub fn forget(&mut self, label: &str) -> Result<(), ForgetRefused> {
         if !self.pipeline.has_class(label) {
@@ -437,6 +479,9 @@ impl<S: ExpertStore> NodeCore<S> {
         }
         if let Some(g) = self.pipeline.active_grasp() {
             return Err(ForgetRefused::InProgress(g));
+        }
+        if self.fleet.is_some() {
+            return self.forget_fleet(label);
         }
         self.writes
             .note(self.store.remove(label))
@@ -450,6 +495,9 @@ impl<S: ExpertStore> NodeCore<S> {
         let experts = self.pipeline.classifier().registry().experts();
         for e in experts {
             self.writes.note(self.store.save(e))?;
+        }
+        if let Some(f) = &self.fleet {
+            self.writes.note(self.store.save_learned(f.learned()))?;
         }
         Ok(experts.len())
     }

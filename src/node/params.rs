@@ -41,7 +41,7 @@ pub const SETTABLE: [&str; 27] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 20] = [
+pub const FIXED: [&str; 25] = [
     "hand.name",
     "hand.joints",
     "hand.patches",
@@ -62,6 +62,11 @@ pub const FIXED: [&str; 20] = [
     "node.lifecycle",
     "node.marker_frame",
     "node.sensor_timeout",
+    "fleet.enabled",
+    "fleet.name",
+    "fleet.origin",
+    "fleet.history_depth",
+    "fleet.summary_period",
 ];
 
 /// A parameter's value, as ROS 2 types them.

@@ -32,6 +32,8 @@ impl<S: ExpertStore> NodeCore<S> {
     pub fn take(&mut self, input: Input<'_>, out: &mut Vec<Output>) -> Result<(), InputError> {
         let taken = self.pipeline.take(input, out);
         self.journal_finished();
+        // Fleet records that arrived during a grasp are learned once it ended.
+        self.settle_fleet();
         taken
     }
 

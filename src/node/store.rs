@@ -10,9 +10,11 @@
 //! it is touched.
 
 use crate::classifier::Expert;
+use crate::fleet::{self, FleetRecord, RecordId};
 use crate::grasp_journal::{self, JournalEntry, JournalError};
 use crate::model_file::{decode, encode, file_name, label_of, ModelFileError, EXTENSION};
 use crate::tactile::HandLayout;
+use std::collections::BTreeMap;
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -106,6 +108,13 @@ pub trait ExpertStore {
     fn journal(&self, entry: &JournalEntry) -> Result<(), StoreError>;
     /// Durably removes the journal's grasp `seq` (absent is fine).
     fn unjournal(&self, seq: u64) -> Result<(), StoreError>;
+    /// Durably writes a fleet record (replacing one of the same id).
+    fn keep_record(&self, record: &FleetRecord) -> Result<(), StoreError>;
+    /// Durably removes a fleet record (absent is fine).
+    fn drop_record(&self, id: &RecordId) -> Result<(), StoreError>;
+    /// Durably writes which fleet teachings each class's saved expert learned (class →
+    /// [`fleet::digest`]).
+    fn save_learned(&self, learned: &BTreeMap<String, u64>) -> Result<(), StoreError>;
     /// Where the experts are, for reports.
     fn location(&self) -> String;
 }
@@ -126,6 +135,15 @@ impl ExpertStore for Discard {
         Ok(())
     }
     fn unjournal(&self, _: u64) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn keep_record(&self, _: &FleetRecord) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn drop_record(&self, _: &RecordId) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn save_learned(&self, _: &BTreeMap<String, u64>) -> Result<(), StoreError> {
         Ok(())
     }
     fn location(&self) -> String {
@@ -184,6 +202,21 @@ pub struct Opened {
 
 /// The folder of the grasp journal in a model directory.
 const GRASPS_DIR: &str = "grasps";
+/// The folder of the fleet's records in a model directory.
+const RECORDS_DIR: &str = "fleet/records";
+/// The file of which fleet teachings each saved expert learned.
+const LEARNED_FILE: &str = "fleet/learned";
+
+/// What opening a model directory's fleet records gives.
+pub struct FleetOpened {
+    /// The records that load.
+    pub records: Vec<FleetRecord>,
+    /// Which teachings each class's saved expert learned (empty when the file is absent or
+    /// does not load: every class is then learned again from its records).
+    pub learned: BTreeMap<String, u64>,
+    /// The files that did not load (moved aside).
+    pub rejected: Vec<Rejected>,
+}
 
 /// Moves a file that does not load aside as `<name>.corrupt-<unix seconds>`, stamped `now`
 /// (seconds since the epoch).
@@ -377,6 +410,67 @@ impl ModelStore {
         &self.dir
     }
 
+    /// Loads the fleet's records and the learned-state file (creating `fleet/records/` if
+    /// needed). Files that do not load are moved aside as `<name>.corrupt-<now>`; a record of
+    /// another hand is an error, before anything is moved.
+    pub fn open_fleet(&self, now: f64) -> Result<FleetOpened, StoreError> {
+        let dir = self.dir.join(RECORDS_DIR);
+        create_dir(&dir)?;
+        let mut files = Vec::new();
+        for path in listing(&dir)? {
+            if path.extension().and_then(|e| e.to_str()) != Some(fleet::file::EXTENSION) {
+                continue;
+            }
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
+            let loaded = match fs::read(&path).map(|b| fleet::file::decode(&b, &self.hand)) {
+                Err(e) => Err(e.to_string()),
+                Ok(Err(e @ fleet::file::RecordFileError::Hand { .. })) => {
+                    let reason = e.to_string();
+                    return Err(StoreError::OtherHand { path, reason });
+                }
+                Ok(Err(e)) => Err(e.to_string()),
+                Ok(Ok(r)) if fleet::file::file_name(&r.id) == name => Ok(r),
+                Ok(Ok(r)) => Err(format!(
+                    "holds record {}, whose file would be {}",
+                    fleet::id_text(&r.id),
+                    fleet::file::file_name(&r.id)
+                )),
+            };
+            files.push((path, loaded));
+        }
+        let (mut records, mut rejected) = (Vec::new(), Vec::new());
+        for (path, loaded) in files {
+            match loaded {
+                Ok(r) => records.push(r),
+                Err(reason) => rejected.push(move_aside(&path, reason, now)?),
+            }
+        }
+        let learned_path = self.dir.join(LEARNED_FILE);
+        let learned = match fs::read(&learned_path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => BTreeMap::new(),
+            Err(e) => return Err(io("read", &learned_path)(e)),
+            Ok(bytes) => match fleet::file::decode_learned(&bytes) {
+                Ok(m) => m,
+                Err(e) => {
+                    rejected.push(move_aside(&learned_path, e.to_string(), now)?);
+                    BTreeMap::new()
+                }
+            },
+        };
+        if !rejected.is_empty() {
+            sync_dir(&dir)?;
+        }
+        Ok(FleetOpened {
+            records,
+            learned,
+            rejected,
+        })
+    }
+
     /// Durably writes an expert: when this returns, the file is complete on disk.
     pub fn save_file(&self, expert: &Expert) -> Result<PathBuf, StoreError> {
         write_durably(
@@ -409,6 +503,25 @@ impl ExpertStore for ModelStore {
                 .join(GRASPS_DIR)
                 .join(grasp_journal::file_name(seq)),
         )
+    }
+
+    fn keep_record(&self, record: &FleetRecord) -> Result<(), StoreError> {
+        let dir = self.dir.join(RECORDS_DIR);
+        create_dir(&dir)?;
+        let bytes = fleet::file::encode(record, &self.hand);
+        write_durably(&dir, &fleet::file::file_name(&record.id), &bytes).map(|_| ())
+    }
+
+    fn drop_record(&self, id: &RecordId) -> Result<(), StoreError> {
+        remove_durably(&self.dir.join(RECORDS_DIR).join(fleet::file::file_name(id)))
+    }
+
+    fn save_learned(&self, learned: &BTreeMap<String, u64>) -> Result<(), StoreError> {
+        let path = self.dir.join(LEARNED_FILE);
+        let dir = path.parent().expect("a file in a folder");
+        create_dir(dir)?;
+        let bytes = fleet::file::encode_learned(learned);
+        write_durably(dir, "learned", &bytes).map(|_| ())
     }
 
     fn location(&self) -> String {

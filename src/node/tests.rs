@@ -13,11 +13,13 @@ use std::path::PathBuf;
 /// Experts and journalled grasps in memory; `fail` makes every write and removal fail as a
 /// full disk would, `fail_experts` only the writes of experts.
 #[derive(Default)]
-struct MemoryStore {
-    saved: RefCell<BTreeMap<String, usize>>,
-    journal: RefCell<BTreeMap<u64, JournalEntry>>,
-    fail: Cell<bool>,
-    fail_experts: Cell<bool>,
+pub(super) struct MemoryStore {
+    pub(super) saved: RefCell<BTreeMap<String, usize>>,
+    pub(super) journal: RefCell<BTreeMap<u64, JournalEntry>>,
+    pub(super) records: RefCell<BTreeMap<crate::fleet::RecordId, crate::fleet::FleetRecord>>,
+    pub(super) learned: RefCell<BTreeMap<String, u64>>,
+    pub(super) fail: Cell<bool>,
+    pub(super) fail_experts: Cell<bool>,
 }
 
 impl MemoryStore {
@@ -62,12 +64,27 @@ impl ExpertStore for MemoryStore {
         self.journal.borrow_mut().remove(&seq);
         Ok(())
     }
+    fn keep_record(&self, r: &crate::fleet::FleetRecord) -> Result<(), StoreError> {
+        self.error("write")?;
+        self.records.borrow_mut().insert(r.id, r.clone());
+        Ok(())
+    }
+    fn drop_record(&self, id: &crate::fleet::RecordId) -> Result<(), StoreError> {
+        self.error("remove")?;
+        self.records.borrow_mut().remove(id);
+        Ok(())
+    }
+    fn save_learned(&self, learned: &BTreeMap<String, u64>) -> Result<(), StoreError> {
+        self.error("write")?;
+        *self.learned.borrow_mut() = learned.clone();
+        Ok(())
+    }
     fn location(&self) -> String {
         "memory".into()
     }
 }
 
-fn header(t: f64) -> Header {
+pub(super) fn header(t: f64) -> Header {
     Header {
         stamp: Time::from_secs_f64(t),
         frame_id: String::new(),
@@ -75,14 +92,14 @@ fn header(t: f64) -> Header {
 }
 
 /// A node of small experts, and a grasp `id` of `steps` steps whose taxels depend on `k`.
-fn node() -> NodeCore<MemoryStore> {
+pub(super) fn node() -> NodeCore<MemoryStore> {
     let config = Config::from_yaml("expert: {capacity: 20}").unwrap();
     let (core, left_out) = NodeCore::new(&config, MemoryStore::default(), Vec::new(), Vec::new());
     assert!(left_out.is_empty());
     core
 }
 
-fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Output> {
+pub(super) fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Output> {
     let mut out = Vec::new();
     let event = |t, event| GraspEvent {
         header: header(t),

@@ -533,6 +533,43 @@ impl Pipeline {
         })
     }
 
+    /// The labelled grasp's record, if it can be labelled with `label` (grasp id 0 = the most
+    /// recent finished grasp): the checks of [`prepare_label`](Self::prepare_label) without
+    /// training (a fleet node learns it through its records).
+    pub fn label_record(
+        &self,
+        grasp_id: u64,
+        label: &str,
+    ) -> Result<(u64, &GraspRecord), LabelError> {
+        let f = self.grasps.to_label(grasp_id).map_err(|e| match e {
+            LabelError::AlreadyLabelled { grasp, label: l } if l == label => {
+                LabelError::Repeated { grasp, label: l }
+            }
+            e => e,
+        })?;
+        crate::classifier::validate_label(label).map_err(ClassifyError::from)?;
+        if let Some(active) = self.active_grasp() {
+            return Err(LabelError::InProgress(active));
+        }
+        Ok((f.id, &f.record))
+    }
+
+    /// Puts a class's expert in place (`None`: the class goes, if it exists). Not during a
+    /// grasp.
+    pub fn put_expert(&mut self, class: &str, expert: Option<Expert>) -> Result<(), ClassifyError> {
+        match expert {
+            Some(e) => self.tc.install(e).map(|_| ()),
+            None if self.has_class(class) => self.tc.forget(class).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// Marks a finished grasp labelled, a label learned (see [`label_record`](Self::label_record)).
+    pub fn mark_labelled(&mut self, grasp: u64, label: &str) {
+        self.grasps.mark_labelled(grasp, label.to_string());
+        self.counters.labels += 1;
+    }
+
     /// Grasps finished since the pipeline was made (a count that never goes back).
     pub fn grasps_finished(&self) -> u64 {
         self.counters.grasps

@@ -80,7 +80,17 @@ pub fn qos(kind: Qos, sensor: SensorQos) -> QosProfile {
             .reliability_best_effort()
             .durability(Durability::Volatile)
             .history(History::KeepLast { depth: 1 }),
+        (Qos::Durable, _) => qos_durable(crate::config::fleet::DEFAULT_HISTORY_DEPTH),
     }
+}
+
+/// Reliable, transient local, keep last `depth`: a writer keeps its last `depth` samples for
+/// readers that match later, and a reader asks every writer for what it keeps.
+pub fn qos_durable(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth })
 }
 
 /// A name under the namespace, as ROS 2 takes it.

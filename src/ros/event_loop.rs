@@ -12,6 +12,7 @@
 
 use super::action::ClassifyServer;
 use super::dds::{context, dds, publisher, qos, server, subscribe, RosError};
+use super::fleet::FleetEntities;
 use super::lifecycle::{all_states, graph, state_of, transitions_of, LifecycleEntities};
 use super::params::declare;
 use super::shell::{forget_refused, label_refused, Active, NodeClock, Shell};
@@ -125,6 +126,10 @@ pub async fn serve(
         false => None,
     };
     let action = ClassifyServer::new(&mut node, &ns)?;
+    let fleet = match config.fleet().enabled() {
+        true => Some(FleetEntities::new(&mut node, config.fleet())?),
+        false => None,
+    };
     let active = match managed {
         true => None,
         false => Some(Active::new(&mut node, &config)?),
@@ -171,6 +176,7 @@ pub async fn serve(
         &mut shell,
         &entities,
         lifecycle.as_ref(),
+        fleet.as_ref(),
         changes_rx,
         commands,
     )
@@ -181,6 +187,7 @@ pub async fn serve(
     shell.abort_goal();
     // Clean shutdown: entities, then the node, then the spinner, the context last.
     drop(shell);
+    drop(fleet);
     drop(entities);
     drop(lifecycle);
     drop(node);
@@ -239,6 +246,7 @@ async fn run_loop(
     sh: &mut Shell<'_>,
     en: &Entities,
     lc: Option<&LifecycleEntities>,
+    fl: Option<&FleetEntities>,
     mut changes: tokio::sync::mpsc::UnboundedReceiver<Config>,
     mut commands: Option<tokio::sync::mpsc::Receiver<Command>>,
 ) -> Result<(), RosError> {
@@ -246,6 +254,10 @@ async fn run_loop(
     let mut tick = tokio::time::interval(Duration::from_secs_f64(period));
     let mut action_tick = tokio::time::interval(Duration::from_secs_f64(ACTION_PERIOD));
     action_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Summaries of the fleet's records held (none with fleet.summary_period 0).
+    let summary_period = sh.config.fleet().summary_period();
+    let summaries = fl.is_some() && summary_period > 0.0;
+    let mut summary_tick = tokio::time::interval(Duration::from_secs_f64(summary_period.max(0.1)));
     let signal =
         |kind| tokio::signal::unix::signal(kind).map_err(dds("listen for shutdown signals"));
     let mut term = signal(tokio::signal::unix::SignalKind::terminate())?;
@@ -383,6 +395,15 @@ async fn run_loop(
                 }
                 Err(e) => say!(sh, Warn, "save request unreadable: {e:?}"),
             },
+            r = take(fl.filter(|_| sh.core.is_some()).map(|f| &f.records_sub)) => match r {
+                Ok((m, _)) => fl.expect("a fleet").take_record(sh, &m),
+                Err(e) => say!(sh, Warn, "fleet record unreadable: {e:?}"),
+            },
+            r = take(fl.filter(|_| sh.core.is_some()).map(|f| &f.summaries_sub)) => match r {
+                Ok((m, _)) => fl.expect("a fleet").answer(sh, &m),
+                Err(e) => say!(sh, Warn, "fleet summary unreadable: {e:?}"),
+            },
+            _ = summary_tick.tick(), if summaries => fl.expect("a fleet").summarise(sh).await,
             _ = action_tick.tick() => sh.serve_action().await,
             _ = tick.tick() => report = !sh.clock.refresh(sh.node),
             Some(c) = changes.recv() => {
@@ -422,6 +443,9 @@ async fn run_loop(
             }
         }
         sh.publish().await;
+        if let Some(f) = fl {
+            f.write_out(sh).await;
+        }
     }
     say!(sh, Info, "shutting down");
     Ok(())

@@ -31,6 +31,7 @@ pub mod action;
 pub mod client;
 pub mod dds;
 pub mod event_loop;
+pub mod fleet;
 pub mod lifecycle;
 mod params;
 mod shell;

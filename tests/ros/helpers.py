@@ -51,27 +51,28 @@ def bag_grasps(path):
 
 
 class Client(Node):
-    def __init__(self, tactile_type=TactileState, joints=JOINTS, fingers=FINGERS):
+    def __init__(self, tactile_type=TactileState, joints=JOINTS, fingers=FINGERS, ns=""):
         """`tactile_type`: the message class published on /tactile_states; `joints` and
         `fingers`: the iCub joints and fingertips the client's hand has (the others of the
-        dataset's slices are left out of its messages)."""
-        super().__init__("stork_test_client")
+        dataset's slices are left out of its messages); `ns`: the node's namespace (e.g.
+        `/robot_a`; "" for the root)."""
+        super().__init__("stork_test_client" + ns.replace("/", "_"))
         self.tactile_type = tactile_type
         self.hand_joints, self.hand_fingers = list(joints), list(fingers)
-        self.joints = self.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
-        self.tactile = self.create_publisher(tactile_type, "/tactile_states", qos_profile_sensor_data)
-        self.events = self.create_publisher(GraspEvent, "/stork/grasp_event", RELIABLE)
+        self.joints = self.create_publisher(JointState, f"{ns}/joint_states", qos_profile_sensor_data)
+        self.tactile = self.create_publisher(tactile_type, f"{ns}/tactile_states", qos_profile_sensor_data)
+        self.events = self.create_publisher(GraspEvent, f"{ns}/stork/grasp_event", RELIABLE)
         self.posteriors, self.decisions, self.diagnostics, self.label_requests = [], [], [], []
-        self.create_subscription(ClassPosterior, "/stork/posterior", self.posteriors.append, RELIABLE)
-        self.create_subscription(GraspDecision, "/stork/decision", self.decisions.append, RELIABLE)
-        self.create_subscription(LabelRequest, "/stork/label_request", self.label_requests.append, RELIABLE)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, RELIABLE)
+        self.create_subscription(ClassPosterior, f"{ns}/stork/posterior", self.posteriors.append, RELIABLE)
+        self.create_subscription(GraspDecision, f"{ns}/stork/decision", self.decisions.append, RELIABLE)
+        self.create_subscription(LabelRequest, f"{ns}/stork/label_request", self.label_requests.append, RELIABLE)
+        self.create_subscription(DiagnosticArray, f"{ns}/diagnostics", self.diagnostics.append, RELIABLE)
         self.rosout = []
         self.create_subscription(Log, "/rosout", self.rosout.append, RELIABLE)
-        self.label_cli = self.create_client(LabelFeedback, "/stork/label")
-        self.list_cli = self.create_client(ListClasses, "/stork/list_classes")
-        self.forget_cli = self.create_client(ForgetClass, "/stork/forget_class")
-        self.save_cli = self.create_client(SaveModels, "/stork/save_models")
+        self.label_cli = self.create_client(LabelFeedback, f"{ns}/stork/label")
+        self.list_cli = self.create_client(ListClasses, f"{ns}/stork/list_classes")
+        self.forget_cli = self.create_client(ForgetClass, f"{ns}/stork/forget_class")
+        self.save_cli = self.create_client(SaveModels, f"{ns}/stork/save_models")
         self.clock_t = 1000.0
 
     def spin_for(self, seconds):
