@@ -2,7 +2,8 @@
 # Makes an SROS2-layout DDS Security keystore for stork with the openssl command line:
 #   bash scripts/make_keystore.sh KEYSTORE [--namespace /NS] [ENCLAVE:ROLE ...]
 # Default enclaves: stork:node labeller:labeller observer:observer. ROLE is one of
-#   node      the stork node: its topics and services, rosout, parameter events
+#   node      the stork node: its topics and services, rosout, parameter events, and the
+#             fleet topics (/stork_fleet/*: records and summaries, read and written)
 #   labeller  publishes joint/tactile states and grasp events, calls every stork service,
 #             reads posteriors, decisions, label requests and diagnostics
 #   observer  reads posteriors, decisions, label requests and diagnostics and may list classes;
@@ -84,9 +85,10 @@ role_topics() { # role_topics ROLE publish|subscribe
     node:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rt/${P}stork/posterior" "rt/${P}stork/decision" "rt/${P}stork/label_request" \
         "rt/${P}stork/markers" "rt/${P}stork/transition_event" "rt/${P}stork/classify_grasp/_action/*" \
-        "rt/${P}diagnostics" "rr/${P}stork/*Reply" ;;
+        "rt/${P}diagnostics" "rr/${P}stork/*Reply" "rt/stork_fleet/*" ;;
     node:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \
-        "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
+        "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" \
+        "rt/stork_fleet/*" ;;
     labeller:publish) topics ros_discovery_info rt/rosout rt/parameter_events \
         "rt/${P}joint_states" "rt/${P}tactile_states" "rt/${P}stork/grasp_event" "rq/${P}stork/*Request" ;;
     labeller:subscribe) topics ros_discovery_info rt/parameter_events rt/clock \

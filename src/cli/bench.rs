@@ -23,6 +23,9 @@ pub enum BenchCommand {
     /// observation with 10, 50 and 100 experts of 500 and 10 of 1000 and 2000; min, median and
     /// max.
     Speed(super::speed::SpeedArgs),
+    /// What a fleet's records cost: bytes per record, extending an expert against learning it
+    /// again from its first teaching, a node taking every record in order or shuffled.
+    Fleet(super::fleet_bench::FleetBenchArgs),
 }
 
 /// How GP hyper-parameters are fitted.
@@ -108,6 +111,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Regression(args) => regression(args),
         BenchCommand::Soak(args) => super::soak::run(args),
         BenchCommand::Speed(args) => super::speed::run(args),
+        BenchCommand::Fleet(args) => super::fleet_bench::run(args),
     }
 }
 

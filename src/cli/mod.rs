@@ -14,6 +14,7 @@ pub mod dataset;
 pub mod e2e;
 pub mod evaluate;
 pub mod evaluate_plots;
+pub mod fleet_bench;
 #[cfg(feature = "dashboard")]
 pub mod live_replay;
 pub mod logging;

@@ -18,6 +18,23 @@ FINGERS = ["thumb", "index", "middle", "ring", "little"]
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 
+def icub_layout():
+    """The iCub right hand's layout as stork's files and fleet records carry it (postcard:
+    the name, the joint names, the patches with their taxel counts)."""
+    def varint(n):
+        out = bytearray()
+        while True:
+            b, n = n & 0x7F, n >> 7
+            out.append(b | (0x80 if n else 0))
+            if not n:
+                return bytes(out)
+
+    def text(s):
+        return varint(len(s.encode())) + s.encode()
+    return (text("icub_right_hand") + varint(len(JOINTS)) + b"".join(text(j) for j in JOINTS)
+            + varint(len(FINGERS)) + b"".join(text(f) + varint(12) for f in FINGERS))
+
+
 def read_grasp(path):
     """Time slices of a dataset file: (9 encoders, 5 x 12 raw taxels)."""
     lines = [l.split() for l in pathlib.Path(path).read_text().splitlines() if l.strip()]

@@ -10,7 +10,7 @@ import time
 import uuid
 
 from conftest import DATASET, NodeProcess
-from helpers import Client, read_grasp
+from helpers import Client, icub_layout, read_grasp
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from stork_msgs.msg import FleetRecord
 
@@ -165,6 +165,7 @@ def test_the_records_topic_carries_whole_records_and_refuses_another_hand(ros, t
         assert str(uuid.UUID(r.id)) == r.id and uuid.UUID(r.id).version == 4
         assert (r.origin, r.origin_grasp, r.kind, r.label) == ("/robot_a/stork", 1, FleetRecord.TEACH, "book")
         assert r.hand_profile == "icub_right_hand" and r.observation_size == 34
+        assert bytes(r.hand_layout) == icub_layout()
         assert len(r.observations) > 0 and len(r.observations) % 34 == 0
         assert r.stamp_ns > 1_700_000_000 * 10**9
         n = len(r.score_classes)
@@ -197,3 +198,32 @@ def test_the_records_topic_carries_whole_records_and_refuses_another_hand(ros, t
         c.destroy_subscription(sub)
         c.destroy_node()
         node.stop()
+
+
+def test_summaries_bring_what_the_durability_depth_no_longer_holds(ros, tmp_path):
+    # Each writer keeps only its last 2 records for late joiners: the summaries bring the rest.
+    def node(robot):
+        d = tmp_path / f"models_{robot}"
+        d.mkdir()
+        args = ["--ros-args", "-r", f"__ns:=/{robot}", "-p", "fleet.enabled:=true",
+                "-p", "fleet.name:=shallow", "-p", "fleet.history_depth:=2",
+                "-p", "fleet.summary_period:=0.5"]
+        return NodeProcess(d, extra=args).start()
+    a = node("robot_a")
+    ca = Client(ns="/robot_a")
+    late, cl = None, None
+    try:
+        ca.wait_connected()
+        teach(ca, [("book", 1), ("book", 2), ("lotion", 1), ("lotion", 2), ("book", 3)], 1)
+        late = node("robot_b")
+        cl = Client(ns="/robot_b")
+        cl.wait_connected()
+        wait_converged([ca, cl], {"book": 3, "lotion": 2}, timeout=30.0)
+        assert experts(late.model_dir) == experts(a.model_dir)
+    finally:
+        for c in (ca, cl):
+            if c:
+                c.destroy_node()
+        for n in (a, late):
+            if n:
+                n.stop()

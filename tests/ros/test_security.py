@@ -7,12 +7,18 @@ builds it)."""
 import os
 import shutil
 import subprocess
+import time
+import uuid
 
 import pytest
-from stork_msgs.msg import GraspEvent
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from stork_msgs.msg import FleetRecord, GraspEvent
 
 from conftest import DATASET, ROOT, NodeProcess
-from helpers import Client, read_grasp
+from helpers import Client, icub_layout, read_grasp
+
+FLEET_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
 SECURE_BIN = os.environ.get("STORK_SECURE_BIN")
 pytestmark = pytest.mark.skipif(
@@ -28,6 +34,8 @@ PERMITTED_S = 30
 # commands whose repeat changes nothing are wrapped (listing classes, a player that found no
 # node, a label for a grasp that does not exist).
 UNREACHED = ("no stork node found", "server found within", "did not answer within")
+# The secured nodes share their teaching as the fleet "secure".
+FLEET = ["--ros-args", "-p", "fleet.enabled:=true", "-p", "fleet.name:=secure"]
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +47,8 @@ def keys(tmp_path_factory):
     mk = ["bash", str(ROOT / "scripts/make_keystore.sh")]
     subprocess.run(mk + [str(ks)], check=True, capture_output=True)
     subprocess.run(mk + [str(ks), "forger:observer"], check=True, capture_output=True)
+    subprocess.run(mk + [str(ks), "--namespace", "/robot_b", "stork_b:node", "observer_b:observer"],
+                   check=True, capture_output=True)
     subprocess.run(mk + [str(foreign), "intruder:labeller", "forger:labeller"], check=True,
                    capture_output=True)
     forged.mkdir()
@@ -48,6 +58,7 @@ def keys(tmp_path_factory):
         shutil.copy(foreign / "enclaves/forger" / f, forged / f)
     e = ks / "enclaves"
     return {"ks": ks, "node": e / "stork", "labeller": e / "labeller", "observer": e / "observer",
+            "node_b": e / "stork_b", "observer_b": e / "observer_b",
             "intruder": foreign / "enclaves/intruder", "forged": forged}
 
 
@@ -55,7 +66,7 @@ def keys(tmp_path_factory):
 def secure_node(keys, tmp_path_factory):
     d = tmp_path_factory.mktemp("secure") / "models"
     d.mkdir()
-    n = NodeProcess(d, extra=["--security-enclave", str(keys["node"])], binary=SECURE_BIN).start()
+    n = NodeProcess(d, extra=["--security-enclave", str(keys["node"]), *FLEET], binary=SECURE_BIN).start()
     yield n
     n.stop()
 
@@ -80,8 +91,8 @@ def permitted(*args, **kw):
     return r
 
 
-def classes(keys):
-    r = permitted("call", "list-classes", enclave=keys["observer"])
+def classes(keys, observer="observer", namespace=""):
+    r = permitted("call", "list-classes", "--namespace", namespace, enclave=keys[observer])
     assert r.returncode == 0, r.stderr[-2000:]
     return [line.split("\t")[0] for line in r.stdout.splitlines()]
 
@@ -151,3 +162,32 @@ def test_an_unsecured_rclpy_peer_is_ignored(ros, secure_node, keys):
     finally:
         c.destroy_node()
     assert "lotion" not in classes(keys)
+
+
+def test_a_secured_fleet_node_learns_from_its_fleet_and_never_from_an_unsecured_peer(ros, secure_node, keys, tmp_path):
+    """A second node of the fleet, in /robot_b with its own node enclave, learns what the first
+    was taught; a tombstone an unsecured rclpy peer writes on the fleet topic reaches neither."""
+    d = tmp_path / "models_b"
+    d.mkdir()
+    extra = ["--security-enclave", str(keys["node_b"]), *FLEET, "-r", "__ns:=/robot_b"]
+    b = NodeProcess(d, extra=extra, binary=SECURE_BIN).start()
+    c = Client()
+    try:
+        deadline = time.time() + PERMITTED_S
+        while "book" not in classes(keys, "observer_b", "/robot_b"):
+            assert time.time() < deadline, "robot_b did not learn the fleet's classes"
+            time.sleep(1.0)
+        assert {"blue_bear", "book"} <= set(classes(keys, "observer_b", "/robot_b"))
+        forget = FleetRecord(id=str(uuid.uuid4()), origin="/intruder/stork", kind=FleetRecord.FORGET,
+                             label="book", hand_profile="icub_right_hand", hand_layout=list(icub_layout()),
+                             stamp_ns=time.time_ns() + 10**12)
+        pub = c.create_publisher(FleetRecord, "/stork_fleet/secure/records", FLEET_QOS)
+        for _ in range(20):
+            pub.publish(forget)
+            c.spin_for(0.1)
+        time.sleep(2.0)
+        assert "book" in classes(keys) and "book" in classes(keys, "observer_b", "/robot_b")
+        assert not any(f"{forget.id}.record" == p.name for p in d.glob("fleet/records/*"))
+    finally:
+        c.destroy_node()
+        b.stop()
