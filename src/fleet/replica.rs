@@ -271,11 +271,13 @@ impl Replica {
                 Err(e) => skipped.push((*key, e)),
             }
         }
+        // Learned again: an expert (or more than one teaching) was there before these.
+        let rebuilt = extend.is_none() && (current.is_some() || live.len() > 1);
         Settled {
             class: class.to_string(),
             expert,
             learned: live,
-            rebuilt: extend.is_none() || (from == 0 && current.is_some()),
+            rebuilt,
             steps,
             skipped,
         }

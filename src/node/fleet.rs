@@ -253,12 +253,22 @@ pub fn from_wire(m: &wire::FleetRecord, hand: &HandLayout) -> Result<FleetRecord
     })
 }
 
+/// Most classes a record's grasp may be scored with.
+pub const MAX_SCORED_CLASSES: usize = 100_000;
+
 /// The grasp of a teaching's wire form, its sizes checked against `dim` values per row.
 fn grasp_of(m: &wire::FleetRecord, dim: usize) -> Result<GraspRecord, String> {
     if m.observation_size as usize != dim || dim == 0 {
         return Err(format!(
             "observation_size is {}, an observation of this hand has {dim} values",
             m.observation_size
+        ));
+    }
+    let rows = m.observations.len() / dim;
+    if rows > crate::classifier::MAX_GRASP_STEPS {
+        return Err(format!(
+            "{rows} observations, more than a grasp holds ({})",
+            crate::classifier::MAX_GRASP_STEPS
         ));
     }
     if !m.observations.len().is_multiple_of(dim) {
@@ -268,6 +278,11 @@ fn grasp_of(m: &wire::FleetRecord, dim: usize) -> Result<GraspRecord, String> {
         ));
     }
     let n = m.score_classes.len();
+    if n > MAX_SCORED_CLASSES {
+        return Err(format!(
+            "scores of {n} classes, more than {MAX_SCORED_CLASSES}"
+        ));
+    }
     let checkpoints: usize = m.score_checkpoint_counts.iter().map(|&c| c as usize).sum();
     if m.score_mean_log_likelihoods.len() != n
         || m.score_squared_errors.len() != n * dim

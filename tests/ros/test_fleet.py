@@ -1,9 +1,10 @@
 """A fleet of stork nodes that learns as one (docs/fleet.md): three nodes in the namespaces
 robot_a, robot_b and robot_c, each taught its own classes, classify every class; one killed
-with SIGKILL while labels arrive catches up when it restarts; a fourth node started with an
-empty model directory converges; at the end every node's expert files are identical. An rclpy
-reader of the fleet topic checks the records' fields; a record of another hand profile is
-refused; a burst of 100 records in a second is taken whole."""
+with SIGKILL while labels and records arrive catches up when it restarts; a fourth node started
+with an empty model directory converges; at the end every node's expert files are identical. An
+rclpy reader of the fleet topic checks the records' fields; a record of another hand profile is
+refused; a burst of 100 records in a second is taken whole; a node that joins after the
+durability depth is passed gets the rest through the summaries."""
 import hashlib
 import signal
 import time
@@ -113,14 +114,28 @@ def test_a_killed_node_catches_up_and_a_new_node_converges(ros, tmp_path):
         ids["robot_a"] = teach(clients["robot_a"], [("book", 1), ("book", 2)], ids["robot_a"])
         ids["robot_b"] = teach(clients["robot_b"], [("lotion", 1)], ids["robot_b"])
         wait_converged(clients.values(), {"book": 2, "lotion": 1})
-        # Killed while robot_a's labels arrive.
+        # Killed while records arrive: a label of robot_a's, then a burst of 40 records of
+        # another origin written on the topic, robot_c killed halfway through the burst.
         c = clients["robot_a"]
+        seen = []
+        c.create_subscription(FleetRecord, "/stork_fleet/catch_up/records", seen.append, DURABLE)
+        pub = c.create_publisher(FleetRecord, "/stork_fleet/catch_up/records", DURABLE)
         c.send_grasp(read_grasp(DATASET / "book_3.txt"), ids["robot_a"], period=0.01)
         assert c.label(ids["robot_a"], "book").success
-        nodes["robot_c"].stop(signal.SIGKILL)
+        assert c.spin_until(lambda: seen, 10.0)
+        for k in range(40):
+            m = FleetRecord()
+            for f in FleetRecord.get_fields_and_field_types():
+                setattr(m, f, getattr(seen[0], f))
+            m.id, m.origin, m.label = str(uuid.uuid4()), "/robot_z/stork", "burst"
+            m.stamp_ns = seen[0].stamp_ns + k + 1
+            pub.publish(m)
+            c.spin_for(0.01)
+            if k == 20:
+                nodes["robot_c"].stop(signal.SIGKILL)
         ids["robot_a"] = teach(c, [("lotion", 2), ("monkey_toy", 1)], ids["robot_a"] + 1)
         ids["robot_b"] = teach(clients["robot_b"], [("monkey_toy", 2), ("book", 4)], ids["robot_b"])
-        want = {"book": 4, "lotion": 2, "monkey_toy": 2}
+        want = {"book": 4, "lotion": 2, "monkey_toy": 2, "burst": 40}
         wait_converged([clients["robot_a"], clients["robot_b"]], want)
         # Restarted: caught up from the others, nothing lost, nothing learned twice.
         nodes["robot_c"] = fleet_node(tmp_path, "robot_c", "catch_up", nodes["robot_c"].model_dir)
@@ -136,12 +151,12 @@ def test_a_killed_node_catches_up_and_a_new_node_converges(ros, tmp_path):
         for c in clients.values():
             c.spin_for(0.5)
         files = {r: experts(n.model_dir) for r, n in [*nodes.items(), ("robot_d", late)]}
-        assert len(files["robot_a"]) == 3
+        assert len(files["robot_a"]) == 4
         for r in files:
             assert files[r] == files["robot_a"], r
         records = {r: len(list(n.model_dir.glob("fleet/records/*.record")))
                    for r, n in [*nodes.items(), ("robot_d", late)]}
-        assert set(records.values()) == {8}, records
+        assert set(records.values()) == {48}, records
     finally:
         for c in clients.values():
             c.destroy_node()
