@@ -14,6 +14,7 @@
 pub mod classify;
 pub mod diagnostics;
 pub mod fleet;
+mod fleet_wire;
 pub mod lifecycle;
 pub mod markers;
 pub mod params;
