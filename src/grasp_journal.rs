@@ -161,7 +161,12 @@ impl StoredScore {
 fn same_sizes(s: &Stored, hand: &HandLayout) -> Result<(), JournalError> {
     let dim = hand.obs_dim();
     let sizes = s.observations.iter().map(Vec::len);
-    let errors = s.scores.iter().map(|c| c.squared_errors.len());
+    // A class scored by bounds has no squared errors.
+    let errors = s
+        .scores
+        .iter()
+        .map(|c| c.squared_errors.len())
+        .filter(|&n| n > 0);
     match sizes.chain(errors).find(|&n| n != dim) {
         Some(n) => Err(JournalError::Payload(format!(
             "the grasp holds a row of {n} values, an observation of hand profile {} has {dim}",
@@ -271,12 +276,21 @@ mod tests {
             record: GraspRecord {
                 observations: (0..3).map(|t| vec![t as f64 + 0.25; 34]).collect(),
                 scored_steps: 2,
-                scores: vec![ClassScore {
-                    class: "book".into(),
-                    mean_log_likelihood: -3.5,
-                    squared_errors: vec![0.5; 34],
-                    checkpoints: vec![-1.0, -7.0],
-                }],
+                scores: vec![
+                    ClassScore {
+                        class: "book".into(),
+                        mean_log_likelihood: -3.5,
+                        squared_errors: vec![0.5; 34],
+                        checkpoints: vec![-1.0, -7.0],
+                    },
+                    // Skipped at the grasp's end: bounds, no squared errors.
+                    ClassScore {
+                        class: "cup".into(),
+                        mean_log_likelihood: -30.0,
+                        squared_errors: Vec::new(),
+                        checkpoints: vec![-5.0, -60.0],
+                    },
+                ],
             },
             labelling: Some(Labelling {
                 label: "book".into(),

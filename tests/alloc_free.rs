@@ -169,6 +169,46 @@ fn warm_classifier_steps_do_not_allocate() {
     }
 }
 
+#[test]
+fn warm_pruned_classifier_steps_do_not_allocate() {
+    use stork::classifier::{DecisionParams, Likelihood};
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut stream = common::Stream::new(7);
+    // A grasp taught to "a" first, then presented again: "a" explains it far better than the
+    // others, and untempered likelihoods skip them and catch them up within the grasp.
+    let probe = grasp(&mut stream);
+    // No early decision: its label is a new string.
+    let params = DecisionParams {
+        likelihood: Likelihood::Paper,
+        early_decision_steps: 1000,
+        ..DecisionParams::default()
+    };
+    let cfg = common::tactile_params(40).validate().unwrap();
+    let mut tc = stork::classifier::StorkTc::new(cfg, params.validate().unwrap());
+    tc.set_parallel_min_work(usize::MAX);
+    for label in ["a", "b", "c", "d"] {
+        let g = if label == "a" {
+            probe.clone()
+        } else {
+            grasp(&mut stream)
+        };
+        tc.start_grasp().unwrap();
+        for o in &g {
+            tc.observe(o).unwrap();
+        }
+        let (_, record) = tc.end_grasp().unwrap();
+        tc.learn(label, &record).unwrap();
+    }
+    grasp_allocations(&mut tc, &probe);
+    let before = tc.prune_counts();
+    assert_eq!(grasp_allocations(&mut tc, &probe).0, 0);
+    let after = tc.prune_counts();
+    assert!(
+        after.skipped > before.skipped && after.caught_up > before.caught_up,
+        "{before:?} {after:?}"
+    );
+}
+
 /// The experts predicting on worker threads: once the workers run, no thread allocates. Counted
 /// over all threads, so the tests of this binary run one at a time; the test harness's own
 /// thread may still allocate when another test ends, so it suffices that one grasp of twenty

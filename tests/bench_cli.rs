@@ -233,3 +233,39 @@ fn refits_are_reported_and_can_be_turned_off() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--refit-evals"));
 }
+
+#[test]
+fn a_short_many_classes_run_compares_both_ways_and_writes_json() {
+    let json = common::tmp("classes.json");
+    let o = stork()
+        .args(["bench", "classes", "--classes", "12", "--basis", "20"])
+        .args(["--grasps", "4", "--dataset"])
+        .arg(common::dataset_dir())
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "12 synthetic classes",
+        "every expert",
+        "pruned",
+        "decisions differing 0 of 4",
+        "RSS",
+    ] {
+        assert!(stdout.contains(needle), "{needle} missing:\n{stdout}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["classes"], 12);
+    assert_eq!(v["exhaustive"]["experts_per_observation"], 12.0);
+    assert!(v["pruned"]["p99_ms"].as_f64().unwrap() > 0.0);
+    let bad = stork()
+        .args(["bench", "classes", "--gain", "-1"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr)
+        .contains("--gain must be finite and non-negative, got -1"));
+}

@@ -27,9 +27,12 @@ float64[] observations
 # scored, then per class its name, mean per-step log-likelihood, squared one-step errors
 # (observation_size values each, one class after another), and its cumulative log-likelihood at
 # each checkpoint (score_checkpoint_counts[k] values for class k, one class after another).
+# score_bounded[k]: class k was skipped at the grasp's end (decision.prune): its mean and latest
+# checkpoints are upper bounds and its squared errors, zeros, are not known.
 uint32 scored_steps
 string[] score_classes
 float64[] score_mean_log_likelihoods
 float64[] score_squared_errors
 uint32[] score_checkpoint_counts
 float64[] score_checkpoints
+bool[] score_bounded

@@ -211,6 +211,27 @@ impl BayesFilter {
             *lp += l / temperature;
             *c += l;
         }
+        self.normalise();
+        self.updates += 1;
+        true
+    }
+
+    /// Replaces hypothesis `h`'s cumulative log-likelihood with `cumulative` and moves its log
+    /// posterior by the difference over `temperature`, then renormalises: for a hypothesis
+    /// whose steps were counted at a bound and are now known exactly.
+    ///
+    /// # Panics
+    /// If `h` is not a hypothesis.
+    pub fn correct(&mut self, h: usize, cumulative: f64, temperature: f64) {
+        let delta = cumulative - self.cumulative[h];
+        self.cumulative[h] = cumulative;
+        self.log_posterior[h] += delta / temperature;
+        self.normalise();
+    }
+
+    /// Brings the log posterior back to a distribution: shifted so that its largest entry is
+    /// 0, then less its log-sum-exp.
+    fn normalise(&mut self) {
         // Shift so that the largest is 0 first: near -1e308 the normaliser would absorb the
         // differences and every class would get probability 1.
         let max = self
@@ -226,8 +247,6 @@ impl BayesFilter {
             *lp -= z;
             *p = lp.exp();
         }
-        self.updates += 1;
-        true
     }
 
     /// Posterior probabilities, one per class, summing to 1.
@@ -349,6 +368,27 @@ mod tests {
         let direct = 1.0 / (1.0 + (-1.0f64).exp()); // exp(-0.5) / (exp(-0.5) + exp(-1.5))
         assert!((f.posterior()[0] - direct).abs() < 1e-15);
         assert_eq!(f.cumulative_log_likelihoods(), &[-1.0, -3.0]);
+    }
+
+    #[test]
+    fn a_correction_is_as_if_the_steps_had_been_exact() {
+        let (steps, temperature) = ([[-1.0, -2.0, -0.5], [-3.0, -0.1, -0.7]], 2.0);
+        let mut exact = BayesFilter::new();
+        exact.reset(3);
+        let mut bounded = exact.clone();
+        for s in &steps {
+            exact.update_tempered(s, temperature);
+            // Class 0 counted at a bound of 0 per step.
+            bounded.update_tempered(&[0.0, s[1], s[2]], temperature);
+        }
+        bounded.correct(0, -4.0, temperature);
+        assert_eq!(
+            bounded.cumulative_log_likelihoods(),
+            exact.cumulative_log_likelihoods()
+        );
+        for (a, b) in bounded.posterior().iter().zip(exact.posterior()) {
+            assert!((a - b).abs() < 1e-15, "{a} {b}");
+        }
     }
 
     #[test]

@@ -7,10 +7,11 @@
 //! available after every step), [`StorkTc::end_grasp`] for the decision and a [`GraspRecord`],
 //! then [`StorkTc::learn`] with the true label.
 //!
-//! The classifier's state and its steps through a grasp are here; what it returns is in
-//! `outcome`, learning from labels in `teaching`, the Bayes filter in [`filter`], the experts in
-//! [`registry`], the temperature in [`tempering`], novelty in [`novelty`] and the hypothesis of
-//! an object not yet taught in [`new_object`].
+//! The classifier's state and its steps through a grasp are here; what it returns, and its
+//! decisions, in `outcome`, learning from labels in `teaching`, the Bayes filter in [`filter`],
+//! the experts in [`registry`], skipping those that cannot matter in [`pruning`], the
+//! temperature in [`tempering`], novelty in [`novelty`] and the hypothesis of an object not yet
+//! taught in [`new_object`].
 
 mod expert;
 pub mod filter;
@@ -20,6 +21,7 @@ pub mod novelty;
 mod outcome;
 pub mod params;
 mod pool;
+pub mod pruning;
 pub mod registry;
 mod teaching;
 pub mod tempering;
@@ -36,6 +38,7 @@ pub use new_object::{new_object_prior, ChangeScale, NewObjectParams, NEW_OBJECT}
 pub use novelty::{novelty_score, NoveltyParams, NoveltyReference, RunningStats};
 pub use outcome::{ClassScore, ClassifyError, Decision, GraspRecord, LearnOutcome, StepReport};
 pub use params::{ClassifierSettings, DecisionConfig, DecisionParams, Likelihood, MAX_GRASP_STEPS};
+pub use pruning::PruneCounts;
 pub use registry::{ExpertRegistry, RegistryError};
 pub use teaching::one_step_changes;
 
@@ -91,6 +94,7 @@ pub struct StorkTc {
     scratch: Vec<f64>,
     parallel_min_work: usize,
     pool: pool::Pool,
+    pruning: pruning::Pruning,
 }
 
 impl StorkTc {
@@ -139,6 +143,7 @@ impl StorkTc {
             scratch: Vec::new(),
             parallel_min_work: PARALLEL_MIN_WORK,
             pool: pool::Pool::default(),
+            pruning: pruning::Pruning::default(),
         }
     }
 
@@ -167,6 +172,7 @@ impl StorkTc {
         self.params = params;
         self.density = params.output_density();
         self.learned_stale = true;
+        self.pruning.resumable = false;
     }
 
     /// The inverse temperature the posterior applies to each step's log-likelihoods: 1 for
@@ -307,6 +313,7 @@ impl StorkTc {
     /// Sets the precision of the copy of each expert's model that predictions read, for every
     /// expert now and later; training and the learned models stay in double precision.
     pub fn set_prediction_precision(&mut self, precision: Precision) {
+        self.pruning.resumable = false;
         self.registry.set_prediction_precision(precision);
     }
 
@@ -367,6 +374,7 @@ impl StorkTc {
                 false => extra.fill(0.0),
             }
         }
+        self.start_pruning();
         self.observations.clear();
         self.grasp = Some(GraspState::default());
         Ok(())
@@ -394,37 +402,13 @@ impl StorkTc {
         if let Some((index, &value)) = o.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(ClassifyError::NonFinite { index, value });
         }
-        let Some(grasp) = self.grasp.as_mut() else {
+        let Some(grasp) = self.grasp.as_ref() else {
             return Err(ClassifyError::NoGrasp);
         };
         if grasp.steps > 0 {
-            let experts = self
-                .step_ll
-                .iter_mut()
-                .zip(&self.means)
-                .zip(&self.variances);
-            let scratch = self.extra_variance.iter().zip(&mut self.squared_errors);
-            for (((ll, mean), &var), (extra, sq)) in experts.zip(scratch) {
-                *ll = self.density.log_likelihood(o, mean, var, extra);
-                for ((s, v), y) in sq.iter_mut().zip(o).zip(mean) {
-                    *s += (v - y) * (v - y);
-                }
-            }
-            // `weighs_new`, by field: the grasp state is borrowed.
-            if self.params.params().new_object.enabled {
-                let n = self.registry.len();
-                self.step_ll[n] = self
-                    .new_scale
-                    .log_likelihood(&self.density, o, &self.previous);
-            }
-            self.filter
-                .update_tempered(&self.step_ll, 1.0 / self.inverse_temperature);
-            if let Some(slot) = checkpoint_slot(self.filter.updates()) {
-                let cumulative = self.filter.cumulative_log_likelihoods();
-                for (c, &l) in cumulative.iter().enumerate() {
-                    self.checkpoints[c * CHECKPOINTS + slot] = l;
-                }
-            }
+            let applied = self.update_filter(o);
+            self.settle_pruning(o, applied);
+            self.settle_thresholds(Some(o));
         }
         pool::predict_all(
             &mut self.pool,
@@ -432,12 +416,16 @@ impl StorkTc {
             &mut self.means,
             &mut self.variances,
             o,
+            &self.pruning.active,
             self.parallel_min_work,
         );
+        let predicted = self.pruning.active.iter().filter(|&&on| on).count();
+        self.pruning.counts.predictions += predicted as u64;
         if self.observations.len() < self.params.params().max_grasp_steps * self.dim {
             self.observations.extend_from_slice(o);
         }
         self.previous.copy_from_slice(o);
+        let grasp = self.grasp.as_mut().expect("in a grasp");
         grasp.steps += 1;
         let best = self.best_class();
         let new_probability = self.new_probability();
@@ -474,8 +462,63 @@ impl StorkTc {
         })
     }
 
+    /// The filter's update with observation `o` (paper eq. 17-18): each evaluated expert's
+    /// log-likelihood of it and its squared errors, each skipped one's step bound, the
+    /// new-object hypothesis's; returns whether the filter applied the step. A step that no
+    /// exactly scored hypothesis makes informative is not applied, as without skipped classes.
+    fn update_filter(&mut self, o: &[f64]) -> bool {
+        let experts = self
+            .step_ll
+            .iter_mut()
+            .zip(&self.means)
+            .zip(&self.variances);
+        let scratch = self.extra_variance.iter().zip(&mut self.squared_errors);
+        let pruning = self.pruning.active.iter().zip(&self.pruning.bound);
+        for ((((ll, mean), &var), (extra, sq)), (&on, &bound)) in experts.zip(scratch).zip(pruning)
+        {
+            if !on {
+                *ll = bound;
+                continue;
+            }
+            *ll = self.density.log_likelihood(o, mean, var, extra);
+            for ((s, v), y) in sq.iter_mut().zip(o).zip(mean) {
+                *s += (v - y) * (v - y);
+            }
+        }
+        let n = self.registry.len();
+        if self.weighs_new() {
+            self.step_ll[n] = self
+                .new_scale
+                .log_likelihood(&self.density, o, &self.previous);
+        }
+        let exact = |h: usize| h >= n || self.pruning.active[h];
+        let exact_lls = (0..self.step_ll.len()).filter(|&h| exact(h));
+        if !exact_lls.clone().any(|h| self.step_ll[h].is_finite()) {
+            for (ll, &on) in self.step_ll.iter_mut().zip(&self.pruning.active) {
+                if !on {
+                    *ll = f64::NEG_INFINITY;
+                }
+            }
+        }
+        let applied = self
+            .filter
+            .update_tempered(&self.step_ll, 1.0 / self.inverse_temperature);
+        if let Some(slot) = checkpoint_slot(self.filter.updates()).filter(|_| applied) {
+            let cumulative = self.filter.cumulative_log_likelihoods();
+            for (c, &l) in cumulative.iter().enumerate() {
+                self.checkpoints[c * CHECKPOINTS + slot] = l;
+            }
+        }
+        applied
+    }
+
     /// Ends the grasp: the decision from the final posterior and the record to learn from.
     pub fn end_grasp(&mut self) -> Result<(Decision, GraspRecord), ClassifyError> {
+        if self.grasp.is_none() {
+            return Err(ClassifyError::NoGrasp);
+        }
+        self.settle_thresholds(None);
+        self.pruning.resumable = true;
         let grasp = self.grasp.take().ok_or(ClassifyError::NoGrasp)?;
         let decision = self.decide(false, grasp.steps);
         let updates = self.filter.updates();
@@ -497,7 +540,8 @@ impl StorkTc {
                 .chain(new)
                 .zip(self.filter.cumulative_log_likelihoods())
                 .zip(self.checkpoints.chunks_exact(CHECKPOINTS))
-                .map(|(((c, sq), &ll), kept)| {
+                .zip(self.pruning.active.iter().chain([&true]))
+                .map(|((((c, sq), &ll), kept), &exact)| {
                     let mut checkpoints = kept[..reached].to_vec();
                     if at_end {
                         checkpoints.push(ll);
@@ -505,7 +549,8 @@ impl StorkTc {
                     ClassScore {
                         class: c.to_string(),
                         mean_log_likelihood: ll / updates as f64,
-                        squared_errors: sq.clone(),
+                        // A skipped class's errors are not known (its values are bounds).
+                        squared_errors: if exact { sq.clone() } else { Vec::new() },
                         checkpoints,
                     }
                 })
@@ -517,61 +562,5 @@ impl StorkTc {
             scores,
         };
         Ok((decision, record))
-    }
-
-    /// The decision from the current posterior.
-    fn decide(&self, early: bool, steps: u32) -> Decision {
-        let new_probability = self.new_probability();
-        let Some((best, confidence)) = self.best_class() else {
-            return Decision {
-                label: String::new(),
-                confidence: 0.0,
-                passed: true,
-                early,
-                novel: true,
-                new_probability,
-                novelty: f64::INFINITY,
-                steps,
-            };
-        };
-        let novelty = self.novelty_of(best);
-        let novel = self.weighs_new() && new_probability >= confidence || self.flags_novel(novelty);
-        Decision {
-            label: self.registry.experts()[best].name().to_string(),
-            confidence,
-            passed: novel || confidence < self.params.params().confidence_threshold,
-            early,
-            novel,
-            new_probability,
-            novelty: novelty.unwrap_or(0.0),
-            steps,
-        }
-    }
-
-    /// Whether a novelty z-score flags the grasp.
-    fn flags_novel(&self, novelty: Option<f64>) -> bool {
-        novelty.is_some_and(|z| z > self.params.params().novelty.threshold)
-    }
-
-    /// The novelty z-score of the grasp so far against its best class (`None` before the first
-    /// update, without classes, or while the reference is too small).
-    pub fn novelty(&self) -> Option<f64> {
-        self.best_class().and_then(|(c, _)| self.novelty_of(c))
-    }
-
-    /// The novelty z-score of the grasp so far if `class` is its best class (`None` before the
-    /// first update or while the reference is too small).
-    fn novelty_of(&self, class: usize) -> Option<f64> {
-        match self.filter.updates() {
-            0 => None,
-            n => {
-                let mean_ll = self.filter.cumulative_log_likelihoods()[class] / n as f64;
-                novelty_score(
-                    &self.params.params().novelty,
-                    mean_ll,
-                    &self.novelty_reference,
-                )
-            }
-        }
     }
 }

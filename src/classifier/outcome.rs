@@ -1,7 +1,8 @@
-//! What the classifier returns: a grasp's decision, the record kept for its label, the report
-//! of one step, what learning a label did, and the errors it refuses with.
+//! What the classifier returns: a grasp's decision (and how it is made from the posterior), the
+//! record kept for its label, the report of one step, what learning a label did, and the errors
+//! it refuses with.
 
-use super::RegistryError;
+use super::{novelty_score, RegistryError, StorkTc};
 use crate::tactile::Observation;
 use thiserror::Error;
 
@@ -36,11 +37,21 @@ pub struct ClassScore {
     pub class: String,
     /// Mean per-step log-likelihood (eq. 18).
     pub mean_log_likelihood: f64,
-    /// Squared one-step errors per output, summed over the scored steps.
+    /// Squared one-step errors per output, summed over the scored steps; empty for a class
+    /// skipped at the grasp's end (`decision.prune`), whose mean log-likelihood and latest
+    /// checkpoints are then upper bounds.
     pub squared_errors: Vec<f64>,
     /// Cumulative log-likelihood at each checkpoint reached (after 1, 2, 4, ... filter updates),
     /// then at the grasp's end unless that is a checkpoint already.
     pub checkpoints: Vec<f64>,
+}
+
+impl ClassScore {
+    /// Whether the score is exact: the class's expert predicted every step of the grasp (or was
+    /// caught up), so its values are its own and not bounds.
+    pub fn is_exact(&self) -> bool {
+        !self.squared_errors.is_empty()
+    }
 }
 
 /// What a finished grasp leaves for learning: its observations and how well each class explained
@@ -117,4 +128,63 @@ pub enum ClassifyError {
     /// The registry refused.
     #[error(transparent)]
     Registry(#[from] RegistryError),
+}
+
+/// Decisions and the novelty score, from the filter's current posterior.
+impl StorkTc {
+    /// The decision from the current posterior.
+    pub(super) fn decide(&self, early: bool, steps: u32) -> Decision {
+        let new_probability = self.new_probability();
+        let Some((best, confidence)) = self.best_class() else {
+            return Decision {
+                label: String::new(),
+                confidence: 0.0,
+                passed: true,
+                early,
+                novel: true,
+                new_probability,
+                novelty: f64::INFINITY,
+                steps,
+            };
+        };
+        let novelty = self.novelty_of(best);
+        let novel = self.weighs_new() && new_probability >= confidence || self.flags_novel(novelty);
+        Decision {
+            label: self.registry.experts()[best].name().to_string(),
+            confidence,
+            passed: novel || confidence < self.params.params().confidence_threshold,
+            early,
+            novel,
+            new_probability,
+            novelty: novelty.unwrap_or(0.0),
+            steps,
+        }
+    }
+
+    /// Whether a novelty z-score flags the grasp.
+    pub(super) fn flags_novel(&self, novelty: Option<f64>) -> bool {
+        novelty.is_some_and(|z| z > self.params.params().novelty.threshold)
+    }
+
+    /// The novelty z-score of the grasp so far against its best class (`None` before the first
+    /// update, without classes, or while the reference is too small).
+    pub fn novelty(&self) -> Option<f64> {
+        self.best_class().and_then(|(c, _)| self.novelty_of(c))
+    }
+
+    /// The novelty z-score of the grasp so far if `class` is its best class (`None` before the
+    /// first update or while the reference is too small).
+    pub(super) fn novelty_of(&self, class: usize) -> Option<f64> {
+        match self.filter.updates() {
+            0 => None,
+            n => {
+                let mean_ll = self.filter.cumulative_log_likelihoods()[class] / n as f64;
+                novelty_score(
+                    &self.params.params().novelty,
+                    mean_ll,
+                    &self.novelty_reference,
+                )
+            }
+        }
+    }
 }

@@ -53,6 +53,9 @@ pub struct DecisionParams {
     pub novelty: NoveltyParams,
     /// The hypothesis "an object not yet taught" (docs/algorithm.md §6.5).
     pub new_object: NewObjectParams,
+    /// Skip the experts of classes too far behind to matter, catching them up when they might
+    /// (docs/algorithm.md §6.6); `false`: every expert predicts at every step.
+    pub prune: bool,
 }
 
 impl Default for DecisionParams {
@@ -67,6 +70,7 @@ impl Default for DecisionParams {
             calibration_prior_steps: 100.0,
             novelty: NoveltyParams::default(),
             new_object: NewObjectParams::default(),
+            prune: true,
         }
     }
 }

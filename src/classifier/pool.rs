@@ -84,18 +84,21 @@ struct Job {
     means: Vec<Vec<f64>>,
     vars: Vec<f64>,
     o: Vec<f64>,
+    /// Which of `experts` predict (see [`predict_all`]).
+    active: Vec<bool>,
     backwards: bool,
 }
 
 impl Job {
     fn run(&mut self) {
         let (means, vars) = (&mut self.means, &mut self.vars);
-        predict_serial(&mut self.experts, means, vars, &self.o, self.backwards);
+        let (o, active) = (&self.o, &self.active);
+        predict_serial(&mut self.experts, means, vars, o, active, self.backwards);
     }
 }
 
-/// Each expert takes `o` into its window and predicts the next observation: from the first
-/// expert to the last, or `backwards`.
+/// Each expert marked `active` takes `o` into its window and predicts the next observation
+/// (the others are left as they are): from the first expert to the last, or `backwards`.
 ///
 /// Experts that together exceed the last-level cache evict each other when they are read in
 /// the same order every observation (the least recently read is always the next one needed);
@@ -105,15 +108,22 @@ pub(crate) fn predict_serial(
     means: &mut [Vec<f64>],
     vars: &mut [f64],
     o: &[f64],
+    active: &[bool],
     backwards: bool,
 ) {
-    let predict = |((e, mean), var): ((&mut Expert, &mut Vec<f64>), &mut f64)| {
-        let m = e.model_mut();
-        m.push(o);
-        *var = m.predict(mean);
+    let predict = |(((e, mean), var), &on): (((&mut Expert, &mut Vec<f64>), &mut f64), &bool)| {
+        if on {
+            let m = e.model_mut();
+            m.push(o);
+            *var = m.predict(mean);
+        }
     };
     let n = experts.len();
-    let all = experts.iter_mut().zip(&mut means[..n]).zip(&mut vars[..n]);
+    let all = experts
+        .iter_mut()
+        .zip(&mut means[..n])
+        .zip(&mut vars[..n])
+        .zip(&active[..n]);
     if backwards {
         all.rev().for_each(predict);
     } else {
@@ -197,35 +207,40 @@ impl Pool {
     }
 }
 
-/// Each expert takes `o` into its window and predicts the next observation (mean into `means`,
-/// variance into `vars`). Below `min_work` (the sum over experts of basis vectors squared), or
-/// with a single core, on the calling thread alone; otherwise in parts on the pool's workers.
+/// Each expert marked in `active` (one flag per expert) takes `o` into its window and predicts
+/// the next observation (mean into `means`, variance into `vars`). Below `min_work` (the sum
+/// over the active experts of basis vectors squared), or with a single core, on the calling
+/// thread alone; otherwise in parts of about equal work on the pool's workers.
 pub(crate) fn predict_all(
     pool: &mut Pool,
     experts: &mut Vec<Expert>,
     means: &mut [Vec<f64>],
     vars: &mut [f64],
     o: &[f64],
+    active: &[bool],
     min_work: usize,
 ) {
     let backwards = pool.backwards;
     pool.backwards = !backwards;
-    let cost = |e: &Expert| e.model().n_basis().pow(2);
-    let total: usize = experts.iter().map(cost).sum();
+    let cost = |(e, &on): (&Expert, &bool)| if on { e.model().n_basis().pow(2) } else { 0 };
+    let total: usize = experts.iter().zip(active).map(cost).sum();
+    let serial = |experts: &mut Vec<Expert>, means: &mut [Vec<f64>], vars: &mut [f64]| {
+        predict_serial(experts, means, vars, o, active, backwards)
+    };
     if experts.len() < 2 || total < min_work {
-        return predict_serial(experts, means, vars, o, backwards);
+        return serial(experts, means, vars);
     }
     let workers = pool.workers();
     let parts = (workers.len() + 1).min(experts.len());
     if parts < 2 {
-        return predict_serial(experts, means, vars, o, backwards);
+        return serial(experts, means, vars);
     }
     // cut[w] is where part w starts: the first expert past w / parts of the total cost.
     let mut cut = [0usize; 65];
     let parts = parts.min(cut.len() - 1);
     let mut acc = 0;
     let mut w = 1;
-    for (i, e) in experts.iter().enumerate() {
+    for (i, e) in experts.iter().zip(active).enumerate() {
         while w < parts && acc * parts >= total * w {
             cut[w] = i;
             w += 1;
@@ -248,6 +263,8 @@ pub(crate) fn predict_all(
         job.vars.resize(len, 0.0);
         job.o.clear();
         job.o.extend_from_slice(o);
+        job.active.clear();
+        job.active.extend_from_slice(&active[cut[w]..cut[w + 1]]);
         job.backwards = backwards;
         worker.mail.jobs.put(job);
     }
@@ -257,6 +274,7 @@ pub(crate) fn predict_all(
         &mut means[..first],
         &mut vars[..first],
         o,
+        &active[..first],
         backwards,
     );
     for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {

@@ -10,16 +10,25 @@ use crate::gp::TrainOutcome;
 use crate::tactile::Observation;
 
 /// Records how well an expert explained its own grasp (scored before learning it), then trains
-/// it on the grasp. On an error the expert is left part-changed: it must be a copy.
+/// it on the grasp. A score that is a bound (the class was skipped, see [`super::pruning`]) is
+/// made exact first, by replaying the expert. On an error the expert is left part-changed: it
+/// must be a copy.
 fn train_copy(
+    tc: &StorkTc,
     expert: &mut Expert,
     record: &GraspRecord,
 ) -> Result<Vec<TrainOutcome>, ClassifyError> {
-    let scores = record
-        .scores
-        .iter()
-        .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
-    if let Some(score) = record.scores.iter().find(|s| s.class == expert.name()) {
+    let own = record.scores.iter().find(|s| s.class == expert.name());
+    let replayed = match own {
+        Some(s) if !s.is_exact() => tc.exact_score(expert, record),
+        _ => None,
+    };
+    let own = replayed.as_ref().or(own);
+    let scores = record.scores.iter().map(|s| match own {
+        Some(o) if o.class == s.class => (s.class.as_str(), o.checkpoints.as_slice()),
+        _ => (s.class.as_str(), s.checkpoints.as_slice()),
+    });
+    if let Some(score) = own {
         expert.record_own_score(score.mean_log_likelihood);
         expert.record_own_errors(&score.squared_errors, u64::from(record.scored_steps));
         if let Some(evidence) = Evidence::of_grasp(scores, expert.name()) {
@@ -52,19 +61,30 @@ pub fn one_step_changes(observations: &[Observation]) -> (Vec<f64>, u64) {
 impl StorkTc {
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
     /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched,
-    /// and on an error nothing changes (the expert is trained as a copy, then put in place).
+    /// and on an error nothing changes (the expert is trained as a copy, then put in place). A
+    /// record with scores that are bounds is learned as [`complete_record`](Self::complete_record)
+    /// completes it.
     pub fn learn(
         &mut self,
         label: &str,
         record: &GraspRecord,
     ) -> Result<LearnOutcome, ClassifyError> {
+        let mut completed = None;
+        if !record.scores.iter().all(super::ClassScore::is_exact) {
+            let mut r = record.clone();
+            self.complete_record(&mut r);
+            completed = Some(r);
+        }
+        let record = completed.as_ref().unwrap_or(record);
         let (expert, outcome) = self.learn_aside(label, record)?;
         self.install(expert)?;
         Ok(outcome)
     }
 
     /// Learns a labelled grasp aside: the label's expert (a copy, or a new one) trained on the
-    /// grasp, without changing the classifier. [`install`](Self::install) puts it in place, e.g.
+    /// grasp, without changing the classifier (a score of the label's class that is a bound is
+    /// made exact first; the other classes' scores are taken as they are, see
+    /// [`complete_record`](Self::complete_record)). [`install`](Self::install) puts it in place, e.g.
     /// once it is durably saved.
     pub fn learn_aside(
         &self,
@@ -76,7 +96,7 @@ impl StorkTc {
             Some(i) => (self.registry.experts()[i].clone(), i, false),
             None => (self.fresh_expert(label)?, self.registry.len(), true),
         };
-        let outcomes = train_copy(&mut expert, record)?;
+        let outcomes = train_copy(self, &mut expert, record)?;
         let mut outcome = self.outcome(created, class, &outcomes, expert.model().n_basis());
         outcome.num_classes = self.registry.len() + usize::from(created);
         Ok((expert, outcome))
@@ -114,7 +134,7 @@ impl StorkTc {
                     Some(e) => e.clone(),
                     None => self.fresh_expert(label)?,
                 };
-                let steps = train_copy(&mut next, record)?.len();
+                let steps = train_copy(self, &mut next, record)?.len();
                 Ok((next, steps))
             };
             outcomes.push(step().map(|(next, steps)| {
@@ -131,6 +151,7 @@ impl StorkTc {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
         self.learned_stale = true;
+        self.pruning.resumable = false;
         match self.registry.index_of(expert.name()) {
             Some(i) => {
                 self.registry.replace(i, expert);
@@ -177,6 +198,7 @@ impl StorkTc {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
         self.learned_stale = true;
+        self.pruning.resumable = false;
         Ok(self.registry.forget(label)?)
     }
 
@@ -186,6 +208,7 @@ impl StorkTc {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
         self.learned_stale = true;
+        self.pruning.resumable = false;
         Ok(self.registry.insert(expert)?)
     }
 }

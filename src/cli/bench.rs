@@ -26,6 +26,10 @@ pub enum BenchCommand {
     /// What a fleet's records cost: bytes per record, extending an expert against learning it
     /// again from its first teaching, a node taking every record in order or shuffled.
     Fleet(super::fleet_bench::FleetBenchArgs),
+    /// Classifying with many synthetic classes (1000 experts of 500 basis vectors by default),
+    /// every expert at every step and pruned, on the same grasps: per-observation p50 and p99,
+    /// experts evaluated, decisions compared, RSS.
+    Classes(super::classes_bench::ClassesBenchArgs),
 }
 
 /// How GP hyper-parameters are fitted.
@@ -112,6 +116,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Soak(args) => super::soak::run(args),
         BenchCommand::Speed(args) => super::speed::run(args),
         BenchCommand::Fleet(args) => super::fleet_bench::run(args),
+        BenchCommand::Classes(args) => super::classes_bench::run(args),
     }
 }
 

@@ -69,6 +69,10 @@ pub struct EvaluateArgs {
     /// overriding the configuration's `expert.prediction_precision`.
     #[arg(long)]
     prediction_precision: Option<Precision>,
+    /// Every expert predicts at every step (`decision.prune: false`), overriding the
+    /// configuration: the reference the pruned evaluation's decisions are compared with.
+    #[arg(long)]
+    exhaustive: bool,
     /// Write PNG plots (accuracy by block, posterior over time) into this directory.
     #[arg(long)]
     plot_dir: Option<PathBuf>,
@@ -109,6 +113,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         ),
         (args.differenced, "--differenced"),
         (args.threshold.is_some(), "--threshold"),
+        (args.exhaustive, "--exhaustive"),
     ];
     let named: Vec<&str> = overrides.iter().filter(|o| o.0).map(|o| o.1).collect();
     let config = load_config_with(args.config.as_deref(), &named.join(", "), |raw| {
@@ -120,6 +125,9 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         }
         if let Some(t) = args.threshold {
             raw.decision.confidence_threshold = t;
+        }
+        if args.exhaustive {
+            raw.decision.prune = false;
         }
     })?;
     ensure!(
@@ -321,6 +329,8 @@ impl Report {
             n => fractions[((q * (n - 1) as f64).round() as usize).min(n - 1)],
         };
         let obs = stat(results, |r| r.seconds_per_observation);
+        let evaluated = stat(results, |r| r.experts_per_observation);
+        let replayed = stat(results, |r| r.label_replays_per_observation);
         let train = stat(results, |r| r.seconds_per_train_step);
         let mut confusion = vec![vec![0u32; classes.len()]; classes.len()];
         for r in results {
@@ -359,6 +369,8 @@ impl Report {
             "brier": ms(brier),
             "log_loss": ms(log_loss),
             "seconds_per_observation": ms(obs),
+            "experts_per_observation": ms(evaluated),
+            "label_replays_per_observation": ms(replayed),
             "seconds_per_train_step": ms(train),
             "baseline_nearest_class_mean": {
                 "accuracy_all": ms(b_all),
@@ -424,6 +436,8 @@ impl Report {
             (obs.0 * 1e3, obs.1 * 1e3),
             None,
         ));
+        rows.push(("experts predicting per observation", evaluated, None));
+        rows.push(("  and replayed for its label", replayed, None));
         rows.push(("ms per training step", (train.0 * 1e3, train.1 * 1e3), None));
         Self {
             rows,

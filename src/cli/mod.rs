@@ -4,6 +4,7 @@
 //! `ros` feature, the labelling station (`--dashboard`) with `dashboard`.
 
 pub mod bench;
+pub mod classes_bench;
 #[cfg(feature = "ros")]
 pub mod client;
 pub mod config;

@@ -170,6 +170,7 @@ pub fn run_repeat(
     tc.set_prediction_precision(settings.prediction_precision);
     let mut ncm = NearestClassMean::new();
     let (mut obs_time, mut obs_count, mut train_time, mut train_steps) = (0.0, 0usize, 0.0, 0usize);
+    let (mut predictions, mut completing) = (0u64, 0u64);
     let mut result = RepeatResult {
         stork: Accuracies::default(),
         baseline: Accuracies::default(),
@@ -199,6 +200,8 @@ pub fn run_repeat(
         log_loss: 0.0,
         confusion: vec![vec![0; classes.len()]; classes.len()],
         seconds_per_observation: 0.0,
+        experts_per_observation: 0.0,
+        label_replays_per_observation: 0.0,
         seconds_per_train_step: 0.0,
         traces: Vec::new(),
     };
@@ -234,6 +237,7 @@ pub fn run_repeat(
         let keep_trace =
             repeat == 0 && in_phase2 && !never_taught && result.traces.len() < settings.traces;
         let mut early = None;
+        let work = tc.prune_counts();
         for o in &obs {
             let t0 = Instant::now();
             let step = tc.observe(o)?;
@@ -268,6 +272,10 @@ pub fn run_repeat(
         let posterior = tc.class_posterior().to_vec();
         let new_log_odds = tc.new_log_odds();
         let (decision, record) = tc.end_grasp()?;
+        if in_phase2 {
+            let done = tc.prune_counts();
+            predictions += done.predictions + done.replayed - work.predictions - work.replayed;
+        }
         if new {
             result.new_objects += 1;
             new_flagged += usize::from(decision.novel);
@@ -303,7 +311,14 @@ pub fn run_repeat(
         }
         if in_phase2 {
             known_scores.push(new_log_odds);
-            if let Some(s) = record.scores.iter().find(|s| s.class == grasp.class) {
+            let own = record.scores.iter().find(|s| s.class == grasp.class);
+            let exact = match (own, taught) {
+                (Some(s), Some(c)) if !s.is_exact() => {
+                    tc.exact_score(&tc.registry().experts()[c], &record)
+                }
+                _ => None,
+            };
+            if let Some(s) = exact.as_ref().or(own) {
                 own_ll += s.mean_log_likelihood;
                 own_n += 1;
             }
@@ -349,8 +364,12 @@ pub fn run_repeat(
         }
         if !never_taught {
             let t0 = Instant::now();
+            let before = tc.prune_counts().completing;
             let learned = tc.learn(&grasp.class, &record)?;
             train_time += t0.elapsed().as_secs_f64();
+            if in_phase2 {
+                completing += tc.prune_counts().completing - before;
+            }
             train_steps += learned.steps;
             ncm.learn(&grasp.class, &average_observation(&obs, obs.len()));
         }
@@ -388,6 +407,8 @@ pub fn run_repeat(
     result.brier = calibration::brier(&result.scored);
     result.log_loss = calibration::log_loss(&result.scored);
     result.seconds_per_observation = obs_time / obs_count.max(1) as f64;
+    result.experts_per_observation = predictions as f64 / obs_count.max(1) as f64;
+    result.label_replays_per_observation = completing as f64 / obs_count.max(1) as f64;
     result.seconds_per_train_step = train_time / train_steps.max(1) as f64;
     Ok(result)
 }

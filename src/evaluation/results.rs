@@ -127,6 +127,12 @@ pub struct RepeatResult {
     pub confusion: Vec<Vec<u32>>,
     /// Mean seconds per observation (all experts: filter update and prediction).
     pub seconds_per_observation: f64,
+    /// Expert predictions per observation of phase 2, replays of skipped classes included
+    /// (the number of classes with `decision.prune: false`).
+    pub experts_per_observation: f64,
+    /// Expert predictions replayed to complete the records of phase 2's labels (the classes
+    /// skipped at their grasps' ends), per observation of phase 2.
+    pub label_replays_per_observation: f64,
     /// Mean seconds per single-expert training step.
     pub seconds_per_train_step: f64,
     /// Posterior traces (first repeat only).

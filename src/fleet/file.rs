@@ -192,7 +192,11 @@ pub fn decode(bytes: &[u8], hand: &HandLayout) -> Result<FleetRecord, RecordFile
             scores,
         } => {
             let rows = observations.iter().map(Vec::len);
-            let errors = scores.iter().map(StoredScore::errors_len);
+            // A class scored by bounds has no squared errors.
+            let errors = scores
+                .iter()
+                .map(StoredScore::errors_len)
+                .filter(|&n| n > 0);
             if let Some(n) = rows.chain(errors).find(|&n| n != dim) {
                 return Err(RecordFileError::Payload(format!(
                     "the grasp holds a row of {n} values, an observation of hand profile {} \
@@ -255,12 +259,21 @@ mod tests {
                 grasp: GraspRecord {
                     observations: (0..4).map(|t| vec![t as f64 + 0.5; 34]).collect(),
                     scored_steps: 3,
-                    scores: vec![ClassScore {
-                        class: "mug".into(),
-                        mean_log_likelihood: -2.0,
-                        squared_errors: vec![0.25; 34],
-                        checkpoints: vec![-1.0, -4.0],
-                    }],
+                    scores: vec![
+                        ClassScore {
+                            class: "mug".into(),
+                            mean_log_likelihood: -2.0,
+                            squared_errors: vec![0.25; 34],
+                            checkpoints: vec![-1.0, -4.0],
+                        },
+                        // Skipped at the grasp's end: bounds, no squared errors.
+                        ClassScore {
+                            class: "cup".into(),
+                            mean_log_likelihood: -20.0,
+                            squared_errors: Vec::new(),
+                            checkpoints: vec![-3.0, -40.0],
+                        },
+                    ],
                 },
             },
         }

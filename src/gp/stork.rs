@@ -179,6 +179,12 @@ impl StorkGp {
         outcome
     }
 
+    /// A lower bound of every variance [`predict`](Self::predict) returns; see
+    /// [`SparseOnlineGp::min_predictive_variance`].
+    pub fn min_predictive_variance(&self) -> f64 {
+        self.gp.min_predictive_variance()
+    }
+
     /// Number of basis vectors.
     pub fn n_basis(&self) -> usize {
         self.gp.n_basis()

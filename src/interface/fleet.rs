@@ -41,6 +41,8 @@ ros_struct!(
         score_checkpoint_counts: Vec<u32>,
         /// Their cumulative log-likelihoods at the checkpoints, one class after another.
         score_checkpoints: Vec<f64>,
+        /// Per class: its scores are bounds, its squared errors (zeros) not known.
+        score_bounded: Vec<bool>,
     }
 );
 

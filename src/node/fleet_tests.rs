@@ -265,3 +265,48 @@ fn a_summary_is_answered_with_what_it_lacks() {
     c.receive_record(&out[2]).unwrap();
     assert_eq!(a.answer_summary(&c.fleet_summary().unwrap()), 3);
 }
+
+#[test]
+fn a_record_with_a_bounded_score_crosses_the_wire_whole() {
+    use crate::classifier::{ClassScore, GraspRecord};
+    let hand = crate::tactile::HandLayout::icub();
+    let score = |class: &str, exact: bool| ClassScore {
+        class: class.into(),
+        mean_log_likelihood: -4.0,
+        squared_errors: if exact { vec![0.5; 34] } else { Vec::new() },
+        checkpoints: vec![-2.0, -8.0],
+    };
+    let record = FleetRecord {
+        id: [3; 16],
+        origin: "/robot_a/stork".into(),
+        origin_grasp: 2,
+        stamp: crate::fleet::Stamp {
+            physical_ns: 5,
+            counter: 0,
+        },
+        change: crate::fleet::Change::Teach {
+            label: "book".into(),
+            grasp: GraspRecord {
+                observations: (0..3).map(|t| vec![t as f64; 34]).collect(),
+                scored_steps: 2,
+                scores: vec![score("book", true), score("cup", false)],
+            },
+        },
+    };
+    let m = super::super::fleet_wire::to_wire(&record, &hand);
+    assert_eq!(m.score_bounded, [false, true]);
+    assert_eq!(m.score_squared_errors.len(), 2 * 34);
+    assert_eq!(
+        super::super::fleet_wire::from_wire(&m, &hand).unwrap(),
+        record
+    );
+    let mut short = m.clone();
+    short.score_bounded.pop();
+    let e = super::super::fleet_wire::from_wire(&short, &hand)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("2 bounded flags; got") && e.contains(" and 1"),
+        "{e}"
+    );
+}

@@ -84,7 +84,13 @@ pub fn to_wire(r: &FleetRecord, hand: &HandLayout) -> wire::FleetRecord {
             for s in &grasp.scores {
                 m.score_classes.push(s.class.clone());
                 m.score_mean_log_likelihoods.push(s.mean_log_likelihood);
-                m.score_squared_errors.extend_from_slice(&s.squared_errors);
+                match s.is_exact() {
+                    true => m.score_squared_errors.extend_from_slice(&s.squared_errors),
+                    false => m
+                        .score_squared_errors
+                        .resize(m.score_squared_errors.len() + dim, 0.0),
+                }
+                m.score_bounded.push(!s.is_exact());
                 m.score_checkpoint_counts.push(s.checkpoints.len() as u32);
                 m.score_checkpoints.extend_from_slice(&s.checkpoints);
             }
@@ -185,15 +191,18 @@ fn grasp_of(m: &wire::FleetRecord, dim: usize) -> Result<GraspRecord, String> {
         || m.score_squared_errors.len() != n * dim
         || m.score_checkpoint_counts.len() != n
         || m.score_checkpoints.len() != checkpoints
+        || m.score_bounded.len() != n
     {
         return Err(format!(
-            "the scores of {n} classes need {n} means, {} squared errors, {n} checkpoint counts \
-             and as many checkpoints as they sum to ({checkpoints}); got {}, {}, {} and {}",
+            "the scores of {n} classes need {n} means, {} squared errors, {n} checkpoint counts, \
+             as many checkpoints as they sum to ({checkpoints}) and {n} bounded flags; got {}, \
+             {}, {}, {} and {}",
             n * dim,
             m.score_mean_log_likelihoods.len(),
             m.score_squared_errors.len(),
             m.score_checkpoint_counts.len(),
-            m.score_checkpoints.len()
+            m.score_checkpoints.len(),
+            m.score_bounded.len()
         ));
     }
     let all = m
@@ -211,7 +220,10 @@ fn grasp_of(m: &wire::FleetRecord, dim: usize) -> Result<GraspRecord, String> {
             let s = ClassScore {
                 class: m.score_classes[k].clone(),
                 mean_log_likelihood: m.score_mean_log_likelihoods[k],
-                squared_errors: m.score_squared_errors[k * dim..(k + 1) * dim].to_vec(),
+                squared_errors: match m.score_bounded[k] {
+                    false => m.score_squared_errors[k * dim..(k + 1) * dim].to_vec(),
+                    true => Vec::new(),
+                },
                 checkpoints: m.score_checkpoints[at..at + c].to_vec(),
             };
             at += c;

@@ -416,6 +416,9 @@ impl<S: ExpertStore> NodeCore<S> {
     /// aside, saves it durably, then puts it in place. Refused, nothing changes.
     pub fn label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
         self.journal_finished();
+        // Scores that are bounds (classes skipped at the grasp's end) made exact, so that the
+        // label is learned, and shared with a fleet, as without skipping.
+        self.pipeline.complete_record(grasp_id);
         if self.fleet.is_some() {
             return self.label_fleet(grasp_id, label);
         }

@@ -10,7 +10,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 27] = [
+pub const SETTABLE: [&str; 28] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -22,6 +22,7 @@ pub const SETTABLE: [&str; 27] = [
     "decision.novelty.threshold",
     "decision.new_object.enabled",
     "decision.new_object.spread",
+    "decision.prune",
     "expert.tau",
     "expert.capacity",
     "expert.length_scales",

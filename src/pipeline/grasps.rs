@@ -200,6 +200,15 @@ impl Grasps {
         Ok(f)
     }
 
+    /// The record of a finished grasp (0 = the most recent), writable.
+    pub(super) fn record_mut(&mut self, grasp_id: u64) -> Option<&mut GraspRecord> {
+        let f = match grasp_id {
+            0 => self.finished.back_mut(),
+            id => self.finished.iter_mut().find(|f| f.id == id),
+        };
+        f.map(|f| &mut f.record)
+    }
+
     /// The most recent finished grasp.
     pub(super) fn last_finished(&self) -> Option<&Finished> {
         self.finished.back()

@@ -503,6 +503,14 @@ impl Pipeline {
         }
     }
 
+    /// Makes every score of a finished grasp's record exact (grasp id 0 = the most recent), as
+    /// [`StorkTc::complete_record`] does, before it is labelled; between grasps only.
+    pub fn complete_record(&mut self, grasp_id: u64) {
+        if let Some(record) = self.grasps.record_mut(grasp_id) {
+            self.tc.complete_record(record);
+        }
+    }
+
     /// Trains the labelled grasp's expert aside (grasp id 0 = the most recent finished grasp);
     /// nothing changes until [`commit_label`](Self::commit_label).
     pub fn prepare_label(&self, grasp_id: u64, label: &str) -> Result<PendingLabel, LabelError> {

@@ -102,6 +102,10 @@ pub struct SparseOnlineGp {
     health: Health,
 }
 
+/// A negative latent variance down to this fraction of the noise variance is rounding, kept as
+/// computed; beyond it the latent variance is floored at 0.
+const KEPT_NEGATIVE_LATENT: f64 = 0.25;
+
 /// The quantities of one input that prediction and training share.
 #[derive(Debug, Clone, Copy)]
 struct Latent {
@@ -368,7 +372,7 @@ impl SparseOnlineGp {
             }
         };
         let s2 = self.kernel.self_value() + form;
-        if s2 < -0.25 * self.noise {
+        if s2 < -KEPT_NEGATIVE_LATENT * self.noise {
             report(
                 &mut self.health.variance_clamped,
                 "negative latent variance k* + k^T C k floored",
@@ -395,7 +399,7 @@ impl SparseOnlineGp {
         let (kq, mut ks) = (dot(k, &sc.e[..n]), dot(k, &sc.v[..n]));
         let mut gamma = kstar - kq;
         let indefinite = ks < 0.0;
-        let slack = -0.25 * self.noise;
+        let slack = -KEPT_NEGATIVE_LATENT * self.noise;
         if gamma < slack {
             report(
                 &mut self.health.variance_clamped,
@@ -425,6 +429,14 @@ impl SparseOnlineGp {
     }
 
     /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
+    /// A lower bound of every predictive variance this model returns: a latent variance below
+    /// `-KEPT_NEGATIVE_LATENT` times the noise variance is floored at 0, so a prediction's
+    /// variance is at least `1 - KEPT_NEGATIVE_LATENT` times the noise variance (less a
+    /// relative 1e-9 for the rounding of the sum).
+    pub fn min_predictive_variance(&self) -> f64 {
+        (1.0 - KEPT_NEGATIVE_LATENT) * self.noise * (1.0 - 1e-9)
+    }
+
     pub(crate) fn predict_prepared(&mut self, mean: &mut [f64]) -> f64 {
         let kstar = self.kernel.self_value();
         if self.n == 0 {

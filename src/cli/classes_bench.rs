@@ -1,0 +1,363 @@
+//! `stork bench classes`: classifying with many classes, every expert at every step against
+//! only those that can still matter (`decision.prune`), on the same grasps in the same run.
+//!
+//! The classes are synthetic, made from the iCub dataset's 10 classes by a stated, seeded
+//! generator: class `j` takes the grasps of dataset class `j mod 10`, each output `k` of each
+//! observation scaled by a gain `1 + g_jk` and moved by an offset `s_k d_jk`, with `g_jk` uniform
+//! in +-`--gain`, `d_jk` uniform in +-`--offset` and `s_k` the output's range over the dataset;
+//! every value of every presentation gets white noise of `--noise` times its output's range, so
+//! that no two presentations are the same. Each class's expert is trained on its class's 20
+//! trials, presented again (with new noise) until it holds `--basis` basis vectors or 8
+//! presentations are made. The grasps classified are fresh presentations of random classes and
+//! trials. Speed and memory only: accuracy is measured on the real grasps (`stork evaluate`).
+
+use super::config::load_config_with;
+use super::dataset::load_dataset;
+use anyhow::{ensure, Context, Result};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+use stork::classifier::{Decision, Expert, ExpertRegistry, StorkTc};
+use stork::rng::SplitMix64;
+use stork::tactile::Observation;
+
+/// Arguments of `stork bench classes`.
+#[derive(Debug, clap::Args)]
+pub struct ClassesBenchArgs {
+    /// Synthetic classes (one expert each).
+    #[arg(long, default_value_t = 1000)]
+    classes: usize,
+    /// Basis-vector capacity of every expert.
+    #[arg(long, default_value_t = 500)]
+    basis: usize,
+    /// Grasps classified, each both ways.
+    #[arg(long, default_value_t = 40)]
+    grasps: usize,
+    /// Largest relative gain of a class's outputs (uniform in +-this).
+    #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
+    gain: f64,
+    /// Largest offset of a class's outputs, in output ranges (uniform in +-this).
+    #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
+    offset: f64,
+    /// White noise on every value of every presentation, in output ranges.
+    #[arg(long, default_value_t = 0.01, allow_hyphen_values = true)]
+    noise: f64,
+    /// Seed of the generator and of the grasps drawn.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Dataset directory.
+    #[arg(long, default_value = "data/icub_grasp_dataset/iCubGraspDataset")]
+    dataset: PathBuf,
+    /// Configuration file [default: config/stork.yaml if present].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Resident set size of this process in MiB (Linux `/proc/self/status`).
+fn rss_mib() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let kib = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok());
+    kib.unwrap_or(f64::NAN) / 1024.0
+}
+
+/// One synthetic class: its dataset class and its per-output gains and offsets.
+struct Class {
+    base: usize,
+    gain: Vec<f64>,
+    offset: Vec<f64>,
+}
+
+impl Class {
+    /// A presentation of `grasp` as this class, with fresh noise.
+    fn present(
+        &self,
+        grasp: &[Observation],
+        noise: &[f64],
+        rng: &mut SplitMix64,
+    ) -> Vec<Observation> {
+        grasp
+            .iter()
+            .map(|o| {
+                let values = o.iter().zip(&self.gain).zip(&self.offset).zip(noise);
+                values
+                    .map(|(((v, g), d), s)| v * (1.0 + g) + d + s * rng.normal_unpaired())
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// The figures of one way of classifying the grasps.
+struct Run {
+    /// Seconds per observation, every observation of every grasp.
+    per_obs: Vec<f64>,
+    /// Per step index, its observations' seconds.
+    by_step: Vec<Vec<f64>>,
+    decisions: Vec<Decision>,
+    predictions: u64,
+    replayed: u64,
+    caught_up: u64,
+}
+
+fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
+    let before = tc.prune_counts();
+    let mut run = Run {
+        per_obs: Vec::new(),
+        by_step: Vec::new(),
+        decisions: Vec::new(),
+        predictions: 0,
+        replayed: 0,
+        caught_up: 0,
+    };
+    for g in grasps {
+        tc.start_grasp()?;
+        for (t, o) in g.iter().enumerate() {
+            let start = Instant::now();
+            tc.observe(o)?;
+            let dt = start.elapsed().as_secs_f64();
+            run.per_obs.push(dt);
+            if run.by_step.len() <= t {
+                run.by_step.push(Vec::new());
+            }
+            run.by_step[t].push(dt);
+        }
+        run.decisions.push(tc.end_grasp()?.0);
+    }
+    let after = tc.prune_counts();
+    run.predictions = after.predictions - before.predictions;
+    run.replayed = after.replayed - before.replayed;
+    run.caught_up = after.caught_up - before.caught_up;
+    Ok(run)
+}
+
+/// The `q` quantile of `v` (nearest rank), in milliseconds.
+fn quantile_ms(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i] * 1e3
+}
+
+/// Runs `stork bench classes`.
+pub fn run(args: ClassesBenchArgs) -> Result<()> {
+    ensure!(
+        args.classes >= 1 && args.basis >= 1 && args.grasps >= 1,
+        "--classes, --basis and --grasps must be at least 1"
+    );
+    for (name, v) in [
+        ("--gain", args.gain),
+        ("--offset", args.offset),
+        ("--noise", args.noise),
+    ] {
+        ensure!(
+            v.is_finite() && v >= 0.0,
+            "{name} must be finite and non-negative, got {v}"
+        );
+    }
+    let config = load_config_with(args.config.as_deref(), "--basis", |raw| {
+        raw.expert.params.capacity = args.basis;
+    })?;
+    let ds = load_dataset(&args.dataset, config.features().hand())?.paper_selection(20);
+    let names = ds.classes();
+    let mut fx = config.features().extractor();
+    // Per dataset class, its grasps' observations.
+    let mut grasps: Vec<Vec<Vec<Observation>>> = vec![Vec::new(); names.len()];
+    for g in ds.grasps() {
+        fx.start_grasp();
+        let obs = g
+            .slices
+            .iter()
+            .map(|s| fx.observe(s))
+            .collect::<Result<_, _>>()?;
+        let c = names
+            .iter()
+            .position(|n| *n == g.class)
+            .context("a grasp's class")?;
+        grasps[c].push(obs);
+    }
+    let dim = grasps[0][0][0].len();
+    let (mut lo, mut hi) = (vec![f64::INFINITY; dim], vec![f64::NEG_INFINITY; dim]);
+    for o in grasps.iter().flatten().flatten() {
+        for k in 0..dim {
+            lo[k] = lo[k].min(o[k]);
+            hi[k] = hi[k].max(o[k]);
+        }
+    }
+    let range: Vec<f64> = lo.iter().zip(&hi).map(|(a, b)| (b - a).max(1e-9)).collect();
+    let noise: Vec<f64> = range.iter().map(|r| args.noise * r).collect();
+    let mut rng = SplitMix64::new(args.seed);
+    let classes: Vec<Class> = (0..args.classes)
+        .map(|j| Class {
+            base: j % names.len(),
+            gain: (0..dim)
+                .map(|_| rng.uniform_in(-args.gain, args.gain))
+                .collect(),
+            offset: (0..dim)
+                .map(|k| range[k] * rng.uniform_in(-args.offset, args.offset))
+                .collect(),
+        })
+        .collect();
+    println!(
+        "{} synthetic classes of {} dataset classes, experts of up to {} basis vectors",
+        args.classes,
+        names.len(),
+        args.basis
+    );
+    let built = Instant::now();
+    let template = config.expert().clone();
+    let train = |j: usize| -> Result<Expert> {
+        let class = &classes[j];
+        let mut rng = SplitMix64::new(args.seed ^ (0x9e37_79b9 * (j as u64 + 1)));
+        let mut reg = ExpertRegistry::new(template.clone());
+        reg.get_or_create(&format!("class{j:04}"))?;
+        let mut e = reg.forget(&format!("class{j:04}"))?;
+        for _ in 0..8 {
+            for g in &grasps[class.base] {
+                e.learn_grasp(&class.present(g, &noise, &mut rng))?;
+            }
+            if e.model().n_basis() >= args.basis {
+                break;
+            }
+        }
+        Ok(e)
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let experts: Vec<Expert> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..cores)
+            .map(|w| {
+                let train = &train;
+                s.spawn(move || {
+                    (w..args.classes)
+                        .step_by(cores)
+                        .map(|j| train(j).map(|e| (j, e)))
+                        .collect::<Result<Vec<_>>>()
+                })
+            })
+            .collect();
+        let mut all = Vec::new();
+        for h in handles {
+            all.extend(h.join().expect("a training thread panicked")?);
+        }
+        all.sort_by_key(|(j, _)| *j);
+        Ok::<_, anyhow::Error>(all.into_iter().map(|(_, e)| e).collect())
+    })?;
+    let build_s = built.elapsed().as_secs_f64();
+    let bases: Vec<usize> = experts.iter().map(|e| e.model().n_basis()).collect();
+    let mean_basis = bases.iter().sum::<usize>() as f64 / bases.len() as f64;
+    let mut reg = ExpertRegistry::new(config.expert().clone());
+    for e in experts {
+        reg.insert(e)?;
+    }
+    reg.set_prediction_precision(config.prediction_precision());
+    let mut tc = StorkTc::with_registry(reg, config.decision());
+    println!(
+        "trained in {build_s:.1} s: {mean_basis:.0} basis vectors per expert on average \
+         (min {}, max {}); RSS {:.0} MiB",
+        bases.iter().min().unwrap_or(&0),
+        bases.iter().max().unwrap_or(&0),
+        rss_mib()
+    );
+    let mut draw = SplitMix64::new(args.seed ^ 0x7e57);
+    let mut truth = Vec::new();
+    let probes: Vec<Vec<Observation>> = (0..args.grasps)
+        .map(|_| {
+            let j = draw.below(args.classes);
+            truth.push(j);
+            let base = &grasps[classes[j].base];
+            let g = &base[draw.below(base.len())];
+            classes[j].present(g, &noise, &mut draw)
+        })
+        .collect();
+    let mut params = *config.decision().params();
+    params.prune = false;
+    tc.set_params(params.validate()?);
+    let exhaustive = classify(&mut tc, &probes)?;
+    params.prune = true;
+    tc.set_params(params.validate()?);
+    let pruned = classify(&mut tc, &probes)?;
+    let observations = exhaustive.per_obs.len();
+    let correct = |r: &Run| {
+        let right = r.decisions.iter().zip(&truth);
+        right
+            .filter(|(d, &j)| d.label == format!("class{j:04}"))
+            .count()
+    };
+    let differ = exhaustive
+        .decisions
+        .iter()
+        .zip(&pruned.decisions)
+        .filter(|(a, b)| (&a.label, a.passed, a.novel) != (&b.label, b.passed, b.novel))
+        .count();
+    let confidence = exhaustive
+        .decisions
+        .iter()
+        .zip(&pruned.decisions)
+        .map(|(a, b)| (a.confidence - b.confidence).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "{:<34} {:>9} {:>9} {:>9} {:>13} {:>9}",
+        "per observation", "p50 ms", "p99 ms", "max ms", "experts/obs", "correct"
+    );
+    for (name, r) in [("every expert", &exhaustive), ("pruned", &pruned)] {
+        println!(
+            "{name:<34} {:>9.3} {:>9.3} {:>9.3} {:>13.1} {:>5}/{}",
+            quantile_ms(&r.per_obs, 0.5),
+            quantile_ms(&r.per_obs, 0.99),
+            quantile_ms(&r.per_obs, 1.0),
+            (r.predictions + r.replayed) as f64 / observations as f64,
+            correct(r),
+            args.grasps
+        );
+    }
+    println!(
+        "pruned: {} classes caught up ({} predictions replayed); decisions differing {differ} of \
+         {}; largest confidence difference {confidence:.2e}",
+        pruned.caught_up, pruned.replayed, args.grasps
+    );
+    println!("median ms by step of the grasp (every expert / pruned):");
+    let steps = exhaustive.by_step.len().min(pruned.by_step.len());
+    let by_step: Vec<(f64, f64)> = (0..steps)
+        .map(|t| {
+            let m = |r: &Run| quantile_ms(&r.by_step[t], 0.5);
+            (m(&exhaustive), m(&pruned))
+        })
+        .collect();
+    for (t, (a, b)) in by_step.iter().enumerate() {
+        println!("  step {:>2}: {a:>9.3} {b:>9.3}", t + 1);
+    }
+    let rss = rss_mib();
+    println!("RSS {rss:.0} MiB");
+    if let Some(path) = &args.json {
+        let figures = |r: &Run| {
+            json!({
+                "p50_ms": quantile_ms(&r.per_obs, 0.5),
+                "p99_ms": quantile_ms(&r.per_obs, 0.99),
+                "max_ms": quantile_ms(&r.per_obs, 1.0),
+                "experts_per_observation": (r.predictions + r.replayed) as f64 / observations as f64,
+                "correct": correct(r),
+            })
+        };
+        let out = json!({
+            "classes": args.classes,
+            "mean_basis": mean_basis,
+            "grasps": args.grasps,
+            "build_s": build_s,
+            "rss_mib": rss,
+            "exhaustive": figures(&exhaustive),
+            "pruned": figures(&pruned),
+            "caught_up": pruned.caught_up,
+            "decisions_differing": differ,
+            "largest_confidence_difference": confidence,
+            "median_ms_by_step": by_step,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&out)? + "\n")
+            .with_context(|| format!("cannot write --json {}", path.display()))?;
+    }
+    Ok(())
+}
