@@ -70,30 +70,10 @@ pub enum ModelFileError {
     },
 }
 
-/// CRC-32 (IEEE 802.3, reflected, polynomial 0xEDB88320), bytewise with a table.
+/// CRC-32 (IEEE 802.3, reflected, polynomial 0xEDB88320), by `crc32fast` (vectorised where the
+/// CPU allows: a file of 500 basis vectors, about 4 MB, is checked in well under a millisecond).
 pub fn crc32(bytes: &[u8]) -> u32 {
-    const TABLE: [u32; 256] = {
-        let mut t = [0u32; 256];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 {
-                    0xEDB8_8320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-                k += 1;
-            }
-            t[i] = c;
-            i += 1;
-        }
-        t
-    };
-    !bytes.iter().fold(!0u32, |c, &b| {
-        TABLE[((c ^ b as u32) & 0xFF) as usize] ^ (c >> 8)
-    })
+    crc32fast::hash(bytes)
 }
 
 /// The bytes of an expert file of an expert learned from `hand`.
@@ -226,6 +206,28 @@ mod tests {
     #[test]
     fn crc_of_the_check_string() {
         assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        // The same as the bytewise definition, at every length and alignment.
+        let bytewise = |bytes: &[u8]| {
+            let mut c = !0u32;
+            for &b in bytes {
+                c ^= u32::from(b);
+                for _ in 0..8 {
+                    c = if c & 1 != 0 {
+                        0xEDB8_8320 ^ (c >> 1)
+                    } else {
+                        c >> 1
+                    };
+                }
+            }
+            !c
+        };
+        let data: Vec<u8> = (0..3000u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        for (start, len) in [(0, 0), (0, 1), (3, 17), (1, 64), (5, 1000), (0, 3000)] {
+            let part = &data[start..start + len];
+            assert_eq!(crc32(part), bytewise(part), "{start} {len}");
+        }
         assert_eq!(crc32(b""), 0);
     }
 

@@ -54,6 +54,42 @@ pub struct ClassesBenchArgs {
     /// Write the figures as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Also write the experts into this model directory (which must not exist or be empty) and
+    /// time opening it as the node does: every file read, its checksum checked, decoded and its
+    /// predictor built (from the page cache: the files were just written).
+    #[cfg(feature = "node")]
+    #[arg(long)]
+    model_dir: Option<PathBuf>,
+}
+
+/// Writes `experts` into the empty model directory `dir`, then opens it as the node does;
+/// returns the seconds the opening took.
+#[cfg(feature = "node")]
+fn time_opening(
+    dir: &std::path::Path,
+    experts: &[Expert],
+    hand: &stork::tactile::HandLayout,
+) -> Result<f64> {
+    use stork::node::store::{ExpertStore, ModelStore};
+    let empty = std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none());
+    ensure!(empty, "--model-dir {} is not empty", dir.display());
+    {
+        let opened = ModelStore::open(dir, hand, stork::clock::system_now())?;
+        for e in experts {
+            opened.store.save(e)?;
+        }
+    }
+    let start = Instant::now();
+    let opened = ModelStore::open(dir, hand, stork::clock::system_now())?;
+    let seconds = start.elapsed().as_secs_f64();
+    ensure!(
+        opened.experts.len() == experts.len() && opened.rejected.is_empty(),
+        "{} of {} experts loaded from {}",
+        opened.experts.len(),
+        experts.len(),
+        dir.display()
+    );
+    Ok(seconds)
 }
 
 /// Resident set size of this process in MiB (Linux `/proc/self/status`).
@@ -250,6 +286,16 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
     let build_s = built.elapsed().as_secs_f64();
     let bases: Vec<usize> = experts.iter().map(|e| e.model().n_basis()).collect();
     let mean_basis = bases.iter().sum::<usize>() as f64 / bases.len() as f64;
+    #[cfg(feature = "node")]
+    let open_s = match &args.model_dir {
+        Some(dir) => {
+            let hand = config.features().hand().layout();
+            Some(time_opening(dir, &experts, &hand)?)
+        }
+        None => None,
+    };
+    #[cfg(not(feature = "node"))]
+    let open_s: Option<f64> = None;
     let mut reg = ExpertRegistry::new(config.expert().clone());
     for e in experts {
         reg.insert(e)?;
@@ -263,6 +309,12 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
         bases.iter().max().unwrap_or(&0),
         rss_mib()
     );
+    if let Some(s) = open_s {
+        println!(
+            "the {} experts' model directory opened in {s:.2} s",
+            args.classes
+        );
+    }
     let mut draw = SplitMix64::new(args.seed ^ 0x7e57);
     let mut truth = Vec::new();
     let probes: Vec<Vec<Observation>> = (0..args.grasps)
@@ -348,6 +400,7 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             "mean_basis": mean_basis,
             "grasps": args.grasps,
             "build_s": build_s,
+            "open_s": open_s,
             "rss_mib": rss,
             "exhaustive": figures(&exhaustive),
             "pruned": figures(&pruned),

@@ -268,6 +268,68 @@ fn listing(dir: &Path) -> Result<Vec<PathBuf>, StoreError> {
     Ok(names)
 }
 
+/// What reading one expert file gave.
+enum Loaded {
+    Expert(Box<Expert>),
+    /// Of another hand: the directory is refused.
+    OtherHand(String),
+    /// Damaged, or not the file of the class it holds: moved aside.
+    Refused(String),
+}
+
+/// Reads, checks and decodes one expert file of `hand`.
+fn load_expert(path: &Path, hand: &HandLayout) -> Loaded {
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
+    match fs::read(path).map(|b| decode(&b, hand)) {
+        Err(e) => Loaded::Refused(e.to_string()),
+        Ok(Err(e @ ModelFileError::Hand { .. })) => Loaded::OtherHand(e.to_string()),
+        Ok(Err(e)) => Loaded::Refused(e.to_string()),
+        Ok(Ok(e)) => match label_of(name) {
+            Some(l) if l == e.name() && file_name(&l) == name => Loaded::Expert(Box::new(e)),
+            _ => Loaded::Refused(format!(
+                "holds class {:?}, whose file would be {}",
+                e.name(),
+                file_name(e.name())
+            )),
+        },
+    }
+}
+
+/// [`load_expert`] for every path, in order, on as many threads as there are cores (each file's
+/// checksum is checked and its model decoded, and its predictor built, before it is used).
+fn load_experts(paths: &[PathBuf], hand: &HandLayout) -> Vec<Loaded> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = cores.min(paths.len()).max(1);
+    if threads == 1 {
+        return paths.iter().map(|p| load_expert(p, hand)).collect();
+    }
+    let mut loaded: Vec<Option<Loaded>> = (0..paths.len()).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|w| {
+                s.spawn(move || {
+                    let mine = paths.iter().enumerate().skip(w).step_by(threads);
+                    mine.map(|(i, p)| (i, load_expert(p, hand)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for worker in workers {
+            // A panic while decoding is the decoder's bug, not a damaged file: it propagates.
+            for (i, l) in worker.join().expect("an expert file's decoder panicked") {
+                loaded[i] = Some(l);
+            }
+        }
+    });
+    loaded
+        .into_iter()
+        .map(|l| l.expect("every file loaded"))
+        .collect()
+}
+
 /// Durably writes `bytes` as `dir/name`: when this returns, the file is complete on disk.
 fn write_durably(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, StoreError> {
     let target = dir.join(name);
@@ -317,33 +379,21 @@ impl ModelStore {
         }
         // Everything is read and checked first: a file of another hand refuses the directory
         // before any bad file is moved aside.
-        let mut expert_files = Vec::new();
-        for path in listing(dir)? {
-            let name = path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default()
-                .to_string();
-            if name == ".lock" || path.extension().and_then(|e| e.to_str()) != Some(EXTENSION) {
-                continue;
-            }
-            let loaded = match fs::read(&path).map(|b| decode(&b, hand)) {
-                Err(e) => Err(e.to_string()),
-                Ok(Err(e @ ModelFileError::Hand { .. })) => {
-                    let reason = e.to_string();
+        let paths: Vec<PathBuf> = listing(dir)?
+            .into_iter()
+            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some(EXTENSION))
+            .collect();
+        let mut expert_files = Vec::with_capacity(paths.len());
+        for (path, loaded) in paths.iter().zip(load_experts(&paths, hand)) {
+            let loaded = match loaded {
+                Loaded::OtherHand(reason) => {
+                    let path = path.clone();
                     return Err(StoreError::OtherHand { path, reason });
                 }
-                Ok(Err(e)) => Err(e.to_string()),
-                Ok(Ok(e)) => match label_of(&name) {
-                    Some(l) if l == e.name() && file_name(&l) == name => Ok(e),
-                    _ => Err(format!(
-                        "holds class {:?}, whose file would be {}",
-                        e.name(),
-                        file_name(e.name())
-                    )),
-                },
+                Loaded::Refused(reason) => Err(reason),
+                Loaded::Expert(e) => Ok(*e),
             };
-            expert_files.push((path, loaded));
+            expert_files.push((path.clone(), loaded));
         }
         let grasps_dir = dir.join(GRASPS_DIR);
         create_dir(&grasps_dir)?;
