@@ -54,7 +54,8 @@ pub struct DecisionParams {
     /// The hypothesis "an object not yet taught" (docs/algorithm.md §6.5).
     pub new_object: NewObjectParams,
     /// Skip the experts of classes too far behind to matter, catching them up when they might
-    /// (docs/algorithm.md §6.6); `false`: every expert predicts at every step.
+    /// (docs/algorithm.md §6.6); `false`: every expert predicts at every step. A change applies
+    /// from the next grasp.
     pub prune: bool,
 }
 

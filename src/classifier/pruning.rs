@@ -187,8 +187,8 @@ impl StorkTc {
 
     /// After the filter's update with observation `o` (`applied`: whether it applied the step):
     /// catches up every skipped class whose bound came within the margin of the best class
-    /// evaluated, and skips every class that fell far enough behind it. Once the grasp's observations are no
-    /// longer all kept, every class is caught up and none is skipped again.
+    /// evaluated, and skips every class that fell far enough behind it. Once the grasp's
+    /// observations are no longer all kept, every class is caught up and none is skipped again.
     pub(super) fn settle_pruning(&mut self, o: &[f64], applied: bool) {
         if !self.pruning.enabled {
             return;
