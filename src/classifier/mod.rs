@@ -44,7 +44,7 @@ pub use teaching::one_step_changes;
 
 use crate::gp::{Precision, StorkConfig};
 use crate::tactile::Observation;
-use tempering::{checkpoint_slot, checkpoints_reached, fit_inverse_temperature, CHECKPOINTS};
+use tempering::{checkpoint_slot, fit_inverse_temperature, CHECKPOINTS};
 
 /// Below this total work (sum over experts of basis vectors squared) the experts predict on the
 /// calling thread alone; above it, split over persistent worker threads (one fewer than the
@@ -530,31 +530,20 @@ impl StorkTc {
         let scores = if updates == 0 {
             Vec::new()
         } else {
-            let (reached, at_end) = checkpoints_reached(updates);
+            let n = self.registry.len();
+            let classes = (0..n).map(|c| {
+                // A skipped class's errors are not known (its values are bounds).
+                let errors = match self.pruning.active[c] {
+                    true => self.squared_errors[c].clone(),
+                    false => Vec::new(),
+                };
+                self.score_of(c, self.registry.experts()[c].name(), errors)
+            });
             // The new-object hypothesis's errors are the grasp's one-step changes.
-            let changes = self.weighs_new().then(|| one_step_changes(&observations).0);
-            let new = changes.as_ref().map(|c| (NEW_OBJECT, c));
-            self.registry
-                .classes()
-                .zip(&self.squared_errors)
-                .chain(new)
-                .zip(self.filter.cumulative_log_likelihoods())
-                .zip(self.checkpoints.chunks_exact(CHECKPOINTS))
-                .zip(self.pruning.active.iter().chain([&true]))
-                .map(|((((c, sq), &ll), kept), &exact)| {
-                    let mut checkpoints = kept[..reached].to_vec();
-                    if at_end {
-                        checkpoints.push(ll);
-                    }
-                    ClassScore {
-                        class: c.to_string(),
-                        mean_log_likelihood: ll / updates as f64,
-                        // A skipped class's errors are not known (its values are bounds).
-                        squared_errors: if exact { sq.clone() } else { Vec::new() },
-                        checkpoints,
-                    }
-                })
-                .collect()
+            let new = self
+                .weighs_new()
+                .then(|| self.score_of(n, NEW_OBJECT, one_step_changes(&observations).0));
+            classes.chain(new).collect()
         };
         let record = GraspRecord {
             observations,

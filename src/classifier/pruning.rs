@@ -356,7 +356,8 @@ impl StorkTc {
                 let p = &mut self.pruning.counts;
                 p.completing += p.replayed - before;
                 p.replayed = before;
-                *score = self.score_now(i);
+                let errors = self.squared_errors[i].clone();
+                *score = self.score_of(i, self.registry.experts()[i].name(), errors);
                 replaced += 1;
                 continue;
             }
@@ -378,19 +379,20 @@ impl StorkTc {
         replaced
     }
 
-    /// Class `c`'s score of the grasp so far, as the grasp's record gives it.
-    fn score_now(&self, c: usize) -> ClassScore {
+    /// Hypothesis `h`'s score of the grasp so far (at least one update), as the grasp's record
+    /// gives it, under the name `class` and with `squared_errors`.
+    pub(super) fn score_of(&self, h: usize, class: &str, squared_errors: Vec<f64>) -> ClassScore {
         let updates = self.filter.updates();
-        let ll = self.filter.cumulative_log_likelihoods()[c];
-        let (reached, at_end) = checkpoints_reached(updates.max(1));
-        let mut checkpoints = self.checkpoints[c * CHECKPOINTS..][..reached].to_vec();
+        let ll = self.filter.cumulative_log_likelihoods()[h];
+        let (reached, at_end) = checkpoints_reached(updates);
+        let mut checkpoints = self.checkpoints[h * CHECKPOINTS..][..reached].to_vec();
         if at_end {
             checkpoints.push(ll);
         }
         ClassScore {
-            class: self.registry.experts()[c].name().to_string(),
+            class: class.to_string(),
             mean_log_likelihood: ll / f64::from(updates),
-            squared_errors: self.squared_errors[c].clone(),
+            squared_errors,
             checkpoints,
         }
     }

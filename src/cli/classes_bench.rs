@@ -92,14 +92,9 @@ fn time_opening(
     Ok(seconds)
 }
 
-/// Resident set size of this process in MiB (Linux `/proc/self/status`).
+/// Resident set size of this process in MiB.
 fn rss_mib() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let kib = status
-        .lines()
-        .find(|l| l.starts_with("VmRSS:"))
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok());
-    kib.unwrap_or(f64::NAN) / 1024.0
+    super::soak::rss_kib().map_or(f64::NAN, |k| k as f64 / 1024.0)
 }
 
 /// One synthetic class: its dataset class and its per-output gains and offsets.

@@ -39,7 +39,7 @@ pub struct SoakArgs {
 }
 
 /// Resident set size of this process in KiB (Linux `/proc/self/status`).
-fn rss_kib() -> Option<u64> {
+pub(crate) fn rss_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
     line.split_whitespace().nth(1)?.parse().ok()
