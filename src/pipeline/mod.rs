@@ -14,6 +14,7 @@ pub mod counters;
 mod decisions;
 pub mod grasps;
 pub mod input;
+mod labelling;
 pub mod pairing;
 pub mod segmentation;
 pub mod sensors;
@@ -29,7 +30,7 @@ pub use sensors::Sensors;
 pub use settings::{Handling, Settings};
 pub use stamps::StampRules;
 
-use crate::classifier::{ClassifyError, Expert, GraspRecord, LearnOutcome, StorkTc};
+use crate::classifier::{ClassifyError, Expert, GraspRecord, StorkTc};
 use crate::interface::msg::{
     ClassPosterior, GraspDecision, GraspEvent, Header, JointState, LabelRequest,
     ListClassesResponse, TactileState,
@@ -501,81 +502,6 @@ impl Pipeline {
             }
             other => self.reject(InputError::UnknownEvent(other)),
         }
-    }
-
-    /// Makes every score of a finished grasp's record exact (grasp id 0 = the most recent), as
-    /// [`StorkTc::complete_record`] does, before it is labelled; between grasps only.
-    pub fn complete_record(&mut self, grasp_id: u64) {
-        if let Some(record) = self.grasps.record_mut(grasp_id) {
-            self.tc.complete_record(record);
-        }
-    }
-
-    /// Trains the labelled grasp's expert aside (grasp id 0 = the most recent finished grasp);
-    /// nothing changes until [`commit_label`](Self::commit_label).
-    pub fn prepare_label(&self, grasp_id: u64, label: &str) -> Result<PendingLabel, LabelError> {
-        let f = self.grasps.to_label(grasp_id).map_err(|e| match e {
-            LabelError::AlreadyLabelled { grasp, label: l } if l == label => {
-                LabelError::Repeated { grasp, label: l }
-            }
-            e => e,
-        })?;
-        let (expert, outcome) = self.tc.learn_aside(label, &f.record)?;
-        Ok(PendingLabel {
-            grasp: f.id,
-            expert,
-            outcome,
-        })
-    }
-
-    /// Puts a prepared expert in place and marks its grasp labelled.
-    pub fn commit_label(&mut self, pending: PendingLabel) -> Result<LearnOutcome, LabelError> {
-        let label = pending.expert.name().to_string();
-        let class = self.tc.install(pending.expert)?;
-        self.grasps.mark_labelled(pending.grasp, label);
-        self.counters.labels += 1;
-        Ok(LearnOutcome {
-            class,
-            num_classes: self.tc.registry().len(),
-            ..pending.outcome
-        })
-    }
-
-    /// The labelled grasp's record, if it can be labelled with `label` (grasp id 0 = the most
-    /// recent finished grasp): the checks of [`prepare_label`](Self::prepare_label) without
-    /// training (a fleet node learns it through its records).
-    pub fn label_record(
-        &self,
-        grasp_id: u64,
-        label: &str,
-    ) -> Result<(u64, &GraspRecord), LabelError> {
-        let f = self.grasps.to_label(grasp_id).map_err(|e| match e {
-            LabelError::AlreadyLabelled { grasp, label: l } if l == label => {
-                LabelError::Repeated { grasp, label: l }
-            }
-            e => e,
-        })?;
-        crate::classifier::validate_label(label).map_err(ClassifyError::from)?;
-        if let Some(active) = self.active_grasp() {
-            return Err(LabelError::InProgress(active));
-        }
-        Ok((f.id, &f.record))
-    }
-
-    /// Puts a class's expert in place (`None`: the class goes, if it exists). Not during a
-    /// grasp.
-    pub fn put_expert(&mut self, class: &str, expert: Option<Expert>) -> Result<(), ClassifyError> {
-        match expert {
-            Some(e) => self.tc.install(e).map(|_| ()),
-            None if self.has_class(class) => self.tc.forget(class).map(|_| ()),
-            None => Ok(()),
-        }
-    }
-
-    /// Marks a finished grasp labelled, a label learned (see [`label_record`](Self::label_record)).
-    pub fn mark_labelled(&mut self, grasp: u64, label: &str) {
-        self.grasps.mark_labelled(grasp, label.to_string());
-        self.counters.labels += 1;
     }
 
     /// Grasps finished since the pipeline was made (a count that never goes back).
