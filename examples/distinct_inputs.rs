@@ -19,7 +19,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .filter(|g| !UNRELIABLE_CLASSES.contains(&g.class.as_str()));
     let cfg = Config::from_yaml("")?;
     let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
-    tc.set_prediction_precision(Precision::F32);
+    tc.set_prediction_precision(Precision::F32)
+        .expect("experts that hold their training state take any precision");
     for grasp in data.grasps() {
         let mut fx = cfg.features().extractor();
         fx.start_grasp();

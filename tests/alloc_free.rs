@@ -158,7 +158,7 @@ fn warm_classifier_steps_do_not_allocate() {
     tc.set_parallel_min_work(usize::MAX);
     let probe = grasp(&mut stream);
     for precision in [Precision::F64, Precision::F32] {
-        tc.set_prediction_precision(precision);
+        tc.set_prediction_precision(precision).unwrap();
         // One grasp to warm the new copies.
         grasp_allocations(&mut tc, &probe);
         assert_eq!(
@@ -221,7 +221,7 @@ fn warm_parallel_classifier_steps_do_not_allocate_on_any_thread() {
     tc.set_parallel_min_work(0);
     let probe = grasp(&mut stream);
     for precision in [Precision::F64, Precision::F32] {
-        tc.set_prediction_precision(precision);
+        tc.set_prediction_precision(precision).unwrap();
         parallel_grasps_do_not_allocate(&mut tc, &probe, precision);
     }
 }

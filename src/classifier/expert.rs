@@ -279,9 +279,57 @@ impl Expert {
         self.changes.add(sum_sq, steps);
     }
 
+    /// Whether it holds its model's training state (see
+    /// [`release_training_state`](Self::release_training_state)).
+    pub fn has_training_state(&self) -> bool {
+        self.model.has_training_state()
+    }
+
+    /// Frees the model's training state (`S` and `Q`, see
+    /// [`StorkGp::release_training_state`]), for an expert whose bytes are saved: it predicts and
+    /// scores as before, bit for bit, but cannot learn or be written until
+    /// [`restore_training_state`](Self::restore_training_state) takes it back from those bytes.
+    pub fn release_training_state(&mut self) {
+        self.model.release_training_state();
+    }
+
+    /// Takes the training state back from `saved`, this expert as loaded from its saved bytes
+    /// (the window in memory kept). Refused, nothing changed, unless `saved` is this expert: same
+    /// label, counts, history and evidence, and a model that predicts bit for bit as this one.
+    pub fn restore_training_state(&mut self, saved: Expert) -> Result<(), RegistryError> {
+        let same = saved.name == self.name
+            && saved.grasps_learned == self.grasps_learned
+            && saved.history == self.history
+            && saved.own_scores == self.own_scores
+            && saved.evidence == self.evidence
+            && saved.residuals == self.residuals
+            && saved.changes == self.changes
+            && saved.creation_evidence == self.creation_evidence;
+        if !same || self.model.restore_training_state(saved.model).is_err() {
+            return Err(RegistryError::NotTheSameExpert(self.name.clone()));
+        }
+        Ok(())
+    }
+
+    /// Bytes of its model's buffers, `(prediction, training)` (see [`StorkGp::memory_bytes`]),
+    /// and of what it knows of its own grasps (scores, evidence, residuals).
+    pub fn memory_bytes(&self) -> (usize, usize, usize) {
+        let (prediction, training) = self.model.memory_bytes();
+        let f64s = |n: usize| n * std::mem::size_of::<f64>();
+        let evidence: usize = self
+            .evidence
+            .iter()
+            .chain(&self.creation_evidence)
+            .map(Evidence::bytes)
+            .sum();
+        let own = f64s(self.own_scores.len() + self.residuals.dim() + self.changes.dim());
+        (prediction, training, own + evidence + self.name.len())
+    }
+
     /// Trains on one grasp (window reset, then for each t: push o_t, train on o_t+1); returns
     /// the outcome of each step. A grasp that would leave a non-finite value in the model (finite
-    /// observations near `f64::MAX`) is refused and the expert left as it was.
+    /// observations near `f64::MAX`) is refused and the expert left as it was. An expert
+    /// without its training state refuses ([`RegistryError::TrainingStateReleased`]).
     pub fn learn_grasp(
         &mut self,
         grasp: &[Observation],
@@ -304,6 +352,9 @@ impl Expert {
         if grasp.len() < 2 {
             return Err(RegistryError::GraspTooShort(grasp.len()));
         }
+        if !self.has_training_state() {
+            return Err(RegistryError::TrainingStateReleased(self.name.clone()));
+        }
         self.model.reset_window();
         let outcomes = grasp
             .windows(2)
@@ -325,6 +376,9 @@ impl Expert {
     /// Serialises the expert (label, counts, history and model) with a leading format version.
     /// The model's window is written at rest: every grasp starts with it reset, so the bytes
     /// are what the expert learned, the same on every node that learned the same grasps.
+    ///
+    /// # Panics
+    /// Once its training state is released (its bytes are where it was released from).
     pub fn to_bytes(&self) -> Vec<u8> {
         postcard::to_stdvec(&ExpertRecord {
             version: EXPERT_FORMAT_VERSION,

@@ -137,7 +137,7 @@ fn every_expert_predicts_at_the_registry_precision() {
             .collect()
     };
     reg.get_or_create("cup").unwrap();
-    reg.set_prediction_precision(Precision::F32);
+    reg.set_prediction_precision(Precision::F32).unwrap();
     reg.get_or_create("book").unwrap();
     let saved = reg.experts()[0].to_bytes();
     reg.forget("cup").unwrap();
@@ -147,7 +147,7 @@ fn every_expert_predicts_at_the_registry_precision() {
     copy.model_mut().set_prediction_precision(Precision::F64);
     reg.replace(0, copy);
     assert_eq!(precisions(&reg), [Precision::F32; 2]);
-    reg.set_prediction_precision(Precision::F64);
+    reg.set_prediction_precision(Precision::F64).unwrap();
     assert_eq!(precisions(&reg), [Precision::F64; 2]);
     // Saved models do not carry the setting: they load in double precision.
     assert_eq!(
@@ -157,4 +157,106 @@ fn every_expert_predicts_at_the_registry_precision() {
             .prediction_precision(),
         Precision::F64
     );
+}
+
+/// A grasp of the iCub observation's size whose values depend on `k`.
+fn grasp_of(k: f64) -> Vec<Vec<f64>> {
+    (0..6)
+        .map(|t| {
+            (0..34)
+                .map(|j| (k + 0.1 * t as f64 + 0.01 * j as f64).sin())
+                .collect()
+        })
+        .collect()
+}
+
+/// Predictions of `e` over a grasp: every mean and variance.
+fn predictions(e: &mut Expert, grasp: &[Vec<f64>]) -> Vec<f64> {
+    let model = e.model_mut();
+    model.reset_window();
+    let mut mean = vec![0.0; 34];
+    let mut out = Vec::new();
+    for o in grasp {
+        model.push(o);
+        let var = model.predict(&mut mean);
+        out.extend(mean.iter().copied().chain([var]));
+    }
+    model.reset_window();
+    out
+}
+
+#[test]
+fn an_expert_without_its_training_state_predicts_the_same_and_learns_once_it_is_back() {
+    for precision in [Precision::F64, Precision::F32] {
+        let mut reg = ExpertRegistry::new(small_config());
+        reg.set_prediction_precision(precision).unwrap();
+        reg.get_or_create("cup").unwrap();
+        for k in [0.0, 0.3, 0.6] {
+            reg.experts_mut()[0].learn_grasp(&grasp_of(k)).unwrap();
+        }
+        let mut kept = reg.experts()[0].clone();
+        let saved = kept.to_bytes();
+        reg.release_training_state("cup").unwrap();
+        let probe = grasp_of(0.45);
+        let e = &mut reg.experts_mut()[0];
+        assert!(!e.has_training_state());
+        let bits = |v: Vec<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(predictions(e, &probe)),
+            bits(predictions(&mut kept, &probe))
+        );
+        let ((p, t, o), (kp, kt, ko)) = (e.memory_bytes(), kept.memory_bytes());
+        // Single precision keeps neither the basis nor alpha (their copies hold what they give).
+        assert_eq!(o, ko);
+        assert_eq!(
+            p < kp,
+            precision == Precision::F32,
+            "prediction {p} of {kp}"
+        );
+        assert!(p <= kp && t == 0 && kt > 0, "training {t} of {kt}");
+
+        // It refuses what needs the training state, changing nothing.
+        let err = e.learn_grasp(&probe).unwrap_err().to_string();
+        assert!(err.contains("training state is in its model file"), "{err}");
+        let other = match precision {
+            Precision::F64 => Precision::F32,
+            Precision::F32 => Precision::F64,
+        };
+        assert!(matches!(
+            reg.set_prediction_precision(other),
+            Err(RegistryError::TrainingStateReleased(l)) if l == "cup"
+        ));
+        assert_eq!(reg.prediction_precision(), precision);
+        let mut copy = reg.experts()[0].clone();
+        assert!(
+            matches!(
+                ExpertRegistry::new(small_config()).insert(copy.clone()),
+                Err(RegistryError::TrainingStateReleased(_))
+            ) == (precision != Precision::F64)
+        );
+
+        // Not the same expert: another grasp count, or another model.
+        let mut more = Expert::from_bytes(&saved).unwrap();
+        more.learn_grasp(&probe).unwrap();
+        let err = copy.restore_training_state(more).unwrap_err();
+        assert!(matches!(err, RegistryError::NotTheSameExpert(_)), "{err}");
+        let mut moved = Expert::from_bytes(&saved).unwrap();
+        moved.grasps_learned -= 1;
+        moved.learn_grasp(&grasp_of(0.9)).unwrap();
+        assert!(copy.restore_training_state(moved).is_err());
+        assert!(!copy.has_training_state());
+
+        // Back from its bytes, it learns as the expert that kept it.
+        reg.restore_training_state(Expert::from_bytes(&saved).unwrap())
+            .unwrap();
+        let e = &mut reg.experts_mut()[0];
+        assert!(e.has_training_state());
+        e.learn_grasp(&probe).unwrap();
+        kept.learn_grasp(&probe).unwrap();
+        assert_eq!(e.to_bytes(), kept.to_bytes());
+        assert_eq!(
+            bits(predictions(e, &probe)),
+            bits(predictions(&mut kept, &probe))
+        );
+    }
 }

@@ -312,9 +312,23 @@ impl StorkTc {
 
     /// Sets the precision of the copy of each expert's model that predictions read, for every
     /// expert now and later; training and the learned models stay in double precision.
-    pub fn set_prediction_precision(&mut self, precision: Precision) {
+    pub fn set_prediction_precision(&mut self, precision: Precision) -> Result<(), RegistryError> {
+        self.registry.set_prediction_precision(precision)?;
         self.pruning.resumable = false;
-        self.registry.set_prediction_precision(precision);
+        Ok(())
+    }
+
+    /// Frees the training state of the expert of `label`, once its bytes are saved: see
+    /// [`Expert::release_training_state`]. It classifies as before; it learns again once
+    /// [`restore_training_state`](Self::restore_training_state) gives it back.
+    pub fn release_training_state(&mut self, label: &str) -> Result<(), RegistryError> {
+        self.registry.release_training_state(label)
+    }
+
+    /// Gives an expert its training state back from `saved`, that expert as loaded from its
+    /// saved bytes: see [`ExpertRegistry::restore_training_state`].
+    pub fn restore_training_state(&mut self, saved: Expert) -> Result<(), RegistryError> {
+        self.registry.restore_training_state(saved)
     }
 
     /// The class labels, in the order of the posterior.

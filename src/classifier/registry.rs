@@ -43,6 +43,20 @@ pub enum RegistryError {
     /// loaded again); the grasp was not learned.
     #[error("learning this grasp would make expert {0:?} non-finite: the grasp is refused")]
     NonFiniteModel(String),
+    /// The expert's training state is in its model file, not in memory (see
+    /// [`Expert::release_training_state`]): it must be restored before the expert learns,
+    /// changes precision or is written.
+    #[error(
+        "expert {0:?} holds only what it predicts with; its training state is in its model file \
+         and must be read back before it learns"
+    )]
+    TrainingStateReleased(String),
+    /// A model file read back to restore an expert's training state does not hold that expert.
+    #[error(
+        "the saved expert {0:?} is not the one in memory (another grasp count or model): its \
+         training state is not taken"
+    )]
+    NotTheSameExpert(String),
 }
 
 /// The experts, in the order their classes were first seen.
@@ -79,12 +93,58 @@ impl ExpertRegistry {
     }
 
     /// Sets the precision of the copy each expert's predictions read, for every expert now and
-    /// every one added later (see [`StorkGp::set_prediction_precision`]).
-    pub fn set_prediction_precision(&mut self, precision: Precision) {
+    /// every one added later (see [`StorkGp::set_prediction_precision`]). Refused, nothing
+    /// changed, if an expert without its training state would need another copy.
+    pub fn set_prediction_precision(&mut self, precision: Precision) -> Result<(), RegistryError> {
+        self.check_precision(self.experts.iter(), precision)?;
         self.precision = precision;
         for e in &mut self.experts {
             e.model.set_prediction_precision(precision);
         }
+        Ok(())
+    }
+
+    /// Refuses experts without their training state whose copy is not at `precision`.
+    fn check_precision<'a>(
+        &self,
+        mut experts: impl Iterator<Item = &'a Expert>,
+        precision: Precision,
+    ) -> Result<(), RegistryError> {
+        match experts
+            .find(|e| !e.has_training_state() && e.model.prediction_precision() != precision)
+        {
+            Some(e) => Err(RegistryError::TrainingStateReleased(e.name.clone())),
+            None => Ok(()),
+        }
+    }
+
+    /// Frees the training state of the expert of `label` (see
+    /// [`Expert::release_training_state`]), once its bytes are saved.
+    pub fn release_training_state(&mut self, label: &str) -> Result<(), RegistryError> {
+        let i = self
+            .index_of(label)
+            .ok_or_else(|| RegistryError::UnknownClass(label.to_string()))?;
+        self.experts[i].release_training_state();
+        Ok(())
+    }
+
+    /// Gives the expert of `saved`'s label its training state back from `saved`, that expert as
+    /// loaded from its saved bytes (see [`Expert::restore_training_state`]); at the registry's
+    /// precision.
+    pub fn restore_training_state(&mut self, mut saved: Expert) -> Result<(), RegistryError> {
+        let i = self
+            .index_of(&saved.name)
+            .ok_or_else(|| RegistryError::UnknownClass(saved.name.clone()))?;
+        saved.model.set_prediction_precision(self.precision);
+        self.experts[i].restore_training_state(saved)
+    }
+
+    /// The classes whose experts hold no training state, in class order.
+    pub fn released(&self) -> impl Iterator<Item = &str> {
+        self.experts
+            .iter()
+            .filter(|e| !e.has_training_state())
+            .map(|e| e.name.as_str())
     }
 
     /// Number of classes.
@@ -156,20 +216,26 @@ impl ExpertRegistry {
         if self.index_of(&expert.name).is_some() {
             return Err(RegistryError::DuplicateLabel(expert.name));
         }
+        self.check_precision(std::iter::once(&expert), self.precision)?;
         let mut expert = expert;
         expert.model.set_prediction_precision(self.precision);
         self.experts.push(expert);
         Ok(self.experts.len() - 1)
     }
 
-    /// Replaces the expert at index `i` (of the same label), at the registry's precision.
+    /// Replaces the expert at index `i` (of the same label), at the registry's precision: one
+    /// that has its training state (one just learned).
     pub(crate) fn replace(&mut self, i: usize, mut expert: Expert) {
         debug_assert_eq!(self.experts[i].name, expert.name);
+        debug_assert!(expert.has_training_state());
         expert.model.set_prediction_precision(self.precision);
         self.experts[i] = expert;
     }
 
     /// Serialises every expert: a format version, then each expert's bytes.
+    ///
+    /// # Panics
+    /// If an expert holds no training state.
     pub fn to_bytes(&self) -> Vec<u8> {
         let experts: Vec<Vec<u8>> = self.experts.iter().map(Expert::to_bytes).collect();
         postcard::to_stdvec(&(EXPERT_FORMAT_VERSION, experts))

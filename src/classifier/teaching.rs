@@ -105,7 +105,7 @@ impl StorkTc {
     /// A new expert of `label` with the registry's settings, aside.
     fn fresh_expert(&self, label: &str) -> Result<Expert, ClassifyError> {
         let mut scratch = ExpertRegistry::new(self.registry.template().clone());
-        scratch.set_prediction_precision(self.registry.prediction_precision());
+        scratch.set_prediction_precision(self.registry.prediction_precision())?;
         scratch.get_or_create(label)?;
         Ok(scratch.forget(label)?)
     }

@@ -45,6 +45,12 @@ pub struct Evidence {
 }
 
 impl Evidence {
+    /// Bytes of its labels and margins.
+    pub fn bytes(&self) -> usize {
+        let f64s = |v: &Vec<f64>| std::mem::size_of_val(v.as_slice());
+        self.others.iter().map(|(c, v)| c.len() + f64s(v)).sum()
+    }
+
     /// The evidence of a grasp from each class's cumulative log-likelihoods at the checkpoints
     /// (`(class, values)`, values per checkpoint reached) and the true class's. `None` when the
     /// true class is not among them or no other class is.

@@ -54,42 +54,53 @@ pub struct ClassesBenchArgs {
     /// Write the figures as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Also write the experts into this model directory (which must not exist or be empty) and
-    /// time opening it as the node does: every file read, its checksum checked, decoded and its
-    /// predictor built (from the page cache: the files were just written).
+    /// Write the experts into this model directory (if it does not exist or is empty), then open
+    /// it as the node does (every file read, its checksum checked, decoded, its predictor built
+    /// and its training state released) and classify with the experts opened; a directory an
+    /// earlier run with the same arguments wrote is opened without training.
     #[cfg(feature = "node")]
     #[arg(long)]
     model_dir: Option<PathBuf>,
 }
 
-/// Writes `experts` into the empty model directory `dir`, then opens it as the node does;
-/// returns the seconds the opening took.
+/// Opens the model directory `dir` as the node does (every file read, its checksum checked,
+/// decoded, its predictor built and its training state released), first writing `experts` into
+/// it when given (it must then be empty). Returns the experts and the seconds the opening took.
 #[cfg(feature = "node")]
-fn time_opening(
+fn open_as_node(
     dir: &std::path::Path,
-    experts: &[Expert],
-    hand: &stork::tactile::HandLayout,
-) -> Result<f64> {
+    experts: Option<Vec<Expert>>,
+    config: &stork::config::Config,
+) -> Result<(Vec<Expert>, f64)> {
     use stork::node::store::{ExpertStore, ModelStore};
-    let empty = std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none());
-    ensure!(empty, "--model-dir {} is not empty", dir.display());
-    {
-        let opened = ModelStore::open(dir, hand, stork::clock::system_now())?;
-        for e in experts {
+    let hand = config.features().hand().layout();
+    let written = experts.as_ref().map(Vec::len);
+    if let Some(experts) = experts {
+        let empty = std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none());
+        ensure!(empty, "--model-dir {} is not empty", dir.display());
+        let opened = ModelStore::open(dir, &hand, stork::clock::system_now(), None)?;
+        for e in &experts {
             opened.store.save(e)?;
         }
     }
     let start = Instant::now();
-    let opened = ModelStore::open(dir, hand, stork::clock::system_now())?;
+    let released = Some(config.prediction_precision());
+    let opened = ModelStore::open(dir, &hand, stork::clock::system_now(), released)?;
     let seconds = start.elapsed().as_secs_f64();
     ensure!(
-        opened.experts.len() == experts.len() && opened.rejected.is_empty(),
-        "{} of {} experts loaded from {}",
+        opened.rejected.is_empty() && written.is_none_or(|n| n == opened.experts.len()),
+        "{} experts loaded from {}, {} files refused",
         opened.experts.len(),
-        experts.len(),
-        dir.display()
+        dir.display(),
+        opened.rejected.len()
     );
-    Ok(seconds)
+    Ok((opened.experts, seconds))
+}
+
+/// Whether `dir` holds files (a model directory written by an earlier run).
+#[cfg(feature = "node")]
+fn holds_files(dir: &std::path::Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
 }
 
 /// Resident set size of this process in MiB.
@@ -175,6 +186,66 @@ fn quantile_ms(v: &[f64], q: f64) -> f64 {
     v[i] * 1e3
 }
 
+/// Trains the expert of every class (see the module docs), on every core.
+fn train_all(
+    args: &ClassesBenchArgs,
+    config: &stork::config::Config,
+    classes: &[Class],
+    grasps: &[Vec<Vec<Observation>>],
+    noise: &[f64],
+) -> Result<Vec<Expert>> {
+    let template = config.expert().clone();
+    let train = |j: usize| -> Result<Expert> {
+        let class = &classes[j];
+        let mut rng = SplitMix64::new(args.seed ^ (0x9e37_79b9 * (j as u64 + 1)));
+        let mut reg = ExpertRegistry::new(template.clone());
+        reg.get_or_create(&format!("class{j:04}"))?;
+        let mut e = reg.forget(&format!("class{j:04}"))?;
+        for _ in 0..8 {
+            for g in &grasps[class.base] {
+                e.learn_grasp(&class.present(g, noise, &mut rng))?;
+            }
+            if e.model().n_basis() >= args.basis {
+                break;
+            }
+        }
+        Ok(e)
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..cores)
+            .map(|w| {
+                let train = &train;
+                s.spawn(move || {
+                    (w..args.classes)
+                        .step_by(cores)
+                        .map(|j| train(j).map(|e| (j, e)))
+                        .collect::<Result<Vec<_>>>()
+                })
+            })
+            .collect();
+        let mut all = Vec::new();
+        for h in handles {
+            all.extend(h.join().expect("a training thread panicked")?);
+        }
+        all.sort_by_key(|(j, _)| *j);
+        Ok(all.into_iter().map(|(_, e)| e).collect())
+    })
+}
+
+/// Mean MiB per expert of what it predicts with (its model's prediction buffers and what it
+/// knows of its own grasps) and of its training state.
+fn memory_per_expert(experts: &[Expert]) -> (f64, f64) {
+    let (mut hot, mut training) = (0usize, 0usize);
+    for e in experts {
+        let (p, t, own) = e.memory_bytes();
+        hot += p + own;
+        training += t;
+    }
+    let mib = |b: usize| b as f64 / experts.len().max(1) as f64 / (1024.0 * 1024.0);
+    (mib(hot), mib(training))
+}
+
 /// Runs `stork bench classes`.
 pub fn run(args: ClassesBenchArgs) -> Result<()> {
     ensure!(
@@ -240,73 +311,63 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
         names.len(),
         args.basis
     );
-    let built = Instant::now();
-    let template = config.expert().clone();
-    let train = |j: usize| -> Result<Expert> {
-        let class = &classes[j];
-        let mut rng = SplitMix64::new(args.seed ^ (0x9e37_79b9 * (j as u64 + 1)));
-        let mut reg = ExpertRegistry::new(template.clone());
-        reg.get_or_create(&format!("class{j:04}"))?;
-        let mut e = reg.forget(&format!("class{j:04}"))?;
-        for _ in 0..8 {
-            for g in &grasps[class.base] {
-                e.learn_grasp(&class.present(g, &noise, &mut rng))?;
-            }
-            if e.model().n_basis() >= args.basis {
-                break;
-            }
-        }
-        Ok(e)
-    };
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let experts: Vec<Expert> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..cores)
-            .map(|w| {
-                let train = &train;
-                s.spawn(move || {
-                    (w..args.classes)
-                        .step_by(cores)
-                        .map(|j| train(j).map(|e| (j, e)))
-                        .collect::<Result<Vec<_>>>()
-                })
-            })
-            .collect();
-        let mut all = Vec::new();
-        for h in handles {
-            all.extend(h.join().expect("a training thread panicked")?);
-        }
-        all.sort_by_key(|(j, _)| *j);
-        Ok::<_, anyhow::Error>(all.into_iter().map(|(_, e)| e).collect())
-    })?;
-    let build_s = built.elapsed().as_secs_f64();
-    let bases: Vec<usize> = experts.iter().map(|e| e.model().n_basis()).collect();
-    let mean_basis = bases.iter().sum::<usize>() as f64 / bases.len() as f64;
     #[cfg(feature = "node")]
-    let open_s = match &args.model_dir {
+    let reuse = args.model_dir.as_deref().filter(|d| holds_files(d));
+    #[cfg(not(feature = "node"))]
+    let reuse: Option<&std::path::Path> = None;
+    let built = Instant::now();
+    let experts = match reuse {
+        Some(_) => Vec::new(),
+        None => train_all(&args, &config, &classes, &grasps, &noise)?,
+    };
+    let build_s = built.elapsed().as_secs_f64();
+    let trained_rss = rss_mib();
+    #[cfg(feature = "node")]
+    let (experts, open_s) = match &args.model_dir {
         Some(dir) => {
-            let hand = config.features().hand().layout();
-            Some(time_opening(dir, &experts, &hand)?)
+            let given = reuse.is_none().then_some(experts);
+            let (experts, s) = open_as_node(dir, given, &config)?;
+            (experts, Some(s))
         }
-        None => None,
+        None => (experts, None),
     };
     #[cfg(not(feature = "node"))]
     let open_s: Option<f64> = None;
+    ensure!(
+        experts.len() == args.classes,
+        "{} experts for {} classes",
+        experts.len(),
+        args.classes
+    );
+    let bases: Vec<usize> = experts.iter().map(|e| e.model().n_basis()).collect();
+    let mean_basis = bases.iter().sum::<usize>() as f64 / bases.len() as f64;
+    let per_expert = memory_per_expert(&experts);
     let mut reg = ExpertRegistry::new(config.expert().clone());
+    reg.set_prediction_precision(config.prediction_precision())?;
     for e in experts {
         reg.insert(e)?;
     }
-    reg.set_prediction_precision(config.prediction_precision());
     let mut tc = StorkTc::with_registry(reg, config.decision());
+    match reuse {
+        Some(_) => println!("experts of an earlier run, not trained"),
+        None => println!("trained in {build_s:.1} s; RSS after training {trained_rss:.0} MiB"),
+    }
     println!(
-        "trained in {build_s:.1} s: {mean_basis:.0} basis vectors per expert on average \
-         (min {}, max {}); RSS {:.0} MiB",
+        "{mean_basis:.0} basis vectors per expert on average (min {}, max {}); per expert in \
+         memory: {:.2} MiB to predict, {:.2} MiB of training state ({})",
         bases.iter().min().unwrap_or(&0),
         bases.iter().max().unwrap_or(&0),
-        rss_mib()
+        per_expert.0,
+        per_expert.1,
+        if per_expert.1 > 0.0 {
+            "held"
+        } else {
+            "in its file"
+        }
     );
     if let Some(s) = open_s {
         println!(
-            "the {} experts' model directory opened in {s:.2} s",
+            "the {} experts' model directory opened as the node opens it in {s:.2} s",
             args.classes
         );
     }
@@ -394,7 +455,10 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             "classes": args.classes,
             "mean_basis": mean_basis,
             "grasps": args.grasps,
-            "build_s": build_s,
+            "build_s": reuse.is_none().then_some(build_s),
+            "trained_rss_mib": reuse.is_none().then_some(trained_rss),
+            "prediction_mib_per_expert": per_expert.0,
+            "training_mib_per_expert": per_expert.1,
             "open_s": open_s,
             "rss_mib": rss,
             "exhaustive": figures(&exhaustive),

@@ -58,7 +58,8 @@ pub fn run(args: FleetBenchArgs) -> Result<()> {
     let mut fx = config.features().extractor();
     let new_tc = || {
         let mut tc = StorkTc::new(config.expert().clone(), config.decision());
-        tc.set_prediction_precision(config.prediction_precision());
+        tc.set_prediction_precision(config.prediction_precision())
+            .expect("an empty classifier takes any precision");
         tc
     };
     let mut tc = new_tc();

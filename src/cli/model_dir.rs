@@ -19,6 +19,7 @@ pub fn open_core(config: &Config, dir: &std::path::Path) -> Result<(NodeCore<Mod
         dir,
         &config.features().hand().layout(),
         stork::clock::system_now(),
+        Some(config.prediction_precision()),
     )?;
     for r in &rejected {
         log::error!(

@@ -78,7 +78,7 @@ pub fn run(args: SoakArgs) -> Result<()> {
             .collect()
     };
     let mut tc = StorkTc::new(config.expert().clone(), config.decision());
-    tc.set_prediction_precision(config.prediction_precision());
+    tc.set_prediction_precision(config.prediction_precision())?;
     let mut rng = SplitMix64::new(args.seed);
     let cap = config.expert().capacity();
     println!(

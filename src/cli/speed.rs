@@ -73,7 +73,7 @@ fn classify_us(
     for c in 0..experts {
         reg.insert(Expert::new(&format!("class{c}"), model.clone())?)?;
     }
-    reg.set_prediction_precision(precision);
+    reg.set_prediction_precision(precision)?;
     let mut tc = StorkTc::with_registry(reg, DecisionConfig::default());
     let steps = 12;
     let mut times = Vec::new();

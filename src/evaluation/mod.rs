@@ -167,7 +167,8 @@ pub fn run_repeat(
     };
     let total = phase1.len() + phase2.len();
     let mut tc = StorkTc::new(settings.expert.clone(), settings.decision);
-    tc.set_prediction_precision(settings.prediction_precision);
+    tc.set_prediction_precision(settings.prediction_precision)
+        .expect("an empty classifier takes any precision");
     let mut ncm = NearestClassMean::new();
     let (mut obs_time, mut obs_count, mut train_time, mut train_steps) = (0.0, 0usize, 0.0, 0usize);
     let (mut predictions, mut completing) = (0u64, 0u64);

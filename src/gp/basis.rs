@@ -36,6 +36,11 @@ impl BasisSet {
         self.len
     }
 
+    /// Bytes of its values.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<f64>()
+    }
+
     /// Whether the vectors have no values.
     pub fn is_empty(&self) -> bool {
         self.len == 0

@@ -202,6 +202,40 @@ impl StorkGp {
         self.gp.refresh_predictor();
     }
 
+    /// Whether it holds its training state; see [`SparseOnlineGp::release_training_state`].
+    pub fn has_training_state(&self) -> bool {
+        self.gp.has_training_state()
+    }
+
+    /// Frees the training state, keeping what predictions read; see
+    /// [`SparseOnlineGp::release_training_state`]. It can no longer train or be written with
+    /// [`to_bytes`](Self::to_bytes): [`from_bytes`](Self::from_bytes) of its snapshot restores it.
+    pub fn release_training_state(&mut self) {
+        self.gp.release_training_state();
+    }
+
+    /// Takes its training state back from `saved`, this model as restored from its snapshot
+    /// ([`from_bytes`](Self::from_bytes)), keeping its own window. Refused, nothing changed
+    /// and `saved` handed back, unless `saved` has the same configuration and predicts as this
+    /// model does, bit for bit.
+    pub fn restore_training_state(&mut self, mut saved: StorkGp) -> Result<(), Box<StorkGp>> {
+        if saved.cfg != self.cfg || !saved.gp.predicts_as(&self.gp) {
+            return Err(Box::new(saved));
+        }
+        saved.window.set_state(self.window.state());
+        saved.prepared = Prepared::Stale;
+        *self = saved;
+        Ok(())
+    }
+
+    /// Bytes of its buffers, `(prediction, training)`; see [`SparseOnlineGp::memory_bytes`]
+    /// (the window is counted with the prediction).
+    pub fn memory_bytes(&self) -> (usize, usize) {
+        let (prediction, training) = self.gp.memory_bytes();
+        let window = std::mem::size_of_val(self.window.state());
+        (prediction + window, training)
+    }
+
     /// Whether the learned state and the window hold only finite values (a model that is not
     /// cannot be restored from its snapshot).
     pub fn is_finite(&self) -> bool {
@@ -219,6 +253,9 @@ impl StorkGp {
     }
 
     /// Serialises the whole model (parameters, learned state, window) with a format version.
+    ///
+    /// # Panics
+    /// Once the training state is released.
     pub fn to_bytes(&self) -> Vec<u8> {
         let snap = Snapshot {
             format_version: SNAPSHOT_FORMAT_VERSION,
@@ -234,6 +271,9 @@ impl StorkGp {
     /// two models that learned the same are the same bytes whatever they predicted since.
     ///
     /// [`reset_window`]: Self::reset_window
+    ///
+    /// # Panics
+    /// Once the training state is released.
     pub fn to_bytes_at_rest(&self) -> Vec<u8> {
         let snap = Snapshot {
             format_version: SNAPSHOT_FORMAT_VERSION,

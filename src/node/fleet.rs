@@ -216,10 +216,12 @@ impl<S: ExpertStore> NodeCore<S> {
 
     /// Settles one class: computes, saves, installs, records.
     fn settle_class(&mut self, class: &str) -> Result<Settled, StoreError> {
+        self.restore_training_state(class)?;
         let f = self.fleet.as_ref().expect("a fleet");
         let s = f.replica.settle(self.pipeline.classifier(), class);
-        self.put_settled(&s)?;
-        Ok(s)
+        let put = self.put_settled(&s);
+        self.release_training_state(class);
+        put.map(|()| s)
     }
 
     /// Saves a settled expert (or removes its file), records what it learned, puts it in place.
@@ -256,6 +258,19 @@ impl<S: ExpertStore> NodeCore<S> {
         label: &str,
     ) -> Result<Learned, LabelRefused> {
         self.settle_fleet();
+        self.restore_training_state(label)
+            .map_err(LabelRefused::NotLoaded)?;
+        let learned = self.label_fleet_restored(grasp_id, label);
+        self.release_training_state(label);
+        learned
+    }
+
+    /// [`label_fleet`](Self::label_fleet) once the label's expert holds its training state.
+    fn label_fleet_restored(
+        &mut self,
+        grasp_id: u64,
+        label: &str,
+    ) -> Result<Learned, LabelRefused> {
         let (grasp, record) = self.pipeline.label_record(grasp_id, label)?;
         let record = record.clone();
         self.rewrite_stale().map_err(LabelRefused::NotSaved)?;

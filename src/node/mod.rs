@@ -18,22 +18,24 @@ mod fleet_wire;
 pub mod lifecycle;
 pub mod markers;
 pub mod params;
+mod refusals;
 pub mod ros_args;
 mod serve;
 pub mod store;
+mod training_state;
 
+pub use refusals::{ForgetRefused, LabelReason, LabelRefused, Learned};
 pub use serve::Observer;
 
-use crate::classifier::{ClassifyError, Expert, ExpertRegistry, RegistryError, StorkTc};
+use crate::classifier::{ClassifyError, Expert, ExpertRegistry, StorkTc};
 use crate::config::Config;
 use crate::grasp_journal::{JournalEntry, Labelling};
 use crate::interface::msg::{
     ForgetClassResponse, LabelFeedbackResponse, ListClassesResponse, SaveModelsResponse,
 };
-use crate::pipeline::{LabelError, Pipeline};
+use crate::pipeline::Pipeline;
 use std::collections::VecDeque;
 use store::{ExpertStore, StoreError, StoreHealth};
-use thiserror::Error;
 
 /// An error and its causes, as one line: `outer: cause: its cause`.
 pub fn error_chain(e: &dyn std::error::Error) -> String {
@@ -45,138 +47,6 @@ pub fn error_chain(e: &dyn std::error::Error) -> String {
         cause = c.source();
     }
     text
-}
-
-/// Why a label was refused, as the `reason` of a `stork/label` response (clients match on
-/// [`code`](Self::code)).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LabelReason {
-    /// No finished grasp has the id (never seen, or no longer kept).
-    UnknownGrasp,
-    /// No grasp has finished yet.
-    NoFinishedGrasp,
-    /// The grasp (or another) is in progress.
-    GraspInProgress,
-    /// The grasp was labelled already, with another label.
-    AlreadyLabelled,
-    /// The grasp was labelled already with this label: the request repeats one learned.
-    RepeatedLabel,
-    /// The label breaks a naming rule.
-    InvalidLabel,
-    /// The grasp has too few observations to train on.
-    GraspTooShort,
-    /// Learning the grasp would make the expert non-finite.
-    NonFiniteModel,
-    /// The trained expert could not be saved (nothing was learned).
-    NotSaved,
-    /// The classifier refused for another reason.
-    Refused,
-}
-
-impl LabelReason {
-    /// The code in the response, e.g. `already_labelled`.
-    pub const fn code(self) -> &'static str {
-        match self {
-            Self::UnknownGrasp => "unknown_grasp",
-            Self::NoFinishedGrasp => "no_finished_grasp",
-            Self::GraspInProgress => "grasp_in_progress",
-            Self::AlreadyLabelled => "already_labelled",
-            Self::RepeatedLabel => "repeated_label",
-            Self::InvalidLabel => "invalid_label",
-            Self::GraspTooShort => "grasp_too_short",
-            Self::NonFiniteModel => "non_finite_model",
-            Self::NotSaved => "not_saved",
-            Self::Refused => "refused",
-        }
-    }
-}
-
-/// A label that was not learned.
-#[derive(Debug, Error)]
-pub enum LabelRefused {
-    /// The pipeline or the classifier refused it.
-    #[error(transparent)]
-    Label(#[from] LabelError),
-    /// The trained expert could not be saved.
-    #[error("not learned: the expert could not be saved")]
-    NotSaved(#[source] StoreError),
-}
-
-impl LabelRefused {
-    /// The machine-readable reason.
-    pub fn reason(&self) -> LabelReason {
-        match self {
-            Self::NotSaved(_) => LabelReason::NotSaved,
-            Self::Label(e) => match e {
-                LabelError::UnknownGrasp(_) => LabelReason::UnknownGrasp,
-                LabelError::NoFinishedGrasp => LabelReason::NoFinishedGrasp,
-                LabelError::InProgress(_) => LabelReason::GraspInProgress,
-                LabelError::AlreadyLabelled { .. } => LabelReason::AlreadyLabelled,
-                LabelError::Repeated { .. } => LabelReason::RepeatedLabel,
-                LabelError::Classify(c) => match c {
-                    ClassifyError::GraspInProgress { .. } => LabelReason::GraspInProgress,
-                    ClassifyError::Registry(RegistryError::InvalidLabel { .. }) => {
-                        LabelReason::InvalidLabel
-                    }
-                    ClassifyError::Registry(RegistryError::GraspTooShort(_)) => {
-                        LabelReason::GraspTooShort
-                    }
-                    ClassifyError::Registry(RegistryError::NonFiniteModel(_)) => {
-                        LabelReason::NonFiniteModel
-                    }
-                    _ => LabelReason::Refused,
-                },
-            },
-        }
-    }
-}
-
-/// A label learned.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Learned {
-    /// The grasp labelled.
-    pub grasp: u64,
-    /// Its label.
-    pub label: String,
-    /// Training steps run.
-    pub steps: usize,
-    /// Basis vectors of the expert afterwards.
-    pub basis_vectors: usize,
-    /// Whether a new class was created.
-    pub created: bool,
-    /// Classes afterwards.
-    pub num_classes: usize,
-}
-
-/// Why a class was not forgotten, as the `reason` of a `stork/forget_class` response.
-#[derive(Debug, Error)]
-pub enum ForgetRefused {
-    /// No class has the name.
-    #[error("no class is named {0:?}")]
-    UnknownClass(String),
-    /// A grasp is in progress.
-    #[error("grasp {0} is in progress: forget after it ends")]
-    InProgress(u64),
-    /// Its file could not be removed (nothing was forgotten).
-    #[error("not forgotten: the class's file could not be removed")]
-    NotRemoved(#[source] StoreError),
-    /// The classifier refused.
-    #[error(transparent)]
-    Classify(#[from] ClassifyError),
-}
-
-impl ForgetRefused {
-    /// The code in the response, e.g. `unknown_class`.
-    pub fn code(&self) -> &'static str {
-        match self {
-            Self::UnknownClass(_) => "unknown_class",
-            Self::InProgress(_) | Self::Classify(ClassifyError::GraspInProgress { .. }) => {
-                "grasp_in_progress"
-            }
-            Self::NotRemoved(_) => "not_removed",
-            Self::Classify(_) => "refused",
-        }
-    }
 }
 
 /// A saved expert that does not fit the registry (a duplicate, another shape), left out.
@@ -233,6 +103,9 @@ impl<S: ExpertStore> NodeCore<S> {
         fleet: Option<fleet::FleetInit>,
     ) -> (Self, Vec<LeftOut>) {
         let mut registry = ExpertRegistry::new(config.expert().clone());
+        // Empty, the registry takes any precision; experts loaded without their training state
+        // are at this one already.
+        let _ = registry.set_prediction_precision(config.prediction_precision());
         let mut left_out = Vec::new();
         for e in experts {
             let label = e.name().to_string();
@@ -422,6 +295,15 @@ impl<S: ExpertStore> NodeCore<S> {
         if self.fleet.is_some() {
             return self.label_fleet(grasp_id, label);
         }
+        self.restore_training_state(label)
+            .map_err(LabelRefused::NotLoaded)?;
+        let learned = self.learn_label(grasp_id, label);
+        self.release_training_state(label);
+        learned
+    }
+
+    /// [`label`](Self::label) without a fleet, the expert holding its training state.
+    fn learn_label(&mut self, grasp_id: u64, label: &str) -> Result<Learned, LabelRefused> {
         let pending = self.pipeline.prepare_label(grasp_id, label)?;
         self.rewrite_stale().map_err(LabelRefused::NotSaved)?;
         let grasp = pending.grasp();
@@ -494,10 +376,11 @@ impl<S: ExpertStore> NodeCore<S> {
         Ok(())
     }
 
-    /// Saves every expert; returns how many. Stops at the first that cannot be saved.
+    /// Saves every expert (those that gave up their training state are in their files as they
+    /// are); returns how many. Stops at the first that cannot be saved.
     pub fn save(&mut self) -> Result<usize, StoreError> {
         let experts = self.pipeline.classifier().registry().experts();
-        for e in experts {
+        for e in experts.iter().filter(|e| e.has_training_state()) {
             self.writes.note(self.store.save(e))?;
         }
         if let Some(f) = &self.fleet {

@@ -10,7 +10,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 /// Keys that can change while the node runs.
-pub const SETTABLE: [&str; 28] = [
+pub const SETTABLE: [&str; 27] = [
     "decision.confidence_threshold",
     "decision.early_decision_steps",
     "decision.calibrated_variance",
@@ -30,7 +30,6 @@ pub const SETTABLE: [&str; 28] = [
     "expert.signal_variance",
     "expert.noise_variance",
     "expert.novelty_eps",
-    "expert.prediction_precision",
     "node.sync_tolerance",
     "node.future_stamp_tolerance",
     "node.stamp_reanchor_after",
@@ -42,7 +41,7 @@ pub const SETTABLE: [&str; 28] = [
 ];
 
 /// Keys shown but fixed for the node's lifetime (restart with `-p` to change them).
-pub const FIXED: [&str; 25] = [
+pub const FIXED: [&str; 26] = [
     "hand.name",
     "hand.joints",
     "hand.patches",
@@ -54,6 +53,7 @@ pub const FIXED: [&str; 25] = [
     "features.normalisation.encoder_range",
     "features.normalisation.pressure_range",
     "decision.max_grasp_steps",
+    "expert.prediction_precision",
     "node.namespace",
     "node.sensor_qos",
     "node.tactile_type",

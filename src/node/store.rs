@@ -11,9 +11,11 @@
 
 use crate::classifier::Expert;
 use crate::fleet::{self, FleetRecord, RecordId};
+use crate::gp::Precision;
 use crate::grasp_journal::{self, JournalEntry, JournalError};
-use crate::model_file::{decode, encode, file_name, label_of, ModelFileError, EXTENSION};
+use crate::model_file::{encode, file_name, EXTENSION};
 use crate::tactile::HandLayout;
+use loading::{load_experts, Loaded};
 use std::collections::BTreeMap;
 use std::fs::{self, File};
 use std::io::Write;
@@ -45,6 +47,15 @@ pub enum StoreError {
         dir: PathBuf,
         /// Its lock file.
         lock: PathBuf,
+    },
+    /// An expert's file, read back for its training state, does not load or does not hold the
+    /// expert in memory.
+    #[error("{}: {reason}", path.display())]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
     },
     /// A file learned or journalled under another hand profile.
     #[error(
@@ -100,8 +111,15 @@ impl StoreHealth {
 /// Where experts are saved durably: when `save` or `remove` returns `Ok`, the change survives a
 /// crash.
 pub trait ExpertStore {
-    /// Durably writes an expert.
+    /// Durably writes an expert (one that holds its training state).
     fn save(&self, expert: &Expert) -> Result<(), StoreError>;
+    /// The expert of `label` as last saved, whole (with its training state).
+    fn load(&self, label: &str) -> Result<Expert, StoreError>;
+    /// Whether what it saves can be loaded back: then an expert saved may give up its training
+    /// state until it learns again ([`Expert::release_training_state`]).
+    fn keeps_experts(&self) -> bool {
+        true
+    }
     /// Durably removes a class's expert (absent is fine).
     fn remove(&self, label: &str) -> Result<(), StoreError>;
     /// Durably writes a finished grasp of the journal (replacing the one of the same `seq`).
@@ -127,6 +145,15 @@ pub struct Discard;
 impl ExpertStore for Discard {
     fn save(&self, _: &Expert) -> Result<(), StoreError> {
         Ok(())
+    }
+    fn load(&self, label: &str) -> Result<Expert, StoreError> {
+        Err(StoreError::Unreadable {
+            path: PathBuf::from(label),
+            reason: "nothing is kept".to_string(),
+        })
+    }
+    fn keeps_experts(&self) -> bool {
+        false
     }
     fn remove(&self, _: &str) -> Result<(), StoreError> {
         Ok(())
@@ -268,68 +295,6 @@ fn listing(dir: &Path) -> Result<Vec<PathBuf>, StoreError> {
     Ok(names)
 }
 
-/// What reading one expert file gave.
-enum Loaded {
-    Expert(Box<Expert>),
-    /// Of another hand: the directory is refused.
-    OtherHand(String),
-    /// Damaged, or not the file of the class it holds: moved aside.
-    Refused(String),
-}
-
-/// Reads, checks and decodes one expert file of `hand`.
-fn load_expert(path: &Path, hand: &HandLayout) -> Loaded {
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or_default();
-    match fs::read(path).map(|b| decode(&b, hand)) {
-        Err(e) => Loaded::Refused(e.to_string()),
-        Ok(Err(e @ ModelFileError::Hand { .. })) => Loaded::OtherHand(e.to_string()),
-        Ok(Err(e)) => Loaded::Refused(e.to_string()),
-        Ok(Ok(e)) => match label_of(name) {
-            Some(l) if l == e.name() && file_name(&l) == name => Loaded::Expert(Box::new(e)),
-            _ => Loaded::Refused(format!(
-                "holds class {:?}, whose file would be {}",
-                e.name(),
-                file_name(e.name())
-            )),
-        },
-    }
-}
-
-/// [`load_expert`] for every path, in order, on as many threads as there are cores (each file's
-/// checksum is checked and its model decoded, and its predictor built, before it is used).
-fn load_experts(paths: &[PathBuf], hand: &HandLayout) -> Vec<Loaded> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = cores.min(paths.len()).max(1);
-    if threads == 1 {
-        return paths.iter().map(|p| load_expert(p, hand)).collect();
-    }
-    let mut loaded: Vec<Option<Loaded>> = (0..paths.len()).map(|_| None).collect();
-    std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads)
-            .map(|w| {
-                s.spawn(move || {
-                    let mine = paths.iter().enumerate().skip(w).step_by(threads);
-                    mine.map(|(i, p)| (i, load_expert(p, hand)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        for worker in workers {
-            // A panic while decoding is the decoder's bug, not a damaged file: it propagates.
-            for (i, l) in worker.join().expect("an expert file's decoder panicked") {
-                loaded[i] = Some(l);
-            }
-        }
-    });
-    loaded
-        .into_iter()
-        .map(|l| l.expect("every file loaded"))
-        .collect()
-}
-
 /// Durably writes `bytes` as `dir/name`: when this returns, the file is complete on disk.
 fn write_durably(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, StoreError> {
     let target = dir.join(name);
@@ -361,8 +326,15 @@ impl ModelStore {
     /// Opens (creating it if needed) a model directory of experts of `hand` and loads them.
     /// Leftover temporary files of an interrupted write are removed; files that do not load are
     /// moved aside as `<name>.corrupt-<now>` (`now` in seconds since the epoch) and returned.
-    /// An expert or grasp of another hand is an error, before anything is moved.
-    pub fn open(dir: &Path, hand: &HandLayout, now: f64) -> Result<Opened, StoreError> {
+    /// An expert or grasp of another hand is an error, before anything is moved. With
+    /// `released`, each expert predicts at that precision and gives up its training state as it
+    /// is loaded (a node's experts: [`ExpertStore::load`] reads it back to learn).
+    pub fn open(
+        dir: &Path,
+        hand: &HandLayout,
+        now: f64,
+        released: Option<Precision>,
+    ) -> Result<Opened, StoreError> {
         create_dir(dir)?;
         let lock_path = dir.join(".lock");
         let lock = File::options()
@@ -384,7 +356,7 @@ impl ModelStore {
             .filter(|p| p.extension().and_then(|e| e.to_str()) == Some(EXTENSION))
             .collect();
         let mut expert_files = Vec::with_capacity(paths.len());
-        for (path, loaded) in paths.iter().zip(load_experts(&paths, hand)) {
+        for (path, loaded) in paths.iter().zip(load_experts(&paths, hand, released)) {
             let loaded = match loaded {
                 Loaded::OtherHand(reason) => {
                     let path = path.clone();
@@ -536,6 +508,16 @@ impl ExpertStore for ModelStore {
         self.save_file(expert).map(|_| ())
     }
 
+    fn load(&self, label: &str) -> Result<Expert, StoreError> {
+        let path = self.dir.join(file_name(label));
+        match loading::load_expert(&path, &self.hand, None) {
+            Loaded::Expert(e) => Ok(*e),
+            Loaded::OtherHand(reason) | Loaded::Refused(reason) => {
+                Err(StoreError::Unreadable { path, reason })
+            }
+        }
+    }
+
     fn remove(&self, label: &str) -> Result<(), StoreError> {
         remove_durably(&self.dir.join(file_name(label)))
     }
@@ -579,6 +561,8 @@ impl ExpertStore for ModelStore {
     }
 }
 
+#[path = "store_loading.rs"]
+mod loading;
 #[cfg(test)]
 #[path = "store_tests.rs"]
 mod tests;

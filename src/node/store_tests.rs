@@ -30,9 +30,9 @@ fn saves_load_back_and_bad_files_are_moved_aside() {
         experts,
         rejected,
         ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert!(experts.is_empty() && rejected.is_empty());
-    let e = ModelStore::open(&dir, &HandLayout::icub(), NOW)
+    let e = ModelStore::open(&dir, &HandLayout::icub(), NOW, None)
         .err()
         .expect("the directory is locked")
         .to_string();
@@ -55,7 +55,7 @@ fn saves_load_back_and_bad_files_are_moved_aside() {
 
     let Opened {
         experts, rejected, ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert_eq!(
         experts.iter().map(|e| e.name()).collect::<Vec<_>>(),
         ["blue bear"]
@@ -80,12 +80,12 @@ fn saves_load_back_and_bad_files_are_moved_aside() {
         experts,
         rejected,
         ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert_eq!((experts.len(), rejected.len()), (1, 0));
     store.remove("blue bear").unwrap();
     store.remove("never there").unwrap();
     drop(store);
-    let Opened { experts, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { experts, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert!(experts.is_empty());
     fs::remove_dir_all(&dir).unwrap();
 }
@@ -93,7 +93,7 @@ fn saves_load_back_and_bad_files_are_moved_aside() {
 #[test]
 fn a_directory_of_another_hand_is_refused_and_left_alone() {
     let dir = tmpdir("other-hand");
-    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     let path = store.save_file(&expert("book")).unwrap();
     fs::write(dir.join("bad.expert"), b"STORKEXP").unwrap();
     drop(store);
@@ -101,7 +101,7 @@ fn a_directory_of_another_hand_is_refused_and_left_alone() {
     let mut three = HandLayout::icub();
     three.name = "three_finger".into();
     three.patches.truncate(3);
-    let err = ModelStore::open(&dir, &three, NOW)
+    let err = ModelStore::open(&dir, &three, NOW, None)
         .err()
         .unwrap()
         .to_string();
@@ -117,7 +117,7 @@ fn a_directory_of_another_hand_is_refused_and_left_alone() {
     assert!(dir.join("bad.expert").exists(), "nothing is moved aside");
     let Opened {
         experts, rejected, ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert_eq!((experts.len(), rejected.len()), (1, 1));
     fs::remove_dir_all(&dir).unwrap();
 }
@@ -165,7 +165,7 @@ fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
         ("both", true, true),
     ] {
         let dir = tmpdir(&format!("other-hand-{case}"));
-        let Opened { store, .. } = ModelStore::open(&dir, &other, NOW).unwrap();
+        let Opened { store, .. } = ModelStore::open(&dir, &other, NOW, None).unwrap();
         if experts {
             store.save(&expert("book")).unwrap();
         }
@@ -174,7 +174,7 @@ fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
         }
         drop(store);
         let before = contents(&dir);
-        let err = ModelStore::open(&dir, &HandLayout::icub(), NOW)
+        let err = ModelStore::open(&dir, &HandLayout::icub(), NOW, None)
             .err()
             .unwrap_or_else(|| panic!("{case}: opened"))
             .to_string();
@@ -193,7 +193,7 @@ fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
             grasps: g,
             rejected,
             ..
-        } = ModelStore::open(&dir, &other, NOW).unwrap();
+        } = ModelStore::open(&dir, &other, NOW, None).unwrap();
         assert_eq!(
             (e.len(), g.len(), rejected.len()),
             (usize::from(experts), usize::from(grasps), 0),
@@ -205,14 +205,14 @@ fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
     // Experts of this hand do not vouch for a grasp of another one beside them (written
     // here by hand, as the experts keep a node of the other hand from opening it).
     let dir = tmpdir("other-hand-grasp-beside");
-    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     store.save(&expert("book")).unwrap();
     store.journal(&journalled(3)).unwrap();
     drop(store);
     let foreign = dir.join(GRASPS_DIR).join(grasp_journal::file_name(4));
     fs::write(&foreign, grasp_journal::encode(&journalled(4), &other)).unwrap();
     let before = contents(&dir);
-    let err = ModelStore::open(&dir, &HandLayout::icub(), NOW)
+    let err = ModelStore::open(&dir, &HandLayout::icub(), NOW, None)
         .err()
         .expect("refused")
         .to_string();
@@ -233,7 +233,7 @@ fn a_directory_of_another_hand_is_refused_naming_both_whatever_it_holds() {
 #[test]
 fn a_grasp_file_that_records_no_hand_is_moved_aside() {
     let dir = tmpdir("journal-v1");
-    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     store.journal(&journalled(2)).unwrap();
     store.journal(&journalled(5)).unwrap();
     drop(store);
@@ -243,7 +243,7 @@ fn a_grasp_file_that_records_no_hand_is_moved_aside() {
     fs::write(&old, bytes).unwrap();
     let Opened {
         grasps, rejected, ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert_eq!(grasps, vec![journalled(5)]);
     assert_eq!(rejected.len(), 1);
     assert_eq!(rejected[0].path, old);
@@ -260,13 +260,13 @@ fn a_grasp_file_that_records_no_hand_is_moved_aside() {
 #[test]
 fn a_file_under_another_name_is_refused() {
     let dir = tmpdir("renamed");
-    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     let path = store.save_file(&expert("book")).unwrap();
     fs::rename(&path, dir.join(file_name("lotion"))).unwrap();
     drop(store);
     let Opened {
         experts, rejected, ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert!(experts.is_empty());
     assert!(
         rejected[0].reason.contains("holds class \"book\""),
@@ -279,7 +279,8 @@ fn a_file_under_another_name_is_refused() {
 fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
     use crate::classifier::GraspRecord;
     let dir = tmpdir("journal");
-    let Opened { store, grasps, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    let Opened { store, grasps, .. } =
+        ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert!(grasps.is_empty() && dir.join(GRASPS_DIR).is_dir());
     let entry = |seq: u64| JournalEntry {
         seq,
@@ -300,7 +301,7 @@ fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
     drop(store);
     let Opened {
         grasps, rejected, ..
-    } = ModelStore::open(&dir, &HandLayout::icub(), NOW).unwrap();
+    } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
     assert_eq!(grasps, vec![entry(2), entry(11)]);
     assert_eq!(rejected.len(), 1);
     assert!(
@@ -309,5 +310,32 @@ fn journalled_grasps_load_back_in_order_and_bad_ones_are_moved_aside() {
     );
     let moved = format!("{}.corrupt-1800000000", grasp_journal::file_name(30));
     assert_eq!(rejected[0].moved_to.file_name().unwrap(), moved.as_str());
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn experts_open_without_their_training_state_and_load_back_whole() {
+    let dir = tmpdir("released");
+    let Opened { store, .. } = ModelStore::open(&dir, &HandLayout::icub(), NOW, None).unwrap();
+    let book = expert("book");
+    store.save(&book).unwrap();
+    drop(store);
+    let Opened { store, experts, .. } =
+        ModelStore::open(&dir, &HandLayout::icub(), NOW, Some(Precision::F32)).unwrap();
+    let [opened] = experts.as_slice() else {
+        panic!("one expert, got {}", experts.len())
+    };
+    assert!(!opened.has_training_state());
+    assert_eq!(opened.model().prediction_precision(), Precision::F32);
+    let whole = store.load("book").unwrap();
+    assert!(whole.has_training_state());
+    assert_eq!(whole.to_bytes(), book.to_bytes());
+    let mut opened = opened.clone();
+    let mut at_f32 = whole.clone();
+    at_f32.model_mut().set_prediction_precision(Precision::F32);
+    opened.restore_training_state(at_f32).unwrap();
+    assert_eq!(opened.to_bytes(), book.to_bytes());
+    let err = store.load("lotion").unwrap_err().to_string();
+    assert!(err.contains("lotion.expert"), "{err}");
     fs::remove_dir_all(&dir).unwrap();
 }

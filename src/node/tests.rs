@@ -79,6 +79,15 @@ impl ExpertStore for MemoryStore {
         *self.learned.borrow_mut() = learned.clone();
         Ok(())
     }
+    fn load(&self, label: &str) -> Result<Expert, StoreError> {
+        Err(StoreError::Unreadable {
+            path: PathBuf::from("/memory").join(label),
+            reason: "only grasp counts are kept".into(),
+        })
+    }
+    fn keeps_experts(&self) -> bool {
+        false
+    }
     fn location(&self) -> String {
         "memory".into()
     }
@@ -99,7 +108,12 @@ pub(super) fn node() -> NodeCore<MemoryStore> {
     core
 }
 
-pub(super) fn grasp(core: &mut NodeCore<MemoryStore>, id: u64, k: f64, t0: f64) -> Vec<Output> {
+pub(super) fn grasp<S: ExpertStore>(
+    core: &mut NodeCore<S>,
+    id: u64,
+    k: f64,
+    t0: f64,
+) -> Vec<Output> {
     let mut out = Vec::new();
     let event = |t, event| GraspEvent {
         header: header(t),
@@ -272,6 +286,7 @@ fn saved_experts_that_do_not_fit_are_left_out() {
 }
 
 mod reports;
+mod training_state;
 
 /// A node restarted from `core`'s experts and journal, as the model directory would give them.
 fn restarted(core: &NodeCore<MemoryStore>, yaml: &str) -> NodeCore<MemoryStore> {

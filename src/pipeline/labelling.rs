@@ -2,7 +2,7 @@
 //! put in place, or the record handed to a fleet node, which learns it through its records.
 
 use super::{LabelError, PendingLabel, Pipeline};
-use crate::classifier::{ClassifyError, Expert, GraspRecord, LearnOutcome};
+use crate::classifier::{ClassifyError, Expert, GraspRecord, LearnOutcome, RegistryError};
 
 impl Pipeline {
     /// Makes every score of a finished grasp's record exact (grasp id 0 = the most recent), as
@@ -78,5 +78,17 @@ impl Pipeline {
     pub fn mark_labelled(&mut self, grasp: u64, label: &str) {
         self.grasps.mark_labelled(grasp, label.to_string());
         self.counters.labels += 1;
+    }
+
+    /// Gives the expert of `saved`'s class its training state back from `saved`, that expert as
+    /// loaded from its saved bytes (see [`StorkTc::restore_training_state`]).
+    pub fn restore_training_state(&mut self, saved: Expert) -> Result<(), RegistryError> {
+        self.tc.restore_training_state(saved)
+    }
+
+    /// Frees the training state of the expert of `class`, whose bytes are saved (see
+    /// [`StorkTc::release_training_state`]).
+    pub fn release_training_state(&mut self, class: &str) -> Result<(), RegistryError> {
+        self.tc.release_training_state(class)
     }
 }

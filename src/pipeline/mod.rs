@@ -94,8 +94,18 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A pipeline with these settings and the experts of `tc`.
+    ///
+    /// # Panics
+    /// If an expert of `tc` without its training state predicts at another precision than the
+    /// settings' (build the registry at that precision before such experts join it).
     pub fn new(settings: &Settings, mut tc: StorkTc) -> Self {
-        tc.set_prediction_precision(settings.classifier().prediction_precision());
+        let precision = settings.classifier().prediction_precision();
+        if let Err(e) = tc.set_prediction_precision(precision) {
+            panic!(
+                "experts at another precision than {}: {e}",
+                precision.name()
+            );
+        }
         let hand = settings.features().hand();
         Self {
             tc,
@@ -125,14 +135,13 @@ impl Pipeline {
     }
 
     /// Applies the settings that may change while running: decision settings, the
-    /// configuration of experts created from now on, the precision every expert's predictions
-    /// read, the pairing tolerance, automatic grasp boundaries. Features, names and the experts
-    /// already learned are left as they are.
+    /// configuration of experts created from now on, the pairing tolerance, automatic grasp
+    /// boundaries. Features, names, the precision of predictions and the experts already
+    /// learned are left as they are.
     pub fn reconfigure(&mut self, settings: &Settings) {
         let c = settings.classifier();
         self.tc.set_params(c.decision());
         self.tc.set_expert_template(c.expert().clone());
-        self.tc.set_prediction_precision(c.prediction_precision());
         self.pairing.tolerance = settings.sync_tolerance();
         self.segmenter.auto = settings.auto_grasp();
         self.rules = settings.stamp_rules();

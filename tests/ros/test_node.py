@@ -194,17 +194,17 @@ def test_parameters_are_listed_read_and_set(client):
     client.send_grasp(read_grasp(DATASET / "book_4.txt"), 4)
     assert not any(d.early for d in client.decisions if d.grasp_id == 4)
 
-    # Predictions switch to double precision while the node runs and still decide.
+    # The precision of predictions is fixed while the node runs (each expert's copy is built from
+    # its training state, which stays in its file); the node goes on deciding at f32.
     got = done(params.get_parameters(["expert.prediction_precision"]))
     assert got.values[0].string_value == "f32", got
     res = done(params.set_parameters([Parameter("expert.prediction_precision", Parameter.Type.STRING, "f64")]))
-    assert res.results[0].successful, res.results[0].reason
+    assert not res.results[0].successful and "cannot change" in res.results[0].reason, res
     client.send_grasp(read_grasp(DATASET / "book_5.txt"), 5)
     assert [d.label for d in client.decisions if d.grasp_id == 5] == ["book"], client.decisions
 
     for name, ptype, value, words in [
         ("decision.confidence_threshold", Parameter.Type.DOUBLE, 1.5, "must be in (0, 1]"),
-        ("expert.prediction_precision", Parameter.Type.STRING, "f16", "f16"),
         ("features.differenced", Parameter.Type.BOOL, True, "cannot change while the node runs"),
     ]:
         res = done(params.set_parameters([Parameter(name, ptype, value)]))
@@ -212,7 +212,7 @@ def test_parameters_are_listed_read_and_set(client):
     got = done(params.get_parameters(["decision.confidence_threshold", "decision.early_decision_steps",
                                       "expert.prediction_precision"]))
     assert got.values[0].double_value == 0.99 and got.values[1].integer_value == 1000
-    assert got.values[2].string_value == "f64", got
+    assert got.values[2].string_value == "f32", got
 
 
 PROBE = """

@@ -147,6 +147,51 @@ pub(crate) struct DistinctInputs {
 const DEAD: u32 = u32::MAX;
 
 impl DistinctInputs {
+    /// Bytes of its buffers (the hash table counted at its capacity, 16 bytes an entry).
+    pub(crate) fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.table.bytes()
+            + (self.index.len() + self.runs.len() + self.remap.len()) * size_of::<u32>()
+            + (self.last_newest.len() + self.keys.len() + self.dist.len()) * size_of::<f64>()
+            + self.filled.len()
+            + self.used.len()
+            + self.slot_key.len() * size_of::<usize>()
+            + self.lookup.capacity() * 16
+    }
+
+    /// Gives back the room kept for a basis that changes: the table sized to its rows (whole
+    /// blocks), its lookup and compaction map freed, the kept distances forgotten (computed
+    /// again when next read, to the same values). For the distinct inputs of a model that no
+    /// longer trains: [`update`](Self::update) and [`rebuild`](Self::rebuild) must not follow.
+    pub(crate) fn shrink_to_rows(&mut self) {
+        let mut table = BasisSet::new(self.rows.max(1).next_multiple_of(LANES), self.dim);
+        for r in 0..self.rows {
+            table.copy_part(r, &self.table, r, 0);
+        }
+        self.table = table;
+        self.stride = self.table.slots().next_multiple_of(LANES);
+        self.dist = vec![0.0; self.tau * self.stride];
+        self.filled.fill(false);
+        self.last_seen = false;
+        self.lookup = HashMap::default();
+        self.remap = Vec::new();
+    }
+
+    /// Whether `other` holds the same distinct inputs, bit for bit, for the same basis vectors
+    /// (whatever room either keeps and whichever distances it kept).
+    pub(crate) fn same_as(&self, other: &Self) -> bool {
+        let (n, tau, slots, d) = (self.n, self.tau, self.slots, self.dim);
+        let same_row = |r: usize| {
+            (0..d).all(|c| self.table.get(r, c).to_bits() == other.table.get(r, c).to_bits())
+        };
+        (n, tau, slots, d, self.rows) == (other.n, other.tau, other.slots, other.dim, other.rows)
+            && (0..self.rows).all(same_row)
+            && (0..tau).all(|j| {
+                let at = j * slots..j * slots + n;
+                self.index[at.clone()] == other.index[at]
+            })
+    }
+
     /// Room for the distinct inputs of up to `slots` basis vectors of `tau` inputs of `dim`
     /// values; empty.
     pub(crate) fn new(slots: usize, dim: usize, tau: usize) -> Self {

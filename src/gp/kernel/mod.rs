@@ -180,16 +180,25 @@ impl RecursiveArdKernel {
     /// nothing. (Over a basis of consecutive windows, a window of new inputs reads about as
     /// much as the direct form, and each step of a stream after it a `tau`-th of that.)
     /// `scratch` and `out` as there. Allocates nothing.
+    ///
+    /// Without `basis` (a model that gave up its basis, see
+    /// [`DistinctInputs::shrink_to_rows`]) it always reads the table.
     pub(crate) fn vector_into_distinct(
         &self,
         x: &[f64],
-        basis: &BasisSet,
+        basis: Option<&BasisSet>,
         n: usize,
         inputs: &mut DistinctInputs,
         (out, scratch): (&mut [f64], &mut [f64]),
     ) {
-        if !self.assign_window(x, n, inputs) {
-            return self.vector_into_single(x, basis, n, out, scratch);
+        match basis {
+            Some(basis) if !self.assign_window(x, n, inputs) => {
+                return self.vector_into_single(x, basis, n, out, scratch);
+            }
+            Some(_) => {}
+            None => {
+                inputs.assign(x, |_| true);
+            }
         }
         vector_into_distinct(self, inputs, n, out);
     }

@@ -186,7 +186,7 @@ fn distinct_vector_is_bit_identical_to_the_single_one() {
                 for (s, w) in single[..n].iter().zip(&whole) {
                     assert_eq!(s.to_bits(), w.to_bits(), "n {n}");
                 }
-                k.vector_into_distinct(x, basis, n, &mut inputs, (&mut distinct, &mut work));
+                k.vector_into_distinct(x, Some(basis), n, &mut inputs, (&mut distinct, &mut work));
                 for (s, t) in single[..n].iter().zip(&distinct) {
                     assert_eq!(s.to_bits(), t.to_bits(), "n {n}");
                 }

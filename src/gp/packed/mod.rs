@@ -58,6 +58,21 @@ impl<T: Copy + Default> SymPacked<T> {
         }
     }
 
+    /// Whether it holds no entries (a `0 x 0` matrix, what a released training state leaves).
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// The entries of the active `n x n` block.
+    pub fn active(&self, n: usize) -> &[T] {
+        &self.data[..start(n)]
+    }
+
+    /// Bytes its entries take.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<T>()
+    }
+
     /// Column `j` of the upper triangle: `M_ij` for `i` in `0..=j`.
     #[inline(always)]
     pub fn col(&self, j: usize) -> &[T] {

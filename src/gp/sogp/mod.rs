@@ -159,14 +159,19 @@ impl SparseOnlineGp {
         self.n
     }
 
-    /// Whether every value of the learned state is finite (what a snapshot must hold to load).
+    /// Whether every value of the learned state is finite (what a snapshot must hold to load);
+    /// without the training state, of what predictions read.
     pub fn is_finite(&self) -> bool {
+        if !self.has_training_state() {
+            return self.predictor.is_finite(self.n);
+        }
         let n = self.n;
         let finite = |v: &f64| v.is_finite();
         let len = self.basis.len();
+        let sq = |j: usize| self.s.col(j).iter().all(finite) && self.q.col(j).iter().all(finite);
         (0..n).all(|i| (0..len).all(|c| self.basis.get(i, c).is_finite()))
             && self.alpha.rows(0, n).iter().all(finite)
-            && (0..n).all(|j| self.s.col(j).iter().all(finite) && self.q.col(j).iter().all(finite))
+            && (0..n).all(sq)
     }
 
     /// Basis-vector capacity.
@@ -194,10 +199,15 @@ impl SparseOnlineGp {
     /// Recomputes the predict-only `C = S - Q` if training has changed `S` or `Q` since; the
     /// first prediction after training does it otherwise. Call it after a series of training
     /// steps to keep that pass (about a third of a training step) off the next prediction.
+    ///
+    /// # Panics
+    /// If training has changed `S` or `Q` since and they are released (they cannot be: a
+    /// released model does not train).
     pub fn refresh_predictor(&mut self) {
         if self.c_fresh {
             return;
         }
+        self.need_training_state("refreshing the prediction's copy");
         let n = self.n;
         match &mut self.predictor {
             Predictor::F64 { c, .. } => c.set_difference(&self.s, &self.q, n),
@@ -244,10 +254,14 @@ impl SparseOnlineGp {
     /// docs/numerics.md. Training, the learned state and snapshots stay in double precision;
     /// with `F32`, [`train_keeping_predictor`](Self::train_keeping_predictor) trains as
     /// [`train`](Self::train) does and the next prediction rebuilds the copy.
+    ///
+    /// # Panics
+    /// On a change of precision once the training state is released.
     pub fn set_prediction_precision(&mut self, precision: Precision) {
         if precision == self.prediction_precision() {
             return;
         }
+        self.need_training_state("changing the prediction's precision");
         let m = self.capacity + 1;
         self.predictor = match precision {
             Precision::F64 => Predictor::exact(m, &self.kernel),
@@ -267,7 +281,11 @@ impl SparseOnlineGp {
     /// `2^-126`, the least normal single-precision value, rounding to single precision errs by
     /// an absolute amount) and `k* + |k|^T (|S| + |Q|) |k|` (which bounds `k* + |k|^T |C| |k|`)
     /// for the variance, with the kernel vector `k` in double precision.
+    ///
+    /// # Panics
+    /// Once the training state is released.
     pub fn prediction_scales(&mut self, x: &[f64]) -> (f64, f64) {
+        self.need_training_state("the prediction's rounding scales");
         self.prepare(x);
         let (n, stride) = (self.n, self.alpha.nrows());
         let (k, a) = (&self.scratch.k[..n], self.alpha.as_slice());
@@ -316,8 +334,10 @@ impl SparseOnlineGp {
             Predictor::F32 { inputs, .. } => {
                 let sc = &mut self.scratch;
                 let work = (&mut sc.k[..], &mut sc.kernel[..]);
+                // A released model keeps no basis (see `release_training_state`).
+                let basis = (self.basis.slots() > 0).then_some(&self.basis);
                 self.kernel
-                    .vector_into_distinct(x, &self.basis, self.n, inputs, work);
+                    .vector_into_distinct(x, basis, self.n, inputs, work);
             }
         }
     }
@@ -359,7 +379,8 @@ impl SparseOnlineGp {
     /// below the novelty `gamma`.
     fn predictive_latent(&mut self) -> f64 {
         self.refresh_predictor();
-        let (n, stride) = (self.n, self.alpha.nrows());
+        // `alpha`'s rows, kept by its single-precision copy when `alpha` itself is released.
+        let (n, stride) = (self.n, self.capacity + 1);
         let form = match &self.predictor {
             Predictor::F64 { c, .. } => {
                 latent_mean_into(self.alpha.as_slice(), stride, n, &mut self.scratch);

@@ -77,6 +77,18 @@ impl Predictor {
         }
     }
 
+    /// Whether the copy's values for the first `n` basis vectors are finite.
+    pub(super) fn is_finite(&self, n: usize) -> bool {
+        match self {
+            Self::F64 { c, .. } => c.active(n).iter().all(|v| v.is_finite()),
+            Self::F32 { c, alpha, .. } => c
+                .active(n)
+                .iter()
+                .chain(alpha.iter())
+                .all(|v| v.is_finite()),
+        }
+    }
+
     /// The double-precision `C` when training is asked to keep it current (`keep`); the single
     /// copy is only ever rebuilt by a refresh.
     pub(super) fn kept(&mut self, keep: bool) -> Option<&mut SymPacked> {

@@ -11,6 +11,7 @@ impl SparseOnlineGp {
     /// keeping `C` current (see [`SparseOnlineGp::train_keeping_predictor`]).
     pub(crate) fn train_prepared_with(&mut self, x: &[f64], y: &[f64], keep: bool) -> TrainOutcome {
         assert_eq!(y.len(), self.outputs, "target has the wrong dimension");
+        self.need_training_state("training");
         if x.iter().chain(y).any(|v| !v.is_finite()) {
             report(
                 &mut self.health.updates_refused,
