@@ -76,7 +76,9 @@ expert:
   # precision, every sum of more than four products in double: half the bytes; that no decision
   # changes on the shipped data is checked by scripts/precision_proof.sh, docs/benchmarks.md,
   # "Predictions in single precision") or f64 (the reference's arithmetic).
-  # Training is in f64 either way.
+  # Training is in f64 either way. Fixed while the node runs (each expert's copy is built from
+  # its training state, which stays in its model file); with f32 an expert in memory also keeps
+  # neither its basis nor alpha in double precision.
   prediction_precision: f32
 
 decision:
