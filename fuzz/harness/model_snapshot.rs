@@ -2,14 +2,14 @@
 //! layout) and the expert and STORK-GP snapshot decoders behind it. Each input is tried four
 //! ways: as a whole file; its payload (the bytes after a header, or all of them) framed with a
 //! valid CRC, as it is and after the iCub hand's layout record, so that mutations reach the
-//! layout and the expert decoders; and as a bare STORK-GP snapshot. Whatever loads
-//! is then used as the node would: re-saved, inserted into a classifier, run through a grasp
-//! and taught one.
+//! layout and the expert decoders; as a whole file read for prediction only; and as a bare
+//! STORK-GP snapshot. Whatever loads is then used as the node would: re-saved, inserted into a
+//! classifier, run through a grasp and taught one (or, read for prediction only, refused).
 
 use stork::classifier::{ClassifyError, Expert, RegistryError, StorkTc};
 use stork::config::Config;
-use stork::gp::StorkGp;
-use stork::model_file::{decode, encode, frame, hand_record, MAGIC};
+use stork::gp::{Precision, StorkGp};
+use stork::model_file::{decode, decode_for_prediction, encode, frame, hand_record, MAGIC};
 use stork::tactile::{HandLayout, Observation};
 
 /// Header bytes of an expert file: magic, version, length, CRC-32.
@@ -20,6 +20,9 @@ pub fn run(data: &[u8]) {
     let icub = HandLayout::icub();
     if let Ok(expert) = decode(data, &icub) {
         use_expert(expert);
+    }
+    if let Ok(expert) = decode_for_prediction(&mut &data[..], data.len() as u64, &icub) {
+        use_released(expert);
     }
     let payload = if data.starts_with(MAGIC) && data.len() >= HEADER_LEN {
         &data[HEADER_LEN..]
@@ -54,8 +57,18 @@ fn use_expert(expert: Expert) {
         "saving is a fixed point of loading"
     );
     let icub = HandLayout::icub();
-    let back = decode(&encode(&expert, &icub), &icub).expect("an encoded expert decodes");
+    let file = encode(&expert, &icub);
+    let back = decode(&file, &icub).expect("an encoded expert decodes");
     assert_eq!(back.name(), expert.name());
+    let mut released = decode_for_prediction(&mut &file[..], file.len() as u64, &icub)
+        .expect("an encoded expert reads for prediction");
+    let mut single = expert.model().clone();
+    single.set_prediction_precision(Precision::F32);
+    assert_eq!(
+        predictions(released.model_mut()),
+        predictions(&mut single),
+        "read for prediction, it predicts as the expert in single precision"
+    );
     use_model(expert.model().clone());
     let template = Config::from_yaml("expert: {capacity: 8, tau: 2}")
         .expect("the harness's configuration is valid")
@@ -86,6 +99,45 @@ fn use_expert(expert: Expert) {
     // Whatever learning did, the node can save the expert and load it again.
     let saved = encode(&tc.registry().experts()[0], &icub);
     decode(&saved, &icub).expect("a learned expert's file loads");
+}
+
+/// An expert read for prediction only: it classifies, and refuses to learn.
+fn use_released(expert: Expert) {
+    assert!(!expert.has_training_state());
+    let cfg = Config::from_yaml("").expect("defaults are valid");
+    let mut tc = StorkTc::new(cfg.expert().clone(), cfg.decision());
+    tc.set_prediction_precision(Precision::F32)
+        .expect("an empty classifier takes any precision");
+    let name = expert.name().to_string();
+    if tc.insert_expert(expert).is_err() {
+        return;
+    }
+    tc.start_grasp().expect("no grasp is in progress");
+    for o in observations() {
+        tc.observe(&o).expect("a finite observation is classified");
+        let total = tc.class_posterior()[0] + tc.new_probability();
+        assert!((total - 1.0).abs() < 1e-9, "posterior sums to {total}");
+    }
+    let (_, record) = tc.end_grasp().expect("a grasp is in progress");
+    match tc.learn(&name, &record) {
+        Err(ClassifyError::Registry(RegistryError::TrainingStateReleased(_))) => {}
+        other => panic!("an expert without its training state learned: {other:?}"),
+    }
+}
+
+/// Every mean and variance (as bits) of `model` over three windows of observations.
+fn predictions(model: &mut StorkGp) -> Vec<u64> {
+    let (d, p) = (model.config().input_dim(), model.config().output_dim());
+    let mut mean = vec![0.0; p];
+    let mut out = Vec::new();
+    model.reset_window();
+    for k in 0..3 {
+        model.push(&vec![k as f64 * 0.5; d]);
+        let var = model.predict(&mut mean);
+        out.extend(mean.iter().chain([&var]).map(|v| v.to_bits()));
+    }
+    model.reset_window();
+    out
 }
 
 fn use_model(mut model: StorkGp) {

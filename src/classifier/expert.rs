@@ -380,6 +380,16 @@ impl Expert {
     /// # Panics
     /// Once its training state is released (its bytes are where it was released from).
     pub fn to_bytes(&self) -> Vec<u8> {
+        self.record_bytes(self.model.to_bytes_at_rest())
+    }
+
+    /// [`to_bytes`](Self::to_bytes) without the model: what the expert knows of its grasps.
+    /// [`from_head`](Self::from_head) puts it back together with a model.
+    pub fn head_bytes(&self) -> Vec<u8> {
+        self.record_bytes(Vec::new())
+    }
+
+    fn record_bytes(&self, model: Vec<u8>) -> Vec<u8> {
         postcard::to_stdvec(&ExpertRecord {
             version: EXPERT_FORMAT_VERSION,
             name: self.name.clone(),
@@ -390,9 +400,24 @@ impl Expert {
             evidence: self.evidence.clone(),
             changes: self.changes.clone(),
             creation_evidence: self.creation_evidence.clone(),
-            model: self.model.to_bytes_at_rest(),
+            model,
         })
         .expect("serialising to memory cannot fail")
+    }
+
+    /// The expert of [`head_bytes`](Self::head_bytes) with `model` (e.g. one without its
+    /// training state, from its prediction's bytes).
+    pub fn from_head(head: &[u8], model: StorkGp) -> Result<Self, RegistryError> {
+        let decode = |e| RegistryError::Snapshot(SnapshotError::Decode(e));
+        let (version, _) = postcard::take_from_bytes::<u32>(head).map_err(decode)?;
+        if version != EXPERT_FORMAT_VERSION {
+            return Err(RegistryError::Snapshot(SnapshotError::Version {
+                found: version,
+                expected: EXPERT_FORMAT_VERSION,
+            }));
+        }
+        let rec: ExpertRecord = postcard::from_bytes(head).map_err(decode)?;
+        Self::from_record(rec, model)
     }
 
     /// Loads an expert saved by [`to_bytes`](Self::to_bytes).
@@ -414,6 +439,12 @@ impl Expert {
                 }))
             }
         };
+        let model = StorkGp::from_bytes(&rec.model)?;
+        Self::from_record(rec, model)
+    }
+
+    /// The expert of a decoded record, with its model.
+    fn from_record(rec: ExpertRecord, model: StorkGp) -> Result<Self, RegistryError> {
         if rec.own_scores.len() > OWN_SCORES_KEPT
             || rec.evidence.len() > EVIDENCE_KEPT
             || rec.own_scores.iter().any(|v| !v.is_finite())
@@ -426,7 +457,7 @@ impl Expert {
         }
         validate_label(&rec.name)?;
         Ok(Self {
-            model: StorkGp::from_bytes(&rec.model)?,
+            model,
             name: rec.name,
             grasps_learned: rec.grasps_learned,
             history: rec.history,

@@ -1,7 +1,7 @@
 //! STORK-GP: a window of past inputs feeding a sparse online GP with the recursive kernel.
 
 use super::params::{HyperParamError, StorkConfig, StorkParams};
-use super::sogp::{GpState, Health, Precision, SparseOnlineGp, TrainOutcome};
+use super::sogp::{GpState, Health, Precision, PredictionParts, SparseOnlineGp, TrainOutcome};
 use super::window::Window;
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +28,27 @@ pub enum SnapshotError {
     /// The stored state is inconsistent with its parameters or holds non-finite values.
     #[error("model snapshot is inconsistent: {0}")]
     State(String),
+}
+
+/// Version of [`StorkGp::prediction_bytes`]'s format.
+pub const PREDICTION_FORMAT_VERSION: u32 = 1;
+
+/// What a model predicts with in single precision ([`StorkGp::prediction_bytes`]).
+#[derive(Serialize, Deserialize)]
+struct PredictionSnapshot {
+    format_version: u32,
+    params: StorkParams,
+    gp: PredictionParts,
+}
+
+/// Refuses bytes whose leading format version is not `expected` (the version leads a snapshot,
+/// so it is read before the rest is decoded).
+fn check_version(bytes: &[u8], expected: u32) -> Result<(), SnapshotError> {
+    let (found, _) = postcard::take_from_bytes::<u32>(bytes)?;
+    if found != expected {
+        return Err(SnapshotError::Version { found, expected });
+    }
+    Ok(())
 }
 
 #[derive(Serialize, Deserialize)]
@@ -284,16 +305,39 @@ impl StorkGp {
         postcard::to_stdvec(&snap).expect("serialising plain numbers cannot fail")
     }
 
+    /// What it predicts with in single precision, with its parameters and a format version:
+    /// [`from_prediction_bytes`](Self::from_prediction_bytes) makes of them a model without its
+    /// training state that predicts bit for bit as this one does at single precision, from a
+    /// third of [`to_bytes`](Self::to_bytes)'s bytes or less. The same learned state gives the
+    /// same bytes.
+    ///
+    /// # Panics
+    /// If it predicts in double precision without its training state.
+    pub fn prediction_bytes(&self) -> Vec<u8> {
+        let snap = PredictionSnapshot {
+            format_version: PREDICTION_FORMAT_VERSION,
+            params: self.cfg.params().clone(),
+            gp: self.gp.prediction_parts(),
+        };
+        postcard::to_stdvec(&snap).expect("serialising plain numbers cannot fail")
+    }
+
+    /// A model without its training state, predicting in single precision, from
+    /// [`prediction_bytes`](Self::prediction_bytes); its window at rest.
+    pub fn from_prediction_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
+        check_version(bytes, PREDICTION_FORMAT_VERSION)?;
+        let snap: PredictionSnapshot = postcard::from_bytes(bytes)?;
+        let cfg = snap.params.validate()?;
+        let gp =
+            SparseOnlineGp::from_prediction_parts(&cfg, &snap.gp).map_err(SnapshotError::State)?;
+        let mut model = Self::new(cfg);
+        model.gp = gp;
+        Ok(model)
+    }
+
     /// Restores a model written by [`StorkGp::to_bytes`]; it predicts bit-identically.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
-        // The version leads the snapshot, so it can be read before the rest is decoded.
-        let (found, _) = postcard::take_from_bytes::<u32>(bytes)?;
-        if found != SNAPSHOT_FORMAT_VERSION {
-            return Err(SnapshotError::Version {
-                found,
-                expected: SNAPSHOT_FORMAT_VERSION,
-            });
-        }
+        check_version(bytes, SNAPSHOT_FORMAT_VERSION)?;
         let snap: Snapshot = postcard::from_bytes(bytes)?;
         let cfg = snap.params.validate()?;
         let mut model = Self::new(cfg);

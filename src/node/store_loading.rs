@@ -3,7 +3,7 @@
 
 use crate::classifier::Expert;
 use crate::gp::Precision;
-use crate::model_file::{decode, file_name, label_of, ModelFileError};
+use crate::model_file::{decode, decode_for_prediction, file_name, label_of, ModelFileError};
 use crate::tactile::HandLayout;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -24,14 +24,22 @@ pub(super) fn load_expert(path: &Path, hand: &HandLayout, released: Option<Preci
         .file_name()
         .and_then(|n| n.to_str())
         .unwrap_or_default();
-    match fs::read(path).map(|b| decode(&b, hand)) {
+    let read = match released {
+        // The head and prediction sections only.
+        Some(Precision::F32) => fs::File::open(path).and_then(|mut f| {
+            let len = f.metadata()?.len();
+            Ok(decode_for_prediction(&mut f, len, hand))
+        }),
+        _ => fs::read(path).map(|b| decode(&b, hand)),
+    };
+    match read {
         Err(e) => Loaded::Refused(e.to_string()),
         Ok(Err(e @ ModelFileError::Hand { .. })) => Loaded::OtherHand(e.to_string()),
         Ok(Err(e)) => Loaded::Refused(e.to_string()),
         Ok(Ok(e)) => match label_of(name) {
             Some(l) if l == e.name() && file_name(&l) == name => {
                 let mut e = Box::new(e);
-                if let Some(precision) = released {
+                if let Some(precision) = released.filter(|_| e.has_training_state()) {
                     e.model_mut().set_prediction_precision(precision);
                     e.release_training_state();
                 }

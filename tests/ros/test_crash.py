@@ -129,6 +129,8 @@ def test_a_grasp_ended_before_a_kill_is_labelled_after_the_restart_and_once_only
 
 
 def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
+    """Damage in what an expert predicts with is found at start (the file moved aside); in its
+    training state, when its class is taught (the label refused, the class kept)."""
     node = NodeProcess(model_dir).start()
     c = Client()
     try:
@@ -139,17 +141,42 @@ def test_a_damaged_model_file_is_moved_aside_and_the_rest_load(ros, model_dir):
     finally:
         c.destroy_node()
         node.stop()
+    # The sections of an expert file: magic and version (12 bytes), then each section's length
+    # (8 bytes), CRC-32 (4) and bytes: the head, the prediction, the training state.
+    def sections(data):
+        at, found = 12, []
+        for _ in range(3):
+            n = int.from_bytes(data[at:at + 8], "little")
+            found.append((at + 12, n))
+            at += 12 + n
+        return found
+
     lotion = model_dir / "lotion.expert"
     data = bytearray(lotion.read_bytes())
-    data[len(data) // 2] ^= 0x40  # one flipped bit
+    start, n = sections(data)[1]
+    data[start + n // 2] ^= 0x40  # one flipped bit in what it predicts with
     lotion.write_bytes(bytes(data))
     book = model_dir / "book.expert"
     book.write_bytes(book.read_bytes()[:100])  # cut short
+    none = model_dir / "none.expert"
+    good = none.read_bytes()
+    data = bytearray(good)
+    start, n = sections(data)[2]
+    data[start + n // 2] ^= 0x40  # one flipped bit in its training state, read when taught
+    none.write_bytes(bytes(data))
     node = NodeProcess(model_dir).start()
     c = Client()
     try:
         c.wait_connected()
         assert list(c.list_classes().classes) == ["none"]
+        c.send_grasp(read_grasp(DATASET / "none_2.txt"), 10)
+        r = c.label(10, "none")
+        assert not r.success and r.reason == "not_loaded" and "CRC-32" in r.message, r
+        assert list(c.list_classes().grasps_learned) == [1]
+        none.write_bytes(good)
+        r = c.label(10, "none")
+        assert r.success, r.message
+        assert list(c.list_classes().grasps_learned) == [2]
     finally:
         c.destroy_node()
         node.stop()

@@ -177,6 +177,50 @@ impl DistinctInputs {
         self.remap = Vec::new();
     }
 
+    /// Its distinct inputs (one row of `dim` values each, row-major) and, for each slot `j`, the
+    /// row of each of the first `n` basis vectors' input there: what
+    /// [`from_parts`](Self::from_parts) builds it back from.
+    pub(crate) fn parts(&self) -> (Vec<f64>, Vec<u32>) {
+        let d = self.dim;
+        let rows = (0..self.rows).flat_map(|r| (0..d).map(move |c| (r, c)));
+        let index = (0..self.tau).flat_map(|j| {
+            let at = j * self.slots;
+            self.index[at..at + self.n].iter().copied()
+        });
+        (
+            rows.map(|(r, c)| self.table.get(r, c)).collect(),
+            index.collect(),
+        )
+    }
+
+    /// The distinct inputs of `n` basis vectors (of up to `slots`, `tau` inputs of `dim`
+    /// values each) from their [`parts`](Self::parts) (every row of `index` below the rows of
+    /// `inputs`), as [`shrink_to_rows`](Self::shrink_to_rows) leaves them: for predictions only.
+    pub(crate) fn from_parts(
+        slots: usize,
+        dim: usize,
+        tau: usize,
+        inputs: &[f64],
+        index: &[u32],
+        n: usize,
+    ) -> Self {
+        let rows = inputs.len() / dim.max(1);
+        debug_assert!(n <= slots && index.len() == n * tau && rows <= slots * (tau + 1));
+        let mut table = Self::new(slots, dim, tau);
+        for (r, row) in inputs.chunks(dim.max(1)).enumerate().take(rows) {
+            table.table.set(r, row);
+        }
+        for (j, rows_j) in index.chunks(n.max(1)).enumerate().take(tau) {
+            table.index[j * slots..j * slots + n].copy_from_slice(&rows_j[..n]);
+        }
+        (table.rows, table.n, table.rebuilt_rows) = (rows, n, rows);
+        for c in 0..table.blocks {
+            table.set_runs(c);
+        }
+        table.shrink_to_rows();
+        table
+    }
+
     /// Whether `other` holds the same distinct inputs, bit for bit, for the same basis vectors
     /// (whatever room either keeps and whichever distances it kept).
     pub(crate) fn same_as(&self, other: &Self) -> bool {

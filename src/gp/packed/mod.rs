@@ -68,6 +68,11 @@ impl<T: Copy + Default> SymPacked<T> {
         &self.data[..start(n)]
     }
 
+    /// The entries of the active `n x n` block, writable.
+    pub fn active_mut(&mut self, n: usize) -> &mut [T] {
+        &mut self.data[..start(n)]
+    }
+
     /// Bytes its entries take.
     pub fn bytes(&self) -> usize {
         self.data.len() * std::mem::size_of::<T>()

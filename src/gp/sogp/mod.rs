@@ -45,6 +45,7 @@ use precision::Predictor;
 
 mod health;
 mod precision;
+mod released;
 mod state;
 #[cfg(test)]
 mod tests;
@@ -52,6 +53,7 @@ mod update;
 
 pub use health::{Health, Refusal, TrainOutcome};
 pub use precision::Precision;
+pub(crate) use released::PredictionParts;
 pub(crate) use state::GpState;
 
 /// Scratch buffers sized once for `capacity + 1` basis vectors.

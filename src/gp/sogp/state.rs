@@ -1,115 +1,12 @@
-//! The learned state of a [`SparseOnlineGp`] as plain rows for snapshots, its matrices as dense
-//! blocks for tests and diagnostics, and its training state released and accounted for.
+//! The learned state of a [`SparseOnlineGp`] as plain rows for snapshots, and its matrices as
+//! dense blocks for tests and diagnostics.
 
-use super::precision::Predictor;
 use super::{Health, SparseOnlineGp};
-use crate::gp::basis::BasisSet;
 use crate::gp::packed::SymPacked;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 impl SparseOnlineGp {
-    /// Whether it holds its training state, `S` and `Q` (see
-    /// [`release_training_state`](Self::release_training_state)).
-    pub fn has_training_state(&self) -> bool {
-        !self.s.is_empty()
-    }
-
-    /// Frees `S` and `Q`, the training state, keeping everything predictions read (the
-    /// prediction's copy is brought up to date first): it predicts as before, bit for bit, but
-    /// can no longer train, change its prediction's precision or be written as a snapshot. With
-    /// single-precision predictions the basis and `alpha` go too (the copy holds what they
-    /// give), and the distinct inputs keep no room to grow. A model restored from its snapshot
-    /// has them all again.
-    pub fn release_training_state(&mut self) {
-        if !self.has_training_state() {
-            return;
-        }
-        self.refresh_predictor();
-        self.s = SymPacked::new(0);
-        self.q = SymPacked::new(0);
-        // Single-precision predictions read neither the basis nor `alpha`, only their copies
-        // (the basis as its distinct inputs, which then need no room to grow).
-        if let Predictor::F32 { inputs, .. } = &mut self.predictor {
-            inputs.shrink_to_rows();
-            self.basis = BasisSet::new(0, self.basis.len());
-            self.alpha = DMatrix::zeros(0, self.outputs);
-        }
-    }
-
-    /// Bytes of its buffers: `(prediction, training)`, what it needs to predict (the basis,
-    /// `alpha`, the prediction's copy, the scratch) and what only training needs (`S` and `Q`,
-    /// none once released). Fixed by the capacity, not by the basis vectors held.
-    pub fn memory_bytes(&self) -> (usize, usize) {
-        let f64s = |n: usize| n * std::mem::size_of::<f64>();
-        let sc = &self.scratch;
-        let scratch = f64s(sc.k.len() + sc.v.len() + sc.e.len() + sc.col.len() + sc.qcol.len())
-            + f64s(sc.mean.len() + sc.qv.len() + sc.kernel.len())
-            + sc.k32.len() * std::mem::size_of::<f32>();
-        let predictor = match &self.predictor {
-            Predictor::F64 { c, inputs } => c.bytes() + inputs.as_ref().map_or(0, |i| i.bytes()),
-            Predictor::F32 { c, alpha, inputs } => {
-                c.bytes() + alpha.len() * std::mem::size_of::<f32>() + inputs.bytes()
-            }
-        };
-        let prediction = self.basis.bytes() + f64s(self.alpha.len()) + predictor + scratch;
-        (prediction, self.s.bytes() + self.q.bytes())
-    }
-
-    /// Panics unless it holds its training state (`what` needs it).
-    pub(super) fn need_training_state(&self, what: &str) {
-        assert!(
-            self.has_training_state(),
-            "{what} needs the training state (S and Q), which was released: restore the model \
-             from its snapshot first"
-        );
-    }
-
-    /// Whether `other` predicts as this model does, bit for bit, from any window: the same
-    /// basis, `alpha` and prediction's copy over the basis vectors held (the training state is
-    /// not compared).
-    pub fn predicts_as(&self, other: &Self) -> bool {
-        let (n, stride) = (self.n, self.capacity + 1);
-        let active = |a: &[f32], b: &[f32]| {
-            a.chunks(stride)
-                .zip(b.chunks(stride))
-                .all(|(x, y)| x[..n] == y[..n])
-        };
-        let same_copy = match (&self.predictor, &other.predictor) {
-            (Predictor::F64 { c: a, .. }, Predictor::F64 { c: b, .. }) => {
-                a.active(n) == b.active(n)
-            }
-            (
-                Predictor::F32 {
-                    c: a,
-                    alpha: x,
-                    inputs: i,
-                },
-                Predictor::F32 {
-                    c: b,
-                    alpha: y,
-                    inputs: j,
-                },
-            ) => a.active(n) == b.active(n) && active(x, y) && i.same_as(j),
-            _ => false,
-        };
-        // What both hold of the basis and `alpha` (a released single-precision model neither).
-        let len = self.basis.len();
-        let held = |m: &Self| m.basis.slots() >= n && m.alpha.nrows() >= n;
-        let same_learned = !held(self)
-            || !held(other)
-            || ((0..n).all(|i| (0..len).all(|c| self.basis.get(i, c) == other.basis.get(i, c)))
-                && self.alpha.rows(0, n) == other.alpha.rows(0, n));
-        n == other.n
-            && self.noise.to_bits() == other.noise.to_bits()
-            && (self.outputs, self.capacity, len)
-                == (other.outputs, other.capacity, other.basis.len())
-            && self.c_fresh
-            && other.c_fresh
-            && same_copy
-            && same_learned
-    }
-
     /// The learned state, row-major, for snapshots.
     ///
     /// # Panics

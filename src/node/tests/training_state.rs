@@ -209,11 +209,12 @@ fn a_thousand_experts_on_disk_open_without_their_training_state_classify_and_lea
     assert_eq!(released(&core).len(), 1000);
     drop(core);
 
-    // Opened again: the label is in its file; a damaged file is moved aside, the others load.
+    // Opened again: the label is in its file; a file whose prediction section is damaged is
+    // moved aside, the others load.
     let path = dir.join(file_name("class0500"));
     let mut bytes = std::fs::read(&path).unwrap();
-    let n = bytes.len();
-    bytes[n / 3] ^= 4;
+    let head = u64::from_le_bytes(bytes[12..20].try_into().unwrap()) as usize;
+    bytes[12 + 12 + head + 12 + 5] ^= 4;
     std::fs::write(&path, bytes).unwrap();
     let hand = config().features().hand().layout();
     let opened = ModelStore::open(&dir, &hand, 0.0, Some(config().prediction_precision())).unwrap();
