@@ -44,7 +44,7 @@ pub use teaching::one_step_changes;
 
 use crate::gp::{Precision, StorkConfig};
 use crate::tactile::Observation;
-use tempering::{checkpoint_slot, fit_inverse_temperature, CHECKPOINTS};
+use tempering::{checkpoint_slot, fit_grasps_per_class, fit_inverse_temperature, CHECKPOINTS};
 
 /// Below this total work (sum over experts of basis vectors squared) the experts predict on the
 /// calling thread alone; above it, split over persistent worker threads (one fewer than the
@@ -209,7 +209,12 @@ impl StorkTc {
         self.inverse_temperature = match self.params.params().likelihood {
             Likelihood::Paper => 1.0,
             Likelihood::Fitted => {
-                let own = reg.experts().iter().flat_map(|e| e.evidence());
+                // Each expert's most recent grasps, about FIT_GRASPS in all.
+                let per_class = fit_grasps_per_class(reg.len());
+                let own = reg.experts().iter().flat_map(|e| {
+                    let ev = e.evidence();
+                    &ev[ev.len().saturating_sub(per_class)..]
+                });
                 let created = reg
                     .experts()
                     .iter()

@@ -19,6 +19,21 @@ pub const MIN_INVERSE_TEMPERATURE: f64 = 1e-6;
 pub const PRIOR_WEIGHT: f64 = 1.0;
 /// Labelled grasps of evidence each expert keeps (the most recent).
 pub const EVIDENCE_KEPT: usize = 64;
+/// Other classes a grasp's evidence keeps: those it came closest to taking the grasp (the largest
+/// margins). With more classes known, the others' terms of the log loss are the smallest, and
+/// keeping them all would make the evidence grow with the square of the classes.
+pub const EVIDENCE_CLASSES: usize = 32;
+/// Labelled grasps the fit reads at most, shared among the experts (each its most recent, at
+/// least [`MIN_FIT_GRASPS_PER_CLASS`] and at most [`EVIDENCE_KEPT`]): with up to 64 classes,
+/// every grasp kept.
+pub const FIT_GRASPS: usize = 4096;
+/// Labelled grasps of each expert the fit reads at least.
+pub const MIN_FIT_GRASPS_PER_CLASS: usize = 4;
+
+/// The most recent grasps of evidence of each of `classes` experts the fit reads.
+pub fn fit_grasps_per_class(classes: usize) -> usize {
+    (FIT_GRASPS / classes.max(1)).clamp(MIN_FIT_GRASPS_PER_CLASS, EVIDENCE_KEPT)
+}
 
 /// The checkpoint slot reached after `updates` filter updates, if it is one: update counts 1, 2,
 /// 4, ... fill slots 0, 1, 2, ...; the last slot is the grasp's end.
@@ -52,14 +67,16 @@ impl Evidence {
     }
 
     /// The evidence of a grasp from each class's cumulative log-likelihoods at the checkpoints
-    /// (`(class, values)`, values per checkpoint reached) and the true class's. `None` when the
-    /// true class is not among them or no other class is.
+    /// (`(class, values)`, values per checkpoint reached) and the true class's: the margins of
+    /// the [`EVIDENCE_CLASSES`] other classes with the largest (their largest over the
+    /// checkpoints; the earlier class first among equals), in the order of `scores`. `None` when
+    /// the true class is not among them or no other class is.
     pub fn of_grasp<'a>(
         scores: impl IntoIterator<Item = (&'a str, &'a [f64])> + Clone,
         truth: &str,
     ) -> Option<Self> {
         let own = scores.clone().into_iter().find(|(c, _)| *c == truth)?.1;
-        let others: Vec<(String, Vec<f64>)> = scores
+        let mut others: Vec<(String, Vec<f64>)> = scores
             .into_iter()
             .filter(|(c, v)| *c != truth && v.len() == own.len())
             .map(|(c, v)| {
@@ -70,6 +87,17 @@ impl Evidence {
             })
             .filter(|(_, d): &(String, Vec<f64>)| d.iter().all(|x| x.is_finite()))
             .collect();
+        if others.len() > EVIDENCE_CLASSES {
+            let largest = |d: &[f64]| d.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let mut rank: Vec<usize> = (0..others.len()).collect();
+            rank.sort_by(|&a, &b| largest(&others[b].1).total_cmp(&largest(&others[a].1)));
+            let mut keep = vec![false; others.len()];
+            rank[..EVIDENCE_CLASSES]
+                .iter()
+                .for_each(|&i| keep[i] = true);
+            let mut kept = keep.into_iter();
+            others.retain(|_| kept.next().unwrap_or(false));
+        }
         (!others.is_empty() && !own.is_empty()).then_some(Self { others })
     }
 }
@@ -82,7 +110,8 @@ fn checkpoint_log_loss(beta: f64, d: impl Iterator<Item = f64> + Clone) -> f64 {
 }
 
 /// The inverse temperature in `[MIN_INVERSE_TEMPERATURE, 1]` minimising the mean log loss of the
-/// true labels over the evidence (each grasp weighs 1, shared among its checkpoints), plus the
+/// true labels over the evidence given (each grasp weighs 1, shared among its checkpoints; the
+/// caller reads each expert's most recent [`fit_grasps_per_class`]), plus the
 /// prior `PRIOR_WEIGHT / 2 (ln beta - ln(1 / outputs))^2`. Only classes for which `known` is
 /// true count. Without evidence: `1 / outputs`.
 pub fn fit_inverse_temperature<'a>(
@@ -172,6 +201,47 @@ mod tests {
         assert_eq!(e.others, [("a".to_string(), vec![1.0, -2.0])]);
         assert!(Evidence::of_grasp(scores.iter().copied(), "c").is_none());
         assert!(Evidence::of_grasp(scores[..1].iter().copied(), "a").is_none());
+    }
+
+    #[test]
+    fn evidence_keeps_the_closest_classes_and_the_fit_a_bounded_share_of_grasps() {
+        // 40 other classes: class i scores -i at the first checkpoint and -100 + i at the
+        // second, so its largest margin is max(-i, i - 100) against a truth at 0.
+        let names: Vec<String> = (0..40).map(|i| format!("c{i:02}")).collect();
+        let values: Vec<[f64; 2]> = (0..40)
+            .map(|i| [-f64::from(i), f64::from(i) - 100.0])
+            .collect();
+        let truth = [0.0, 0.0];
+        let scores = names
+            .iter()
+            .zip(&values)
+            .map(|(n, v)| (n.as_str(), &v[..]))
+            .chain([("truth", &truth[..])]);
+        let e = Evidence::of_grasp(scores, "truth").unwrap();
+        let kept: Vec<&str> = e.others.iter().map(|(c, _)| c.as_str()).collect();
+        // Largest margins: c00 (0), c39 (-1), c01 (-1), c38 (-2), ... 32 of them, in order.
+        let largest = |i: i32| (-i).max(i - 100);
+        let mut want: Vec<usize> = (0..40).collect();
+        want.sort_by_key(|&i| (-largest(i as i32), i));
+        want.truncate(EVIDENCE_CLASSES);
+        want.sort();
+        assert_eq!(
+            kept,
+            want.iter().map(|&i| names[i].as_str()).collect::<Vec<_>>()
+        );
+        assert_eq!(e.others[0].1, [0.0, -100.0]);
+        // Up to 33 classes, every other class is kept.
+        let few = names
+            .iter()
+            .zip(&values)
+            .take(EVIDENCE_CLASSES)
+            .map(|(n, v)| (n.as_str(), &v[..]));
+        let e = Evidence::of_grasp(few.chain([("truth", &truth[..])]), "truth").unwrap();
+        assert_eq!(e.others.len(), EVIDENCE_CLASSES);
+        let shares: Vec<usize> = [1, 10, 64, 65, 100, 1000, 100_000]
+            .map(fit_grasps_per_class)
+            .to_vec();
+        assert_eq!(shares, [64, 64, 64, 63, 40, 4, 4]);
     }
 
     fn grasp(margin: f64) -> Evidence {
