@@ -58,6 +58,36 @@ pub fn one_step_changes(observations: &[Observation]) -> (Vec<f64>, u64) {
     (sum, observations.len().saturating_sub(1) as u64)
 }
 
+impl GraspRecord {
+    /// The record as a teaching of `label` reads it: the scores of `label` and of the new-object
+    /// hypothesis, and of the other classes whose margins a grasp's evidence keeps against
+    /// either ([`Evidence::of_grasp`]), in their order. Learning it gives the expert that
+    /// learning the whole record gives, bit for bit; with many classes it is far smaller (what a
+    /// fleet's records carry).
+    pub fn for_teaching(&self, label: &str) -> GraspRecord {
+        let scores = self
+            .scores
+            .iter()
+            .map(|s| (s.class.as_str(), s.checkpoints.as_slice()));
+        let kept: Vec<String> = [label, NEW_OBJECT]
+            .into_iter()
+            .filter_map(|truth| Evidence::of_grasp(scores.clone(), truth))
+            .flat_map(|e| e.others.into_iter().map(|(c, _)| c))
+            .collect();
+        let keep = |c: &str| c == label || c == NEW_OBJECT || kept.iter().any(|k| k == c);
+        GraspRecord {
+            observations: self.observations.clone(),
+            scored_steps: self.scored_steps,
+            scores: self
+                .scores
+                .iter()
+                .filter(|s| keep(&s.class))
+                .cloned()
+                .collect(),
+        }
+    }
+}
+
 impl StorkTc {
     /// Learns a labelled grasp: a new label creates an expert; the label's expert records how well
     /// it explained the grasp (for the novelty test) and trains on it. Other experts are untouched,
@@ -216,8 +246,44 @@ impl StorkTc {
 #[cfg(test)]
 mod tests {
     use super::super::expert::tests::{overflowing_config, overflowing_expert};
+    use super::super::tempering::EVIDENCE_CLASSES;
     use super::super::ClassScore;
     use super::*;
+
+    #[test]
+    fn a_record_trimmed_for_its_teaching_teaches_the_same() {
+        // 60 classes scored, the new-object hypothesis last; taught as one of them, and as a
+        // class not yet known (its evidence against the new-object hypothesis).
+        let score = |class: String, k: f64| ClassScore {
+            class,
+            mean_log_likelihood: -k,
+            squared_errors: vec![k; 34],
+            checkpoints: vec![-k, -2.0 * k - (k * 7.0).sin() * 30.0, -4.0 * k],
+        };
+        let mut scores: Vec<ClassScore> = (0..60)
+            .map(|i| score(format!("c{i:02}"), f64::from(i)))
+            .collect();
+        scores.push(score(NEW_OBJECT.to_string(), 20.5));
+        let record = GraspRecord {
+            observations: (0..6).map(|t| vec![(t as f64 * 0.3).sin(); 34]).collect(),
+            scored_steps: 5,
+            scores,
+        };
+        let tc = StorkTc::new(overflowing_config(), Default::default());
+        for label in ["c17", "never seen"] {
+            let trimmed = record.for_teaching(label);
+            assert!(trimmed.scores.len() <= 2 * EVIDENCE_CLASSES + 2 && trimmed.scores.len() > 30);
+            let (whole, _) = tc.learn_aside(label, &record).unwrap();
+            let (part, _) = tc.learn_aside(label, &trimmed).unwrap();
+            assert_eq!(whole.to_bytes(), part.to_bytes(), "{label}");
+        }
+        // With few classes nothing goes.
+        let few = GraspRecord {
+            scores: record.scores[..10].to_vec(),
+            ..record.clone()
+        };
+        assert_eq!(few.for_teaching("c03"), few);
+    }
 
     #[test]
     fn a_refused_learn_changes_nothing() {

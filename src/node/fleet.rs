@@ -297,7 +297,8 @@ impl<S: ExpertStore> NodeCore<S> {
             grasp,
             Change::Teach {
                 label: label.to_string(),
-                grasp: record,
+                // The scores its teaching reads: with many classes, a small part of them.
+                grasp: record.for_teaching(label),
             },
         );
         let key = rec.key();
