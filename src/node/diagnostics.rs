@@ -240,11 +240,16 @@ impl<K: PartialEq> Diagnostics<K> {
         let p = core.pipeline();
         let c = p.counters();
         let tc = p.classifier();
-        let bvs: usize = tc
-            .registry()
-            .experts()
+        let experts = tc.registry().experts();
+        let bvs: usize = experts.iter().map(|e| e.model().n_basis()).sum();
+        // What the experts hold in memory (their training state is in their files but while
+        // a class is taught).
+        let bytes: usize = experts
             .iter()
-            .map(|e| e.model().n_basis())
+            .map(|e| {
+                let (prediction, training, own) = e.memory_bytes();
+                prediction + training + own
+            })
             .sum();
         // A message that arrived unreadable left a gap in its publisher's numbers too: it was
         // delivered, and is counted as malformed, not as lost.
@@ -259,6 +264,10 @@ impl<K: PartialEq> Diagnostics<K> {
         let mut values = vec![
             ("classes".to_string(), tc.registry().len().to_string()),
             ("basis_vectors".into(), bvs.to_string()),
+            (
+                "experts_memory_mib".into(),
+                format!("{:.1}", bytes as f64 / (1024.0 * 1024.0)),
+            ),
             ("observations".into(), c.observations.to_string()),
             ("grasps".into(), c.grasps.to_string()),
             ("labels".into(), c.labels.to_string()),

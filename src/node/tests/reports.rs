@@ -37,6 +37,11 @@ fn diagnostics_report_counters_by_reason() {
     assert_eq!(get("grasps_ended_by_jump").as_deref(), Some("0"));
     assert_eq!(get("ignored_patches").as_deref(), Some("0"));
     assert_eq!(get("store_write_failures").as_deref(), Some("0"));
+    assert_eq!(
+        get("experts_memory_mib").as_deref(),
+        Some("0.0"),
+        "no class yet"
+    );
     let again = d.report(&core, 6.0, 1.0);
     assert_eq!(again.message.status[0].level, 0, "no new refusal");
     // Two samples missing from a publisher's numbers, one of which arrived unreadable: one lost.
@@ -51,6 +56,13 @@ fn diagnostics_report_counters_by_reason() {
         Some("1")
     );
     assert_eq!((r.newly_lost, r.lost), (1, 1));
+    // One expert, whole (the store keeps nothing).
+    core.label(1, "book").unwrap();
+    let r = d.report(&core, 8.0, 3.0);
+    let (p, t, o) = core.pipeline().classifier().registry().experts()[0].memory_bytes();
+    let want = format!("{:.1}", (p + t + o) as f64 / (1024.0 * 1024.0));
+    assert_eq!(value(&r, "experts_memory_mib"), Some(want));
+    assert!(t > 0);
 }
 
 /// The status of a report: its level and message.
