@@ -330,9 +330,12 @@ impl StorkGp {
         let cfg = snap.params.validate()?;
         let gp =
             SparseOnlineGp::from_prediction_parts(&cfg, &snap.gp).map_err(SnapshotError::State)?;
-        let mut model = Self::new(cfg);
-        model.gp = gp;
-        Ok(model)
+        Ok(Self {
+            window: Window::new(cfg.tau(), cfg.input_dim()),
+            gp,
+            cfg,
+            prepared: Prepared::Stale,
+        })
     }
 
     /// Restores a model written by [`StorkGp::to_bytes`]; it predicts bit-identically.

@@ -50,12 +50,18 @@ impl SparseOnlineGp {
             return;
         }
         self.refresh_predictor();
-        self.s = SymPacked::new(0);
-        self.q = SymPacked::new(0);
-        // Single-precision predictions read neither the basis nor `alpha`, only their copies
-        // (the basis as its distinct inputs, which then need no room to grow).
         if let Predictor::F32 { inputs, .. } = &mut self.predictor {
             inputs.shrink_to_rows();
+        }
+        self.free_training_buffers();
+    }
+
+    /// Frees `S` and `Q` and, with single-precision predictions, the basis and `alpha`, which
+    /// those predictions read only through their copies (the basis as its distinct inputs).
+    fn free_training_buffers(&mut self) {
+        self.s = SymPacked::new(0);
+        self.q = SymPacked::new(0);
+        if let Predictor::F32 { .. } = self.predictor {
             self.basis = BasisSet::new(0, self.basis.len());
             self.alpha = DMatrix::zeros(0, self.outputs);
         }
@@ -221,10 +227,7 @@ impl SparseOnlineGp {
             alpha,
             inputs: Box::new(inputs),
         };
-        gp.s = SymPacked::new(0);
-        gp.q = SymPacked::new(0);
-        gp.basis = BasisSet::new(0, gp.basis.len());
-        gp.alpha = DMatrix::zeros(0, p);
+        gp.free_training_buffers();
         gp.n = n;
         gp.health = parts.health;
         gp.c_fresh = true;
