@@ -28,7 +28,8 @@ pub enum BenchCommand {
     Fleet(super::fleet_bench::FleetBenchArgs),
     /// Classifying with many synthetic classes (1000 experts of 500 basis vectors by default),
     /// every expert at every step and pruned, on the same grasps: per-observation p50 and p99,
-    /// experts evaluated, decisions compared, RSS.
+    /// experts evaluated, decisions compared, RSS, and the memory bandwidth of the machine against
+    /// what the experts predict with (reading it once: the floor of an observation).
     Classes(super::classes_bench::ClassesBenchArgs),
 }
 

@@ -246,6 +246,42 @@ fn memory_per_expert(experts: &[Expert]) -> (f64, f64) {
     (mib(hot), mib(training))
 }
 
+/// The memory bandwidth of this machine's cores reading together: a 512 MiB buffer (far
+/// beyond any last-level cache) summed in equal parts, one per core, the best of three passes,
+/// in GB/s.
+fn stream_gbps() -> f64 {
+    const LEN: usize = 128 << 20;
+    let data = vec![1.0f32; LEN];
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let part = LEN.div_ceil(cores);
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let start = Instant::now();
+        let total: f32 = std::thread::scope(|s| {
+            let sums: Vec<_> = data
+                .chunks(part)
+                .map(|chunk| s.spawn(move || sum_lanes(chunk)))
+                .collect();
+            sums.into_iter().map(|h| h.join().unwrap_or(0.0)).sum()
+        });
+        std::hint::black_box(total);
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    (LEN * 4) as f64 / best / 1e9
+}
+
+/// `sum(v)` on 16 independent partial sums, so that the loop is bound by the reads alone.
+fn sum_lanes(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let (chunks, rest) = v.as_chunks::<16>();
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a += x;
+        }
+    }
+    acc.iter().sum::<f32>() + rest.iter().sum::<f32>()
+}
+
 /// Runs `stork bench classes`.
 pub fn run(args: ClassesBenchArgs) -> Result<()> {
     ensure!(
@@ -441,6 +477,14 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
     }
     let rss = rss_mib();
     println!("RSS {rss:.0} MiB");
+    // After the RSS: the buffer read here is freed, and not counted.
+    let gbps = stream_gbps();
+    let held_mb = per_expert.0 * args.classes as f64 * 1.048_576;
+    let floor_ms = held_mb / gbps;
+    println!(
+        "this machine reads {gbps:.1} GB/s from memory on all its cores; the experts' {held_mb:.0} \
+         MB to predict read once at that rate: {floor_ms:.1} ms"
+    );
     if let Some(path) = &args.json {
         let figures = |r: &Run| {
             json!({
@@ -467,6 +511,8 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             "decisions_differing": differ,
             "largest_confidence_difference": confidence,
             "median_ms_by_step": by_step,
+            "stream_gbps": gbps,
+            "prediction_read_ms": floor_ms,
         });
         std::fs::write(path, serde_json::to_string_pretty(&out)? + "\n")
             .with_context(|| format!("cannot write --json {}", path.display()))?;

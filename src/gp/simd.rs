@@ -62,6 +62,25 @@ pub(crate) fn prefetch<T>(v: &T) {
     let _ = v;
 }
 
+/// Asks the CPU to bring every cache line of `s` into L2 ahead of its use (the data a
+/// computation reads next, issued while an earlier one runs): a hint only, it changes no
+/// result (nothing on other architectures).
+#[inline(always)]
+pub(crate) fn prefetch_all<T>(s: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+        let step = (64 / std::mem::size_of::<T>().max(1)).max(1);
+        for v in s.iter().step_by(step) {
+            // SAFETY: a prefetch never faults and writes nothing; the pointer comes from a
+            // reference.
+            unsafe { _mm_prefetch::<_MM_HINT_T1>((v as *const T).cast::<i8>()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = s;
+}
+
 /// `a * b + c`: fused (one rounding) with `FMA`, else a product and a sum. Call it with `FMA`
 /// only from code compiled for FMA, where it is one instruction.
 #[inline(always)]

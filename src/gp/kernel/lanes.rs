@@ -183,6 +183,9 @@ dispatch! {
     fma = vector_distinct_body::<true>;
 }
 
+/// Blocks of the table read ahead of the one whose distances are computed.
+const TABLE_AHEAD: usize = 4;
+
 /// The body of [`RecursiveArdKernel::vector_into_distinct`] once the window's inputs are
 /// assigned; `FMA`: fused multiply-adds.
 #[inline(always)]
@@ -195,7 +198,11 @@ fn vector_distinct_body<const FMA: bool>(
     let shared = kernel.shared_weight();
     while let Some((table, rows, x, dist)) = inputs.next_pending() {
         let blocks = dist[..rows.div_ceil(LANES) * LANES].chunks_exact_mut(LANES);
+        let count = rows.div_ceil(LANES);
         for (b, o) in blocks.enumerate() {
+            if b + TABLE_AHEAD < count {
+                crate::gp::simd::prefetch_all(table.block(b + TABLE_AHEAD));
+            }
             let (coords, _) = table.block(b).as_chunks::<LANES>();
             let w = &kernel.half_inv_l2;
             o.copy_from_slice(&match shared {
@@ -286,7 +293,11 @@ fn vector_exact_distinct_body(
 fn exact_pending_body(kernel: &RecursiveArdKernel, inputs: &mut DistinctInputs) {
     while let Some((table, rows, x, dist)) = inputs.next_pending() {
         let blocks = dist[..rows.div_ceil(LANES) * LANES].chunks_exact_mut(LANES);
+        let count = rows.div_ceil(LANES);
         for (b, o) in blocks.enumerate() {
+            if b + TABLE_AHEAD < count {
+                crate::gp::simd::prefetch_all(table.block(b + TABLE_AHEAD));
+            }
             let (coords, _) = table.block(b).as_chunks::<LANES>();
             let mut acc = [0.0; LANES];
             for ((col, xv), w) in coords.iter().zip(x).zip(&kernel.half_inv_l2) {

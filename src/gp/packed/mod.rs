@@ -88,13 +88,21 @@ impl<T: Copy + Default> SymPacked<T> {
     /// per line of the column: called before reading each column of a pass in order, it keeps
     /// the stream that far ahead of the reads.
     #[inline(always)]
-    fn prefetch_ahead(&self, j: usize) {
+    pub(super) fn prefetch_ahead(&self, j: usize) {
         let size = std::mem::size_of::<T>();
         let (ahead, per_line) = (PREFETCH_AHEAD_BYTES / size, LINE_BYTES / size);
         let lines = self.data.get(start(j) + ahead..start(j + 1) + ahead);
         for v in lines.unwrap_or_default().iter().step_by(per_line) {
             prefetch(v);
         }
+    }
+
+    /// Prefetches the first [`PREFETCH_AHEAD_BYTES`] of the matrix, the part that
+    /// [`prefetch_ahead`](Self::prefetch_ahead) does not reach in a pass from column 0.
+    #[inline(always)]
+    pub fn prefetch_start(&self) {
+        let ahead = PREFETCH_AHEAD_BYTES / std::mem::size_of::<T>();
+        crate::gp::simd::prefetch_all(&self.data[..ahead.min(self.data.len())]);
     }
 
     /// Column `j` of the upper triangle, writable.

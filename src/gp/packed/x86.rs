@@ -83,7 +83,8 @@ pub(super) mod fma {
     /// See [`quad_form_single`](crate::gp::packed::quad_form_single). Columns `j0..j0 + 4` are
     /// read together over the rows `0..j0` above all of them ([`grouped_dots`]); the triangle
     /// below (at most six entries and four diagonal ones) and the last `n % 4` columns in double
-    /// precision.
+    /// precision. The pass prefetches ahead of its reads (`prefetch_ahead`): a block's columns
+    /// are short streams, too short for the hardware's prefetcher to pick up on its own.
     #[target_feature(enable = "avx2,fma")]
     pub(in crate::gp::packed) fn quad_form(
         m: &SymPacked<f32>,
@@ -98,7 +99,10 @@ pub(super) mod fma {
         let (mut diag, mut off) = (0.0, 0.0);
         let mut j0 = 0;
         while j0 + COLS <= n {
-            let cols = [m.col(j0), m.col(j0 + 1), m.col(j0 + 2), m.col(j0 + 3)];
+            let cols: [&[f32]; COLS] = std::array::from_fn(|c| {
+                m.prefetch_ahead(j0 + c);
+                m.col(j0 + c)
+            });
             // SAFETY: column `j0 + c` holds `j0 + c + 1 > j0` values, `v32` at least `n > j0`.
             let (acc, i) = unsafe { grouped_dots(cols.map(<[f32]>::as_ptr), v32.as_ptr(), j0) };
             for (c, (a, col)) in acc.iter().zip(&cols).enumerate() {

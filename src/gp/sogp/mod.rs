@@ -333,7 +333,9 @@ impl SparseOnlineGp {
                 let k = &mut self.scratch.k;
                 kernel.vector_into_exact_distinct(x, &self.basis, self.n, inputs, k);
             }
-            Predictor::F32 { inputs, .. } => {
+            Predictor::F32 { inputs, alpha, .. } => {
+                // The means read `alpha` next: brought in while the kernel vector is computed.
+                crate::gp::simd::prefetch_all(alpha);
                 let sc = &mut self.scratch;
                 let work = (&mut sc.k[..], &mut sc.kernel[..]);
                 // A released model keeps no basis (see `release_training_state`).
@@ -389,6 +391,8 @@ impl SparseOnlineGp {
                 quad_form(c, n, &self.scratch.k)
             }
             Predictor::F32 { c, alpha, .. } => {
+                // The quadratic form reads `C` next; its own reads keep ahead from there.
+                c.prefetch_start();
                 let sc = &mut self.scratch;
                 latent_mean_single(alpha, stride, &sc.k[..n], &mut sc.k32, &mut sc.mean);
                 quad_form_single(c, n, &sc.k, &mut sc.k32)
