@@ -3,8 +3,8 @@
 posterior for it arriving at an rclpy subscriber, at each --rates (Hz), with one expert per
 class of the iCub dataset taught first (through the topics and /stork/label, like a user).
 
-Starts its own node ($STORK_BIN, fresh model directory) and must run inside a loopback-only
-network namespace (it refuses otherwise):
+Starts its own node ($STORK_BIN; a fresh model directory, or --model-dir as it is) and must run
+inside a loopback-only network namespace (it refuses otherwise):
 
     bash launch_scripts/in_loopback_ns.sh python launch_scripts/e2e_latency.py --json e2e.json
 
@@ -134,6 +134,11 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0, help="streaming time per rate")
     ap.add_argument("--teach", type=int, default=2, help="grasps taught per class before measuring")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--model-dir", type=Path, default=None,
+                    help="start the node on this model directory (as it is: nothing is taught, "
+                         "--teach only picks the dataset trial streamed) instead of a fresh one "
+                         "taught through the topics, e.g. the 1000 experts `stork bench classes "
+                         "--model-dir` writes")
     ap.add_argument("--breakdown", action="store_true",
                     help="also report where the time goes (from DDS timestamps, and a loopback "
                          "subscription that perturbs the end-to-end figures a little)")
@@ -142,8 +147,8 @@ def main():
     args = ap.parse_args()
     rclpy.init()
     with tempfile.TemporaryDirectory() as tmp:
-        models = Path(tmp) / "models"
-        models.mkdir()
+        models = args.model_dir or Path(tmp) / "models"
+        models.mkdir(exist_ok=True)
         dashboard = args.dashboard_pages is not None
         node = NodeProcess(models, extra=["--dashboard", "127.0.0.1:0"] if dashboard else []).start()
         pages = []
@@ -154,7 +159,7 @@ def main():
             client = Client()
             client.wait_connected()
             grasp_id = 1
-            for trial in range(1, args.teach + 1):
+            for trial in range(1, 0 if args.model_dir else args.teach + 1):
                 for c in CLASSES:
                     client.send_grasp(read_grasp(DATASET / f"{c}_{trial}.txt"), grasp_id, period=0.004)
                     r = client.label(grasp_id, c)

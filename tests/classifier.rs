@@ -540,3 +540,47 @@ fn a_teach_early_test_late_split_never_labels_its_test_grasps() {
     assert!(r.grasps.iter().filter(|g| g.unknown).all(|g| g.new));
     assert!((0.0..=1.0).contains(&r.novelty_recall), "{r:?}");
 }
+
+/// Posteriors, decisions and records are the same, bit for bit, whether the experts predict the
+/// next observation within `observe` or later (`observe_deferred`, then `predict_owed`, the next
+/// observation or the grasp's end), with experts skipped while they cannot matter.
+#[test]
+fn predictions_deferred_after_the_posterior_change_nothing() {
+    let ds = dataset();
+    let mut now = classifier();
+    let mut params = *now.params().params();
+    params.prune = true;
+    now.set_params(params.validate().unwrap());
+    for (i, c) in ["book", "blue_bear", "lotion", "none", "monkey_toy"]
+        .iter()
+        .enumerate()
+    {
+        let (_, _, record) = classify(&mut now, &observations(&ds, c, 1 + i as u32 % 2, false));
+        now.learn(c, &record).unwrap();
+    }
+    let mut later = now.clone();
+    for (k, (c, t)) in [("lotion", 5), ("book", 7), ("none", 9), ("monkey_toy", 4)]
+        .into_iter()
+        .enumerate()
+    {
+        let probe = observations(&ds, c, t, false);
+        let (a, pa, ra) = classify(&mut now, &probe);
+        later.start_grasp().unwrap();
+        let mut pb = Vec::new();
+        for (j, o) in probe.iter().enumerate() {
+            let step = later.observe_deferred(o).unwrap();
+            assert_eq!(step.step as usize, j + 1);
+            pb.push(later.filter().posterior().to_vec());
+            // Sometimes made at once, sometimes by the next observation or the end.
+            if (j + k) % 3 == 0 {
+                later.predict_owed();
+            }
+        }
+        let (d, rb) = later.end_grasp().unwrap();
+        assert_eq!((&a, &pa), (&d.label, &pb), "{c} {t}");
+        assert_eq!(format!("{ra:?}"), format!("{rb:?}"), "{c} {t}");
+        now.learn(c, &ra).unwrap();
+        later.learn(c, &rb).unwrap();
+    }
+    assert_eq!(now.prune_counts(), later.prune_counts());
+}

@@ -95,6 +95,9 @@ pub struct StorkTc {
     parallel_min_work: usize,
     pool: pool::Pool,
     pruning: pruning::Pruning,
+    /// The experts have yet to take the grasp's last observation and predict the next
+    /// ([`observe_deferred`](Self::observe_deferred)).
+    owed: bool,
 }
 
 impl StorkTc {
@@ -144,6 +147,7 @@ impl StorkTc {
             parallel_min_work: PARALLEL_MIN_WORK,
             pool: pool::Pool::default(),
             pruning: pruning::Pruning::default(),
+            owed: false,
         }
     }
 
@@ -166,6 +170,7 @@ impl StorkTc {
 
     /// Changes the decision settings (they apply from the next step on).
     pub fn set_params(&mut self, params: DecisionConfig) {
+        self.predict_owed();
         self.observations.reserve(
             (params.params().max_grasp_steps * self.dim).saturating_sub(self.observations.len()),
         );
@@ -306,6 +311,7 @@ impl StorkTc {
     /// # Panics
     /// If `expert` is not a model of this classifier's observations.
     pub fn set_expert_template(&mut self, expert: StorkConfig) {
+        self.predict_owed();
         assert!(expert.input_dim() == self.dim && expert.output_dim() == self.dim);
         self.registry.set_template(expert);
     }
@@ -318,6 +324,7 @@ impl StorkTc {
     /// Sets the precision of the copy of each expert's model that predictions read, for every
     /// expert now and later; training and the learned models stay in double precision.
     pub fn set_prediction_precision(&mut self, precision: Precision) -> Result<(), RegistryError> {
+        self.predict_owed();
         self.registry.set_prediction_precision(precision)?;
         self.pruning.resumable = false;
         Ok(())
@@ -327,12 +334,14 @@ impl StorkTc {
     /// [`Expert::release_training_state`]. It classifies as before; it learns again once
     /// [`restore_training_state`](Self::restore_training_state) gives it back.
     pub fn release_training_state(&mut self, label: &str) -> Result<(), RegistryError> {
+        self.predict_owed();
         self.registry.release_training_state(label)
     }
 
     /// Gives an expert its training state back from `saved`, that expert as loaded from its
     /// saved bytes: see [`ExpertRegistry::restore_training_state`].
     pub fn restore_training_state(&mut self, saved: Expert) -> Result<(), RegistryError> {
+        self.predict_owed();
         self.registry.restore_training_state(saved)
     }
 
@@ -353,6 +362,7 @@ impl StorkTc {
 
     /// Starts a grasp: every expert's window reset, uniform prior over the known classes.
     pub fn start_grasp(&mut self) -> Result<(), ClassifyError> {
+        self.predict_owed();
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
@@ -401,6 +411,7 @@ impl StorkTc {
 
     /// Abandons the grasp in progress, if any, without a decision.
     pub fn abort_grasp(&mut self) {
+        self.owed = false;
         self.grasp = None;
     }
 
@@ -412,6 +423,17 @@ impl StorkTc {
     /// One observation: the posterior is updated with how well each expert predicted it
     /// (from the second observation on), then each expert predicts the next one.
     pub fn observe(&mut self, o: &[f64]) -> Result<StepReport, ClassifyError> {
+        let step = self.observe_deferred(o)?;
+        self.predict_owed();
+        Ok(step)
+    }
+
+    /// [`observe`](Self::observe) without the experts' predictions of the next observation,
+    /// which are owed until [`predict_owed`](Self::predict_owed), the next observation or any
+    /// other change: the step's posterior and decision are ready before the step's longest
+    /// part, so a node can publish them first. The same values as `observe`, bit for bit.
+    pub fn observe_deferred(&mut self, o: &[f64]) -> Result<StepReport, ClassifyError> {
+        self.predict_owed();
         if o.len() != self.dim {
             return Err(ClassifyError::Dimension {
                 expected: self.dim,
@@ -429,17 +451,8 @@ impl StorkTc {
             self.settle_pruning(o, applied);
             self.settle_thresholds(Some(o));
         }
-        pool::predict_all(
-            &mut self.pool,
-            self.registry.experts_vec_mut(),
-            &mut self.means,
-            &mut self.variances,
-            o,
-            &self.pruning.active,
-            self.parallel_min_work,
-        );
-        let predicted = self.pruning.active.iter().filter(|&&on| on).count();
-        self.pruning.counts.predictions += predicted as u64;
+        // The experts take `o` (kept as `previous`) in `predict_owed`.
+        self.owed = true;
         if self.observations.len() < self.params.params().max_grasp_steps * self.dim {
             self.observations.extend_from_slice(o);
         }
@@ -533,6 +546,7 @@ impl StorkTc {
 
     /// Ends the grasp: the decision from the final posterior and the record to learn from.
     pub fn end_grasp(&mut self) -> Result<(Decision, GraspRecord), ClassifyError> {
+        self.predict_owed();
         if self.grasp.is_none() {
             return Err(ClassifyError::NoGrasp);
         }

@@ -207,6 +207,27 @@ impl Pool {
     }
 }
 
+impl super::StorkTc {
+    /// Makes the predictions an [`observe_deferred`](Self::observe_deferred) left owed, if any:
+    /// each evaluated expert takes the grasp's last observation and predicts the next.
+    pub fn predict_owed(&mut self) {
+        if !std::mem::take(&mut self.owed) {
+            return;
+        }
+        predict_all(
+            &mut self.pool,
+            self.registry.experts_vec_mut(),
+            &mut self.means,
+            &mut self.variances,
+            &self.previous,
+            &self.pruning.active,
+            self.parallel_min_work,
+        );
+        let predicted = self.pruning.active.iter().filter(|&&on| on).count();
+        self.pruning.counts.predictions += predicted as u64;
+    }
+}
+
 /// Each expert marked in `active` (one flag per expert) takes `o` into its window and predicts
 /// the next observation (mean into `means`, variance into `vars`). Below `min_work` (the sum
 /// over the active experts of basis vectors squared), or with a single core, on the calling

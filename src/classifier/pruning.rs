@@ -332,6 +332,7 @@ impl StorkTc {
     /// without skipping; returns the scores replaced. Between grasps only (a grasp in progress
     /// leaves the record as it is); the experts' windows are left reset.
     pub fn complete_record(&mut self, record: &mut GraspRecord) -> usize {
+        self.predict_owed();
         if self.grasp.is_some() || record.scores.iter().all(ClassScore::is_exact) {
             return 0;
         }

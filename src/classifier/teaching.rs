@@ -177,6 +177,7 @@ impl StorkTc {
 
     /// Puts an expert in place: it replaces the expert of the same label, or adds a class.
     pub fn install(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        self.predict_owed();
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
@@ -224,6 +225,7 @@ impl StorkTc {
 
     /// Forgets a class and its expert.
     pub fn forget(&mut self, label: &str) -> Result<Expert, ClassifyError> {
+        self.predict_owed();
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }
@@ -234,6 +236,7 @@ impl StorkTc {
 
     /// Adds a loaded expert (not during a grasp).
     pub fn insert_expert(&mut self, expert: Expert) -> Result<usize, ClassifyError> {
+        self.predict_owed();
         if let Some(g) = &self.grasp {
             return Err(ClassifyError::GraspInProgress { steps: g.steps });
         }

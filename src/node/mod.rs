@@ -255,6 +255,12 @@ impl<S: ExpertStore> NodeCore<S> {
         &self.pipeline
     }
 
+    /// The experts' predictions owed since the last observation (see
+    /// [`Pipeline::predict_owed`]).
+    pub fn predict_owed(&mut self) {
+        self.pipeline.predict_owed();
+    }
+
     /// Abandons the grasp in progress (see [`Pipeline::abandon_grasp`]); returns its id.
     pub fn abandon_grasp(&mut self) -> Option<u64> {
         self.pipeline.abandon_grasp()

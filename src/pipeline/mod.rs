@@ -129,6 +129,13 @@ impl Pipeline {
         self.now = now;
     }
 
+    /// Makes the experts' predictions that the last observation classified left owed
+    /// ([`StorkTc::observe_deferred`]): called once its outputs are published, so that a
+    /// posterior goes out before the step's longest part. Any later input makes them first.
+    pub fn predict_owed(&mut self) {
+        self.tc.predict_owed();
+    }
+
     /// Counts a message that could not be read at all (`reason` names its topic).
     pub fn count_unreadable(&mut self, reason: RejectReason) {
         self.counters.rejected.add(reason);
@@ -381,7 +388,7 @@ impl Pipeline {
             Ok(o) => o,
             Err(e) => return self.reject(e.into()),
         };
-        let step = match self.tc.observe(&o) {
+        let step = match self.tc.observe_deferred(&o) {
             Ok(s) => s,
             Err(e) => return self.reject(e.into()),
         };

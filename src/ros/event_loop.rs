@@ -275,6 +275,7 @@ async fn run_loop(
             (sensor_run, others_turn) = (0, true);
         }
         let (mut report, mut took_sensor, mut fed) = (false, false, false);
+        let mut step_started: Option<Instant> = None;
         let active = sh.active.as_ref();
         let managed = lc;
         tokio::select! {
@@ -315,7 +316,8 @@ async fn run_loop(
                     // The dashboard's share of a step is timed with it.
                     if let (Some(f), Some(core)) = (sh.feed, sh.core.as_ref()) { f.taken(core.pipeline().sensors(), &sh.out) }
                     fed = true;
-                    if taken && !sh.out.is_empty() { sh.diag.latency.add(t0.elapsed().as_secs_f64()) }
+                    // Timed once its predictions are made, after its outputs are published.
+                    if taken && !sh.out.is_empty() { step_started = Some(t0) }
                 }
                 Err(e) => {
                     if let Some(c) = sh.core.as_mut() { c.count_unreadable(RejectReason::MalformedTactile) }
@@ -443,6 +445,13 @@ async fn run_loop(
             }
         }
         sh.publish().await;
+        // The experts predict the next observation once this one's posterior is out.
+        if let Some(core) = sh.core.as_mut() {
+            core.predict_owed();
+        }
+        if let Some(t0) = step_started.take() {
+            sh.diag.latency.add(t0.elapsed().as_secs_f64());
+        }
         if let Some(f) = fl {
             f.write_out(sh).await;
         }
