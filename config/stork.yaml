@@ -123,10 +123,11 @@ decision:
     enabled: true
     spread: 50.0
   # Skip the experts of classes so far behind the best class that, even at their best possible
-  # steps, they hold less than e^-14 of its probability, and catch a skipped expert up when its
-  # bound comes closer (docs/algorithm.md §6.6): the same decisions as every expert at every step
-  # and a posterior within 1e-6 of it. false: every expert predicts at every step. A change
-  # applies from the next grasp.
+  # steps, they hold less than e^-14 of its probability (an idle expert does nothing, a screened
+  # one predicts only its mean), and catch a skipped expert up when its bound comes closer
+  # (docs/algorithm.md §6.6): the same decisions as every expert at every step and a posterior
+  # within 1e-6 of it. false: every expert predicts at every step. A change applies from the next
+  # grasp.
   prune: true
   # The novelty z-score published with every posterior: how many robust standard deviations
   # (1.4826 MAD, at least min_sd nats per step) the best class's mean per-step log-likelihood

@@ -204,7 +204,7 @@ fn warm_pruned_classifier_steps_do_not_allocate() {
     assert_eq!(grasp_allocations(&mut tc, &probe).0, 0);
     let after = tc.prune_counts();
     assert!(
-        after.skipped > before.skipped && after.caught_up > before.caught_up,
+        after.skipped > before.skipped && after.screened > before.screened,
         "{before:?} {after:?}"
     );
 }

@@ -92,6 +92,66 @@ impl OutputDensity {
         }
         observation.len() as f64 * self.constant - sum
     }
+
+    /// An upper bound of [`log_likelihood`](Self::log_likelihood)`(observation, mean, v,
+    /// extra)` over every shared variance `v >= floor`, as computed (a relative `1e-9` above
+    /// the exact maximum covers the rounding of both). Both densities of an error `e` peak
+    /// where the scale equals `e^2` and fall away from it, so each output's largest value is at
+    /// scale `max(e_k^2, floor + r_k)`; without extra variances the Gaussian's outputs share
+    /// the scale, whose best value `max(floor, mean_k e_k^2)` is taken instead (one logarithm,
+    /// and a tighter bound).
+    pub fn log_likelihood_bound(
+        &self,
+        observation: &[f64],
+        mean: &[f64],
+        floor: f64,
+        extra: &[f64],
+    ) -> f64 {
+        debug_assert!(observation.len() == mean.len() && mean.len() == extra.len());
+        let errors = observation.iter().zip(mean).map(|(o, y)| (o - y) * (o - y));
+        self.bound_of_squared_errors(errors, floor, extra)
+    }
+
+    /// [`log_likelihood_bound`](Self::log_likelihood_bound) with a mean of 0 on every output.
+    pub fn log_likelihood_bound_at_zero_mean(
+        &self,
+        observation: &[f64],
+        floor: f64,
+        extra: &[f64],
+    ) -> f64 {
+        debug_assert!(observation.len() == extra.len());
+        self.bound_of_squared_errors(observation.iter().map(|o| o * o), floor, extra)
+    }
+
+    /// The bound of [`log_likelihood_bound`](Self::log_likelihood_bound) from the squared
+    /// errors, one per output of `extra`.
+    fn bound_of_squared_errors(
+        &self,
+        errors: impl Iterator<Item = f64>,
+        floor: f64,
+        extra: &[f64],
+    ) -> f64 {
+        let outputs = extra.len() as f64;
+        let exact = if self.dof.is_infinite() && extra.iter().all(|&r| r == 0.0) {
+            let mean_e2 = errors.sum::<f64>() / outputs;
+            let s = mean_e2.max(floor);
+            -0.5 * outputs * ((std::f64::consts::TAU * s).ln() + mean_e2 / s)
+        } else if self.dof.is_infinite() {
+            let terms = errors.zip(extra).map(|(e2, r)| {
+                let s = (floor + r).max(e2);
+                (std::f64::consts::TAU * s).ln() + e2 / s
+            });
+            -0.5 * terms.sum::<f64>()
+        } else {
+            let half = 0.5 * (self.dof + 1.0);
+            let terms = errors.zip(extra).map(|(e2, r)| {
+                let s = (floor + r).max(e2);
+                0.5 * s.ln() + half * (e2 / (self.dof * s)).ln_1p()
+            });
+            outputs * self.constant - terms.sum::<f64>()
+        };
+        exact + 1e-9 * (outputs + exact.abs())
+    }
 }
 
 /// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms; relative error below 1e-13).
@@ -223,15 +283,21 @@ impl BayesFilter {
     /// # Panics
     /// If `h` is not a hypothesis.
     pub fn correct(&mut self, h: usize, cumulative: f64, temperature: f64) {
+        self.correct_unnormalised(h, cumulative, temperature);
+        self.normalise();
+    }
+
+    /// [`correct`](Self::correct) without renormalising: the differences of the log
+    /// posteriors are right, their sum is not until [`normalise`](Self::normalise).
+    pub(crate) fn correct_unnormalised(&mut self, h: usize, cumulative: f64, temperature: f64) {
         let delta = cumulative - self.cumulative[h];
         self.cumulative[h] = cumulative;
         self.log_posterior[h] += delta / temperature;
-        self.normalise();
     }
 
     /// Brings the log posterior back to a distribution: shifted so that its largest entry is
     /// 0, then less its log-sum-exp.
-    fn normalise(&mut self) {
+    pub(crate) fn normalise(&mut self) {
         // Shift so that the largest is 0 first: near -1e308 the normaliser would absorb the
         // differences and every class would get probability 1.
         let max = self

@@ -46,7 +46,8 @@ use crate::gp::{Precision, StorkConfig};
 use crate::tactile::Observation;
 use tempering::{checkpoint_slot, fit_grasps_per_class, fit_inverse_temperature, CHECKPOINTS};
 
-/// Below this total work (sum over experts of basis vectors squared) the experts predict on the
+/// Below this total work (sum over experts of their predictions' work, about basis vectors
+/// squared: `pool::prediction_work`) the experts predict on the
 /// calling thread alone; above it, split over persistent worker threads (one fewer than the
 /// cores). Handing work to a waiting worker and back costs some microseconds; 10 experts of 200
 /// basis vectors take about 250 us on one thread.
@@ -161,7 +162,7 @@ impl StorkTc {
         &self.params
     }
 
-    /// The work (sum of squared basis-vector counts) from which experts predict on worker threads
+    /// The work (as [`PARALLEL_MIN_WORK`] counts it) from which experts predict on worker threads
     /// as well ([`PARALLEL_MIN_WORK`] by default; 0 always, `usize::MAX` never). Results are
     /// identical either way.
     pub fn set_parallel_min_work(&mut self, work: usize) {
@@ -495,7 +496,8 @@ impl StorkTc {
     }
 
     /// The filter's update with observation `o` (paper eq. 17-18): each evaluated expert's
-    /// log-likelihood of it and its squared errors, each skipped one's step bound, the
+    /// log-likelihood of it and its squared errors, each skipped one's bound (from its mean
+    /// where it is screened, its peak where it is idle), the
     /// new-object hypothesis's; returns whether the filter applied the step. A step that no
     /// exactly scored hypothesis makes informative is not applied, as without skipped classes.
     fn update_filter(&mut self, o: &[f64]) -> bool {
@@ -505,11 +507,16 @@ impl StorkTc {
             .zip(&self.means)
             .zip(&self.variances);
         let scratch = self.extra_variance.iter().zip(&mut self.squared_errors);
-        let pruning = self.pruning.active.iter().zip(&self.pruning.bound);
-        for ((((ll, mean), &var), (extra, sq)), (&on, &bound)) in experts.zip(scratch).zip(pruning)
+        let p = &self.pruning;
+        let pruning = p.active.iter().zip(&p.screened).zip(&p.limits);
+        for ((((ll, mean), &var), (extra, sq)), ((&on, &screened), limits)) in
+            experts.zip(scratch).zip(pruning)
         {
             if !on {
-                *ll = bound;
+                *ll = match screened {
+                    true => pruning::step_bound(&self.density, limits, o, mean, extra),
+                    false => limits.peak,
+                };
                 continue;
             }
             *ll = self.density.log_likelihood(o, mean, var, extra);

@@ -84,21 +84,25 @@ struct Job {
     means: Vec<Vec<f64>>,
     vars: Vec<f64>,
     o: Vec<f64>,
-    /// Which of `experts` predict (see [`predict_all`]).
+    /// Which of `experts` predict in full, and which of the others their means (see
+    /// [`predict_all`]).
     active: Vec<bool>,
+    screened: Vec<bool>,
     backwards: bool,
 }
 
 impl Job {
     fn run(&mut self) {
         let (means, vars) = (&mut self.means, &mut self.vars);
-        let (o, active) = (&self.o, &self.active);
-        predict_serial(&mut self.experts, means, vars, o, active, self.backwards);
+        let (o, work) = (&self.o, (&self.active[..], &self.screened[..]));
+        predict_serial(&mut self.experts, means, vars, o, work, self.backwards);
     }
 }
 
-/// Each expert marked `active` takes `o` into its window and predicts the next observation
-/// (the others are left as they are): from the first expert to the last, or `backwards`.
+/// Each expert marked in `work.0` (active) takes `o` into its window and predicts the next
+/// observation, each of the others marked in `work.1` (screened) its mean only (the variance
+/// left as it is), and the rest are left as they are: from the first expert to the last, or
+/// `backwards`.
 ///
 /// Experts that together exceed the last-level cache evict each other when they are read in
 /// the same order every observation (the least recently read is always the next one needed);
@@ -108,14 +112,21 @@ pub(crate) fn predict_serial(
     means: &mut [Vec<f64>],
     vars: &mut [f64],
     o: &[f64],
-    active: &[bool],
+    work: (&[bool], &[bool]),
     backwards: bool,
 ) {
-    let predict = |(((e, mean), var), &on): (((&mut Expert, &mut Vec<f64>), &mut f64), &bool)| {
+    type Item<'a> = (
+        ((&'a mut Expert, &'a mut Vec<f64>), &'a mut f64),
+        (&'a bool, &'a bool),
+    );
+    let predict = |(((e, mean), var), (&on, &screened)): Item| {
+        let m = e.model_mut();
         if on {
-            let m = e.model_mut();
             m.push(o);
             *var = m.predict(mean);
+        } else if screened {
+            m.push(o);
+            m.predict_mean(mean);
         }
     };
     let n = experts.len();
@@ -123,7 +134,7 @@ pub(crate) fn predict_serial(
         .iter_mut()
         .zip(&mut means[..n])
         .zip(&mut vars[..n])
-        .zip(&active[..n]);
+        .zip(work.0[..n].iter().zip(&work.1[..n]));
     if backwards {
         all.rev().for_each(predict);
     } else {
@@ -209,7 +220,8 @@ impl Pool {
 
 impl super::StorkTc {
     /// Makes the predictions an [`observe_deferred`](Self::observe_deferred) left owed, if any:
-    /// each evaluated expert takes the grasp's last observation and predicts the next.
+    /// each evaluated expert takes the grasp's last observation and predicts the next (a
+    /// screened one its mean only).
     pub fn predict_owed(&mut self) {
         if !std::mem::take(&mut self.owed) {
             return;
@@ -220,33 +232,45 @@ impl super::StorkTc {
             &mut self.means,
             &mut self.variances,
             &self.previous,
-            &self.pruning.active,
+            (&self.pruning.active, &self.pruning.screened),
             self.parallel_min_work,
         );
-        let predicted = self.pruning.active.iter().filter(|&&on| on).count();
-        self.pruning.counts.predictions += predicted as u64;
+        let p = &mut self.pruning;
+        let predicted = p.active.iter().filter(|&&on| on).count();
+        let screened = p
+            .active
+            .iter()
+            .zip(&p.screened)
+            .filter(|w| *w == (&false, &true));
+        p.counts.predictions += predicted as u64;
+        p.counts.screened += screened.count() as u64;
     }
 }
 
-/// Each expert marked in `active` (one flag per expert) takes `o` into its window and predicts
-/// the next observation (mean into `means`, variance into `vars`). Below `min_work` (the sum
-/// over the active experts of basis vectors squared), or with a single core, on the calling
-/// thread alone; otherwise in parts of about equal work on the pool's workers.
+/// Each expert takes `o` into its window and predicts the next observation (mean into `means`,
+/// variance into `vars`) as `work` says (see [`predict_serial`]; one pair of flags per
+/// expert). Below `min_work` (the sum over the experts of [`prediction_work`]), or with
+/// a single core, on the calling thread alone; otherwise in parts of about equal work on the
+/// pool's workers.
 pub(crate) fn predict_all(
     pool: &mut Pool,
     experts: &mut Vec<Expert>,
     means: &mut [Vec<f64>],
     vars: &mut [f64],
     o: &[f64],
-    active: &[bool],
+    work: (&[bool], &[bool]),
     min_work: usize,
 ) {
     let backwards = pool.backwards;
     pool.backwards = !backwards;
-    let cost = |(e, &on): (&Expert, &bool)| if on { e.model().n_basis().pow(2) } else { 0 };
-    let total: usize = experts.iter().zip(active).map(cost).sum();
+    let flags = work.0.iter().zip(work.1);
+    let cost = |(e, (&on, &screened)): (&Expert, (&bool, &bool))| match (on, screened) {
+        (false, false) => 0,
+        _ => prediction_work(e.model().n_basis(), on),
+    };
+    let total: usize = experts.iter().zip(flags.clone()).map(cost).sum();
     let serial = |experts: &mut Vec<Expert>, means: &mut [Vec<f64>], vars: &mut [f64]| {
-        predict_serial(experts, means, vars, o, active, backwards)
+        predict_serial(experts, means, vars, o, work, backwards)
     };
     if experts.len() < 2 || total < min_work {
         return serial(experts, means, vars);
@@ -261,7 +285,7 @@ pub(crate) fn predict_all(
     let parts = parts.min(cut.len() - 1);
     let mut acc = 0;
     let mut w = 1;
-    for (i, e) in experts.iter().zip(active).enumerate() {
+    for (i, e) in experts.iter().zip(flags).enumerate() {
         while w < parts && acc * parts >= total * w {
             cut[w] = i;
             w += 1;
@@ -285,7 +309,9 @@ pub(crate) fn predict_all(
         job.o.clear();
         job.o.extend_from_slice(o);
         job.active.clear();
-        job.active.extend_from_slice(&active[cut[w]..cut[w + 1]]);
+        job.active.extend_from_slice(&work.0[cut[w]..cut[w + 1]]);
+        job.screened.clear();
+        job.screened.extend_from_slice(&work.1[cut[w]..cut[w + 1]]);
         job.backwards = backwards;
         worker.mail.jobs.put(job);
     }
@@ -295,7 +321,7 @@ pub(crate) fn predict_all(
         &mut means[..first],
         &mut vars[..first],
         o,
-        &active[..first],
+        (&work.0[..first], &work.1[..first]),
         backwards,
     );
     for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {
@@ -311,5 +337,17 @@ pub(crate) fn predict_all(
         vars[range].copy_from_slice(&job.vars);
         experts.append(&mut job.experts);
         worker.idle = Some(job);
+    }
+}
+
+/// The work of one prediction from `n` basis vectors, in full or of the mean only, in units
+/// of about two bytes read: the full one reads `C` (`n^2 / 2` single-precision entries) and
+/// what the mean reads (the distinct inputs and their distances, `alpha`: about 300 bytes per
+/// basis vector at 34 values per observation).
+pub(crate) fn prediction_work(n: usize, full: bool) -> usize {
+    let mean = 150 * n;
+    match full {
+        true => n * n + mean,
+        false => mean,
     }
 }

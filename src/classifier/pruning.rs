@@ -1,23 +1,29 @@
 //! Evaluating only the experts that can still matter (docs/algorithm.md §6.6).
 //!
-//! No step's log-likelihood under an expert can exceed its *step bound*: the density of a zero
-//! error at the smallest variance the expert's model returns ([`step_bound`]). A class far behind
-//! the best class evaluated is *skipped*: its expert stops predicting, and each later step adds
-//! its step bound to the class's cumulative log-likelihood, so the filter carries an upper bound
-//! of the class's log posterior. While that bound stays [`PRUNE_MARGIN`] nats (plus the log of
-//! the number of hypotheses) below the best class evaluated (the class a decision names), the
-//! skipped classes together hold less than `e^-14` of its probability; when a bound comes
-//! closer, the class is *caught up*: its expert takes up where it stopped, the same arithmetic in
-//! the same order as if it had never stopped, and its exact cumulative log-likelihood replaces
-//! the bound. A class is skipped only [`PRUNE_HYSTERESIS`] nats further behind than where it is
-//! caught up. Where a decision's comparison with the confidence threshold is not settled by the
-//! bounds, every skipped class is caught up first (`StorkTc::settle_thresholds`).
+//! A class far behind the best class evaluated is *skipped*: it goes *idle* (its expert does
+//! nothing, and each later step adds its peak, [`StepLimits::peak`], to the class's cumulative
+//! log-likelihood) and, once that bound comes near, it is *tightened* (its expert predicts the
+//! means it skipped, and each step counts at its [`step_bound`], the largest log-likelihood the
+//! observation could have under that mean at any variance the model can return); a class still
+//! far behind goes idle again, one nearer stays *screened* (its expert predicts its mean at each
+//! step: the kernel vector and `alpha`, none of `C`, most of what a prediction reads). The
+//! filter so carries an upper bound of each skipped class's log posterior. While those bounds
+//! stay [`PRUNE_MARGIN`] nats (plus the log of the number of hypotheses) below the best class
+//! evaluated (the class a decision names), the skipped classes together hold less than `e^-14`
+//! of its probability; when a screened class's bound comes closer, the class is *caught up*:
+//! its expert goes back to its window where it was skipped and takes up from there, the same
+//! arithmetic in the same order as if it had never been skipped, and its exact cumulative
+//! log-likelihood replaces the bound. A class is skipped, or goes idle again, only
+//! [`PRUNE_HYSTERESIS`] nats further behind than where it is caught up. Where a decision's
+//! comparison with the confidence threshold is not settled by the bounds, every skipped class
+//! is caught up first (`StorkTc::settle_thresholds`).
 //!
 //! The best class is always evaluated, and so are the new-object hypothesis and the novelty
 //! score. A grasp's record scores a class skipped at its end with its bounds and no squared
 //! errors; [`StorkTc::complete_record`] makes them exact before a label is learned (the skipped
-//! experts take up where they stopped, or replay the grasp, [`replay`]), and learning aside a
-//! label whose own score is a bound replays its expert for it ([`StorkTc::exact_score`]).
+//! experts take up where they were skipped, or replay the grasp, [`replay`]), and learning
+//! aside a label whose own score is a bound replays its expert for it
+//! ([`StorkTc::exact_score`]).
 
 use super::filter::OutputDensity;
 use super::tempering::{checkpoint_slot, checkpoints_reached, CHECKPOINTS};
@@ -34,13 +40,58 @@ pub const PRUNE_MARGIN: f64 = 14.0;
 /// class near the margin is not skipped and caught up at every step.
 pub const PRUNE_HYSTERESIS: f64 = 5.0;
 
-/// The largest log-likelihood one step can give under `expert`: the density of a zero error at
-/// the smallest variance its model returns, plus its per-output `extra` variance. Both densities
-/// fall with the error and with the variance.
-pub fn step_bound(density: &OutputDensity, expert: &Expert, extra: &[f64]) -> f64 {
-    let floor = expert.model().min_predictive_variance();
-    // An observation equal to the mean: a zero error on every output.
-    density.log_likelihood(extra, extra, floor, extra)
+/// What bounds one step's log-likelihood under an expert, given its mean: the least variance
+/// its model returns, and the prior it falls back to where a variance is not finite.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepLimits {
+    /// The least predictive variance of the expert's model.
+    pub floor: f64,
+    /// The variance of a prediction that falls back to the prior (mean 0).
+    pub prior: f64,
+    /// The largest log-likelihood any observation has under the prior.
+    pub prior_peak: f64,
+    /// The largest log-likelihood any observation has under any prediction of the model: a
+    /// zero error at the least variance.
+    pub peak: f64,
+}
+
+impl StepLimits {
+    /// The limits of `expert`'s steps, with per-output `extra` variance.
+    pub fn of(density: &OutputDensity, expert: &Expert, extra: &[f64]) -> Self {
+        let model = expert.model();
+        let prior = model.prior_variance();
+        Self {
+            floor: model.min_predictive_variance(),
+            prior,
+            // An observation equal to the mean: a zero error on every output.
+            prior_peak: density.log_likelihood_bound(extra, extra, prior, extra),
+            peak: density.log_likelihood_bound(
+                extra,
+                extra,
+                model.min_predictive_variance(),
+                extra,
+            ),
+        }
+    }
+}
+
+/// The largest log-likelihood observation `o` can have under an expert whose prediction has
+/// mean `mean` (as [`StorkGp::predict_mean`](crate::gp::StorkGp::predict_mean) gives it), with
+/// per-output `extra` variance: the density's bound over every variance from the model's
+/// floor up ([`OutputDensity::log_likelihood_bound`]), or, if higher, over the prior's (the
+/// prediction the model falls back to when its variance is not finite).
+pub fn step_bound(
+    density: &OutputDensity,
+    limits: &StepLimits,
+    o: &[f64],
+    mean: &[f64],
+    extra: &[f64],
+) -> f64 {
+    let bound = density.log_likelihood_bound(o, mean, limits.floor, extra);
+    if bound >= limits.prior_peak {
+        return bound;
+    }
+    bound.max(density.log_likelihood_bound_at_zero_mean(o, limits.prior, extra))
 }
 
 /// What replaying an expert over a grasp gives.
@@ -117,11 +168,18 @@ pub fn replay<'a>(
 pub(super) struct Pruning {
     /// Per class: whether its expert predicts (its scores are exact).
     pub active: Vec<bool>,
-    /// Per class: its step bound.
-    pub bound: Vec<f64>,
+    /// Per class: what bounds its steps.
+    pub limits: Vec<StepLimits>,
     /// Per observation of the grasp from the second: whether the filter applied its step.
     pub applied: Vec<bool>,
-    /// Per class skipped: the observation it was skipped at (its expert holds those before).
+    /// Per class skipped: whether its expert predicts its mean at each observation (else it
+    /// is idle, and each step counts at its peak).
+    pub screened: Vec<bool>,
+    /// Per class idle: the observation it went idle at (its expert holds those before in its
+    /// window), and its cumulative log-likelihood (a bound) then.
+    pub idle_at: Vec<(usize, f64)>,
+    /// Per class skipped: the observation it was skipped at (its expert had those before in
+    /// its window).
     pub skipped_at: Vec<usize>,
     /// Per class skipped: its exact cumulative log-likelihood when it was skipped.
     pub frozen: Vec<f64>,
@@ -141,6 +199,8 @@ pub(super) struct Pruning {
 pub struct PruneCounts {
     /// Expert predictions made at observations.
     pub predictions: u64,
+    /// Predictions of the mean only, made by skipped experts at observations.
+    pub screened: u64,
     /// Expert predictions made to catch skipped classes up.
     pub replayed: u64,
     /// Classes caught up.
@@ -163,7 +223,7 @@ impl StorkTc {
         &self.pruning.active
     }
 
-    /// Sets up the grasp's pruning: every class evaluated, step bounds from the experts' extra
+    /// Sets up the grasp's pruning: every class evaluated, step limits from the experts' extra
     /// variances.
     pub(super) fn start_pruning(&mut self) {
         let n = self.registry.len();
@@ -172,23 +232,27 @@ impl StorkTc {
         p.resumable = false;
         p.active.clear();
         p.active.resize(n, true);
+        p.screened.clear();
+        p.screened.resize(n, false);
+        p.idle_at.resize(n, (0, 0.0));
         p.skipped_at.resize(n, 0);
         p.frozen.resize(n, 0.0);
         p.frozen_updates.resize(n, 0);
         p.applied.clear();
         // Flags are kept only while every observation is (for replays): no growth mid-grasp.
         p.applied.reserve(self.params.params().max_grasp_steps);
-        p.bound.clear();
+        p.limits.clear();
         let density = &self.density;
-        let bounds = self.registry.experts().iter().zip(&self.extra_variance);
-        p.bound
-            .extend(bounds.map(|(e, extra)| step_bound(density, e, extra)));
+        let experts = self.registry.experts().iter().zip(&self.extra_variance);
+        p.limits
+            .extend(experts.map(|(e, extra)| StepLimits::of(density, e, extra)));
     }
 
     /// After the filter's update with observation `o` (`applied`: whether it applied the step):
-    /// catches up every skipped class whose bound came within the margin of the best class
-    /// evaluated, and skips every class that fell far enough behind it. Once the grasp's
-    /// observations are no longer all kept, every class is caught up and none is skipped again.
+    /// tightens every idle class whose bound came within the margin of the best class
+    /// evaluated, catches up every class whose bound is still within it, and sends every class
+    /// that fell far enough behind it idle. Once the grasp's observations are no longer all
+    /// kept, every class is caught up and none is skipped again.
     pub(super) fn settle_pruning(&mut self, o: &[f64], applied: bool) {
         if !self.pruning.enabled {
             return;
@@ -206,38 +270,88 @@ impl StorkTc {
             exact.map(|c| lp[c]).fold(f64::NEG_INFINITY, f64::max)
         };
         let mut best = leader(self);
+        let near = |behind: f64| behind <= margin || behind.is_nan();
+        let mut corrected = false;
         for c in 0..n {
-            let behind = best - self.filter.log_posterior()[c];
-            if !self.pruning.active[c] && (!kept_all || behind <= margin || behind.is_nan()) {
+            if self.pruning.active[c] {
+                continue;
+            }
+            if kept_all && !self.pruning.screened[c] && near(best - self.filter.log_posterior()[c])
+            {
+                self.tighten(c, o);
+                corrected = true;
+            }
+            if !kept_all || near(best - self.filter.log_posterior()[c]) {
                 self.catch_up(c, Some(o));
                 best = leader(self);
             }
+        }
+        if corrected {
+            self.filter.normalise();
         }
         if !kept_all {
             self.pruning.enabled = false;
             return;
         }
+        let at = self.observations.len() / self.dim;
         for c in 0..n {
-            if self.pruning.active[c]
-                && best - self.filter.log_posterior()[c] > margin + PRUNE_HYSTERESIS
-            {
-                let p = &mut self.pruning;
+            let behind = best - self.filter.log_posterior()[c];
+            if behind <= margin + PRUNE_HYSTERESIS {
+                continue;
+            }
+            let cumulative = self.filter.cumulative_log_likelihoods()[c];
+            let p = &mut self.pruning;
+            let newly = p.active[c];
+            if newly {
                 p.active[c] = false;
-                p.skipped_at[c] = self.observations.len() / self.dim;
-                p.frozen[c] = self.filter.cumulative_log_likelihoods()[c];
+                p.skipped_at[c] = at;
+                p.frozen[c] = cumulative;
                 p.frozen_updates[c] = self.filter.updates();
                 p.counts.skipped += 1;
+            }
+            if newly || p.screened[c] {
+                p.screened[c] = false;
+                p.idle_at[c] = (at, cumulative);
             }
         }
     }
 
+    /// Replaces idle class `c`'s peaks, counted since it went idle, with the tighter bounds of
+    /// its expert's means ([`step_bound`]), predicted now for each kept observation from there
+    /// (the last: `pending`, the observation being taken, scored and not pushed); it predicts
+    /// its mean at each observation from then on. Leaves the filter to be normalised.
+    fn tighten(&mut self, c: usize, pending: &[f64]) {
+        let dim = self.dim;
+        let p = &mut self.pruning;
+        let (from, mut cumulative) = p.idle_at[c];
+        let stored = self.observations.len() / dim;
+        let (extra, limits) = (&self.extra_variance[c], &p.limits[c]);
+        let mean = &mut self.means[c];
+        let model = self.registry.experts_vec_mut()[c].model_mut();
+        for j in from + 1..=stored {
+            model.push(&self.observations[(j - 1) * dim..j * dim]);
+            model.predict_mean(mean);
+            let o = match j == stored {
+                true => pending,
+                false => &self.observations[j * dim..(j + 1) * dim],
+            };
+            if p.applied[j - 1] {
+                cumulative += step_bound(&self.density, limits, o, mean, extra);
+            }
+        }
+        p.counts.screened += (stored - from) as u64;
+        p.screened[c] = true;
+        self.filter
+            .correct_unnormalised(c, cumulative, 1.0 / self.inverse_temperature);
+    }
+
     /// Brings class `c`'s expert up to the grasp so far and puts its exact scores in place of
-    /// its bounds; it predicts again from then on. The expert stopped with the observations
-    /// before the one it was skipped at in its window, so it takes up where it stopped: each
-    /// kept observation from there pushed and the next one scored (the last: `pending`, the
-    /// observation being taken, if any, scored and not pushed), added to the exact cumulative
-    /// log-likelihood it had when skipped. The same operations in the same order as if it had
-    /// never stopped, so the same values, bit for bit.
+    /// its bounds; it predicts in full again from then on. Its window goes back to what it held
+    /// when the class was skipped (the observations before the one it was skipped at), and it
+    /// takes up from there: each kept observation pushed and the next one scored (the last:
+    /// `pending`, the observation being taken, if any, scored and not pushed), added to the
+    /// exact cumulative log-likelihood it had when skipped. The same operations in the same
+    /// order as if it had never been skipped, so the same values, bit for bit.
     fn catch_up(&mut self, c: usize, pending: Option<&[f64]>) {
         let dim = self.dim;
         let p = &mut self.pruning;
@@ -252,7 +366,17 @@ impl StorkTc {
         let extra = &self.extra_variance[c];
         let (mean, sq) = (&mut self.means[c], &mut self.squared_errors[c]);
         let model = self.registry.experts_vec_mut()[c].model_mut();
+        model.reset_window();
+        let window = from.saturating_sub(model.config().tau())..from;
+        for o in self.observations[window.start * dim..window.end * dim].chunks_exact(dim) {
+            model.push(o);
+        }
         let mut variance = self.variances[c];
+        if last == from {
+            // Nothing to score: the prediction it had when skipped, made again (its mean since
+            // replaced by the means it predicted while skipped).
+            variance = model.predict(mean);
+        }
         for j in from + 1..=last {
             model.push(&self.observations[(j - 1) * dim..j * dim]);
             variance = model.predict(mean);
@@ -277,6 +401,7 @@ impl StorkTc {
         p.counts.replayed += last.saturating_sub(from) as u64;
         p.counts.caught_up += 1;
         p.active[c] = true;
+        p.screened[c] = false;
         self.filter
             .correct(c, cumulative, 1.0 / self.inverse_temperature);
     }
@@ -449,28 +574,5 @@ fn score_exactly(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::classifier::expert::tests::small_config;
-    use crate::gp::StorkGp;
-    use crate::rng::SplitMix64;
-
-    #[test]
-    fn no_step_scores_above_its_bound() {
-        let mut rng = SplitMix64::new(9);
-        let expert = Expert::new("cup", StorkGp::new(small_config())).unwrap();
-        let floor = expert.model().min_predictive_variance();
-        for density in [OutputDensity::GAUSSIAN, OutputDensity::student_t(1.0)] {
-            for _ in 0..2000 {
-                let extra: Vec<f64> = (0..34).map(|_| rng.uniform_in(0.0, 0.1)).collect();
-                let bound = step_bound(&density, &expert, &extra);
-                let mean: Vec<f64> = (0..34).map(|_| rng.uniform_in(-1.0, 1.0)).collect();
-                let spread = [0.0, 1e-9, 1e-3, 1.0][rng.below(4)];
-                let o: Vec<f64> = mean.iter().map(|m| m + spread * rng.normal()).collect();
-                let variance = floor * (1.0 + [0.0, 1e-6, 1.0, 1e3][rng.below(4)]);
-                let ll = density.log_likelihood(&o, &mean, variance, &extra);
-                assert!(ll <= bound, "{ll} > {bound}, {density:?}");
-            }
-        }
-    }
-}
+#[path = "pruning_tests.rs"]
+mod tests;

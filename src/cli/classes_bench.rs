@@ -143,6 +143,8 @@ struct Run {
     by_step: Vec<Vec<f64>>,
     decisions: Vec<Decision>,
     predictions: u64,
+    /// Mean-only predictions of skipped experts.
+    screened: u64,
     replayed: u64,
     caught_up: u64,
 }
@@ -154,6 +156,7 @@ fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
         by_step: Vec::new(),
         decisions: Vec::new(),
         predictions: 0,
+        screened: 0,
         replayed: 0,
         caught_up: 0,
     };
@@ -173,6 +176,7 @@ fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
     }
     let after = tc.prune_counts();
     run.predictions = after.predictions - before.predictions;
+    run.screened = after.screened - before.screened;
     run.replayed = after.replayed - before.replayed;
     run.caught_up = after.caught_up - before.caught_up;
     Ok(run)
@@ -445,16 +449,17 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
         .map(|(a, b)| (a.confidence - b.confidence).abs())
         .fold(0.0, f64::max);
     println!(
-        "{:<34} {:>9} {:>9} {:>9} {:>13} {:>9}",
-        "per observation", "p50 ms", "p99 ms", "max ms", "experts/obs", "correct"
+        "{:<34} {:>9} {:>9} {:>9} {:>13} {:>11} {:>9}",
+        "per observation", "p50 ms", "p99 ms", "max ms", "experts/obs", "means/obs", "correct"
     );
     for (name, r) in [("every expert", &exhaustive), ("pruned", &pruned)] {
         println!(
-            "{name:<34} {:>9.3} {:>9.3} {:>9.3} {:>13.1} {:>5}/{}",
+            "{name:<34} {:>9.3} {:>9.3} {:>9.3} {:>13.1} {:>11.1} {:>5}/{}",
             quantile_ms(&r.per_obs, 0.5),
             quantile_ms(&r.per_obs, 0.99),
             quantile_ms(&r.per_obs, 1.0),
             (r.predictions + r.replayed) as f64 / observations as f64,
+            r.screened as f64 / observations as f64,
             correct(r),
             args.grasps
         );
@@ -492,6 +497,7 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
                 "p99_ms": quantile_ms(&r.per_obs, 0.99),
                 "max_ms": quantile_ms(&r.per_obs, 1.0),
                 "experts_per_observation": (r.predictions + r.replayed) as f64 / observations as f64,
+                "means_per_observation": r.screened as f64 / observations as f64,
                 "correct": correct(r),
             })
         };

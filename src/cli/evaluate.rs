@@ -331,6 +331,7 @@ impl Report {
         let obs = stat(results, |r| r.seconds_per_observation);
         let evaluated = stat(results, |r| r.experts_per_observation);
         let replayed = stat(results, |r| r.label_replays_per_observation);
+        let screened = stat(results, |r| r.means_per_observation);
         let train = stat(results, |r| r.seconds_per_train_step);
         let mut confusion = vec![vec![0u32; classes.len()]; classes.len()];
         for r in results {
@@ -370,6 +371,7 @@ impl Report {
             "log_loss": ms(log_loss),
             "seconds_per_observation": ms(obs),
             "experts_per_observation": ms(evaluated),
+            "means_per_observation": ms(screened),
             "label_replays_per_observation": ms(replayed),
             "seconds_per_train_step": ms(train),
             "baseline_nearest_class_mean": {
@@ -437,6 +439,7 @@ impl Report {
             None,
         ));
         rows.push(("experts predicting per observation", evaluated, None));
+        rows.push(("  and their means only", screened, None));
         rows.push(("  and replayed for its label", replayed, None));
         rows.push(("ms per training step", (train.0 * 1e3, train.1 * 1e3), None));
         Self {

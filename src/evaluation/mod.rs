@@ -171,7 +171,7 @@ pub fn run_repeat(
         .expect("an empty classifier takes any precision");
     let mut ncm = NearestClassMean::new();
     let (mut obs_time, mut obs_count, mut train_time, mut train_steps) = (0.0, 0usize, 0.0, 0usize);
-    let (mut predictions, mut completing) = (0u64, 0u64);
+    let (mut predictions, mut screened, mut completing) = (0u64, 0u64, 0u64);
     let mut result = RepeatResult {
         stork: Accuracies::default(),
         baseline: Accuracies::default(),
@@ -202,6 +202,7 @@ pub fn run_repeat(
         confusion: vec![vec![0; classes.len()]; classes.len()],
         seconds_per_observation: 0.0,
         experts_per_observation: 0.0,
+        means_per_observation: 0.0,
         label_replays_per_observation: 0.0,
         seconds_per_train_step: 0.0,
         traces: Vec::new(),
@@ -276,6 +277,7 @@ pub fn run_repeat(
         if in_phase2 {
             let done = tc.prune_counts();
             predictions += done.predictions + done.replayed - work.predictions - work.replayed;
+            screened += done.screened - work.screened;
         }
         if new {
             result.new_objects += 1;
@@ -409,6 +411,7 @@ pub fn run_repeat(
     result.log_loss = calibration::log_loss(&result.scored);
     result.seconds_per_observation = obs_time / obs_count.max(1) as f64;
     result.experts_per_observation = predictions as f64 / obs_count.max(1) as f64;
+    result.means_per_observation = screened as f64 / obs_count.max(1) as f64;
     result.label_replays_per_observation = completing as f64 / obs_count.max(1) as f64;
     result.seconds_per_train_step = train_time / train_steps.max(1) as f64;
     Ok(result)

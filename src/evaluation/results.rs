@@ -130,6 +130,8 @@ pub struct RepeatResult {
     /// Expert predictions per observation of phase 2, replays of skipped classes included
     /// (the number of classes with `decision.prune: false`).
     pub experts_per_observation: f64,
+    /// Mean-only predictions of skipped experts per observation of phase 2.
+    pub means_per_observation: f64,
     /// Expert predictions replayed to complete the records of phase 2's labels (the classes
     /// skipped at their grasps' ends), per observation of phase 2.
     pub label_replays_per_observation: f64,

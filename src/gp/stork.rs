@@ -151,8 +151,31 @@ impl StorkGp {
     /// # Panics
     /// If `mean` does not have P values.
     pub fn predict(&mut self, mean: &mut [f64]) -> f64 {
+        self.prepare(mean.len());
+        self.gp.predict_prepared(mean)
+    }
+
+    /// The mean [`predict`](Self::predict) gives from the current window, bit for bit, into
+    /// `mean`, without the variance: the kernel vector and `alpha` are read, `C` is not. Where
+    /// `predict`'s variance is not finite it gives the prior (mean 0, variance
+    /// [`prior_variance`](Self::prior_variance)) instead, which this cannot tell.
+    ///
+    /// # Panics
+    /// If `mean` does not have P values.
+    pub fn predict_mean(&mut self, mean: &mut [f64]) {
+        self.prepare(mean.len());
+        self.gp.predict_mean_prepared(mean);
+    }
+
+    /// The variance of a prediction that falls back to the prior: `k* + sigma^2`.
+    pub fn prior_variance(&self) -> f64 {
+        self.gp.prior_variance()
+    }
+
+    /// The kernel vector of the current window in the GP's scratch, as the precision asks.
+    fn prepare(&mut self, outputs: usize) {
         assert_eq!(
-            mean.len(),
+            outputs,
             self.cfg.output_dim(),
             "mean buffer has the wrong length"
         );
@@ -164,7 +187,6 @@ impl StorkGp {
             self.gp.prepare_prediction(self.window.state());
             self.prepared = wanted;
         }
-        self.gp.predict_prepared(mean)
     }
 
     /// The scales the rounding of a prediction from the current window is relative to; see

@@ -105,7 +105,9 @@ class Client(Node):
             rclpy.spin_once(self, timeout_sec=0.01)
         return cond()
 
-    def wait_connected(self, timeout=15.0):
+    def wait_connected(self, timeout=45.0):
+        # Generous: several nodes discovering each other at once on two busy cores can take
+        # tens of seconds; a connected node returns at once.
         ok = self.spin_until(lambda: all(
             p.get_subscription_count() > 0 for p in (self.joints, self.tactile, self.events)) and all(
             c.service_is_ready() for c in (self.label_cli, self.list_cli, self.forget_cli, self.save_cli)),

@@ -455,7 +455,6 @@ impl SparseOnlineGp {
         n as f64 * f64::EPSILON * self.s.abs_quad_form(n, &self.scratch.k)
     }
 
-    /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
     /// A lower bound of every predictive variance this model returns: a latent variance below
     /// `-KEPT_NEGATIVE_LATENT` times the noise variance is floored at 0, so a prediction's
     /// variance is at least `1 - KEPT_NEGATIVE_LATENT` times the noise variance (less a
@@ -464,6 +463,37 @@ impl SparseOnlineGp {
         (1.0 - KEPT_NEGATIVE_LATENT) * self.noise * (1.0 - 1e-9)
     }
 
+    /// The mean of [`predict_prepared`](Self::predict_prepared), bit for bit, where its
+    /// variance is finite, without the variance (`C` is not read).
+    pub(crate) fn predict_mean_prepared(&mut self, mean: &mut [f64]) {
+        if self.n == 0 {
+            mean.fill(0.0);
+            return;
+        }
+        self.refresh_predictor();
+        let (n, stride) = (self.n, self.capacity + 1);
+        match &self.predictor {
+            Predictor::F64 { .. } => {
+                latent_mean_into(self.alpha.as_slice(), stride, n, &mut self.scratch);
+            }
+            Predictor::F32 { alpha, .. } => {
+                let sc = &mut self.scratch;
+                latent_mean_single(alpha, stride, &sc.k[..n], &mut sc.k32, &mut sc.mean);
+            }
+        }
+        if self.scratch.mean.iter().any(|m| !m.is_finite()) {
+            mean.fill(0.0);
+        } else {
+            mean.copy_from_slice(&self.scratch.mean);
+        }
+    }
+
+    /// The variance of a prediction that falls back to the prior: `k* + sigma^2`.
+    pub fn prior_variance(&self) -> f64 {
+        self.kernel.self_value() + self.noise
+    }
+
+    /// Prediction from the prepared kernel vector; see [`SparseOnlineGp::predict`].
     pub(crate) fn predict_prepared(&mut self, mean: &mut [f64]) -> f64 {
         let kstar = self.kernel.self_value();
         if self.n == 0 {

@@ -253,3 +253,23 @@ fn cleared_model_relearns_and_restored_model_predicts_the_same_bits() {
         assert_eq!(bits(&mut to), want);
     }
 }
+
+#[test]
+fn the_mean_alone_is_the_mean_of_a_prediction_bit_for_bit() {
+    let cfg = config(3, 3, 20, 1e-3);
+    let states = stream(3, 3, 0, 40);
+    let mut gp = trained(&cfg, &states);
+    assert_eq!(gp.n_basis(), 20, "the basis is full");
+    for precision in [Precision::F64, Precision::F32] {
+        gp.set_prediction_precision(precision);
+        for x in stream(3, 3, 7, 30).iter().chain(&[vec![9.0; 9]]) {
+            let (full, _) = predict(&mut gp, x);
+            let mut alone = [f64::NAN; 2];
+            gp.prepare_prediction(x);
+            gp.predict_mean_prepared(&mut alone);
+            assert_eq!(full.to_vec(), alone.to_vec(), "{precision:?} at {x:?}");
+        }
+    }
+    let prior = gp.kernel().self_value() + 1e-3;
+    assert_eq!(gp.prior_variance(), prior);
+}
