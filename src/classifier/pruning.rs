@@ -217,8 +217,9 @@ impl StorkTc {
         self.pruning.counts
     }
 
-    /// The classes whose experts predict at the next observation (all of them unless
-    /// `decision.prune`), in the order of [`classes`](Self::classes).
+    /// The classes whose experts predict in full at the next observation (all of them unless
+    /// `decision.prune`; a skipped one is idle or predicts its mean alone), in the order of
+    /// [`classes`](Self::classes).
     pub fn evaluated(&self) -> &[bool] {
         &self.pruning.active
     }
