@@ -40,7 +40,21 @@ def percentile(sorted_v, q):
     return sorted_v[k]
 
 
-def measure(client, rate, seconds, slices, grasp_id, breakdown):
+def steps(slices, grasps):
+    """The stream: (joints and taxels, whether a grasp starts there), for ever. With `grasps`
+    (lists of slices) each grasp as recorded, one after another; otherwise `slices` over and
+    over in grasps of STEPS_PER_GRASP."""
+    i = 0
+    while True:
+        if grasps:
+            for s in grasps[i % len(grasps)]:
+                yield s, s is grasps[i % len(grasps)][0]
+        else:
+            yield slices[i % len(slices)], i % STEPS_PER_GRASP == 0
+        i += 1
+
+
+def measure(client, rate, seconds, stream, grasp_id, breakdown):
     """Streams joint and tactile messages at `rate` for `seconds`; returns latencies in ms, the
     number of tactile messages without a posterior, the next grasp id and, with `breakdown`,
     where the time goes (see `parts`)."""
@@ -63,7 +77,8 @@ def measure(client, rate, seconds, slices, grasp_id, breakdown):
     n = int(seconds * rate)
     t_next = time.perf_counter()
     for i in range(n):
-        if i % STEPS_PER_GRASP == 0:
+        (enc, taxels), starts = next(stream)
+        if starts:
             if i:
                 # Every step of the grasp classified before its END (as a hand's controller
                 # would end it); the stream restarts after the new START.
@@ -73,7 +88,6 @@ def measure(client, rate, seconds, slices, grasp_id, breakdown):
             client.event(GraspEvent.START, grasp_id)
             client.spin_for(0.05)
             t_next = time.perf_counter()
-        enc, taxels = slices[i % len(slices)]
         client.clock_t += period
         client.joints.publish(client.joint_msg(client.clock_t, enc))
         msg = client.tactile_msg(client.clock_t, taxels)
@@ -139,6 +153,10 @@ def main():
                          "--teach only picks the dataset trial streamed) instead of a fresh one "
                          "taught through the topics, e.g. the 1000 experts `stork bench classes "
                          "--model-dir` writes")
+    ap.add_argument("--as-recorded", action="store_true",
+                    help="stream each grasp as the dataset recorded it, one object per grasp, "
+                         "instead of the grasps' steps over and over in grasps of "
+                         f"{STEPS_PER_GRASP} steps")
     ap.add_argument("--breakdown", action="store_true",
                     help="also report where the time goes (from DDS timestamps, and a loopback "
                          "subscription that perturbs the end-to-end figures a little)")
@@ -167,13 +185,16 @@ def main():
                         sys.exit(f"label refused: {r.message}")
                     grasp_id += 1
             experts = len(client.list_classes().classes)
-            slices = [s for c in CLASSES for s in read_grasp(DATASET / f"{c}_{args.teach + 1}.txt")]
+            recorded = [read_grasp(DATASET / f"{c}_{args.teach + 1}.txt") for c in CLASSES]
+            slices = [s for g in recorded for s in g]
             out = {"e2e_p50_ms": {}, "e2e_p99_ms": {}, "e2e": {},
                    "dashboard_pages": args.dashboard_pages}
             print(f"end-to-end latency, tactile published -> posterior received, {experts} experts"
                   + (f", dashboard with {len(pages)} pages open" if dashboard else ""))
             for rate in args.rates:
-                lat, lost, grasp_id, pieces = measure(client, rate, args.seconds, slices, grasp_id,
+                lat, lost, grasp_id, pieces = measure(client, rate, args.seconds,
+                                                      steps(slices, args.as_recorded and recorded),
+                                                      grasp_id,
                                                       args.breakdown)
                 if not lat:
                     sys.exit(f"no posterior received at {rate:g} Hz")

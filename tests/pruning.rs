@@ -177,3 +177,37 @@ fn completed_records_are_those_of_every_expert() {
         assert_eq!(replayed, exact, "{c} {trial}: replayed");
     }
 }
+
+#[test]
+fn every_class_within_the_margin_predicts_in_full() {
+    use stork::classifier::pruning::PRUNE_MARGIN;
+    let mut tc = taught(Likelihood::Paper);
+    tc.set_params(decision(Likelihood::Paper, true));
+    let (mut near_total, mut skipped_seen) = (0, 0);
+    for c in CLASSES {
+        tc.start_grasp().unwrap();
+        for o in observations(c, 6) {
+            tc.observe(&o).unwrap();
+            let lp = tc.filter().log_posterior();
+            let on = tc.evaluated();
+            let margin = PRUNE_MARGIN + (lp.len() as f64).ln();
+            let best = (0..CLASSES.len())
+                .filter(|&k| on[k])
+                .map(|k| lp[k])
+                .fold(f64::NEG_INFINITY, f64::max);
+            let near: Vec<usize> = (0..CLASSES.len())
+                .filter(|&k| best - lp[k] <= margin)
+                .collect();
+            assert!(near.iter().all(|&k| on[k]), "{c}: {near:?} {on:?}");
+            assert_eq!(tc.classes_within_margin(), near.len(), "{c}");
+            near_total += near.len();
+            skipped_seen += on.iter().filter(|&&x| !x).count();
+        }
+        tc.end_grasp().unwrap();
+    }
+    // The grasps both concentrate the posterior and skip classes.
+    assert!(
+        skipped_seen > 0 && near_total > 0,
+        "{skipped_seen} {near_total}"
+    );
+}

@@ -224,6 +224,18 @@ impl StorkTc {
         &self.pruning.active
     }
 
+    /// How many classes are within [`PRUNE_MARGIN`] nats (plus the log of the number of
+    /// hypotheses) of the best class evaluated: those that predict in full at the next
+    /// observation whichever others are skipped.
+    pub fn classes_within_margin(&self) -> usize {
+        let lp = self.filter.log_posterior();
+        let n = self.registry.len();
+        let margin = PRUNE_MARGIN + (lp.len() as f64).ln();
+        let exact = (0..n).filter(|&c| self.pruning.active.get(c) != Some(&false));
+        let best = exact.map(|c| lp[c]).fold(f64::NEG_INFINITY, f64::max);
+        lp[..n].iter().filter(|&&l| best - l <= margin).count()
+    }
+
     /// Sets up the grasp's pruning: every class evaluated, step limits from the experts' extra
     /// variances.
     pub(super) fn start_pruning(&mut self) {

@@ -141,6 +141,9 @@ struct Run {
     per_obs: Vec<f64>,
     /// Per step index, its observations' seconds.
     by_step: Vec<Vec<f64>>,
+    /// Per step index, after each of its observations: the classes within the margin of the
+    /// best ([`StorkTc::classes_within_margin`]) and those predicting in full.
+    classes_by_step: Vec<Vec<(f64, f64)>>,
     decisions: Vec<Decision>,
     predictions: u64,
     /// Mean-only predictions of skipped experts.
@@ -154,6 +157,7 @@ fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
     let mut run = Run {
         per_obs: Vec::new(),
         by_step: Vec::new(),
+        classes_by_step: Vec::new(),
         decisions: Vec::new(),
         predictions: 0,
         screened: 0,
@@ -169,8 +173,12 @@ fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
             run.per_obs.push(dt);
             if run.by_step.len() <= t {
                 run.by_step.push(Vec::new());
+                run.classes_by_step.push(Vec::new());
             }
             run.by_step[t].push(dt);
+            let full = tc.evaluated().iter().filter(|&&on| on).count();
+            let near = tc.classes_within_margin();
+            run.classes_by_step[t].push((near as f64, full as f64));
         }
         run.decisions.push(tc.end_grasp()?.0);
     }
@@ -469,7 +477,10 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
          {}; largest confidence difference {confidence:.2e}",
         pruned.caught_up, pruned.replayed, args.grasps
     );
-    println!("median ms by step of the grasp (every expert / pruned):");
+    println!(
+        "median by step of the grasp: ms (every expert / pruned); classes within the margin of \
+         the best (every expert), predicting in full next (pruned)"
+    );
     let steps = exhaustive.by_step.len().min(pruned.by_step.len());
     let by_step: Vec<(f64, f64)> = (0..steps)
         .map(|t| {
@@ -477,8 +488,19 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             (m(&exhaustive), m(&pruned))
         })
         .collect();
-    for (t, (a, b)) in by_step.iter().enumerate() {
-        println!("  step {:>2}: {a:>9.3} {b:>9.3}", t + 1);
+    let median = |v: Vec<f64>| quantile_ms(&v, 0.5) / 1e3;
+    let classes_by_step: Vec<(f64, f64)> = (0..steps)
+        .map(|t| {
+            let near = exhaustive.classes_by_step[t].iter().map(|c| c.0).collect();
+            let full = pruned.classes_by_step[t].iter().map(|c| c.1).collect();
+            (median(near), median(full))
+        })
+        .collect();
+    for (t, ((a, b), (near, full))) in by_step.iter().zip(&classes_by_step).enumerate() {
+        println!(
+            "  step {:>2}: {a:>9.3} {b:>9.3} {near:>7.0} {full:>7.0}",
+            t + 1
+        );
     }
     let rss = rss_mib();
     println!("RSS {rss:.0} MiB");
@@ -517,6 +539,7 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             "decisions_differing": differ,
             "largest_confidence_difference": confidence,
             "median_ms_by_step": by_step,
+            "median_classes_by_step": classes_by_step,
             "stream_gbps": gbps,
             "prediction_read_ms": floor_ms,
         });
