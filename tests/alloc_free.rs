@@ -171,8 +171,36 @@ fn warm_classifier_steps_do_not_allocate() {
 
 #[test]
 fn warm_pruned_classifier_steps_do_not_allocate() {
-    use stork::classifier::{DecisionParams, Likelihood};
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut tc, probe) = pruned_classifier();
+    tc.set_parallel_min_work(usize::MAX);
+    grasp_allocations(&mut tc, &probe);
+    let before = tc.prune_counts();
+    assert_eq!(grasp_allocations(&mut tc, &probe).0, 0);
+    let after = tc.prune_counts();
+    assert!(
+        after.skipped > before.skipped && after.screened > before.screened,
+        "{before:?} {after:?}"
+    );
+}
+
+/// Idle experts tightened on the workers too: once they run, no thread allocates (see
+/// [`parallel_grasps_do_not_allocate`]).
+#[test]
+fn warm_parallel_pruned_classifier_steps_do_not_allocate_on_any_thread() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut tc, probe) = pruned_classifier();
+    tc.set_parallel_min_work(0);
+    let before = tc.prune_counts();
+    parallel_grasps_do_not_allocate(&mut tc, &probe, Precision::F64);
+    let after = tc.prune_counts();
+    assert!(after.screened > before.screened, "{before:?} {after:?}");
+}
+
+/// A classifier of four classes taught one grasp each, and the grasp of the first:
+/// presented again, it skips the others and tightens them.
+fn pruned_classifier() -> (stork::classifier::StorkTc, Vec<Vec<f64>>) {
+    use stork::classifier::{DecisionParams, Likelihood};
     let mut stream = common::Stream::new(7);
     // A grasp taught to "a" first, then presented again: "a" explains it far better than the
     // others, and untempered likelihoods skip them and catch them up within the grasp.
@@ -199,14 +227,7 @@ fn warm_pruned_classifier_steps_do_not_allocate() {
         let (_, record) = tc.end_grasp().unwrap();
         tc.learn(label, &record).unwrap();
     }
-    grasp_allocations(&mut tc, &probe);
-    let before = tc.prune_counts();
-    assert_eq!(grasp_allocations(&mut tc, &probe).0, 0);
-    let after = tc.prune_counts();
-    assert!(
-        after.skipped > before.skipped && after.screened > before.screened,
-        "{before:?} {after:?}"
-    );
+    (tc, probe)
 }
 
 /// The experts predicting on worker threads: once the workers run, no thread allocates. Counted

@@ -211,3 +211,38 @@ fn every_class_within_the_margin_predicts_in_full() {
         "{skipped_seen} {near_total}"
     );
 }
+
+#[test]
+fn experts_tightened_on_two_threads_give_bit_identical_posteriors() {
+    let mut serial = taught(Likelihood::Paper);
+    serial.set_params(decision(Likelihood::Paper, true));
+    let mut parallel = serial.clone();
+    serial.set_parallel_min_work(usize::MAX);
+    parallel.set_parallel_min_work(0);
+    for c in CLASSES {
+        let obs = observations(c, 7);
+        for tc in [&mut serial, &mut parallel] {
+            tc.start_grasp().unwrap();
+        }
+        for o in &obs {
+            serial.observe(o).unwrap();
+            parallel.observe(o).unwrap();
+            let (a, b) = (
+                serial.filter().log_posterior(),
+                parallel.filter().log_posterior(),
+            );
+            assert!(
+                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{c}"
+            );
+        }
+        assert_eq!(
+            serial.end_grasp().unwrap().0,
+            parallel.end_grasp().unwrap().0
+        );
+    }
+    let (s, p) = (serial.prune_counts(), parallel.prune_counts());
+    assert_eq!(s, p);
+    // Idle classes were tightened (a class predicts its mean alone only once tightened).
+    assert!(s.screened > 0, "{s:?}");
+}

@@ -13,6 +13,7 @@
 //! temperature in [`tempering`], novelty in [`novelty`] and the hypothesis of an object not yet
 //! taught in [`new_object`].
 
+mod completion;
 mod expert;
 pub mod filter;
 mod label;

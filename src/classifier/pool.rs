@@ -10,6 +10,9 @@
 //! thread, so the results are identical whatever the split, and without threads.
 
 use super::expert::Expert;
+use super::filter::OutputDensity;
+use super::pruning::{step_bound, StepLimits};
+use std::ops::Range;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 
@@ -82,20 +85,111 @@ struct Job {
     experts: Vec<Expert>,
     /// At least one row per expert (rows beyond are left from larger parts, unused).
     means: Vec<Vec<f64>>,
+    /// Per expert: the variance it predicts, or (tightening) its cumulative bound.
     vars: Vec<f64>,
+    /// The observation the experts take, or (tightening) the grasp's observations.
     o: Vec<f64>,
     /// Which of `experts` predict in full, and which of the others their means (see
-    /// [`predict_all`]).
+    /// [`predict_all`]); tightening: which of them are tightened.
     active: Vec<bool>,
     screened: Vec<bool>,
     backwards: bool,
+    /// Whether the job tightens idle experts (see [`tighten_serial`]) instead of predicting.
+    tightens: bool,
+    /// What tightening takes besides the flags and observations (kept from job to job).
+    tightening: Tightening,
+}
+
+/// What a job that tightens idle experts takes besides their flags and observations: per
+/// expert, where it went idle, its limits and its extra variances; the grasp's applied steps
+/// and the density.
+#[derive(Default)]
+struct Tightening {
+    idle_at: Vec<(usize, f64)>,
+    limits: Vec<StepLimits>,
+    /// At least one row per expert.
+    extra: Vec<Vec<f64>>,
+    applied: Vec<bool>,
+    density: Option<OutputDensity>,
 }
 
 impl Job {
     fn run(&mut self) {
         let (means, vars) = (&mut self.means, &mut self.vars);
+        if self.tightens {
+            let t = &self.tightening;
+            let density = t
+                .density
+                .as_ref()
+                .expect("a tightening job has its density");
+            let grasp = TightenGrasp {
+                observations: &self.o,
+                applied: &t.applied,
+                density,
+            };
+            let part = TightenPart {
+                selected: &self.active,
+                idle_at: &t.idle_at,
+                limits: &t.limits,
+                extra: &t.extra,
+            };
+            return tighten_serial(&mut self.experts, part, grasp, means, vars);
+        }
         let (o, work) = (&self.o, (&self.active[..], &self.screened[..]));
         predict_serial(&mut self.experts, means, vars, o, work, self.backwards);
+    }
+}
+
+/// The grasp that idle experts are tightened over: its observations, one after another, the
+/// last the observation being taken; whether the filter applied each step from the second
+/// observation on; the density of the steps.
+#[derive(Clone, Copy)]
+pub(crate) struct TightenGrasp<'a> {
+    pub observations: &'a [f64],
+    pub applied: &'a [bool],
+    pub density: &'a OutputDensity,
+}
+
+/// Per expert of a part: whether it is tightened, the observation it went idle at and its
+/// cumulative bound then, its step limits and its extra variances.
+#[derive(Clone, Copy)]
+pub(crate) struct TightenPart<'a> {
+    pub selected: &'a [bool],
+    pub idle_at: &'a [(usize, f64)],
+    pub limits: &'a [StepLimits],
+    pub extra: &'a [Vec<f64>],
+}
+
+/// Each selected expert (idle since observation `from`, its window holding those before)
+/// takes the grasp's observations from there, predicting its mean after each (into `means`),
+/// and the step of each later observation the filter applied counts at its [`step_bound`],
+/// added to the cumulative bound it went idle with (into `bounds`). The last observation of
+/// the grasp is scored and not taken.
+pub(crate) fn tighten_serial(
+    experts: &mut [Expert],
+    part: TightenPart<'_>,
+    grasp: TightenGrasp<'_>,
+    means: &mut [Vec<f64>],
+    bounds: &mut [f64],
+) {
+    let dim = means.first().map_or(0, Vec::len);
+    let last = grasp.observations.len() / dim.max(1) - 1;
+    for (i, e) in experts.iter_mut().enumerate() {
+        if !part.selected[i] {
+            continue;
+        }
+        let (from, mut cumulative) = part.idle_at[i];
+        let (model, mean) = (e.model_mut(), &mut means[i]);
+        for j in from + 1..=last {
+            model.push(&grasp.observations[(j - 1) * dim..j * dim]);
+            model.predict_mean(mean);
+            if grasp.applied[j - 1] {
+                let o = &grasp.observations[j * dim..(j + 1) * dim];
+                let limits = &part.limits[i];
+                cumulative += step_bound(grasp.density, limits, o, mean, &part.extra[i]);
+            }
+        }
+        bounds[i] = cumulative;
     }
 }
 
@@ -263,67 +357,141 @@ pub(crate) fn predict_all(
 ) {
     let backwards = pool.backwards;
     pool.backwards = !backwards;
-    let flags = work.0.iter().zip(work.1);
-    let cost = |(e, (&on, &screened)): (&Expert, (&bool, &bool))| match (on, screened) {
+    let cost = |i: usize, e: &Expert| match (work.0[i], work.1[i]) {
         (false, false) => 0,
-        _ => prediction_work(e.model().n_basis(), on),
+        (on, _) => prediction_work(e.model().n_basis(), on),
     };
-    let total: usize = experts.iter().zip(flags.clone()).map(cost).sum();
-    let serial = |experts: &mut Vec<Expert>, means: &mut [Vec<f64>], vars: &mut [f64]| {
-        predict_serial(experts, means, vars, o, work, backwards)
+    let fill = |job: &mut Job, range: Range<usize>| {
+        job.o.clear();
+        job.o.extend_from_slice(o);
+        job.active.clear();
+        job.active.extend_from_slice(&work.0[range.clone()]);
+        job.screened.clear();
+        job.screened.extend_from_slice(&work.1[range]);
+        job.backwards = backwards;
+        job.tightens = false;
     };
-    if experts.len() < 2 || total < min_work {
-        return serial(experts, means, vars);
+    let first = |experts: &mut [Expert], means: &mut [Vec<f64>], vars: &mut [f64]| {
+        let n = experts.len();
+        let work = (&work.0[..n], &work.1[..n]);
+        predict_serial(experts, means, vars, o, work, backwards);
+    };
+    run_parts(pool, experts, (means, vars), (cost, min_work), fill, first);
+}
+
+/// Each idle expert that `part.selected` marks is tightened over `grasp` ([`tighten_serial`];
+/// `part` and `means` have one entry per expert, `bounds` receives each one's cumulative
+/// bound): on the calling thread alone below `min_work` (the sum over the experts of
+/// [`prediction_work`] of a mean, once per observation taken), in parts of about equal work on
+/// the pool's workers otherwise.
+pub(crate) fn tighten_all(
+    pool: &mut Pool,
+    experts: &mut Vec<Expert>,
+    part: TightenPart<'_>,
+    grasp: TightenGrasp<'_>,
+    (means, bounds): (&mut [Vec<f64>], &mut [f64]),
+    min_work: usize,
+) {
+    let dim = means.first().map_or(0, Vec::len);
+    let last = grasp.observations.len() / dim.max(1) - 1;
+    let cost = |i: usize, e: &Expert| match part.selected[i] {
+        true => (last - part.idle_at[i].0) * prediction_work(e.model().n_basis(), false),
+        false => 0,
+    };
+    let fill = |job: &mut Job, range: Range<usize>| {
+        job.o.clear();
+        job.o.extend_from_slice(grasp.observations);
+        job.active.clear();
+        job.active.extend_from_slice(&part.selected[range.clone()]);
+        job.tightens = true;
+        let t = &mut job.tightening;
+        t.idle_at.clear();
+        t.idle_at.extend_from_slice(&part.idle_at[range.clone()]);
+        t.limits.clear();
+        t.limits.extend_from_slice(&part.limits[range.clone()]);
+        while t.extra.len() < range.len() {
+            t.extra.push(vec![0.0; dim]);
+        }
+        for (to, from) in t.extra.iter_mut().zip(&part.extra[range]) {
+            to.copy_from_slice(from);
+        }
+        t.applied.clear();
+        t.applied.extend_from_slice(grasp.applied);
+        t.density = Some(*grasp.density);
+    };
+    let first = |experts: &mut [Expert], means: &mut [Vec<f64>], bounds: &mut [f64]| {
+        tighten_serial(experts, part, grasp, means, bounds);
+    };
+    run_parts(
+        pool,
+        experts,
+        (means, bounds),
+        (cost, min_work),
+        fill,
+        first,
+    );
+}
+
+/// Runs a pass over `experts` that writes a row of `means` and an entry of `values` per expert:
+/// with `cost(i, expert)` the work of expert `i` and `min_work` the least total worth the
+/// workers, `first` on the calling thread for every expert; otherwise the experts cut into
+/// consecutive parts of about equal cost, each part but the first moved to a worker in a job
+/// that `fill` prepares for its range (the job's `run` does the pass on it), `first` on the
+/// first part meanwhile, and the results copied back.
+fn run_parts(
+    pool: &mut Pool,
+    experts: &mut Vec<Expert>,
+    (means, values): (&mut [Vec<f64>], &mut [f64]),
+    (cost, min_work): (impl Fn(usize, &Expert) -> usize, usize),
+    mut fill: impl FnMut(&mut Job, Range<usize>),
+    first: impl FnOnce(&mut [Expert], &mut [Vec<f64>], &mut [f64]),
+) {
+    let n = experts.len();
+    let total: usize = experts.iter().enumerate().map(|(i, e)| cost(i, e)).sum();
+    if n < 2 || total < min_work {
+        return first(experts, &mut means[..n], &mut values[..n]);
     }
     let workers = pool.workers();
-    let parts = (workers.len() + 1).min(experts.len());
+    let parts = (workers.len() + 1).min(n);
     if parts < 2 {
-        return serial(experts, means, vars);
+        return first(experts, &mut means[..n], &mut values[..n]);
     }
     // cut[w] is where part w starts: the first expert past w / parts of the total cost.
     let mut cut = [0usize; 65];
     let parts = parts.min(cut.len() - 1);
     let mut acc = 0;
     let mut w = 1;
-    for (i, e) in experts.iter().zip(flags).enumerate() {
+    for (i, e) in experts.iter().enumerate() {
         while w < parts && acc * parts >= total * w {
             cut[w] = i;
             w += 1;
         }
-        acc += cost(e);
+        acc += cost(i, e);
     }
     for c in &mut cut[w..parts] {
-        *c = experts.len();
+        *c = n;
     }
-    cut[parts] = experts.len();
+    cut[parts] = n;
     // Hand out the parts from the last, each moved off the end of `experts`.
+    let dim = means.first().map_or(0, Vec::len);
     for w in (1..parts).rev() {
         let worker = &mut workers[w - 1];
         let mut job = worker.idle.take().unwrap_or_default();
-        let len = cut[w + 1] - cut[w];
+        let range = cut[w]..cut[w + 1];
         job.experts.extend(experts.drain(cut[w]..));
-        while job.means.len() < len {
-            job.means.push(vec![0.0; o.len()]);
+        while job.means.len() < range.len() {
+            job.means.push(vec![0.0; dim]);
         }
-        job.vars.resize(len, 0.0);
-        job.o.clear();
-        job.o.extend_from_slice(o);
-        job.active.clear();
-        job.active.extend_from_slice(&work.0[cut[w]..cut[w + 1]]);
-        job.screened.clear();
-        job.screened.extend_from_slice(&work.1[cut[w]..cut[w + 1]]);
-        job.backwards = backwards;
+        for (to, from) in job.means.iter_mut().zip(&means[range.clone()]) {
+            to.copy_from_slice(from);
+        }
+        job.vars.clear();
+        job.vars.extend_from_slice(&values[range.clone()]);
+        fill(&mut job, range);
         worker.mail.jobs.put(job);
     }
-    let first = cut[1];
-    predict_serial(
-        experts,
-        &mut means[..first],
-        &mut vars[..first],
-        o,
-        (&work.0[..first], &work.1[..first]),
-        backwards,
-    );
+    let end = cut[1];
+    first(experts, &mut means[..end], &mut values[..end]);
     for (w, worker) in workers.iter_mut().enumerate().take(parts - 1) {
         let mut job = worker
             .mail
@@ -334,7 +502,7 @@ pub(crate) fn predict_all(
         for (to, from) in means[range.clone()].iter_mut().zip(&job.means) {
             to.copy_from_slice(from);
         }
-        vars[range].copy_from_slice(&job.vars);
+        values[range].copy_from_slice(&job.vars[..job.experts.len()]);
         experts.append(&mut job.experts);
         worker.idle = Some(job);
     }

@@ -21,14 +21,14 @@
 //! The best class is always evaluated, and so are the new-object hypothesis and the novelty
 //! score. A grasp's record scores a class skipped at its end with its bounds and no squared
 //! errors; [`StorkTc::complete_record`] makes them exact before a label is learned (the skipped
-//! experts take up where they were skipped, or replay the grasp, [`replay`]), and learning
-//! aside a label whose own score is a bound replays its expert for it
-//! ([`StorkTc::exact_score`]).
+//! experts take up where they were skipped, or replay the grasp,
+//! [`replay`](super::completion::replay)), and learning aside a label whose own score is a bound
+//! replays its expert for it ([`StorkTc::exact_score`]).
 
 use super::filter::OutputDensity;
+use super::pool;
 use super::tempering::{checkpoint_slot, checkpoints_reached, CHECKPOINTS};
-use super::{ClassScore, DecisionConfig, Expert, GraspRecord, StorkTc};
-use crate::tactile::Observation;
+use super::{ClassScore, Expert, StorkTc};
 
 /// How far (in nats of tempered log posterior) below the best class evaluated a skipped
 /// class's bound must stay, beyond the log of the number of hypotheses: the skipped classes
@@ -59,18 +59,13 @@ impl StepLimits {
     /// The limits of `expert`'s steps, with per-output `extra` variance.
     pub fn of(density: &OutputDensity, expert: &Expert, extra: &[f64]) -> Self {
         let model = expert.model();
-        let prior = model.prior_variance();
+        let (floor, prior) = (model.min_predictive_variance(), model.prior_variance());
         Self {
-            floor: model.min_predictive_variance(),
+            floor,
             prior,
             // An observation equal to the mean: a zero error on every output.
             prior_peak: density.log_likelihood_bound(extra, extra, prior, extra),
-            peak: density.log_likelihood_bound(
-                extra,
-                extra,
-                model.min_predictive_variance(),
-                extra,
-            ),
+            peak: density.log_likelihood_bound(extra, extra, floor, extra),
         }
     }
 }
@@ -92,75 +87,6 @@ pub fn step_bound(
         return bound;
     }
     bound.max(density.log_likelihood_bound_at_zero_mean(o, limits.prior, extra))
-}
-
-/// What replaying an expert over a grasp gives.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Replayed {
-    /// The cumulative log-likelihood over the steps applied.
-    pub cumulative: f64,
-    /// The steps applied.
-    pub updates: u32,
-    /// The variance of the prediction after the last observation.
-    pub variance: f64,
-}
-
-/// Where [`replay`] writes: the prediction after the last observation, the squared errors
-/// (added to), and the cumulative log-likelihood at each checkpoint slot reached.
-pub struct ReplayInto<'a> {
-    /// The mean of the last prediction.
-    pub mean: &'a mut [f64],
-    /// Per output, the squared errors of every step, added.
-    pub squared_errors: &'a mut [f64],
-    /// Per checkpoint slot, the cumulative log-likelihood when it was reached.
-    pub checkpoints: &'a mut [f64],
-}
-
-/// Replays `expert` over `observations` from a reset window, as a grasp scores it: from the
-/// second observation on, the log-likelihood of each under the prediction from those before
-/// (with per-output `extra` variance), added to the cumulative one where `applied(t, ll)` says
-/// the filter applied step `t`; the squared errors of every step added; the cumulative
-/// log-likelihood written at each checkpoint slot reached (all into `into`). Leaves the
-/// expert's window after the last observation and its prediction of the next one in
-/// `into.mean`.
-pub fn replay<'a>(
-    expert: &mut Expert,
-    observations: impl IntoIterator<Item = &'a [f64]>,
-    density: &OutputDensity,
-    extra: &[f64],
-    mut applied: impl FnMut(usize, f64) -> bool,
-    into: ReplayInto<'_>,
-) -> Replayed {
-    let ReplayInto {
-        mean,
-        squared_errors,
-        checkpoints,
-    } = into;
-    let model = expert.model_mut();
-    model.reset_window();
-    let (mut cumulative, mut updates, mut variance) = (0.0, 0u32, 0.0);
-    for (t, o) in observations.into_iter().enumerate() {
-        if t > 0 {
-            let ll = density.log_likelihood(o, mean, variance, extra);
-            for ((s, v), y) in squared_errors.iter_mut().zip(o).zip(mean.iter()) {
-                *s += (v - y) * (v - y);
-            }
-            if applied(t, ll) {
-                cumulative += ll;
-                updates += 1;
-                if let Some(slot) = checkpoint_slot(updates) {
-                    checkpoints[slot] = cumulative;
-                }
-            }
-        }
-        model.push(o);
-        variance = model.predict(mean);
-    }
-    Replayed {
-        cumulative,
-        updates,
-        variance,
-    }
 }
 
 /// Which experts predict during the grasp in progress, and the step bounds of those that do not.
@@ -185,6 +111,12 @@ pub(super) struct Pruning {
     pub frozen: Vec<f64>,
     /// Per class skipped: the filter's updates when it was skipped.
     pub frozen_updates: Vec<u32>,
+    /// Per class: whether it is tightened at this observation.
+    pub tightened: Vec<bool>,
+    /// Per class tightened: its cumulative bound.
+    pub bounds: Vec<f64>,
+    /// The grasp's observations and the one being taken, for tightening.
+    pub grasp: Vec<f64>,
     /// Whether classes may be skipped in this grasp.
     pub enabled: bool,
     /// The last grasp ended and nothing changed since (no grasp started, no expert or setting
@@ -251,9 +183,13 @@ impl StorkTc {
         p.skipped_at.resize(n, 0);
         p.frozen.resize(n, 0.0);
         p.frozen_updates.resize(n, 0);
+        p.tightened.resize(n, false);
+        p.bounds.resize(n, 0.0);
         p.applied.clear();
         // Flags are kept only while every observation is (for replays): no growth mid-grasp.
-        p.applied.reserve(self.params.params().max_grasp_steps);
+        let steps = self.params.params().max_grasp_steps;
+        p.applied.reserve(steps);
+        p.grasp.reserve((steps + 1) * self.dim);
         p.limits.clear();
         let density = &self.density;
         let experts = self.registry.experts().iter().zip(&self.extra_variance);
@@ -284,15 +220,19 @@ impl StorkTc {
         };
         let mut best = leader(self);
         let near = |behind: f64| behind <= margin || behind.is_nan();
-        let mut corrected = false;
+        let p = &mut self.pruning;
+        let lp = self.filter.log_posterior();
+        let idle = |c: usize| !p.active[c] && !p.screened[c];
+        let tightened = (0..n).map(|c| kept_all && idle(c) && near(best - lp[c]));
+        p.tightened.clear();
+        p.tightened.extend(tightened);
+        let corrected = p.tightened.contains(&true);
+        if corrected {
+            self.tighten(o);
+        }
         for c in 0..n {
             if self.pruning.active[c] {
                 continue;
-            }
-            if kept_all && !self.pruning.screened[c] && near(best - self.filter.log_posterior()[c])
-            {
-                self.tighten(c, o);
-                corrected = true;
             }
             if !kept_all || near(best - self.filter.log_posterior()[c]) {
                 self.catch_up(c, Some(o));
@@ -329,33 +269,45 @@ impl StorkTc {
         }
     }
 
-    /// Replaces idle class `c`'s peaks, counted since it went idle, with the tighter bounds of
-    /// its expert's means ([`step_bound`]), predicted now for each kept observation from there
-    /// (the last: `pending`, the observation being taken, scored and not pushed); it predicts
-    /// its mean at each observation from then on. Leaves the filter to be normalised.
-    fn tighten(&mut self, c: usize, pending: &[f64]) {
-        let dim = self.dim;
+    /// Replaces the peaks that each class marked in `tightened` counted since it went idle with
+    /// the tighter bounds of its expert's means ([`step_bound`]), predicted now for each kept
+    /// observation from there (the last: `pending`, the observation being taken, scored and not
+    /// pushed), on the pool's workers where the work pays; each predicts its mean at each
+    /// observation from then on. Leaves the filter to be normalised.
+    fn tighten(&mut self, pending: &[f64]) {
         let p = &mut self.pruning;
-        let (from, mut cumulative) = p.idle_at[c];
-        let stored = self.observations.len() / dim;
-        let (extra, limits) = (&self.extra_variance[c], &p.limits[c]);
-        let mean = &mut self.means[c];
-        let model = self.registry.experts_vec_mut()[c].model_mut();
-        for j in from + 1..=stored {
-            model.push(&self.observations[(j - 1) * dim..j * dim]);
-            model.predict_mean(mean);
-            let o = match j == stored {
-                true => pending,
-                false => &self.observations[j * dim..(j + 1) * dim],
-            };
-            if p.applied[j - 1] {
-                cumulative += step_bound(&self.density, limits, o, mean, extra);
-            }
+        p.grasp.clear();
+        p.grasp.extend_from_slice(&self.observations);
+        p.grasp.extend_from_slice(pending);
+        let part = pool::TightenPart {
+            selected: &p.tightened,
+            idle_at: &p.idle_at,
+            limits: &p.limits,
+            extra: &self.extra_variance,
+        };
+        let grasp = pool::TightenGrasp {
+            observations: &p.grasp,
+            applied: &p.applied,
+            density: &self.density,
+        };
+        let experts = self.registry.experts_vec_mut();
+        let out = (&mut self.means[..], &mut p.bounds[..]);
+        pool::tighten_all(
+            &mut self.pool,
+            experts,
+            part,
+            grasp,
+            out,
+            self.parallel_min_work,
+        );
+        let stored = self.observations.len() / self.dim;
+        for c in (0..p.tightened.len()).filter(|&c| p.tightened[c]) {
+            p.counts.screened += (stored - p.idle_at[c].0) as u64;
+            p.screened[c] = true;
+            let temperature = 1.0 / self.inverse_temperature;
+            self.filter
+                .correct_unnormalised(c, p.bounds[c], temperature);
         }
-        p.counts.screened += (stored - from) as u64;
-        p.screened[c] = true;
-        self.filter
-            .correct_unnormalised(c, cumulative, 1.0 / self.inverse_temperature);
     }
 
     /// Brings class `c`'s expert up to the grasp so far and puts its exact scores in place of
@@ -365,7 +317,7 @@ impl StorkTc {
     /// `pending`, the observation being taken, if any, scored and not pushed), added to the
     /// exact cumulative log-likelihood it had when skipped. The same operations in the same
     /// order as if it had never been skipped, so the same values, bit for bit.
-    fn catch_up(&mut self, c: usize, pending: Option<&[f64]>) {
+    pub(super) fn catch_up(&mut self, c: usize, pending: Option<&[f64]>) {
         let dim = self.dim;
         let p = &mut self.pruning;
         let (from, mut cumulative) = (p.skipped_at[c], p.frozen[c]);
@@ -449,75 +401,6 @@ impl StorkTc {
         }
     }
 
-    /// The exact score of `expert` on `record`'s grasp, scored before learning it as the grasp
-    /// scored its classes (a step counts where its log-likelihood is finite); `None` when the
-    /// record does not keep all the grasp's scored steps.
-    pub fn exact_score(&self, expert: &Expert, record: &GraspRecord) -> Option<ClassScore> {
-        let mut expert = expert.clone();
-        let (observations, steps) = (&record.observations, record.scored_steps);
-        score_exactly(
-            &mut expert,
-            observations,
-            steps,
-            &self.density,
-            &self.params,
-        )
-    }
-
-    /// Replaces every score of `record` that is a bound (its class was skipped at the grasp's
-    /// end) with its class's exact score, by replaying the class's expert over the grasp, so
-    /// that learning it takes every class's exact margins into the temperature evidence, as
-    /// without skipping; returns the scores replaced. Between grasps only (a grasp in progress
-    /// leaves the record as it is); the experts' windows are left reset.
-    pub fn complete_record(&mut self, record: &mut GraspRecord) -> usize {
-        self.predict_owed();
-        if self.grasp.is_some() || record.scores.iter().all(ClassScore::is_exact) {
-            return 0;
-        }
-        // The record of the grasp that just ended: its skipped classes take up where they
-        // stopped, at the cost of the predictions skipped.
-        let dim = self.dim;
-        let last = self.pruning.resumable
-            && record.observations.len() * dim == self.observations.len()
-            && record
-                .observations
-                .iter()
-                .flatten()
-                .eq(self.observations.iter());
-        let mut replaced = 0;
-        for score in record.scores.iter_mut().filter(|s| !s.is_exact()) {
-            let Some(i) = self.registry.index_of(&score.class) else {
-                continue;
-            };
-            if last && !self.pruning.active[i] {
-                let before = self.pruning.counts.replayed;
-                self.catch_up(i, None);
-                let p = &mut self.pruning.counts;
-                p.completing += p.replayed - before;
-                p.replayed = before;
-                let errors = self.squared_errors[i].clone();
-                *score = self.score_of(i, self.registry.experts()[i].name(), errors);
-                replaced += 1;
-                continue;
-            }
-            let expert = &mut self.registry.experts_vec_mut()[i];
-            let exact = score_exactly(
-                expert,
-                &record.observations,
-                record.scored_steps,
-                &self.density,
-                &self.params,
-            );
-            expert.model_mut().reset_window();
-            self.pruning.counts.completing += record.observations.len() as u64;
-            if let Some(exact) = exact {
-                *score = exact;
-                replaced += 1;
-            }
-        }
-        replaced
-    }
-
     /// Hypothesis `h`'s score of the grasp so far (at least one update), as the grasp's record
     /// gives it, under the name `class` and with `squared_errors`.
     pub(super) fn score_of(&self, h: usize, class: &str, squared_errors: Vec<f64>) -> ClassScore {
@@ -535,55 +418,6 @@ impl StorkTc {
             checkpoints,
         }
     }
-}
-
-/// The exact score of `expert` on `record`'s grasp (see [`StorkTc::exact_score`]); leaves the
-/// expert's window after the grasp.
-fn score_exactly(
-    expert: &mut Expert,
-    observations: &[Observation],
-    scored_steps: u32,
-    density: &OutputDensity,
-    params: &DecisionConfig,
-) -> Option<ClassScore> {
-    let steps = observations.len();
-    if steps < 2 || scored_steps as usize > steps - 1 {
-        return None;
-    }
-    let dim = observations[0].len();
-    let mut extra = vec![0.0; dim];
-    if params.params().calibrated_variance {
-        let prior = params.params().calibration_prior_steps;
-        expert.residuals().shrunk_mean_sq_into(prior, &mut extra);
-    }
-    let (mut mean, mut sq) = (vec![0.0; dim], vec![0.0; dim]);
-    let mut slots = [0.0; CHECKPOINTS];
-    let r = replay(
-        expert,
-        observations.iter().map(Vec::as_slice),
-        density,
-        &extra,
-        |_, ll| ll.is_finite(),
-        ReplayInto {
-            mean: &mut mean,
-            squared_errors: &mut sq,
-            checkpoints: &mut slots,
-        },
-    );
-    if r.updates != scored_steps || r.updates == 0 {
-        return None;
-    }
-    let (reached, at_end) = checkpoints_reached(r.updates);
-    let mut checkpoints = slots[..reached].to_vec();
-    if at_end {
-        checkpoints.push(r.cumulative);
-    }
-    Some(ClassScore {
-        class: expert.name().to_string(),
-        mean_log_likelihood: r.cumulative / f64::from(r.updates),
-        squared_errors: sq,
-        checkpoints,
-    })
 }
 
 #[cfg(test)]
