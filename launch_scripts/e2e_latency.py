@@ -47,8 +47,8 @@ def steps(slices, grasps):
     i = 0
     while True:
         if grasps:
-            for s in grasps[i % len(grasps)]:
-                yield s, s is grasps[i % len(grasps)][0]
+            for k, s in enumerate(grasps[i % len(grasps)]):
+                yield s, k == 0
         else:
             yield slices[i % len(slices)], i % STEPS_PER_GRASP == 0
         i += 1

@@ -40,6 +40,12 @@ pub const PRUNE_MARGIN: f64 = 14.0;
 /// class near the margin is not skipped and caught up at every step.
 pub const PRUNE_HYSTERESIS: f64 = 5.0;
 
+/// Whether a class `behind` the best class evaluated (in nats of tempered log posterior, NaN
+/// where unknown) is within `margin` of it.
+fn within(behind: f64, margin: f64) -> bool {
+    behind <= margin || behind.is_nan()
+}
+
 /// What bounds one step's log-likelihood under an expert, given its mean: the least variance
 /// its model returns, and the prior it falls back to where a variance is not finite.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -160,12 +166,23 @@ impl StorkTc {
     /// hypotheses) of the best class evaluated: those that predict in full at the next
     /// observation whichever others are skipped.
     pub fn classes_within_margin(&self) -> usize {
+        let (margin, best) = (self.prune_margin(), self.best_evaluated());
+        let lp = &self.filter.log_posterior()[..self.registry.len()];
+        lp.iter().filter(|&&l| within(best - l, margin)).count()
+    }
+
+    /// [`PRUNE_MARGIN`] plus the log of the number of hypotheses.
+    fn prune_margin(&self) -> f64 {
+        PRUNE_MARGIN + (self.filter.log_posterior().len() as f64).ln()
+    }
+
+    /// The log posterior of the best class evaluated: the decision names the best class
+    /// whatever the new-object hypothesis's posterior, so classes are measured against it.
+    fn best_evaluated(&self) -> f64 {
         let lp = self.filter.log_posterior();
-        let n = self.registry.len();
-        let margin = PRUNE_MARGIN + (lp.len() as f64).ln();
-        let exact = (0..n).filter(|&c| self.pruning.active.get(c) != Some(&false));
-        let best = exact.map(|c| lp[c]).fold(f64::NEG_INFINITY, f64::max);
-        lp[..n].iter().filter(|&&l| best - l <= margin).count()
+        let evaluated =
+            (0..self.registry.len()).filter(|&c| self.pruning.active.get(c) != Some(&false));
+        evaluated.map(|c| lp[c]).fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Sets up the grasp's pruning: every class evaluated, step limits from the experts' extra
@@ -209,17 +226,9 @@ impl StorkTc {
         self.pruning.applied.push(applied);
         let kept_all = self.observations.len() < self.params.params().max_grasp_steps * self.dim;
         let n = self.registry.len();
-        let hypotheses = self.filter.log_posterior().len();
-        let margin = PRUNE_MARGIN + (hypotheses as f64).ln();
-        // The best class evaluated: the decision names the best class whatever the new-object
-        // hypothesis's posterior, so classes are measured against it.
-        let leader = |tc: &Self| {
-            let lp = tc.filter.log_posterior();
-            let exact = (0..n).filter(|&c| tc.pruning.active[c]);
-            exact.map(|c| lp[c]).fold(f64::NEG_INFINITY, f64::max)
-        };
-        let mut best = leader(self);
-        let near = |behind: f64| behind <= margin || behind.is_nan();
+        let margin = self.prune_margin();
+        let mut best = self.best_evaluated();
+        let near = |behind: f64| within(behind, margin);
         let p = &mut self.pruning;
         let lp = self.filter.log_posterior();
         let idle = |c: usize| !p.active[c] && !p.screened[c];
@@ -236,7 +245,7 @@ impl StorkTc {
             }
             if !kept_all || near(best - self.filter.log_posterior()[c]) {
                 self.catch_up(c, Some(o));
-                best = leader(self);
+                best = self.best_evaluated();
             }
         }
         if corrected {
@@ -301,10 +310,10 @@ impl StorkTc {
             self.parallel_min_work,
         );
         let stored = self.observations.len() / self.dim;
+        let temperature = 1.0 / self.inverse_temperature;
         for c in (0..p.tightened.len()).filter(|&c| p.tightened[c]) {
             p.counts.screened += (stored - p.idle_at[c].0) as u64;
             p.screened[c] = true;
-            let temperature = 1.0 / self.inverse_temperature;
             self.filter
                 .correct_unnormalised(c, p.bounds[c], temperature);
         }

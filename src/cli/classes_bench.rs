@@ -190,12 +190,17 @@ fn classify(tc: &mut StorkTc, grasps: &[Vec<Observation>]) -> Result<Run> {
     Ok(run)
 }
 
-/// The `q` quantile of `v` (nearest rank), in milliseconds.
-fn quantile_ms(v: &[f64], q: f64) -> f64 {
+/// The `q` quantile of `v` (nearest rank).
+fn quantile(v: &[f64], q: f64) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
     let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-    v[i] * 1e3
+    v[i]
+}
+
+/// The `q` quantile of `v` (seconds) in milliseconds.
+fn quantile_ms(v: &[f64], q: f64) -> f64 {
+    quantile(v, q) * 1e3
 }
 
 /// Trains the expert of every class (see the module docs), on every core.
@@ -488,7 +493,7 @@ pub fn run(args: ClassesBenchArgs) -> Result<()> {
             (m(&exhaustive), m(&pruned))
         })
         .collect();
-    let median = |v: Vec<f64>| quantile_ms(&v, 0.5) / 1e3;
+    let median = |v: Vec<f64>| quantile(&v, 0.5);
     let classes_by_step: Vec<(f64, f64)> = (0..steps)
         .map(|t| {
             let near = exhaustive.classes_by_step[t].iter().map(|c| c.0).collect();
